@@ -1,0 +1,153 @@
+"""The certificate: an independent, continuous-time check of a plan against its problem.
+
+A plan is accepted only if, on every segment (linear motion), every pair keeps at least 2R, every
+robot keeps at least R from every obstacle, speeds and accelerations (MODEL.md section 6, with rest
+before the first and after the last segment) stay within the limits, and the plan starts at the
+starts and ends at the goals. Pairs are pruned with a k-d tree per segment, so n = 1000 is cheap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from planner.geometry import closest_approach, segment_polygon_distance
+from planner.problem import Plan, Problem
+
+#: Relative slack on limits and distances, to absorb floating-point round-off only.
+REL_TOL = 1e-6
+POS_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """Outcome of :func:`certify`; ``ok`` is True only if ``violations`` is empty."""
+
+    ok: bool
+    min_separation: float
+    min_clearance: float
+    max_speed: float
+    max_accel: float
+    start_error: float
+    goal_error: float
+    violations: tuple[str, ...]
+    worst_pair: tuple[int, int, int] | None = None  # (segment, i, j) of the closest approach
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "ok": self.ok,
+            "min_separation": self.min_separation,
+            "min_clearance": self.min_clearance,
+            "max_speed": self.max_speed,
+            "max_accel": self.max_accel,
+            "start_error": self.start_error,
+            "goal_error": self.goal_error,
+            "violations": list(self.violations),
+        }
+
+
+def segment_velocities(plan: Plan) -> NDArray[np.float64]:
+    """Velocity of each robot on each segment, shape (K, N, 2)."""
+    dt = np.diff(plan.times)
+    return np.diff(plan.positions, axis=0) / dt[:, None, None]
+
+
+def accelerations(plan: Plan) -> NDArray[np.float64]:
+    """Acceleration magnitudes at every waypoint, (K+1, N), rest before and after the plan."""
+    dt = np.diff(plan.times)
+    v = segment_velocities(plan)
+    zero = np.zeros_like(v[:1])
+    vpad = np.concatenate([zero, v, zero], axis=0)  # (K+2, N, 2)
+    dpad = np.concatenate([[0.0], dt, [0.0]])
+    mean_dt = 0.5 * (dpad[:-1] + dpad[1:])  # (K+1,)
+    return np.linalg.norm(np.diff(vpad, axis=0), axis=2) / mean_dt[:, None]
+
+
+def pair_min_distances(plan: Plan, reach: float) -> tuple[float, tuple[int, int, int] | None]:
+    """Smallest continuous-time pair distance over the plan, considering only pairs that can
+    come within ``reach`` on a segment; returns (distance, (segment, i, j)) or (inf, None)."""
+    pos = plan.positions
+    n = pos.shape[1]
+    best = np.inf
+    where: tuple[int, int, int] | None = None
+    if n < 2:
+        return best, where
+    for k in range(pos.shape[0] - 1):
+        a, b = pos[k], pos[k + 1]
+        mid = 0.5 * (a + b)
+        half = 0.5 * np.linalg.norm(b - a, axis=1)
+        # Two robots can come within `reach` only if their midpoints are within reach + both halves.
+        radius = reach + 2.0 * float(half.max())
+        if n <= 60:
+            iu = np.triu_indices(n, 1)
+            pairs = np.stack(iu, axis=1)
+        else:
+            pairs = cKDTree(mid).query_pairs(radius, output_type="ndarray")
+        if len(pairs) == 0:
+            continue
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = closest_approach(a[i] - a[j], (b[i] - a[i]) - (b[j] - a[j]))
+        m = int(np.argmin(d))
+        if d[m] < best:
+            best = float(d[m])
+            where = (k, int(i[m]), int(j[m]))
+    return best, where
+
+
+def obstacle_clearance(plan: Plan, problem: Problem) -> float:
+    """Smallest distance from any robot centre to any obstacle over the plan (inf if none)."""
+    if not problem.obstacles:
+        return float("inf")
+    a = plan.positions[:-1].reshape(-1, 2)
+    b = plan.positions[1:].reshape(-1, 2)
+    return float(min(segment_polygon_distance(a, b, o.vertices).min() for o in problem.obstacles))
+
+
+def certify(problem: Problem, plan: Plan) -> Certificate:
+    """Check ``plan`` against ``problem`` in continuous time; see the module docstring."""
+    r = problem.robot.radius
+    violations: list[str] = []
+    if plan.positions.shape[1:] != problem.starts.shape:
+        return Certificate(
+            False, 0.0, 0.0, 0.0, 0.0, np.inf, np.inf,
+            (f"plan has {plan.positions.shape[1]} robots, problem has {problem.n}",),
+        )
+    start_err = float(np.linalg.norm(plan.positions[0] - problem.starts, axis=1).max())
+    goal_err = float(np.linalg.norm(plan.positions[-1] - problem.goals, axis=1).max())
+    if start_err > POS_TOL:
+        violations.append(f"first waypoint is {start_err:.3g} m from the starts")
+    if goal_err > POS_TOL:
+        violations.append(f"last waypoint is {goal_err:.3g} m from the goals")
+    sep, worst = pair_min_distances(plan, 2.0 * r)
+    if sep < 2.0 * r * (1.0 - REL_TOL):
+        k, i, j = worst if worst else (-1, -1, -1)
+        violations.append(
+            f"robots {i} and {j} come {sep:.4g} m apart (< 2R = {2 * r:.4g} m) on segment {k}"
+        )
+    clearance = obstacle_clearance(plan, problem)
+    if clearance < r * (1.0 - REL_TOL):
+        violations.append(f"a robot comes {clearance:.4g} m from an obstacle (< R = {r:.4g} m)")
+    speeds = np.linalg.norm(segment_velocities(plan), axis=2)
+    vmax = float(speeds.max()) if speeds.size else 0.0
+    if vmax > problem.robot.max_speed * (1.0 + REL_TOL):
+        violations.append(f"speed {vmax:.4g} m/s exceeds max_speed {problem.robot.max_speed:.4g}")
+    acc = accelerations(plan)
+    amax = float(acc.max()) if acc.size else 0.0
+    if amax > problem.robot.max_accel * (1.0 + REL_TOL):
+        violations.append(
+            f"acceleration {amax:.4g} m/s^2 exceeds max_accel {problem.robot.max_accel:.4g}"
+        )
+    return Certificate(
+        ok=not violations,
+        min_separation=sep,
+        min_clearance=clearance,
+        max_speed=vmax,
+        max_accel=amax,
+        start_error=start_err,
+        goal_error=goal_err,
+        violations=tuple(violations),
+        worst_pair=worst,
+    )

@@ -1,0 +1,44 @@
+"""One exception hierarchy for the planner core.
+
+Bad input raises :class:`InvalidInputError` (naming the offending field); an infeasible instance
+is normally an *answer* (a plan result with a status), but the pieces that cannot return a plan
+(goal construction, a solver that crashes) raise :class:`InfeasibleError` or :class:`SolverError`.
+The service maps these classes to HTTP codes in exactly one table (``api/errors.py``).
+"""
+
+from __future__ import annotations
+
+
+class PlannerError(Exception):
+    """Root of every error the planner raises on purpose."""
+
+
+class InvalidInputError(PlannerError, ValueError):
+    """The input itself is wrong: ``field`` names where, ``reason`` says why."""
+
+    def __init__(self, field: str, reason: str) -> None:
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{field}: {reason}")
+
+
+class InfeasibleError(PlannerError):
+    """The request is well formed but no safe answer exists (e.g. goals closer than 2R)."""
+
+    def __init__(self, field: str, reason: str) -> None:
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{field}: {reason}")
+
+
+class SolverError(PlannerError):
+    """A numerical solver failed; ``solver_status`` is the solver's own status string."""
+
+    def __init__(self, solver: str, solver_status: str, message: str = "") -> None:
+        self.solver = solver
+        self.solver_status = solver_status
+        super().__init__(message or f"{solver} failed with status {solver_status!r}")
+
+
+class TimeLimitError(PlannerError):
+    """The time limit ran out before any acceptable plan was found."""

@@ -1,0 +1,143 @@
+"""Value types shared by the planners: robot limits, obstacles, problems, plans and results.
+
+Shapes: positions ``(N, 2)`` metres; a plan is ``times`` ``(K+1,)`` seconds and ``positions``
+``(K+1, N, 2)`` metres, linear between waypoints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.errors import InvalidInputError
+from planner.validation import as_points, check_separation, positive
+
+
+@dataclass(frozen=True)
+class RobotLimits:
+    """Robots are discs of ``radius`` (m) with ``max_speed`` (m/s) and ``max_accel`` (m/s^2)."""
+
+    radius: float
+    max_speed: float
+    max_accel: float
+
+    def __post_init__(self) -> None:
+        positive(self.radius, "robot.radius")
+        positive(self.max_speed, "robot.max_speed")
+        positive(self.max_accel, "robot.max_accel")
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A convex polygon, ``vertices`` of shape (M, 2), M >= 3, stored counter-clockwise."""
+
+    vertices: NDArray[np.float64]
+
+    @staticmethod
+    def from_points(points: Any, field_name: str = "obstacles") -> Obstacle:
+        v = as_points(points, field_name, min_count=3)
+        # Convexity and orientation: every cross product of consecutive edges has one sign.
+        e = np.roll(v, -1, axis=0) - v
+        cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
+        area2 = float(np.sum(v[:, 0] * np.roll(v, -1, axis=0)[:, 1] - np.roll(v, -1, axis=0)[:, 0] * v[:, 1]))
+        if abs(area2) < 1e-12:
+            raise InvalidInputError(field_name, "polygon has zero area")
+        if area2 < 0:
+            v = v[::-1].copy()
+            cross = -cross[::-1]
+        if np.any(cross < -1e-9 * max(1.0, float(np.abs(cross).max()))):
+            raise InvalidInputError(field_name, "polygon must be convex (split it into convex parts)")
+        v.setflags(write=False)
+        return Obstacle(vertices=v)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Move robot i from ``starts[i]`` to ``goals[i]`` (both (N, 2)) without collision."""
+
+    starts: NDArray[np.float64]
+    goals: NDArray[np.float64]
+    robot: RobotLimits
+    obstacles: tuple[Obstacle, ...] = ()
+
+    @staticmethod
+    def build(
+        starts: Any, goals: Any, robot: RobotLimits, obstacles: tuple[Obstacle, ...] = ()
+    ) -> Problem:
+        """Validate and freeze: finite (N, 2) arrays, equal N, both sets at least 2R apart."""
+        s = as_points(starts, "start")
+        g = as_points(goals, "target")
+        if s.shape != g.shape:
+            raise InvalidInputError("target", f"{g.shape[0]} goals for {s.shape[0]} robots")
+        check_separation(s, robot.radius, "start")
+        check_separation(g, robot.radius, "target")
+        s.setflags(write=False)
+        g.setflags(write=False)
+        return Problem(starts=s, goals=g, robot=robot, obstacles=tuple(obstacles))
+
+    @property
+    def n(self) -> int:
+        return int(self.starts.shape[0])
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A waypoint sequence: ``times`` (K+1,) s, ``positions`` (K+1, N, 2) m, linear in between."""
+
+    times: NDArray[np.float64]
+    positions: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        if self.times.ndim != 1 or self.positions.ndim != 3 or self.positions.shape[2] != 2:
+            raise InvalidInputError("plan", "times must be (K+1,) and waypoints (K+1, N, 2)")
+        if self.times.shape[0] != self.positions.shape[0] or self.times.shape[0] < 2:
+            raise InvalidInputError("plan", "times and waypoints need the same K+1 >= 2 rows")
+        if not (np.isfinite(self.times).all() and np.isfinite(self.positions).all()):
+            raise InvalidInputError("plan", "times and waypoints must be finite")
+        if np.any(np.diff(self.times) <= 0):
+            raise InvalidInputError("plan.times", "must be strictly increasing")
+
+    @property
+    def makespan(self) -> float:
+        return float(self.times[-1] - self.times[0])
+
+    @property
+    def path_lengths(self) -> NDArray[np.float64]:
+        """Length travelled by each robot, shape (N,)."""
+        return np.linalg.norm(np.diff(self.positions, axis=0), axis=2).sum(axis=0)
+
+
+class Status(str, Enum):
+    """Outcome of planning; only ``OK`` plans are certified collision-free and within limits."""
+
+    OK = "ok"
+    INFEASIBLE = "infeasible"
+    TIME_LIMIT = "time_limit"
+    SOLVER_ERROR = "solver_error"
+    NOT_CERTIFIED = "not_certified"
+    INVALID = "invalid"
+
+
+@dataclass(frozen=True)
+class SolverInfo:
+    method: str
+    iterations: int = 0
+    solve_time_s: float = 0.0
+    solver_status: str | None = None
+    attempts: tuple[tuple[str, str], ...] = ()  # (method, outcome) of every planner tried
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A planner's answer: a status, a reason when not ok, and the plan if one was produced."""
+
+    status: Status
+    plan: Plan | None
+    solver: SolverInfo
+    reason: str | None = None
+    certificate: Any = None  # planner.certificate.Certificate
+    extra: dict[str, Any] = field(default_factory=dict)

@@ -1,0 +1,73 @@
+"""Input checks shared by every entry point of the core. Each raises InvalidInputError naming the field."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+from planner.errors import InvalidInputError
+
+#: Largest swarm the core accepts; the service may configure a smaller limit.
+MAX_ROBOTS = 5000
+
+
+def as_points(value: ArrayLike, field: str, *, min_count: int = 2) -> NDArray[np.float64]:
+    """Return ``value`` as a finite float array of shape (N, 2), N >= ``min_count``."""
+    try:
+        points = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(field, f"not an array of numbers ({exc})") from None
+    if points.ndim != 2 or points.shape[1] != 2:
+        raise InvalidInputError(field, f"must have shape (N, 2), got {points.shape}")
+    if points.shape[0] < min_count:
+        raise InvalidInputError(field, f"needs at least {min_count} robots, got {points.shape[0]}")
+    if points.shape[0] > MAX_ROBOTS:
+        raise InvalidInputError(field, f"at most {MAX_ROBOTS} robots, got {points.shape[0]}")
+    bad = ~np.isfinite(points).all(axis=1)
+    if bad.any():
+        raise InvalidInputError(f"{field}[{int(np.argmax(bad))}]", "coordinates must be finite")
+    return points
+
+
+def positive(value: float, field: str) -> float:
+    """Return ``value`` as a float if it is finite and > 0."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(field, f"must be a number, got {value!r}") from None
+    if not math.isfinite(x) or x <= 0.0:
+        raise InvalidInputError(field, f"must be finite and > 0, got {value!r}")
+    return x
+
+
+def finite(value: float, field: str) -> float:
+    """Return ``value`` as a float if it is finite."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(field, f"must be a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise InvalidInputError(field, f"must be finite, got {value!r}")
+    return x
+
+
+def closest_pair(points: NDArray[np.float64]) -> tuple[float, int, int]:
+    """Smallest pairwise distance of (N, 2) points and the pair (i, j), i < j, that has it."""
+    tree = cKDTree(points)
+    dist, idx = tree.query(points, k=2)
+    i = int(np.argmin(dist[:, 1]))
+    j = int(idx[i, 1])
+    return float(dist[i, 1]), min(i, j), max(i, j)
+
+
+def check_separation(points: NDArray[np.float64], radius: float, field: str) -> None:
+    """Raise unless every pair of (N, 2) ``points`` is at least ``2 * radius`` apart."""
+    d, i, j = closest_pair(points)
+    if d < 2.0 * radius * (1.0 - 1e-9):
+        raise InvalidInputError(
+            field,
+            f"robots {i} and {j} are {d:.6g} m apart, closer than 2R = {2 * radius:.6g} m",
+        )
