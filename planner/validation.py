@@ -59,7 +59,8 @@ def closest_pair(points: NDArray[np.float64]) -> tuple[float, int, int]:
     tree = cKDTree(points)
     dist, idx = tree.query(points, k=2)
     i = int(np.argmin(dist[:, 1]))
-    j = int(idx[i, 1])
+    # With duplicate points the query may list the point itself second.
+    j = int(idx[i, 1]) if int(idx[i, 1]) != i else int(idx[i, 0])
     return float(dist[i, 1]), min(i, j), max(i, j)
 
 

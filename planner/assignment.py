@@ -1,0 +1,75 @@
+"""Which robot takes which goal (MODEL.md section 5): ``keep``, ``min_sum`` (Hungarian on squared
+distances; with synchronised straight lines this is CAPT) and ``bottleneck`` (minimise the longest
+distance, then the sum of squares among those)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import maximum_bipartite_matching
+from scipy.spatial.distance import cdist
+
+from planner.errors import InvalidInputError
+
+AssignmentName = Literal["keep", "min_sum", "bottleneck"]
+Assigner = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.intp]]
+
+
+def assign_keep(starts: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.intp]:
+    """Robot i takes goal i."""
+    return np.arange(len(starts))
+
+
+def assign_min_sum(starts: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.intp]:
+    """Minimise the sum of squared distances; returns goal index per robot, shape (N,)."""
+    cost = cdist(starts, goals, "sqeuclidean")
+    rows, cols = linear_sum_assignment(cost)
+    out = np.empty(len(starts), dtype=np.intp)
+    out[rows] = cols
+    return out
+
+
+def _has_perfect_matching(mask: NDArray[np.bool_]) -> bool:
+    match = maximum_bipartite_matching(csr_matrix(mask.astype(np.int8)), perm_type="column")
+    return bool(np.all(match >= 0))
+
+
+def assign_bottleneck(starts: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.intp]:
+    """Minimise the longest distance (binary search over the sorted distances with a bipartite
+    matching test), then the sum of squares among assignments that achieve it."""
+    dist = cdist(starts, goals)
+    values = np.unique(dist)
+    lo, hi = 0, len(values) - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if _has_perfect_matching(dist <= values[mid]):
+            hi = mid
+        else:
+            lo = mid + 1
+    limit = values[lo] * (1 + 1e-12)
+    cost = np.where(dist <= limit, dist**2, 1e6 * (1.0 + dist.max() ** 2))
+    rows, cols = linear_sum_assignment(cost)
+    out = np.empty(len(starts), dtype=np.intp)
+    out[rows] = cols
+    return out
+
+
+ASSIGNERS: dict[str, Assigner] = {
+    "keep": assign_keep,
+    "min_sum": assign_min_sum,
+    "bottleneck": assign_bottleneck,
+}
+
+
+def assign_goals(starts: NDArray[np.float64], goals: NDArray[np.float64], method: str) -> NDArray[np.intp]:
+    """Goal index for each robot, shape (N,): robot i goes to ``goals[result[i]]``."""
+    if method not in ASSIGNERS:
+        raise InvalidInputError("planner.assignment", f"unknown assignment {method!r}; choose one of {sorted(ASSIGNERS)}")
+    if len(starts) != len(goals):
+        raise InvalidInputError("target", f"{len(goals)} goals for {len(starts)} robots")
+    return ASSIGNERS[method](starts, goals)

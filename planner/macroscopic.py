@@ -1,0 +1,236 @@
+"""Method 1, the macroscopic transformation (MODEL.md section 3).
+
+The whole pattern moves through its primitives ``(phi, s_x, s_y)``; no robot is planned alone.
+Robot i is always at ``(h + s_x*cos(phi + i*theta), k + s_y*sin(phi + i*theta))``. Three phases:
+rotation by ``alpha``, deflation/inflation of the shaping radii (with ``phi`` fixed every robot then
+moves on a straight line, so its closest approaches are exact), and a corrective rotation by
+``beta`` that maximises the smallest gap of the deflated pattern.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.errors import InfeasibleError, InvalidInputError
+from planner.formation import Formation, ellipse_positions
+from planner.validation import closest_pair, finite
+
+Angle = float | Literal["auto"]
+
+#: Grid resolution of the automatic offsets (samples per angular separation theta).
+OFFSET_SAMPLES = 360
+
+
+@dataclass(frozen=True)
+class PatternState:
+    """Primitives of the pattern at one instant: phi (rad), s_x, s_y (m)."""
+
+    phi: float
+    s_x: float
+    s_y: float
+
+
+@dataclass(frozen=True)
+class MacroscopicPath:
+    """A continuous path through the primitives: linear in ``(phi, s_x, s_y)`` between keyframes.
+
+    ``keyframes`` are the states at the phase boundaries (start, rotated, deflated, corrected).
+    """
+
+    n: int
+    theta: float
+    centroid: tuple[float, float]
+    keyframes: tuple[PatternState, ...]
+
+    @property
+    def phases(self) -> int:
+        return len(self.keyframes) - 1
+
+    def state_at(self, phase: int, u: float) -> PatternState:
+        a, b = self.keyframes[phase], self.keyframes[phase + 1]
+        return PatternState(
+            a.phi + u * (b.phi - a.phi), a.s_x + u * (b.s_x - a.s_x), a.s_y + u * (b.s_y - a.s_y)
+        )
+
+    def positions(self, state: PatternState) -> NDArray[np.float64]:
+        """Robot positions (n, 2) m in ``state``."""
+        angles = state.phi + np.arange(self.n) * self.theta
+        return ellipse_positions(angles, state.s_x, state.s_y, self.centroid)
+
+    def sample_phase(self, phase: int, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Positions (len(u), n, 2) at parameters ``u`` in [0, 1] of ``phase``."""
+        return np.stack([self.positions(self.state_at(phase, float(x))) for x in u])
+
+    @property
+    def goals(self) -> NDArray[np.float64]:
+        return self.positions(self.keyframes[-1])
+
+
+def linear_min_separation(p0: NDArray[np.float64], p1: NDArray[np.float64], reach: float) -> float:
+    """Smallest pair distance while every robot moves linearly from ``p0`` to ``p1`` ((N, 2))."""
+    from planner.certificate import pair_min_distances
+    from planner.problem import Plan
+
+    d, _ = pair_min_distances(Plan(np.array([0.0, 1.0]), np.stack([p0, p1])), reach)
+    return d
+
+
+def deflation_offset(
+    formation: Formation, target: tuple[float, float], robot_radius: float
+) -> tuple[float, float]:
+    """The offset alpha (rad) in [-theta/2, theta/2) that maximises the smallest pair distance
+    during the deflation that follows it; returns (alpha, that distance in m). Ties go to the
+    smallest |alpha|, so no rotation is made when none is needed."""
+    theta = formation.angular_separation
+    s0 = formation.shaping_radii
+    offsets = np.linspace(-theta / 2, theta / 2, OFFSET_SAMPLES, endpoint=False)
+    offsets = offsets[np.argsort(np.abs(offsets), kind="stable")]
+    reach = 4.0 * robot_radius
+    best_alpha, best_d = 0.0, -1.0
+    for alpha in offsets:
+        angles = formation.orientation + alpha + np.arange(formation.n) * theta
+        p0 = ellipse_positions(angles, s0[0], s0[1], formation.centroid)
+        p1 = ellipse_positions(angles, target[0], target[1], formation.centroid)
+        d = min(linear_min_separation(p0, p1, reach), reach)
+        if d > best_d + 1e-12:
+            best_alpha, best_d = float(alpha), d
+            if d >= reach:
+                break  # far enough: a smaller rotation is better than a larger gap
+    return best_alpha, best_d
+
+
+def corrective_offset(path_state: PatternState, formation: Formation, robot_radius: float) -> float:
+    """The corrective rotation beta (rad) that maximises the smallest gap of the deflated pattern,
+    searched only over rotations whose whole sweep keeps every pair at least 2R apart."""
+    theta = formation.angular_separation
+    n = formation.n
+    step = theta / OFFSET_SAMPLES
+
+    def gap(beta: float) -> float:
+        angles = path_state.phi + beta + np.arange(n) * theta
+        pts = ellipse_positions(angles, path_state.s_x, path_state.s_y, formation.centroid)
+        return closest_pair(pts)[0]
+
+    floor = 2.0 * robot_radius
+    best_beta, best_gap = 0.0, gap(0.0)
+    for direction in (1.0, -1.0):
+        for k in range(1, OFFSET_SAMPLES + 1):
+            beta = direction * k * step
+            g = gap(beta)
+            if g < floor:
+                break
+            if g > best_gap + 1e-12:
+                best_beta, best_gap = beta, g
+    return best_beta
+
+
+@dataclass(frozen=True)
+class MacroscopicResult:
+    path: MacroscopicPath
+    rotation: float  # alpha (rad)
+    corrective_rotation: float  # beta (rad)
+    min_separation: float  # smallest pair distance along the deflation phase (m)
+
+    @property
+    def goals(self) -> NDArray[np.float64]:
+        return self.path.goals
+
+
+def macroscopic_transform(
+    formation: Formation,
+    shaping_radii: tuple[float, float],
+    *,
+    robot_radius: float,
+    rotation: Angle = "auto",
+    corrective_rotation: Angle | None = "auto",
+) -> MacroscopicResult:
+    """Plan method 1 on ``formation`` to the shaping radii ``(s_x, s_y)`` (m, >= 0, not both 0).
+
+    ``rotation`` and ``corrective_rotation`` are angles in radians, ``"auto"``, or for the
+    corrective rotation ``None`` (none). Raises InfeasibleError when no offset keeps 2R.
+    """
+    s_x1 = finite(shaping_radii[0], "target.macroscopic.shaping_radii[0]")
+    s_y1 = finite(shaping_radii[1], "target.macroscopic.shaping_radii[1]")
+    if s_x1 < 0 or s_y1 < 0 or (s_x1 == 0 and s_y1 == 0):
+        raise InvalidInputError(
+            "target.macroscopic.shaping_radii", "must be >= 0 and not both 0"
+        )
+    theta = formation.angular_separation
+    s_x0, s_y0 = formation.shaping_radii
+    if rotation == "auto":
+        alpha, _ = deflation_offset(formation, (s_x1, s_y1), robot_radius)
+    else:
+        alpha = finite(rotation, "target.macroscopic.rotation_deg")
+    k0 = PatternState(formation.orientation, s_x0, s_y0)
+    k1 = PatternState(formation.orientation + alpha, s_x0, s_y0)
+    k2 = PatternState(k1.phi, s_x1, s_y1)
+    path = MacroscopicPath(formation.n, theta, formation.centroid, (k0, k1, k2))
+    d = linear_min_separation(path.positions(k1), path.positions(k2), 4.0 * robot_radius)
+    if d < 2.0 * robot_radius:
+        hint = ""
+        if s_y1 == 0.0 and s_x1 > 0.0:
+            need = s_x1 * 2.0 * robot_radius / max(d, 1e-12)
+            hint = f" (with this offset, s_x >= {need:.4g} m would keep 2R)"
+        raise InfeasibleError(
+            "target.macroscopic.shaping_radii",
+            f"deflating to shaping radii ({s_x1:g}, {s_y1:g}) brings two robots {d:.4g} m apart "
+            f"(< 2R = {2 * robot_radius:g} m) at rotation {math.degrees(alpha):.3g} deg; "
+            f"inflate s_x{hint} or choose another rotation",
+        )
+    if corrective_rotation == "auto":
+        beta = corrective_offset(k2, formation, robot_radius)
+    elif corrective_rotation is None:
+        beta = 0.0
+    else:
+        beta = finite(corrective_rotation, "target.macroscopic.corrective_rotation")
+    keyframes = (k0, k1, k2, PatternState(k2.phi + beta, s_x1, s_y1))
+    path = MacroscopicPath(formation.n, theta, formation.centroid, keyframes)
+    return MacroscopicResult(path, alpha, beta, d)
+
+
+@dataclass(frozen=True)
+class TableCell:
+    n: int
+    offset_deg: float
+    ours: int
+    paper: int
+
+    @property
+    def agrees(self) -> bool:
+        return self.ours == self.paper
+
+
+#: Table I of the paper: collisions caused by deflation along y after each offset.
+PAPER_TABLE_I: dict[int, dict[int, int]] = {
+    3: {15: 0, 30: 0, 45: 0, 60: 1},
+    4: {15: 0, 30: 0, 45: 2, 60: 0},
+    5: {15: 0, 30: 1, 45: 0, 60: 0},
+    6: {15: 0, 30: 3, 45: 0, 60: 3},
+}
+
+
+def deflation_collisions(n: int, offset: float, robot_radius: float, radius: float) -> int:
+    """Pairs that come closer than 2R while a regular n-gon of ``radius``, rotated by ``offset``
+    (rad) from orientation 0, deflates fully along y (s_y -> 0)."""
+    f = Formation(n, radius, orientation=offset)
+    p0 = f.positions()
+    p1 = p0 * np.array([1.0, 0.0]) + np.array([0.0, f.centroid[1]])
+    from planner.geometry import closest_approach
+
+    i, j = np.triu_indices(n, 1)
+    d = closest_approach(p0[i] - p0[j], (p1[i] - p0[i]) - (p1[j] - p0[j]))
+    return int(np.count_nonzero(d < 2.0 * robot_radius))
+
+
+def table_one(robot_radius: float = 0.075, radius: float = 1.0) -> list[TableCell]:
+    """Table I reproduced: every cell with our count and the paper's."""
+    return [
+        TableCell(n, off, deflation_collisions(n, math.radians(off), robot_radius, radius), paper)
+        for n, row in PAPER_TABLE_I.items()
+        for off, paper in row.items()
+    ]

@@ -1,0 +1,83 @@
+"""Timing of method 1's own path: the pattern moves as a whole through ``(phi, s_x, s_y)``.
+
+Each phase of a :class:`~planner.macroscopic.MacroscopicPath` is run rest to rest under a
+trapezoidal law in its parameter ``u``, with the rate and acceleration of ``u`` chosen from the
+largest robot speed factor ``|dp/du|`` and curvature ``|d2p/du2|`` so that every robot keeps its
+limits; the certificate has the last word and the law is slowed if it objects.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from planner.certificate import certify
+from planner.macroscopic import MacroscopicPath
+from planner.problem import Plan, PlanResult, Problem, SolverInfo, Status
+from planner.trajectory.profile import trapezoid_samples
+
+SAMPLES_PER_PHASE = 64
+SAFETY = 0.9
+
+
+def _time_phase(path: MacroscopicPath, phase: int, v_max: float, a_max: float, slow: float) -> tuple[np.ndarray, np.ndarray] | None:
+    u = np.linspace(0.0, 1.0, SAMPLES_PER_PHASE + 1)
+    pts = path.sample_phase(phase, u)
+    steps = np.linalg.norm(np.diff(pts, axis=0), axis=2)
+    if float(steps.max()) <= 1e-12:
+        return None  # nothing moves in this phase
+    du = 1.0 / SAMPLES_PER_PHASE
+    speed_factor = float(steps.max()) / du
+    curv = np.linalg.norm(np.diff(pts, n=2, axis=0), axis=2) / du**2
+    curvature = float(curv.max()) if curv.size else 0.0
+    rate = SAFETY * slow * v_max / speed_factor
+    if curvature > 0:
+        rate = min(rate, np.sqrt(0.5 * SAFETY * slow * a_max / curvature))
+    accel = 0.5 * SAFETY * slow * a_max / speed_factor
+    t, s = trapezoid_samples(1.0, rate, accel, SAMPLES_PER_PHASE + 1)
+    return t, path.sample_phase(phase, s)
+
+
+def time_pattern_path(path: MacroscopicPath, problem: Problem, attempts: int = 6) -> PlanResult:
+    """A certified plan that follows ``path`` exactly (at its waypoints), or the reason it failed."""
+    start = time.perf_counter()
+    lim = problem.robot
+    slow = 1.0
+    cert = None
+    plan = None
+    for attempt in range(1, attempts + 1):
+        times_parts: list[np.ndarray] = []
+        pos_parts: list[np.ndarray] = []
+        t0 = 0.0
+        for phase in range(path.phases):
+            timed = _time_phase(path, phase, lim.max_speed, lim.max_accel, slow)
+            if timed is None:
+                continue
+            t, p = timed
+            skip = 1 if times_parts else 0
+            times_parts.append(t[skip:] + t0)
+            pos_parts.append(p[skip:])
+            t0 += float(t[-1])
+        if not times_parts:
+            return PlanResult(Status.INFEASIBLE, None, SolverInfo("formation"), reason="nothing moves")
+        positions = np.concatenate(pos_parts)
+        positions[0] = problem.starts
+        positions[-1] = problem.goals
+        plan = Plan(np.concatenate(times_parts), positions)
+        cert = certify(problem, plan)
+        if cert.ok:
+            return PlanResult(
+                Status.OK, plan, SolverInfo("formation", attempt, time.perf_counter() - start), certificate=cert
+            )
+        if not any("speed" in v or "acceleration" in v for v in cert.violations):
+            break
+        slow *= 0.7
+    assert cert is not None
+    return PlanResult(
+        Status.NOT_CERTIFIED,
+        plan,
+        SolverInfo("formation", attempts, time.perf_counter() - start),
+        reason="the pattern's own path is not safe: " + "; ".join(cert.violations),
+        certificate=cert,
+    )

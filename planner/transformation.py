@@ -1,0 +1,223 @@
+"""From a transformation request to goals, an assignment, a case and a certified plan.
+
+This is the one place that knows every kind of target (MODEL.md sections 2 to 5); the service,
+the CLI, the client and the batch jobs all call :func:`resolve_goals` and
+:func:`plan_transformation`. Everything here is plain dataclasses and numpy arrays.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.assignment import assign_goals
+from planner.bounds import makespan_lower_bound, path_length_lower_bound
+from planner.cases import Case, classify
+from planner.errors import InvalidInputError
+from planner.formation import Formation
+from planner.macroscopic import Angle, MacroscopicPath, macroscopic_transform
+from planner.mobius import MapName, MobiusMap, mobius_goals
+from planner.problem import Obstacle, PlanResult, Problem, RobotLimits, SolverInfo, Status
+from planner.trajectory import PlanOptions, plan_trajectory
+from planner.transforms import rotate, rotate_about_robot, translate
+from planner.validation import as_points, check_separation
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PointsTarget:
+    """Explicit goals (M, 2); the assignment decides who takes which."""
+
+    points: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ElementaryTarget:
+    """Rotate by ``rotate`` (rad) about the centroid or robot ``about``, then translate (m)."""
+
+    rotate: float = 0.0
+    about: int | Literal["centroid"] = "centroid"
+    translate: tuple[float, float] = (0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class MacroscopicTarget:
+    """Method 1: ``rotation`` and ``corrective_rotation`` in rad, ``"auto"``, or None (none)."""
+
+    shaping_radii: tuple[float, float]
+    rotation: Angle = "auto"
+    corrective_rotation: Angle | None = "auto"
+
+
+@dataclass(frozen=True)
+class MobiusTarget:
+    """Method 2 (MODEL.md section 4)."""
+
+    map: MapName = "circle_to_line"
+    variant: Literal["exact", "paper"] = "exact"
+    magnification: float | Literal["auto"] = "auto"
+    coefficients: MobiusMap | None = None
+    line_offset: float = 1.0
+    margin: float = 0.25
+
+
+Target = PointsTarget | ElementaryTarget | MacroscopicTarget | MobiusTarget
+
+
+@dataclass(frozen=True)
+class TransformationRequest:
+    """Start (points (N, 2), and the primitives when given as a polygon), target, limits, options."""
+
+    start: NDArray[np.float64]
+    target: Target
+    robot: RobotLimits
+    start_formation: Formation | None = None
+    obstacles: tuple[Obstacle, ...] = ()
+    assignment: str | None = None  # default: min_sum for explicit goals, keep for method targets
+    method: str = "auto"
+    time_limit_s: float = 10.0
+    case_tol: float = 1e-6
+
+
+@dataclass(frozen=True)
+class Goals:
+    """Where robot i ends (``goals[i]``), which target point it took, and the case of P -> Q."""
+
+    goals: NDArray[np.float64]
+    assignment: NDArray[np.intp]
+    case: Case
+    assignment_method: str
+    details: dict[str, Any] = field(default_factory=dict)
+    pattern_path: MacroscopicPath | None = None
+
+
+def _target_points(req: TransformationRequest) -> tuple[NDArray[np.float64], dict[str, Any], MacroscopicPath | None]:
+    """Target points in the method's own order, details, and method 1's path if any."""
+    p = req.start
+    t = req.target
+    if isinstance(t, PointsTarget):
+        return as_points(t.points, "target.points"), {}, None
+    if isinstance(t, ElementaryTarget):
+        if t.about == "centroid":
+            q = rotate(p, t.rotate)
+        else:
+            q = rotate_about_robot(p, t.rotate, int(t.about))
+        if t.about != "centroid" and any(t.translate):
+            raise InvalidInputError(
+                "target.elementary.translate", "a pivot robot stays fixed, so it cannot translate"
+            )
+        return translate(q, np.asarray(t.translate)), {}, None
+    if isinstance(t, MacroscopicTarget):
+        if req.start_formation is None:
+            raise InvalidInputError(
+                "start", "the macroscopic method needs a polygon start (its primitives n, r, e)"
+            )
+        res = macroscopic_transform(
+            req.start_formation,
+            t.shaping_radii,
+            robot_radius=req.robot.radius,
+            rotation=t.rotation,
+            corrective_rotation=t.corrective_rotation,
+        )
+        details = {
+            "rotation_deg": math.degrees(res.rotation),
+            "corrective_rotation_deg": math.degrees(res.corrective_rotation),
+            "deflation_min_separation": res.min_separation,
+        }
+        return res.goals, details, res.path
+    if isinstance(t, MobiusTarget):
+        m = mobius_goals(
+            p,
+            t.map,
+            robot_radius=req.robot.radius,
+            variant=t.variant,
+            magnification=t.magnification,
+            margin=t.margin,
+            custom=t.coefficients,
+            line_offset=t.line_offset,
+        )
+        details = {
+            "magnification": m.magnification,
+            "pole_rotation_deg": math.degrees(m.pre_rotation),
+            "local_scale": m.frame.scale,
+        }
+        return m.goals, details, None
+    raise InvalidInputError("target", f"unknown target kind {type(t).__name__}")
+
+
+def resolve_goals(req: TransformationRequest) -> Goals:
+    """Goals, assignment and case for ``req``; raises InvalidInputError / InfeasibleError."""
+    check_separation(req.start, req.robot.radius, "start")
+    points, details, path = _target_points(req)
+    if points.shape != req.start.shape:
+        raise InvalidInputError("target", f"{points.shape[0]} goals for {req.start.shape[0]} robots")
+    check_separation(points, req.robot.radius, "target")
+    explicit = isinstance(req.target, PointsTarget)
+    method = req.assignment or ("min_sum" if explicit else "keep")
+    assignment = assign_goals(req.start, points, method)
+    goals = points[assignment]
+    if path is not None and method != "keep":
+        path = None  # the pattern's own path takes robot i to its own slot only
+    return Goals(goals, assignment, classify(req.start, goals, req.case_tol), method, details, path)
+
+
+@dataclass(frozen=True)
+class TransformationResult:
+    goals: Goals
+    result: PlanResult
+    metrics: dict[str, float]
+
+
+def _metrics(problem: Problem, result: PlanResult) -> dict[str, float]:
+    lim = problem.robot
+    m = {
+        "makespan_lower_bound": makespan_lower_bound(problem.starts, problem.goals, lim.max_speed, lim.max_accel),
+        "path_length_lower_bound": path_length_lower_bound(problem.starts, problem.goals),
+    }
+    if result.plan is not None:
+        m["makespan"] = result.plan.makespan
+        m["path_length_sum"] = float(result.plan.path_lengths.sum())
+    if result.certificate is not None:
+        m["min_separation"] = result.certificate.min_separation
+    return m
+
+
+def plan_transformation(req: TransformationRequest) -> TransformationResult:
+    """Goals and a certified plan. Bad input raises; an infeasible plan is a status."""
+    from planner.trajectory.pattern import time_pattern_path
+
+    started = time.monotonic()
+    goals = resolve_goals(req)
+    problem = Problem.build(req.start, goals.goals, req.robot, req.obstacles)
+    if goals.case is Case.IDENTITY:
+        from planner.problem import Plan
+
+        plan = Plan(np.array([0.0, 1e-3]), np.stack([problem.starts, problem.starts]))
+        from planner.certificate import certify
+
+        result = PlanResult(Status.OK, plan, SolverInfo("identity"), certificate=certify(problem, plan))
+        return TransformationResult(goals, result, _metrics(problem, result))
+    options = PlanOptions(time_limit_s=req.time_limit_s, deadline=started + req.time_limit_s)
+    result: PlanResult | None = None
+    if goals.pattern_path is not None and req.method in ("auto", "formation") and not req.obstacles:
+        result = time_pattern_path(goals.pattern_path, problem)
+        if result.status is not Status.OK and req.method == "auto":
+            log.info("pattern path not certified (%s); trying the trajectory planners", result.reason)
+            fallback = plan_trajectory(problem, "auto", options)
+            attempts = (("formation", result.status.value),) + fallback.solver.attempts
+            result = replace(fallback, solver=replace(fallback.solver, attempts=attempts))
+    elif req.method == "formation":
+        raise InvalidInputError(
+            "planner.method",
+            "'formation' follows method 1's own path: it needs a macroscopic target, keep, no obstacles",
+        )
+    if result is None:
+        result = plan_trajectory(problem, req.method, options)
+    return TransformationResult(goals, result, _metrics(problem, result))
