@@ -27,7 +27,9 @@ def load_json(path: str, what: str = "request") -> Any:
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise InvalidInputError(what, f"{path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        raise InvalidInputError(
+            what, f"{path} is not valid JSON ({exc.msg} at line {exc.lineno})"
+        ) from None
 
 
 def dump(obj: Any) -> str:
@@ -75,12 +77,19 @@ def cmd_table1(args: argparse.Namespace) -> int:
                     "robot_radius": args.robot_radius,
                     "formation_radius": args.radius,
                     "assumption": (
-                        "a collision is a pair of robots closer than 2R at any time while the regular "
+                        "a collision is a pair of robots closer than 2R at any time while the "
+                        "regular "
                         "n-gon, rotated by the offset from orientation 0, deflates fully along y"
                     ),
                     "agree": agree,
                     "cells": [
-                        {"n": c.n, "offset_deg": c.offset_deg, "ours": c.ours, "paper": c.paper, "agrees": c.agrees}
+                        {
+                            "n": c.n,
+                            "offset_deg": c.offset_deg,
+                            "ours": c.ours,
+                            "paper": c.paper,
+                            "agrees": c.agrees,
+                        }
                         for c in cells
                     ],
                 }
@@ -92,7 +101,10 @@ def cmd_table1(args: argparse.Namespace) -> int:
         print("n  " + "".join(f"{o:>10g}°" for o in offsets))
         for n in sorted({c.n for c in cells}):
             row = [c for c in cells if c.n == n]
-            print(f"{n:<3d}" + "".join(f"{c.ours:>6d}/{c.paper}{'' if c.agrees else '!':<2}" for c in row))
+            print(
+                f"{n:<3d}"
+                + "".join(f"{c.ours:>6d}/{c.paper}{'' if c.agrees else '!':<2}" for c in row)
+            )
         print(f"{agree} of {len(cells)} cells agree")
     return 0
 
@@ -100,7 +112,9 @@ def cmd_table1(args: argparse.Namespace) -> int:
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    uvicorn.run("api.app:create_app", factory=True, host=args.host, port=args.port, workers=args.workers)
+    uvicorn.run(
+        "api.app:create_app", factory=True, host=args.host, port=args.port, workers=args.workers
+    )
     return 0
 
 
@@ -117,7 +131,9 @@ def _registrars() -> list[Registrar]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="formation", description="Certified swarm formation planner")
+    parser = argparse.ArgumentParser(
+        prog="formation", description="Certified swarm formation planner"
+    )
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
     sub = parser.add_subparsers(dest="command", required=True)
 

@@ -48,7 +48,9 @@ def validation_errors(exc: ValidationError) -> list[dict[str, str]]:
     return [{"field": format_loc(tuple(e["loc"])), "reason": e["msg"]} for e in exc.errors()]
 
 
-def parse_request(data: Any, model: type[s.TransformRequest] = s.TransformRequest) -> s.TransformRequest:
+def parse_request(
+    data: Any, model: type[s.TransformRequest] = s.TransformRequest
+) -> s.TransformRequest:
     """Validate a request dict; raise InvalidInputError naming the first bad field."""
     try:
         return model.model_validate(data)
@@ -84,7 +86,9 @@ def target_from_schema(t: Any) -> Target:
         return PointsTarget(formation_from_schema(t.polygon, "target.polygon").positions())
     if isinstance(t, s.ElementarySpec):
         e = t.elementary
-        return ElementaryTarget(math.radians(e.rotate_deg), e.about, (e.translate[0], e.translate[1]))
+        return ElementaryTarget(
+            math.radians(e.rotate_deg), e.about, (e.translate[0], e.translate[1])
+        )
     if isinstance(t, s.MacroscopicSpec):
         m = t.macroscopic
         rot = "auto" if m.rotation_deg == "auto" else math.radians(m.rotation_deg)
@@ -117,7 +121,8 @@ def request_from_schema(req: s.TransformRequest) -> TransformationRequest:
         start = np.asarray(req.start.points, dtype=float)
     robot = RobotLimits(req.robot.radius, req.robot.max_speed, req.robot.max_accel)
     obstacles = tuple(
-        Obstacle.from_points(o.polygon, f"obstacles[{k}].polygon") for k, o in enumerate(req.obstacles)
+        Obstacle.from_points(o.polygon, f"obstacles[{k}].polygon")
+        for k, o in enumerate(req.obstacles)
     )
     return TransformationRequest(
         start=start,
@@ -142,7 +147,9 @@ def _nan_to_none(x: float) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
-def goals_response(result: TransformationResult | Any, *, include_plan: bool = True) -> dict[str, Any]:
+def goals_response(
+    result: TransformationResult | Any, *, include_plan: bool = True
+) -> dict[str, Any]:
     """The plan response of CONTRACT.md for a TransformationResult (or a Goals with no plan)."""
     if isinstance(result, TransformationResult):
         goals = result.goals
@@ -166,7 +173,9 @@ def goals_response(result: TransformationResult | Any, *, include_plan: bool = T
             out["waypoints"] = res.plan.positions.tolist()
         if res.certificate is not None:
             cert = res.certificate.to_dict()
-            out["certificate"] = {k: (_nan_to_none(v) if isinstance(v, float) else v) for k, v in cert.items()}
+            out["certificate"] = {
+                k: (_nan_to_none(v) if isinstance(v, float) else v) for k, v in cert.items()
+            }
         out["solver"] = {
             "method": res.solver.method,
             "iterations": res.solver.iterations,

@@ -14,18 +14,19 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 from scipy.spatial.distance import cdist
 
+from planner._types import FloatArray
 from planner.errors import InvalidInputError
 
 AssignmentName = Literal["keep", "min_sum", "bottleneck"]
-Assigner = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.intp]]
+Assigner = Callable[[FloatArray, FloatArray], NDArray[np.intp]]
 
 
-def assign_keep(starts: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.intp]:
+def assign_keep(starts: FloatArray, goals: FloatArray) -> NDArray[np.intp]:
     """Robot i takes goal i."""
     return np.arange(len(starts))
 
 
-def assign_min_sum(starts: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.intp]:
+def assign_min_sum(starts: FloatArray, goals: FloatArray) -> NDArray[np.intp]:
     """Minimise the sum of squared distances; returns goal index per robot, shape (N,)."""
     cost = cdist(starts, goals, "sqeuclidean")
     rows, cols = linear_sum_assignment(cost)
@@ -39,7 +40,7 @@ def _has_perfect_matching(mask: NDArray[np.bool_]) -> bool:
     return bool(np.all(match >= 0))
 
 
-def assign_bottleneck(starts: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.intp]:
+def assign_bottleneck(starts: FloatArray, goals: FloatArray) -> NDArray[np.intp]:
     """Minimise the longest distance (binary search over the sorted distances with a bipartite
     matching test), then the sum of squares among assignments that achieve it."""
     dist = cdist(starts, goals)
@@ -66,10 +67,13 @@ ASSIGNERS: dict[str, Assigner] = {
 }
 
 
-def assign_goals(starts: NDArray[np.float64], goals: NDArray[np.float64], method: str) -> NDArray[np.intp]:
+def assign_goals(starts: FloatArray, goals: FloatArray, method: str) -> NDArray[np.intp]:
     """Goal index for each robot, shape (N,): robot i goes to ``goals[result[i]]``."""
     if method not in ASSIGNERS:
-        raise InvalidInputError("planner.assignment", f"unknown assignment {method!r}; choose one of {sorted(ASSIGNERS)}")
+        raise InvalidInputError(
+            "planner.assignment",
+            f"unknown assignment {method!r}; choose one of {sorted(ASSIGNERS)}",
+        )
     if len(starts) != len(goals):
         raise InvalidInputError("target", f"{len(goals)} goals for {len(starts)} robots")
     return ASSIGNERS[method](starts, goals)

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+
+from planner._types import FloatArray
 
 
-def rest_to_rest_time(length: NDArray[np.float64] | float, v_max: float, a_max: float) -> NDArray[np.float64]:
+def rest_to_rest_time(length: FloatArray | float, v_max: float, a_max: float) -> FloatArray:
     """Shortest rest-to-rest time over ``length`` (m) with speed and acceleration limits."""
     L = np.asarray(length, dtype=float)
     full = L / v_max + v_max / a_max
@@ -14,12 +15,14 @@ def rest_to_rest_time(length: NDArray[np.float64] | float, v_max: float, a_max: 
     return np.where(L >= v_max**2 / a_max, full, short)
 
 
-def makespan_lower_bound(starts: NDArray[np.float64], goals: NDArray[np.float64], v_max: float, a_max: float) -> float:
+def makespan_lower_bound(
+    starts: FloatArray, goals: FloatArray, v_max: float, a_max: float
+) -> float:
     """``max_i`` rest-to-rest time of robot i along its straight line to its goal (s)."""
     L = np.linalg.norm(goals - starts, axis=1)
     return float(rest_to_rest_time(L, v_max, a_max).max())
 
 
-def path_length_lower_bound(starts: NDArray[np.float64], goals: NDArray[np.float64]) -> float:
+def path_length_lower_bound(starts: FloatArray, goals: FloatArray) -> float:
     """Sum of straight-line distances (m)."""
     return float(np.linalg.norm(goals - starts, axis=1).sum())

@@ -9,7 +9,8 @@ from __future__ import annotations
 from enum import IntEnum
 
 import numpy as np
-from numpy.typing import NDArray
+
+from planner._types import FloatArray
 
 DEFAULT_TOL = 1e-6
 
@@ -22,7 +23,7 @@ class Case(IntEnum):
     GEOMETRIC_FIXED = 4
 
 
-def rigid_residual(p: NDArray[np.float64], q: NDArray[np.float64]) -> float:
+def rigid_residual(p: FloatArray, q: FloatArray) -> float:
     """Largest point error of the best proper rigid motion taking (N, 2) ``p`` onto ``q`` (m)."""
     pc = p - p.mean(axis=0)
     qc = q - q.mean(axis=0)
@@ -32,12 +33,12 @@ def rigid_residual(p: NDArray[np.float64], q: NDArray[np.float64]) -> float:
     return float(np.linalg.norm(pc @ rot - qc, axis=1).max())
 
 
-def same_geometry(p: NDArray[np.float64], q: NDArray[np.float64], tol: float = DEFAULT_TOL) -> bool:
+def same_geometry(p: FloatArray, q: FloatArray, tol: float = DEFAULT_TOL) -> bool:
     """Whether Q is a rigid motion of P, to ``tol`` metres."""
     return rigid_residual(p, q) <= tol
 
 
-def classify(p: NDArray[np.float64], q: NDArray[np.float64], tol: float = DEFAULT_TOL) -> Case:
+def classify(p: FloatArray, q: FloatArray, tol: float = DEFAULT_TOL) -> Case:
     """Case of robot i moving from ``p[i]`` to ``q[i]`` (both (N, 2))."""
     moved = np.linalg.norm(q - p, axis=1) > tol
     if not moved.any():

@@ -11,9 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from planner._types import FloatArray
 from planner.geometry import closest_approach, segment_polygon_distance
 from planner.problem import Plan, Problem
 
@@ -49,13 +49,13 @@ class Certificate:
         }
 
 
-def segment_velocities(plan: Plan) -> NDArray[np.float64]:
+def segment_velocities(plan: Plan) -> FloatArray:
     """Velocity of each robot on each segment, shape (K, N, 2)."""
     dt = np.diff(plan.times)
     return np.diff(plan.positions, axis=0) / dt[:, None, None]
 
 
-def accelerations(plan: Plan) -> NDArray[np.float64]:
+def accelerations(plan: Plan) -> FloatArray:
     """Acceleration magnitudes at every waypoint, (K+1, N), rest before and after the plan."""
     dt = np.diff(plan.times)
     v = segment_velocities(plan)
@@ -112,7 +112,13 @@ def certify(problem: Problem, plan: Plan) -> Certificate:
     violations: list[str] = []
     if plan.positions.shape[1:] != problem.starts.shape:
         return Certificate(
-            False, 0.0, 0.0, 0.0, 0.0, np.inf, np.inf,
+            False,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            np.inf,
+            np.inf,
             (f"plan has {plan.positions.shape[1]} robots, problem has {problem.n}",),
         )
     start_err = float(np.linalg.norm(plan.positions[0] - problem.starts, axis=1).max())

@@ -12,8 +12,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner._types import FloatArray
 from planner.errors import InvalidInputError
 from planner.validation import MAX_ROBOTS, finite, positive
 
@@ -69,11 +69,11 @@ class Formation:
         s_x, s_y = self.shaping_radii
         return math.isclose(s_x, s_y, rel_tol=1e-12)
 
-    def angles(self) -> NDArray[np.float64]:
+    def angles(self) -> FloatArray:
         """Robot angles a_i = phi + i*theta (rad), shape (n,)."""
         return self.orientation + np.arange(self.n) * self.angular_separation
 
-    def positions(self) -> NDArray[np.float64]:
+    def positions(self) -> FloatArray:
         """Robot positions, shape (n, 2) metres."""
         s_x, s_y = self.shaping_radii
         return ellipse_positions(self.angles(), s_x, s_y, self.centroid)
@@ -91,14 +91,12 @@ class Formation:
 
 
 def ellipse_positions(
-    angles: NDArray[np.float64], s_x: float, s_y: float, centroid: tuple[float, float] = (0.0, 0.0)
-) -> NDArray[np.float64]:
+    angles: FloatArray, s_x: float, s_y: float, centroid: tuple[float, float] = (0.0, 0.0)
+) -> FloatArray:
     """``(h + s_x*cos(a), k + s_y*sin(a))`` for each angle; shape (len(angles), 2)."""
-    return np.column_stack(
-        [centroid[0] + s_x * np.cos(angles), centroid[1] + s_y * np.sin(angles)]
-    )
+    return np.column_stack([centroid[0] + s_x * np.cos(angles), centroid[1] + s_y * np.sin(angles)])
 
 
-def neighbour_distances(points: NDArray[np.float64]) -> NDArray[np.float64]:
+def neighbour_distances(points: FloatArray) -> FloatArray:
     """d_i = |p_{i+1} - p_i| around the closed polygon, shape (N,)."""
     return np.linalg.norm(np.roll(points, -1, axis=0) - points, axis=1)

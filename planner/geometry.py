@@ -9,8 +9,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from planner._types import FloatArray
 
-def closest_approach(d0: NDArray[np.float64], dv: NDArray[np.float64]) -> NDArray[np.float64]:
+
+def closest_approach(d0: FloatArray, dv: FloatArray) -> FloatArray:
     """Min over s in [0, 1] of |d0 + s*dv|, row-wise. ``d0``, ``dv``: (M, 2). Returns (M,)."""
     vv = np.einsum("ij,ij->i", dv, dv)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -19,9 +21,7 @@ def closest_approach(d0: NDArray[np.float64], dv: NDArray[np.float64]) -> NDArra
     return np.linalg.norm(d0 + s[:, None] * dv, axis=1)
 
 
-def point_segment_distance(
-    p: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]
-) -> NDArray[np.float64]:
+def point_segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
     """Distance from points ``p`` (M, 2) to segments ``a``-``b`` (M, 2) each (broadcasting)."""
     ab = b - a
     ap = p - a
@@ -32,12 +32,12 @@ def point_segment_distance(
     return np.linalg.norm(ap - s[..., None] * ab, axis=-1)
 
 
-def _cross(u: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+def _cross(u: FloatArray, v: FloatArray) -> FloatArray:
     return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
 
 
 def segments_intersect(
-    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], d: NDArray[np.float64]
+    a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray
 ) -> NDArray[np.bool_]:
     """Whether segments a-b and c-d cross (broadcasting over leading axes)."""
     d1 = _cross(b - a, c - a)
@@ -47,16 +47,14 @@ def segments_intersect(
     return (d1 * d2 < 0) & (d3 * d4 < 0)
 
 
-def points_in_convex(p: NDArray[np.float64], vertices: NDArray[np.float64]) -> NDArray[np.bool_]:
+def points_in_convex(p: FloatArray, vertices: FloatArray) -> NDArray[np.bool_]:
     """Whether points ``p`` (M, 2) lie inside the counter-clockwise convex polygon (V, 2)."""
     e = np.roll(vertices, -1, axis=0) - vertices  # (V, 2)
     rel = p[:, None, :] - vertices[None, :, :]  # (M, V, 2)
     return np.all(_cross(e[None, :, :], rel) >= 0, axis=1)
 
 
-def segment_polygon_distance(
-    a: NDArray[np.float64], b: NDArray[np.float64], vertices: NDArray[np.float64]
-) -> NDArray[np.float64]:
+def segment_polygon_distance(a: FloatArray, b: FloatArray, vertices: FloatArray) -> FloatArray:
     """Distance from each moving-point segment a-b ((M, 2) each) to a convex polygon (V, 2).
 
     Zero when the segment touches or enters the polygon.

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner._types import FloatArray
 from planner.errors import InfeasibleError, InvalidInputError
 from planner.formation import Formation, ellipse_positions
 from planner.validation import closest_pair, finite
@@ -57,21 +57,21 @@ class MacroscopicPath:
             a.phi + u * (b.phi - a.phi), a.s_x + u * (b.s_x - a.s_x), a.s_y + u * (b.s_y - a.s_y)
         )
 
-    def positions(self, state: PatternState) -> NDArray[np.float64]:
+    def positions(self, state: PatternState) -> FloatArray:
         """Robot positions (n, 2) m in ``state``."""
         angles = state.phi + np.arange(self.n) * self.theta
         return ellipse_positions(angles, state.s_x, state.s_y, self.centroid)
 
-    def sample_phase(self, phase: int, u: NDArray[np.float64]) -> NDArray[np.float64]:
+    def sample_phase(self, phase: int, u: FloatArray) -> FloatArray:
         """Positions (len(u), n, 2) at parameters ``u`` in [0, 1] of ``phase``."""
         return np.stack([self.positions(self.state_at(phase, float(x))) for x in u])
 
     @property
-    def goals(self) -> NDArray[np.float64]:
+    def goals(self) -> FloatArray:
         return self.positions(self.keyframes[-1])
 
 
-def linear_min_separation(p0: NDArray[np.float64], p1: NDArray[np.float64], reach: float) -> float:
+def linear_min_separation(p0: FloatArray, p1: FloatArray, reach: float) -> float:
     """Smallest pair distance while every robot moves linearly from ``p0`` to ``p1`` ((N, 2))."""
     from planner.certificate import pair_min_distances
     from planner.problem import Plan
@@ -137,7 +137,7 @@ class MacroscopicResult:
     min_separation: float  # smallest pair distance along the deflation phase (m)
 
     @property
-    def goals(self) -> NDArray[np.float64]:
+    def goals(self) -> FloatArray:
         return self.path.goals
 
 
@@ -157,9 +157,7 @@ def macroscopic_transform(
     s_x1 = finite(shaping_radii[0], "target.macroscopic.shaping_radii[0]")
     s_y1 = finite(shaping_radii[1], "target.macroscopic.shaping_radii[1]")
     if s_x1 < 0 or s_y1 < 0 or (s_x1 == 0 and s_y1 == 0):
-        raise InvalidInputError(
-            "target.macroscopic.shaping_radii", "must be >= 0 and not both 0"
-        )
+        raise InvalidInputError("target.macroscopic.shaping_radii", "must be >= 0 and not both 0")
     theta = formation.angular_separation
     s_x0, s_y0 = formation.shaping_radii
     if rotation == "auto":

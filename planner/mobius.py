@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner._types import ComplexArray, FloatArray
 from planner.errors import InfeasibleError, InvalidInputError
 from planner.validation import closest_pair
 
@@ -59,7 +59,7 @@ class MobiusMap:
         )
         return MobiusMap(complex(m[0, 0]), complex(m[0, 1]), complex(m[1, 0]), complex(m[1, 1]))
 
-    def check_poles(self, z: NDArray[np.complex128], field: str = "start") -> None:
+    def check_poles(self, z: ComplexArray, field: str = "start") -> None:
         """Raise if any point is on, or within POLE_TOL of, the pole."""
         pole = self.pole
         if pole is None:
@@ -73,7 +73,7 @@ class MobiusMap:
                 "rotate the frame or choose another map",
             )
 
-    def __call__(self, z: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    def __call__(self, z: ComplexArray) -> ComplexArray:
         self.check_poles(z)
         return (self.a * z + self.b) / (self.c * z + self.d)
 
@@ -86,24 +86,24 @@ LINE_TO_CIRCLE = CIRCLE_TO_LINE.inverse()
 RECIPROCAL = MobiusMap(0, 1, 1, 0)
 
 
-def circle_to_line_paper(z: NDArray[np.complex128]) -> NDArray[np.complex128]:
+def circle_to_line_paper(z: ComplexArray) -> ComplexArray:
     """The paper's printed Euclidean formula, ``(2y, 1 - x^2 - y^2) / (1 + x^2 + y^2)``."""
     x, y = z.real, z.imag
     den = 1.0 + x * x + y * y
-    return (2.0 * y + 1j * (1.0 - x * x - y * y)) / den
+    return np.asarray((2.0 * y + 1j * (1.0 - x * x - y * y)) / den, dtype=complex)
 
 
-def circle_to_line_euclidean(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
+def circle_to_line_euclidean(x: FloatArray, y: FloatArray) -> FloatArray:
     """MODEL.md's Euclidean form of CIRCLE_TO_LINE, shape (M, 2), for cross-checking."""
     den = (1.0 + x) ** 2 + y**2
     return np.column_stack([2.0 * y / den, (1.0 - x**2 - y**2) / den])
 
 
-def to_complex(points: NDArray[np.float64]) -> NDArray[np.complex128]:
+def to_complex(points: FloatArray) -> ComplexArray:
     return points[:, 0] + 1j * points[:, 1]
 
 
-def to_points(z: NDArray[np.complex128]) -> NDArray[np.float64]:
+def to_points(z: ComplexArray) -> FloatArray:
     return np.column_stack([z.real, z.imag])
 
 
@@ -115,14 +115,14 @@ class LocalFrame:
     scale: float
     rotation: float = 0.0
 
-    def to_local(self, points: NDArray[np.float64]) -> NDArray[np.complex128]:
+    def to_local(self, points: FloatArray) -> ComplexArray:
         return (to_complex(points) - self.centre) * np.exp(-1j * self.rotation) / self.scale
 
-    def to_global(self, z: NDArray[np.complex128]) -> NDArray[np.float64]:
+    def to_global(self, z: ComplexArray) -> FloatArray:
         return to_points(self.centre + z * np.exp(1j * self.rotation) * self.scale)
 
 
-def circle_frame(points: NDArray[np.float64]) -> LocalFrame:
+def circle_frame(points: FloatArray) -> LocalFrame:
     """Centroid to the origin, circumscribing radius to 1."""
     z = to_complex(points)
     centre = complex(z.mean())
@@ -132,7 +132,7 @@ def circle_frame(points: NDArray[np.float64]) -> LocalFrame:
     return LocalFrame(centre, scale)
 
 
-def pole_clearing_rotation(z: NDArray[np.complex128], pole: complex) -> float:
+def pole_clearing_rotation(z: ComplexArray, pole: complex) -> float:
     """Rotation (rad) of the local frame that puts ``pole`` in the middle of the largest angular
     gap between robots (seen from the origin), as far from every robot as it can be."""
     ang = np.sort(np.mod(np.angle(z), 2 * math.pi))
@@ -144,7 +144,7 @@ def pole_clearing_rotation(z: NDArray[np.complex128], pole: complex) -> float:
     return 0.0 if abs(rot) < 1e-12 else rot
 
 
-def line_frame(points: NDArray[np.float64]) -> LocalFrame:
+def line_frame(points: FloatArray) -> LocalFrame:
     """Centroid to the origin, the principal axis along x, and the geometric median distance from
     the centroid to 1: a line made by CIRCLE_TO_LINE from a regular polygon (``|w| = tan(a/2)``,
     symmetric in ``a -> pi - a``) then comes back to the unit circle."""
@@ -165,7 +165,7 @@ Magnification = float | Literal["auto"]
 
 
 def choose_magnification(
-    w: NDArray[np.complex128],
+    w: ComplexArray,
     frame_scale: float,
     robot_radius: float,
     margin: float,
@@ -196,7 +196,7 @@ class MobiusResult:
     then ``goal = out_frame.to_global(magnification * (w - offset))``.
     """
 
-    goals: NDArray[np.float64]
+    goals: FloatArray
     frame: LocalFrame
     out_frame: LocalFrame
     map: MobiusMap | None  # None for the paper's formula, which is not a Möbius map
@@ -205,7 +205,7 @@ class MobiusResult:
     offset: complex
     magnification: float
 
-    def invert(self, goals: NDArray[np.float64]) -> NDArray[np.float64]:
+    def invert(self, goals: FloatArray) -> FloatArray:
         """The exact inverse: positions (N, 2) that these ``goals`` (N, 2) came from."""
         if self.map is None:
             raise InvalidInputError("target.mobius.variant", "the 'paper' formula has no inverse")
@@ -218,7 +218,7 @@ MapName = Literal["circle_to_line", "line_to_circle", "reciprocal", "custom"]
 
 
 def mobius_goals(
-    points: NDArray[np.float64],
+    points: FloatArray,
     map_name: MapName,
     *,
     robot_radius: float,

@@ -7,12 +7,12 @@ Shapes: positions ``(N, 2)`` metres; a plan is ``times`` ``(K+1,)`` seconds and 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner._types import FloatArray
 from planner.errors import InvalidInputError
 from planner.validation import as_points, check_separation, positive
 
@@ -35,7 +35,7 @@ class RobotLimits:
 class Obstacle:
     """A convex polygon, ``vertices`` of shape (M, 2), M >= 3, stored counter-clockwise."""
 
-    vertices: NDArray[np.float64]
+    vertices: FloatArray
 
     @staticmethod
     def from_points(points: Any, field_name: str = "obstacles") -> Obstacle:
@@ -43,14 +43,18 @@ class Obstacle:
         # Convexity and orientation: every cross product of consecutive edges has one sign.
         e = np.roll(v, -1, axis=0) - v
         cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
-        area2 = float(np.sum(v[:, 0] * np.roll(v, -1, axis=0)[:, 1] - np.roll(v, -1, axis=0)[:, 0] * v[:, 1]))
+        area2 = float(
+            np.sum(v[:, 0] * np.roll(v, -1, axis=0)[:, 1] - np.roll(v, -1, axis=0)[:, 0] * v[:, 1])
+        )
         if abs(area2) < 1e-12:
             raise InvalidInputError(field_name, "polygon has zero area")
         if area2 < 0:
             v = v[::-1].copy()
             cross = -cross[::-1]
         if np.any(cross < -1e-9 * max(1.0, float(np.abs(cross).max()))):
-            raise InvalidInputError(field_name, "polygon must be convex (split it into convex parts)")
+            raise InvalidInputError(
+                field_name, "polygon must be convex (split it into convex parts)"
+            )
         v.setflags(write=False)
         return Obstacle(vertices=v)
 
@@ -59,8 +63,8 @@ class Obstacle:
 class Problem:
     """Move robot i from ``starts[i]`` to ``goals[i]`` (both (N, 2)) without collision."""
 
-    starts: NDArray[np.float64]
-    goals: NDArray[np.float64]
+    starts: FloatArray
+    goals: FloatArray
     robot: RobotLimits
     obstacles: tuple[Obstacle, ...] = ()
 
@@ -88,8 +92,8 @@ class Problem:
 class Plan:
     """A waypoint sequence: ``times`` (K+1,) s, ``positions`` (K+1, N, 2) m, linear in between."""
 
-    times: NDArray[np.float64]
-    positions: NDArray[np.float64]
+    times: FloatArray
+    positions: FloatArray
 
     def __post_init__(self) -> None:
         if self.times.ndim != 1 or self.positions.ndim != 3 or self.positions.shape[2] != 2:
@@ -106,12 +110,12 @@ class Plan:
         return float(self.times[-1] - self.times[0])
 
     @property
-    def path_lengths(self) -> NDArray[np.float64]:
+    def path_lengths(self) -> FloatArray:
         """Length travelled by each robot, shape (N,)."""
         return np.linalg.norm(np.diff(self.positions, axis=0), axis=2).sum(axis=0)
 
 
-class Status(str, Enum):
+class Status(StrEnum):
     """Outcome of planning; only ``OK`` plans are certified collision-free and within limits."""
 
     OK = "ok"

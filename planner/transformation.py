@@ -16,14 +16,16 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from planner._types import FloatArray
 from planner.assignment import assign_goals
 from planner.bounds import makespan_lower_bound, path_length_lower_bound
 from planner.cases import Case, classify
+from planner.certificate import certify
 from planner.errors import InvalidInputError
 from planner.formation import Formation
 from planner.macroscopic import Angle, MacroscopicPath, macroscopic_transform
 from planner.mobius import MapName, MobiusMap, mobius_goals
-from planner.problem import Obstacle, PlanResult, Problem, RobotLimits, SolverInfo, Status
+from planner.problem import Obstacle, Plan, PlanResult, Problem, RobotLimits, SolverInfo, Status
 from planner.trajectory import PlanOptions, plan_trajectory
 from planner.transforms import rotate, rotate_about_robot, translate
 from planner.validation import as_points, check_separation
@@ -35,7 +37,7 @@ log = logging.getLogger(__name__)
 class PointsTarget:
     """Explicit goals (M, 2); the assignment decides who takes which."""
 
-    points: NDArray[np.float64]
+    points: FloatArray
 
 
 @dataclass(frozen=True)
@@ -73,9 +75,9 @@ Target = PointsTarget | ElementaryTarget | MacroscopicTarget | MobiusTarget
 
 @dataclass(frozen=True)
 class TransformationRequest:
-    """Start (points (N, 2), and the primitives when given as a polygon), target, limits, options."""
+    """Start points (N, 2), with the primitives when given as a polygon; target; limits; options."""
 
-    start: NDArray[np.float64]
+    start: FloatArray
     target: Target
     robot: RobotLimits
     start_formation: Formation | None = None
@@ -90,7 +92,7 @@ class TransformationRequest:
 class Goals:
     """Where robot i ends (``goals[i]``), which target point it took, and the case of P -> Q."""
 
-    goals: NDArray[np.float64]
+    goals: FloatArray
     assignment: NDArray[np.intp]
     case: Case
     assignment_method: str
@@ -98,7 +100,9 @@ class Goals:
     pattern_path: MacroscopicPath | None = None
 
 
-def _target_points(req: TransformationRequest) -> tuple[NDArray[np.float64], dict[str, Any], MacroscopicPath | None]:
+def _target_points(
+    req: TransformationRequest,
+) -> tuple[FloatArray, dict[str, Any], MacroscopicPath | None]:
     """Target points in the method's own order, details, and method 1's path if any."""
     p = req.start
     t = req.target
@@ -157,7 +161,9 @@ def resolve_goals(req: TransformationRequest) -> Goals:
     check_separation(req.start, req.robot.radius, "start")
     points, details, path = _target_points(req)
     if points.shape != req.start.shape:
-        raise InvalidInputError("target", f"{points.shape[0]} goals for {req.start.shape[0]} robots")
+        raise InvalidInputError(
+            "target", f"{points.shape[0]} goals for {req.start.shape[0]} robots"
+        )
     check_separation(points, req.robot.radius, "target")
     explicit = isinstance(req.target, PointsTarget)
     method = req.assignment or ("min_sum" if explicit else "keep")
@@ -178,7 +184,9 @@ class TransformationResult:
 def _metrics(problem: Problem, result: PlanResult) -> dict[str, float]:
     lim = problem.robot
     m = {
-        "makespan_lower_bound": makespan_lower_bound(problem.starts, problem.goals, lim.max_speed, lim.max_accel),
+        "makespan_lower_bound": makespan_lower_bound(
+            problem.starts, problem.goals, lim.max_speed, lim.max_accel
+        ),
         "path_length_lower_bound": path_length_lower_bound(problem.starts, problem.goals),
     }
     if result.plan is not None:
@@ -197,26 +205,27 @@ def plan_transformation(req: TransformationRequest) -> TransformationResult:
     goals = resolve_goals(req)
     problem = Problem.build(req.start, goals.goals, req.robot, req.obstacles)
     if goals.case is Case.IDENTITY:
-        from planner.problem import Plan
-
         plan = Plan(np.array([0.0, 1e-3]), np.stack([problem.starts, problem.starts]))
-        from planner.certificate import certify
-
-        result = PlanResult(Status.OK, plan, SolverInfo("identity"), certificate=certify(problem, plan))
-        return TransformationResult(goals, result, _metrics(problem, result))
+        done = PlanResult(
+            Status.OK, plan, SolverInfo("identity"), certificate=certify(problem, plan)
+        )
+        return TransformationResult(goals, done, _metrics(problem, done))
     options = PlanOptions(time_limit_s=req.time_limit_s, deadline=started + req.time_limit_s)
     result: PlanResult | None = None
     if goals.pattern_path is not None and req.method in ("auto", "formation") and not req.obstacles:
         result = time_pattern_path(goals.pattern_path, problem)
         if result.status is not Status.OK and req.method == "auto":
-            log.info("pattern path not certified (%s); trying the trajectory planners", result.reason)
+            log.info(
+                "pattern path not certified (%s); trying the trajectory planners", result.reason
+            )
             fallback = plan_trajectory(problem, "auto", options)
             attempts = (("formation", result.status.value),) + fallback.solver.attempts
             result = replace(fallback, solver=replace(fallback.solver, attempts=attempts))
     elif req.method == "formation":
         raise InvalidInputError(
             "planner.method",
-            "'formation' follows method 1's own path: it needs a macroscopic target, keep, no obstacles",
+            "'formation' follows method 1's own path: it needs a macroscopic target, "
+            "the keep assignment and no obstacles",
         )
     if result is None:
         result = plan_trajectory(problem, req.method, options)

@@ -1,20 +1,22 @@
-"""Input checks shared by every entry point of the core. Each raises InvalidInputError naming the field."""
+"""Input checks shared by every entry point of the core; each raises InvalidInputError naming
+the field."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
+from planner._types import FloatArray
 from planner.errors import InvalidInputError
 
 #: Largest swarm the core accepts; the service may configure a smaller limit.
 MAX_ROBOTS = 5000
 
 
-def as_points(value: ArrayLike, field: str, *, min_count: int = 2) -> NDArray[np.float64]:
+def as_points(value: ArrayLike, field: str, *, min_count: int = 2) -> FloatArray:
     """Return ``value`` as a finite float array of shape (N, 2), N >= ``min_count``."""
     try:
         points = np.asarray(value, dtype=float)
@@ -54,7 +56,7 @@ def finite(value: float, field: str) -> float:
     return x
 
 
-def closest_pair(points: NDArray[np.float64]) -> tuple[float, int, int]:
+def closest_pair(points: FloatArray) -> tuple[float, int, int]:
     """Smallest pairwise distance of (N, 2) points and the pair (i, j), i < j, that has it."""
     tree = cKDTree(points)
     dist, idx = tree.query(points, k=2)
@@ -64,7 +66,7 @@ def closest_pair(points: NDArray[np.float64]) -> tuple[float, int, int]:
     return float(dist[i, 1]), min(i, j), max(i, j)
 
 
-def check_separation(points: NDArray[np.float64], radius: float, field: str) -> None:
+def check_separation(points: FloatArray, radius: float, field: str) -> None:
     """Raise unless every pair of (N, 2) ``points`` is at least ``2 * radius`` apart."""
     d, i, j = closest_pair(points)
     if d < 2.0 * radius * (1.0 - 1e-9):

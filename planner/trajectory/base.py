@@ -69,7 +69,11 @@ def _run_one(entry: PlannerEntry, problem: Problem, options: PlanOptions) -> Pla
         return PlanResult(
             Status.SOLVER_ERROR,
             None,
-            SolverInfo(entry.name, solve_time_s=time.perf_counter() - start, solver_status=exc.solver_status),
+            SolverInfo(
+                entry.name,
+                solve_time_s=time.perf_counter() - start,
+                solver_status=exc.solver_status,
+            ),
             reason=str(exc),
         )
     except PlannerError as exc:
@@ -97,7 +101,9 @@ def available_methods() -> list[str]:
     return [e.name for e in sorted(PLANNERS.values(), key=lambda e: e.cost_rank)]
 
 
-def plan_trajectory(problem: Problem, method: str = "auto", options: PlanOptions | None = None) -> PlanResult:
+def plan_trajectory(
+    problem: Problem, method: str = "auto", options: PlanOptions | None = None
+) -> PlanResult:
     """Plan and certify. ``method`` is a registered planner name or ``auto`` (cheapest first,
     first certified plan wins). Never raises for an infeasible instance: the status says so."""
     from planner.trajectory import load_planners
@@ -109,7 +115,8 @@ def plan_trajectory(problem: Problem, method: str = "auto", options: PlanOptions
             from planner.errors import InvalidInputError
 
             raise InvalidInputError(
-                "planner.method", f"unknown planner {method!r}; choose auto or one of {available_methods()}"
+                "planner.method",
+                f"unknown planner {method!r}; choose auto or one of {available_methods()}",
             )
         return _run_one(PLANNERS[method], problem, opts)
     attempts: list[tuple[str, str]] = []
@@ -138,7 +145,11 @@ def plan_trajectory(problem: Problem, method: str = "auto", options: PlanOptions
         )
     else:
         status = last.status
-        reason = "no planner produced a certified plan: " + "; ".join(
-            f"{m}: {o}" for m, o in attempts
-        ) + f". Last reason: {last.reason}"
-    return replace(last, status=status, reason=reason, solver=replace(last.solver, attempts=tuple(attempts)))
+        reason = (
+            "no planner produced a certified plan: "
+            + "; ".join(f"{m}: {o}" for m, o in attempts)
+            + f". Last reason: {last.reason}"
+        )
+    return replace(
+        last, status=status, reason=reason, solver=replace(last.solver, attempts=tuple(attempts))
+    )

@@ -21,7 +21,9 @@ SAMPLES_PER_PHASE = 64
 SAFETY = 0.9
 
 
-def _time_phase(path: MacroscopicPath, phase: int, v_max: float, a_max: float, slow: float) -> tuple[np.ndarray, np.ndarray] | None:
+def _time_phase(
+    path: MacroscopicPath, phase: int, v_max: float, a_max: float, slow: float
+) -> tuple[np.ndarray, np.ndarray] | None:
     u = np.linspace(0.0, 1.0, SAMPLES_PER_PHASE + 1)
     pts = path.sample_phase(phase, u)
     steps = np.linalg.norm(np.diff(pts, axis=0), axis=2)
@@ -40,7 +42,7 @@ def _time_phase(path: MacroscopicPath, phase: int, v_max: float, a_max: float, s
 
 
 def time_pattern_path(path: MacroscopicPath, problem: Problem, attempts: int = 6) -> PlanResult:
-    """A certified plan that follows ``path`` exactly (at its waypoints), or the reason it failed."""
+    """A certified plan that follows ``path`` exactly at its waypoints, or why there is none."""
     start = time.perf_counter()
     lim = problem.robot
     slow = 1.0
@@ -60,7 +62,9 @@ def time_pattern_path(path: MacroscopicPath, problem: Problem, attempts: int = 6
             pos_parts.append(p[skip:])
             t0 += float(t[-1])
         if not times_parts:
-            return PlanResult(Status.INFEASIBLE, None, SolverInfo("formation"), reason="nothing moves")
+            return PlanResult(
+                Status.INFEASIBLE, None, SolverInfo("formation"), reason="nothing moves"
+            )
         positions = np.concatenate(pos_parts)
         positions[0] = problem.starts
         positions[-1] = problem.goals
@@ -68,7 +72,10 @@ def time_pattern_path(path: MacroscopicPath, problem: Problem, attempts: int = 6
         cert = certify(problem, plan)
         if cert.ok:
             return PlanResult(
-                Status.OK, plan, SolverInfo("formation", attempt, time.perf_counter() - start), certificate=cert
+                Status.OK,
+                plan,
+                SolverInfo("formation", attempt, time.perf_counter() - start),
+                certificate=cert,
             )
         if not any("speed" in v or "acceleration" in v for v in cert.violations):
             break

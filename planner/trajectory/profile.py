@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+
+from planner._types import FloatArray
 
 
-def trapezoid_samples(length: float, v_max: float, a_max: float, count: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def trapezoid_samples(
+    length: float, v_max: float, a_max: float, count: int
+) -> tuple[FloatArray, FloatArray]:
     """Times (count,) and arc lengths (count,) of the fastest rest-to-rest profile over ``length``.
 
     Samples are uniform in time, which keeps the discrete acceleration (MODEL.md section 6) at or

@@ -1,0 +1,119 @@
+"""The ``formation`` CLI as a real process: goals for every target kind, table1, bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests import requests as rq
+
+
+def formation(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "api.cli", *args],
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def goals(req: dict, tmp_path: Path) -> dict:
+    f = tmp_path / "req.json"
+    f.write_text(json.dumps(req))
+    out = formation("goals", str(f), "--json")
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+@pytest.mark.parametrize(
+    "req, case",
+    [
+        (rq.POLYGON_TO_LINE, 3),
+        (rq.MACRO_DEFLATE, 3),
+        (rq.ROTATE_CENTROID, 1),
+        (rq.ROTATE_PIVOT, 2),
+        (rq.EXPLICIT, 1),  # min_sum makes it a translation
+        (rq.POLYGON_TARGET, 3),
+    ],
+)
+def test_goals_for_every_target_kind(req, case, tmp_path):
+    out = goals(req, tmp_path)
+    assert out["case"] == case
+    g = np.array(out["goals"])
+    n = len(out["assignment"])
+    assert g.shape == (n, 2)
+    assert sorted(out["assignment"]) == list(range(n))
+    assert "times" not in out and "waypoints" not in out
+    d = np.linalg.norm(g[:, None] - g[None], axis=2) + np.eye(n) * 1e9
+    assert d.min() >= 2 * rq.ROBOT["radius"]
+
+
+def test_goals_of_an_explicit_target_take_the_cheaper_assignment(tmp_path):
+    out = goals(rq.EXPLICIT, tmp_path)
+    assert out["assignment"] == [1, 0]
+    assert out["goals"] == [[0.0, 2.0], [1.0, 2.0]]
+
+
+def test_pivot_robot_stays_where_it_is(tmp_path):
+    out = goals(rq.ROTATE_PIVOT, tmp_path)
+    from planner.formation import Formation
+
+    np.testing.assert_allclose(out["goals"][2], Formation(5, 1.0).positions()[2], atol=1e-12)
+
+
+def test_table1_json_reproduces_15_cells_and_states_its_assumption():
+    out = formation("table1", "--json")
+    assert out.returncode == 0, out.stderr
+    t = json.loads(out.stdout)
+    assert t["agree"] >= 15 and len(t["cells"]) == 16
+    assert t["robot_radius"] == 0.075 and t["formation_radius"] == 1.0
+    assert "2R" in t["assumption"]
+
+
+def test_table1_depends_on_the_robot_size():
+    big = json.loads(formation("table1", "--json", "--robot-radius", "0.3").stdout)
+    assert big["agree"] < 15
+
+
+@pytest.mark.parametrize("req, field", rq.INVALID, ids=[f for _, f in rq.INVALID])
+def test_bad_input_is_one_line_naming_the_field(req, field):
+    out = formation("goals", "-", stdin=json.dumps(req))
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert lines[0].startswith(f"error: {field}"), lines[0]
+    assert "Traceback" not in out.stderr
+
+
+def test_malformed_json_and_missing_file():
+    out = formation("goals", "-", stdin="{not json")
+    assert out.returncode == 2 and "not valid JSON" in out.stderr
+    out = formation("goals", "/nonexistent/req.json")
+    assert out.returncode == 2 and "cannot read" in out.stderr
+
+
+def test_nan_in_a_request_file_is_refused():
+    out = formation(
+        "goals", "-", stdin='{"start": {"points": [[0, 0], [NaN, 1]]}, "target": {"mobius": {}}}'
+    )
+    assert out.returncode == 2
+    assert out.stderr.startswith("error: start.points[1][0]")
+
+
+def test_plan_writes_a_certified_plan(tmp_path):
+    f = tmp_path / "req.json"
+    f.write_text(json.dumps(rq.POLYGON_TO_LINE))
+    plan_file = tmp_path / "plan.json"
+    out = formation("plan", str(f), "--out", str(plan_file))
+    assert out.returncode == 0, out.stderr
+    plan = json.loads(plan_file.read_text())
+    assert plan["status"] == "ok" and plan["validation"]["ok"]
+    w = np.array(plan["waypoints"])
+    assert w.shape == (len(plan["times"]), 6, 2)
+    np.testing.assert_allclose(w[-1], plan["goals"])
