@@ -1,0 +1,88 @@
+"""Requests end to end through the planner core: every target kind gives a certified plan whose
+robots end on their goals, checked independently of the certificate by dense sampling."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from api.convert import parse_request, request_from_schema
+from planner.cases import Case
+from planner.problem import Status
+from planner.transformation import plan_transformation
+from tests import requests as rq
+
+
+def dense_min_separation(times, waypoints, per_segment=50):
+    """Independent check: sample the linear interpolation densely, smallest pair distance."""
+    w = np.asarray(waypoints)
+    best = np.inf
+    n = w.shape[1]
+    iu = np.triu_indices(n, 1)
+    for k in range(len(times) - 1):
+        s = np.linspace(0.0, 1.0, per_segment)[:, None, None]
+        pts = w[k][None] + s * (w[k + 1] - w[k])[None]
+        d = np.linalg.norm(pts[:, :, None] - pts[:, None, :], axis=3)[:, iu[0], iu[1]]
+        best = min(best, float(d.min()))
+    return best
+
+
+def plan(req):
+    return plan_transformation(request_from_schema(parse_request(req)))
+
+
+@pytest.mark.parametrize(
+    "req",
+    [rq.POLYGON_TO_LINE, rq.MACRO_DEFLATE, rq.ROTATE_CENTROID, rq.ROTATE_PIVOT, rq.EXPLICIT],
+    ids=["mobius", "macroscopic", "rotate", "pivot", "explicit"],
+)
+def test_every_target_kind_gets_a_certified_plan(req):
+    out = plan(req)
+    res = out.result
+    assert res.status is Status.OK, res.reason
+    assert res.certificate.ok
+    p = res.plan
+    np.testing.assert_allclose(p.positions[-1], out.goals.goals, atol=1e-9)
+    assert dense_min_separation(p.times, p.positions) >= 2 * rq.ROBOT["radius"] * (1 - 1e-6)
+    assert out.metrics["makespan"] >= out.metrics["makespan_lower_bound"] - 1e-9
+
+
+def test_method_one_moves_the_pattern_as_a_whole():
+    out = plan(rq.MACRO_DEFLATE)
+    assert out.result.solver.method == "formation"
+    assert out.goals.case is Case.GEOMETRIC_ALL
+    # Every waypoint is the model (s_x cos(phi + i theta), s_y sin(phi + i theta)) for some
+    # (phi, s_x, s_y): x and y are exact combinations of cos(i theta), sin(i theta) with
+    # coefficients (A, B) = s_x (cos phi, -sin phi) and (C, D) = s_y (sin phi, cos phi).
+    i = np.arange(6)
+    basis = np.column_stack([np.cos(i * 2 * math.pi / 6), np.sin(i * 2 * math.pi / 6)])
+    for pts in out.result.plan.positions:
+        (a, b), res_x, *_ = np.linalg.lstsq(basis, pts[:, 0], rcond=None)
+        (c, d), res_y, *_ = np.linalg.lstsq(basis, pts[:, 1], rcond=None)
+        assert np.linalg.norm(basis @ [a, b] - pts[:, 0]) < 1e-9
+        assert np.linalg.norm(basis @ [c, d] - pts[:, 1]) < 1e-9
+        assert abs(a * c + b * d) < 1e-9
+
+
+def test_pivot_robot_does_not_move_during_the_plan():
+    out = plan(rq.ROTATE_PIVOT)
+    w = out.result.plan.positions
+    np.testing.assert_allclose(w[:, 2], np.repeat(w[:1, 2], len(w), axis=0), atol=1e-9)
+
+
+def test_target_inside_an_obstacle_is_a_status_not_an_exception():
+    req = {
+        **rq.EXPLICIT,
+        "obstacles": [{"polygon": [[-1.0, 1.5], [2.0, 1.5], [2.0, 2.5], [-1.0, 2.5]]}],
+    }
+    out = plan(req)
+    assert out.result.status is not Status.OK
+    assert out.result.reason
+
+
+def test_identity_is_case_zero_and_a_trivial_plan():
+    out = plan(rq.request(rq.polygon(4), {"elementary": {"rotate_deg": 0.0}}))
+    assert out.goals.case is Case.IDENTITY
+    assert out.result.status is Status.OK
