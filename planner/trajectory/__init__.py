@@ -4,11 +4,19 @@ from __future__ import annotations
 
 import importlib
 
-from planner.trajectory.base import PLANNERS, PlanOptions, available_methods, plan_trajectory, register
+from planner.trajectory.base import (
+    PLANNERS,
+    PlanOptions,
+    available_methods,
+    plan_trajectory,
+    register,
+)
 
 #: Planner modules, imported on first use so that importing ``planner`` stays cheap.
 PLANNER_MODULES = (
     "planner.trajectory.straight",
+    "planner.trajectory.timing",
+    "planner.trajectory.scp",
 )
 
 
@@ -17,4 +25,11 @@ def load_planners() -> None:
         importlib.import_module(name)
 
 
-__all__ = ["PLANNERS", "PlanOptions", "available_methods", "load_planners", "plan_trajectory", "register"]
+__all__ = [
+    "PLANNERS",
+    "PlanOptions",
+    "available_methods",
+    "load_planners",
+    "plan_trajectory",
+    "register",
+]

@@ -1,0 +1,101 @@
+"""Quick infeasibility pre-checks shared by the trajectory planners.
+
+Two sound tests, both cheap: a start or goal closer than ``R`` to an obstacle, and a goal that no
+path of a single disc of radius ``R`` can reach because the obstacles (grown by ``R``) wall it off
+from its start (for example a corridor narrower than ``2R``). The second test works on a grid of
+"possibly free" cells, so it only ever reports instances that are truly infeasible; it may miss
+some. Robot-robot blocking is not considered here.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from planner.geometry import point_segment_distance, points_in_convex
+from planner.problem import Problem
+
+log = logging.getLogger(__name__)
+
+#: Largest grid (cells per side) used by the reachability test.
+MAX_CELLS_PER_SIDE = 400
+
+
+def points_polygon_distance(p: NDArray[Any], vertices: NDArray[Any]) -> NDArray[Any]:
+    """Distance from points ``p`` (M, 2) to a convex CCW polygon (V, 2); 0 inside. Returns (M,)."""
+    v0 = vertices[None, :, :]
+    v1 = np.roll(vertices, -1, axis=0)[None, :, :]
+    d = point_segment_distance(p[:, None, :], v0, v1).min(axis=1)
+    return np.where(points_in_convex(p, vertices), 0.0, d)
+
+
+def endpoint_obstacle_reason(problem: Problem) -> str | None:
+    """A user-facing reason if some start or goal is within ``R`` of an obstacle, else None."""
+    r = problem.robot.radius
+    for o_idx, obstacle in enumerate(problem.obstacles):
+        for label, pts in (("start", problem.starts), ("goal", problem.goals)):
+            d = points_polygon_distance(pts, obstacle.vertices)
+            bad = np.flatnonzero(d < r * (1.0 - 1e-9))
+            if bad.size:
+                i = int(bad[0])
+                return (
+                    f"the {label} of robot {i} is {d[i]:.4g} m from obstacle {o_idx} "
+                    f"(< R = {r:.4g} m); move that {label} or the obstacle"
+                )
+    return None
+
+
+def unreachable_goal_reason(problem: Problem) -> str | None:
+    """A user-facing reason if a goal is walled off from its start by obstacles grown by R.
+
+    Sound: a cell is kept whenever some point in it might be free, so a reported disconnection
+    is a real one.
+    """
+    if not problem.obstacles:
+        return None
+    r = problem.robot.radius
+    pts = np.vstack([problem.starts, problem.goals] + [o.vertices for o in problem.obstacles])
+    lo = pts.min(axis=0) - 4.0 * r
+    hi = pts.max(axis=0) + 4.0 * r
+    h = max(r / 4.0, float((hi - lo).max()) / MAX_CELLS_PER_SIDE)
+    lo = lo - 2 * h
+    hi = hi + 2 * h
+    nx = int(math.ceil((hi[0] - lo[0]) / h))
+    ny = int(math.ceil((hi[1] - lo[1]) / h))
+    xs = lo[0] + (np.arange(nx) + 0.5) * h
+    ys = lo[1] + (np.arange(ny) + 0.5) * h
+    centres = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
+    # A cell may contain a free point only if its centre is farther than R - h/sqrt(2) from
+    # every obstacle (the centre is within h/sqrt(2) of every point of the cell).
+    dist = np.full(centres.shape[0], np.inf)
+    for obstacle in problem.obstacles:
+        dist = np.minimum(dist, points_polygon_distance(centres, obstacle.vertices))
+    maybe_free = (dist > r - h / math.sqrt(2.0) - 1e-12).reshape(nx, ny)
+    labels, _ = ndimage.label(maybe_free, structure=np.ones((3, 3), dtype=int))
+
+    def cell_label(p: NDArray[Any]) -> NDArray[Any]:
+        ij = np.floor((p - lo) / h).astype(int)
+        ij[:, 0] = np.clip(ij[:, 0], 0, nx - 1)
+        ij[:, 1] = np.clip(ij[:, 1], 0, ny - 1)
+        return np.asarray(labels[ij[:, 0], ij[:, 1]])
+
+    ls, lg = cell_label(problem.starts), cell_label(problem.goals)
+    bad = np.flatnonzero((ls != lg) & (ls > 0) & (lg > 0))
+    if bad.size:
+        i = int(bad[0])
+        return (
+            f"robot {i} cannot reach its goal: the obstacles leave no passage at least "
+            f"2R = {2 * r:.4g} m wide between its start and its goal; "
+            "widen the gap or move the goal"
+        )
+    return None
+
+
+def infeasibility_reason(problem: Problem) -> str | None:
+    """Run every pre-check; the first reason found, or None if none applies."""
+    return endpoint_obstacle_reason(problem) or unreachable_goal_reason(problem)

@@ -1,0 +1,125 @@
+"""Small pieces shared by the timing, SCP and NLP planners: result builders, a vectorised
+rest-to-rest profile, straight-line pair pruning and exact pair checks on a common time grid."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.geometry import closest_approach, point_segment_distance, segments_intersect
+from planner.problem import Plan, PlanResult, Problem, SolverInfo, Status
+from planner.trajectory._checks import infeasibility_reason
+from planner.trajectory.base import PlanOptions
+
+
+def failed(
+    status: Status,
+    method: str,
+    reason: str,
+    started: float,
+    iterations: int = 0,
+    solver_status: str | None = None,
+) -> PlanResult:
+    """A plan-less result with ``status`` and a user-facing ``reason``."""
+    info = SolverInfo(method, iterations, time.perf_counter() - started, solver_status)
+    return PlanResult(status, None, info, reason=reason)
+
+
+def precheck(problem: Problem, method: str, started: float) -> PlanResult | None:
+    """INFEASIBLE result if a pre-check proves the instance infeasible, else None."""
+    reason = infeasibility_reason(problem)
+    if reason is None:
+        return None
+    return failed(Status.INFEASIBLE, method, reason, started)
+
+
+def out_of_time(options: PlanOptions, method: str, started: float, what: str) -> PlanResult:
+    return failed(
+        Status.TIME_LIMIT,
+        method,
+        f"time limit of {options.time_limit_s:g} s ran out while {what}; "
+        "raise planner.time_limit_s or try another method",
+        started,
+    )
+
+
+def finished(
+    plan: Plan, method: str, started: float, iterations: int, **extra: object
+) -> PlanResult:
+    info = SolverInfo(method, iterations, time.perf_counter() - started)
+    return PlanResult(Status.OK, plan, info, extra=dict(extra))
+
+
+def trapezoid_progress(
+    t: NDArray[Any], length: NDArray[Any], v_max: float, a_max: float
+) -> NDArray[Any]:
+    """Arc length at times ``t`` (..., N) of the fastest rest-to-rest profile over ``length`` (N,).
+
+    Before t = 0 the robot rests at 0, after its profile ends it rests at ``length``.
+    """
+    L = np.asarray(length, dtype=float)
+    long = L >= v_max**2 / a_max
+    t_acc = np.where(long, v_max / a_max, np.sqrt(np.maximum(L, 0.0) / a_max))
+    total = np.where(long, L / v_max + v_max / a_max, 2.0 * t_acc)
+    v_peak = a_max * t_acc
+    tc = np.clip(t, 0.0, total)
+    s = np.where(
+        tc < t_acc,
+        0.5 * a_max * tc**2,
+        np.where(
+            tc > total - t_acc,
+            L - 0.5 * a_max * (total - tc) ** 2,
+            0.5 * a_max * t_acc**2 + v_peak * (tc - t_acc),
+        ),
+    )
+    return np.clip(s, 0.0, L)
+
+
+def profile_duration(length: NDArray[Any], v_max: float, a_max: float) -> NDArray[Any]:
+    """Duration (s) of :func:`trapezoid_progress` for each length (N,)."""
+    L = np.asarray(length, dtype=float)
+    return np.where(L >= v_max**2 / a_max, L / v_max + v_max / a_max, 2.0 * np.sqrt(L / a_max))
+
+
+def segment_segment_distance(
+    a: NDArray[Any], b: NDArray[Any], c: NDArray[Any], d: NDArray[Any]
+) -> NDArray[Any]:
+    """Distance between segments a-b and c-d, row-wise ((M, 2) each). Returns (M,)."""
+    dist = np.minimum.reduce(
+        [
+            point_segment_distance(a, c, d),
+            point_segment_distance(b, c, d),
+            point_segment_distance(c, a, b),
+            point_segment_distance(d, a, b),
+        ]
+    )
+    return np.where(segments_intersect(a, b, c, d), 0.0, dist)
+
+
+def line_conflicts(problem: Problem, reach: float) -> NDArray[Any]:
+    """Pairs (M, 2), i < j, whose straight start-goal lines come within ``reach`` (m)."""
+    n = problem.n
+    i, j = np.triu_indices(n, 1)
+    out = []
+    block = 200_000
+    s, g = problem.starts, problem.goals
+    for lo in range(0, i.size, block):
+        ii, jj = i[lo : lo + block], j[lo : lo + block]
+        d = segment_segment_distance(s[ii], g[ii], s[jj], g[jj])
+        keep = d < reach
+        out.append(np.stack([ii[keep], jj[keep]], axis=1))
+    return np.concatenate(out, axis=0) if out else np.zeros((0, 2), dtype=int)
+
+
+def grid_pair_distance(pa: NDArray[Any], pb: NDArray[Any]) -> NDArray[Any]:
+    """Continuous-time closest approach of trajectories sampled on one grid.
+
+    ``pa``, ``pb``: (K+1, M, 2) positions, linear between rows. Returns (M,) minima over time.
+    """
+    d0 = (pa[:-1] - pb[:-1]).reshape(-1, 2)
+    dv = ((pa[1:] - pb[1:]) - (pa[:-1] - pb[:-1])).reshape(-1, 2)
+    k, m = pa.shape[0] - 1, pa.shape[1]
+    return closest_approach(d0, dv).reshape(k, m).min(axis=0)

@@ -1,0 +1,409 @@
+"""The convex subproblem of sequential convex programming, shared by the SCP and NLP planners.
+
+Decision variables are the waypoints ``x`` of shape (K+1, N, 2), flattened as
+``(k * N + i) * 2 + d``, followed by one non-negative slack per separation constraint group.
+Waypoints are uniformly spaced in time (``dt = T / K``) and emitted as the plan, so the limits are
+imposed on exactly the quantities the certificate measures (MODEL.md section 6):
+
+- speed ``|p[k+1] - p[k]| / dt`` and acceleration ``|p[k+1] - 2 p[k] + p[k-1]| / dt^2`` (with rest
+  before the first and after the last segment, ``2 |p[1] - p[0]| / dt^2``) lie inside regular
+  polygons inscribed in the limit discs, shrunk by a small margin, so every feasible point of the
+  QP satisfies the true limits;
+- every close pair (i, j) on segment k gets one separating direction ``n`` (unit, from the previous
+  iterate) and ``n . (p_i - p_j) >= 2R`` at *both* ends of the segment; linear motion keeps the
+  pair on its sides of the line for the whole segment, so a slack-free QP solution is collision-free
+  in continuous time;
+- likewise every robot segment near an obstacle gets one line separating it from the polygon,
+  offset by R, at both ends.
+
+Slacks (L1-penalised) keep every subproblem feasible; a solution is accepted only when the
+certificate accepts it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import qpsolvers
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from planner.errors import SolverError
+from planner.geometry import closest_approach, segment_polygon_distance
+from planner.problem import Problem
+
+log = logging.getLogger(__name__)
+
+#: Sides of the polygons approximating the speed and acceleration discs.
+POLYGON_SIDES = 8
+
+
+@dataclass(frozen=True)
+class QpSettings:
+    """Margins and weights of the convex subproblem (dimensionless unless stated)."""
+
+    limit_margin: float = 0.99  # speed and acceleration polygons shrunk to this fraction
+    sep_margin: float = 1e-2  # separation demanded: 2R * (1 + sep_margin)
+    obstacle_margin: float = 1e-2  # clearance demanded: R * (1 + obstacle_margin)
+    pair_reach: float = 3.0  # constrain pairs closer than pair_reach * 2R on a segment
+    obstacle_reach: float = 3.0  # constrain robot segments closer than obstacle_reach * R
+    proximal: float = 1.0  # weight of |x - x_prev|^2 / R^2 against the acceleration cost
+    slack_weight: float = 1e2  # weight of slack / R
+    eps: float = 1e-4  # OSQP tolerances
+    max_iter: int = 4000  # OSQP iterations; an unfinished point is still a usable iterate
+
+
+@dataclass(frozen=True)
+class QpOutcome:
+    """Waypoints ``x`` (K+1, N, 2), largest slack (m), OSQP status and iteration count."""
+
+    x: NDArray[Any]
+    max_slack: float
+    status: str
+    iterations: int
+    pair_rows: int
+    obstacle_rows: int
+
+
+def _col(k: NDArray[Any], i: NDArray[Any], d: int | NDArray[Any], n: int) -> NDArray[Any]:
+    return (k * n + i) * 2 + d
+
+
+def _polygon_rows(
+    centres: NDArray[Any],
+    stencil: list[tuple[int, float]],
+    bound: float,
+    theta: NDArray[Any],
+) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]:
+    """Rows ``c_m . sum_s coeff_s p[k + off_s, i] <= bound cos(pi/M)`` for every centre k,
+    robot i and side m: a regular M-gon inscribed in the disc of radius ``bound``, turned so
+    that one vertex points along ``theta`` (len(centres), N) radians (the expected direction,
+    where the polygon then loses nothing). Returns (row, col, value, h) in COO form."""
+    m = POLYGON_SIDES
+    n = theta.shape[1]
+    grid = np.meshgrid(np.arange(centres.size), np.arange(n), np.arange(m), indexing="ij")
+    kk, ii, mm = (g.ravel() for g in grid)
+    ang = theta[kk, ii] + np.pi / m + 2.0 * np.pi * mm / m
+    c = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    kc = centres[kk]
+    row = np.arange(kk.size)
+    rows, cols, vals = [], [], []
+    for off, coeff in stencil:
+        for d in (0, 1):
+            rows.append(row)
+            cols.append(_col(kc + off, ii, d, n))
+            vals.append(coeff * c[:, d])
+    h = np.full(kk.size, bound * math.cos(math.pi / m))
+    return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), h
+
+
+def _directions(vec: NDArray[Any], fallback: NDArray[Any]) -> NDArray[Any]:
+    """Angles (..., N) of ``vec`` (..., N, 2), ``fallback`` angles where ``vec`` is ~0."""
+    ang = np.arctan2(vec[..., 1], vec[..., 0])
+    small = np.linalg.norm(vec, axis=-1) < 1e-9
+    return np.where(small, np.broadcast_to(fallback, ang.shape), ang)
+
+
+def _acceleration_operator(k_steps: int, n: int) -> sp.csr_matrix:
+    """Sparse D with (D x) = dt^2 * acceleration at every waypoint and coordinate, rest-padded."""
+    rows, cols, vals = [], [], []
+    grid = np.meshgrid(np.arange(k_steps + 1), np.arange(n), indexing="ij")
+    kk, ii = (g.ravel() for g in grid)
+    for d in (0, 1):
+        r = _col(kk, ii, d, n)
+        for off, coeff in ((-1, 1.0), (0, -2.0), (1, 1.0)):
+            kn = kk + off
+            ok = (kn >= 0) & (kn <= k_steps)
+            rows.append(r[ok])
+            cols.append(_col(kn[ok], ii[ok], d, n))
+            # At the ends the missing neighbour is the robot itself at rest, over a mean step
+            # of dt/2: 2 (p[1] - p[0]) and 2 (p[K-1] - p[K]).
+            end = (kk[ok] == 0) | (kk[ok] == k_steps)
+            c = np.where(end, 2.0 * (-1.0 if off == 0 else 1.0), coeff)
+            vals.append(c)
+    size = (k_steps + 1) * n * 2
+    return sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size)
+    )
+
+
+def close_pairs(
+    x: NDArray[Any], reach: float
+) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]:
+    """(segment k, i, j, closest approach) for every pair closer than ``reach`` on a segment of
+    the waypoints ``x`` (K+1, N, 2)."""
+    k_steps, n = x.shape[0] - 1, x.shape[1]
+    ks, iis, jjs, ds = [], [], [], []
+    for k in range(k_steps):
+        a, b = x[k], x[k + 1]
+        mid = 0.5 * (a + b)
+        half = 0.5 * np.linalg.norm(b - a, axis=1)
+        if n <= 40:
+            pairs = np.stack(np.triu_indices(n, 1), axis=1)
+        else:
+            pairs = cKDTree(mid).query_pairs(reach + 2.0 * float(half.max()), output_type="ndarray")
+        if len(pairs) == 0:
+            continue
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = closest_approach(a[i] - a[j], (b[i] - a[i]) - (b[j] - a[j]))
+        keep = d < reach
+        ks.append(np.full(int(keep.sum()), k))
+        iis.append(i[keep])
+        jjs.append(j[keep])
+        ds.append(d[keep])
+    if not ks:
+        e = np.zeros(0, dtype=int)
+        return e, e, e, np.zeros(0)
+    return np.concatenate(ks), np.concatenate(iis), np.concatenate(jjs), np.concatenate(ds)
+
+
+def _unit(v: NDArray[Any]) -> tuple[NDArray[Any], NDArray[Any]]:
+    norm = np.linalg.norm(v, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return v / norm[..., None], norm
+
+
+def pair_normals(
+    x: NDArray[Any], k: NDArray[Any], i: NDArray[Any], j: NDArray[Any]
+) -> NDArray[Any]:
+    """Separating directions (M, 2) for pairs (i, j) on segments k of ``x`` (K+1, N, 2).
+
+    The direction of p_i - p_j at the pair's closest approach; on the first and last segment the
+    direction at the fixed start or goal (so the fixed end satisfies its own constraint). When
+    the pair coincides, the relative velocity turned by +90 degrees (every pair passes on the same
+    side) or, failing that, the x axis.
+    """
+    k_steps = x.shape[0] - 1
+    a0, a1 = x[k, i] - x[k, j], x[k + 1, i] - x[k + 1, j]
+    dv = a1 - a0
+    vv = np.einsum("ij,ij->i", dv, dv)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(vv > 0, -np.einsum("ij,ij->i", a0, dv) / vv, 0.5)
+    s = np.clip(s, 0.0, 1.0)
+    s = np.where(k == 0, 0.0, np.where(k == k_steps - 1, 1.0, s))
+    d = a0 + s[:, None] * dv
+    n, norm = _unit(d)
+    tiny = norm < 1e-9
+    if tiny.any():
+        perp = np.stack([-dv[:, 1], dv[:, 0]], axis=1)
+        pn, pnorm = _unit(perp)
+        fallback = np.where((pnorm > 1e-12)[:, None], pn, np.array([[1.0, 0.0]]))
+        n = np.where(tiny[:, None], fallback, n)
+    return n
+
+
+def obstacle_halfplanes(
+    a: NDArray[Any], b: NDArray[Any], vertices: NDArray[Any]
+) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any]]:
+    """A line ``n . p = c`` with the polygon (V, 2) on the side ``n . p <= c`` for each segment
+    a-b ((M, 2) each): normals (M, 2), offsets (M,), and the segment-polygon distances (M,).
+
+    Separated segments get the direction of their closest points; segments touching the polygon
+    get the edge normal they are least deep behind.
+    """
+    v0 = vertices
+    v1 = np.roll(vertices, -1, axis=0)
+    e = v1 - v0
+    edge_n, _ = _unit(np.stack([e[:, 1], -e[:, 0]], axis=1))  # outward for CCW
+    edge_c = np.einsum("ij,ij->i", edge_n, v0)
+    # Candidates: endpoint a or b to each edge, each vertex to the segment.
+    cands_seg, cands_poly, dists = [], [], []
+    for p in (a, b):
+        ab = e[None]
+        ap = p[:, None, :] - v0[None]
+        t = np.clip(np.einsum("mvd,mvd->mv", ap, ab) / np.einsum("vd,vd->v", e, e)[None], 0, 1)
+        q = v0[None] + t[..., None] * ab
+        cands_seg.append(np.broadcast_to(p[:, None, :], q.shape))
+        cands_poly.append(q)
+        dists.append(np.linalg.norm(p[:, None, :] - q, axis=-1))
+    sd = b - a
+    ss = np.maximum(np.einsum("md,md->m", sd, sd), 1e-300)
+    t = np.clip(np.einsum("mvd,md->mv", v0[None] - a[:, None, :], sd) / ss[:, None], 0, 1)
+    q = a[:, None, :] + t[..., None] * sd[:, None, :]
+    cands_seg.append(q)
+    cands_poly.append(np.broadcast_to(v0[None], q.shape))
+    dists.append(np.linalg.norm(q - v0[None], axis=-1))
+    seg_pts = np.concatenate(cands_seg, axis=1)
+    poly_pts = np.concatenate(cands_poly, axis=1)
+    dist = np.concatenate(dists, axis=1)
+    best = np.argmin(dist, axis=1)
+    m = np.arange(a.shape[0])
+    dmin = dist[m, best]
+    n, _ = _unit(seg_pts[m, best] - poly_pts[m, best])
+    # Segments crossing or inside: depth behind each edge, take the shallowest edge.
+    score = np.minimum(a @ edge_n.T, b @ edge_n.T) - edge_c[None]  # (M, V)
+    inside_like = (dmin < 1e-9) | (score.max(axis=1) <= 0)
+    true_d = segment_polygon_distance(a, b, vertices)
+    use_edge = inside_like | (true_d <= 0)
+    e_best = np.argmax(score, axis=1)
+    n = np.where(use_edge[:, None], edge_n[e_best], n)
+    c = (n @ vertices.T).max(axis=1)
+    return n, c, true_d
+
+
+def solve_subproblem(
+    problem: Problem,
+    x_prev: NDArray[Any],
+    horizon: float,
+    settings: QpSettings,
+    time_limit: float,
+) -> QpOutcome:
+    """One convex subproblem around ``x_prev`` (K+1, N, 2) for makespan ``horizon`` (s).
+
+    Raises :class:`SolverError` with OSQP's status if OSQP returns no usable point.
+    """
+    k_steps, n = x_prev.shape[0] - 1, x_prev.shape[1]
+    r = problem.robot.radius
+    dt = horizon / k_steps
+    nx = (k_steps + 1) * n * 2
+    lim = settings.limit_margin
+
+    g_rows, g_cols, g_vals, h_parts = [], [], [], []
+    row0 = 0
+
+    def add(rr: NDArray[Any], cc: NDArray[Any], vv: NDArray[Any], hh: NDArray[Any]) -> None:
+        nonlocal row0
+        g_rows.append(rr + row0)
+        g_cols.append(cc)
+        g_vals.append(vv)
+        h_parts.append(hh)
+        row0 += hh.size
+
+    v_bound = problem.robot.max_speed * dt * lim
+    a_bound = problem.robot.max_accel * dt * dt * lim
+    travel = _directions(problem.goals - problem.starts, np.zeros(n))
+    seg_dir = _directions(np.diff(x_prev, axis=0), travel)  # (K, N)
+    acc_vec = x_prev[2:] - 2.0 * x_prev[1:-1] + x_prev[:-2]
+    acc_dir = _directions(acc_vec, travel)  # (K-1, N)
+    add(*_polygon_rows(np.arange(k_steps), [(0, -1.0), (1, 1.0)], v_bound, seg_dir))
+    add(*_polygon_rows(np.arange(1, k_steps), [(-1, 1.0), (0, -2.0), (1, 1.0)], a_bound, acc_dir))
+    add(*_polygon_rows(np.array([0]), [(0, -1.0), (1, 1.0)], 0.5 * a_bound, seg_dir[:1]))
+    add(*_polygon_rows(np.array([k_steps]), [(-1, -1.0), (0, 1.0)], 0.5 * a_bound, seg_dir[-1:]))
+
+    # Separation: one slack per (pair, segment), two rows (both segment ends).
+    n_slack = 0
+    kp, ip, jp, _ = close_pairs(x_prev, settings.pair_reach * 2.0 * r)
+    pair_rows = 0
+    if kp.size:
+        normals = pair_normals(x_prev, kp, ip, jp)
+        base = 2.0 * r * (1.0 + settings.sep_margin)
+        rhs = np.full(kp.size, base)
+        for end, fixed_k in ((0, 0), (1, k_steps)):
+            # Segments touching a fixed end: never demand more than the fixed end provides.
+            kk = kp + end
+            at = kk == fixed_k
+            if at.any():
+                dfix = np.einsum(
+                    "md,md->m", normals[at], x_prev[kk[at], ip[at]] - x_prev[kk[at], jp[at]]
+                )
+                rhs[at] = np.minimum(rhs[at], np.maximum(dfix, 2.0 * r))
+        slack_idx = nx + np.arange(kp.size)
+        n_slack = kp.size
+        for end in (0, 1):
+            kk = kp + end
+            free = (kk != 0) & (kk != k_steps)
+            m = int(free.sum())
+            rr = np.arange(m)
+            nn = normals[free]
+            rows = [rr, rr, rr, rr, rr]
+            cols = [
+                _col(kk[free], ip[free], 0, n),
+                _col(kk[free], ip[free], 1, n),
+                _col(kk[free], jp[free], 0, n),
+                _col(kk[free], jp[free], 1, n),
+                slack_idx[free],
+            ]
+            vals = [-nn[:, 0], -nn[:, 1], nn[:, 0], nn[:, 1], -np.ones(m)]
+            add(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), -rhs[free])
+            pair_rows += m
+
+    # Obstacles: one slack per (robot, segment, obstacle), two rows.
+    obstacle_rows = 0
+    for obstacle in problem.obstacles:
+        a = x_prev[:-1].copy()
+        b = x_prev[1:].copy()
+        # First and last segment: the line must hold at the fixed start or goal, so take it
+        # from that point alone.
+        b[0] = a[0]
+        a[-1] = b[-1]
+        a, b = a.reshape(-1, 2), b.reshape(-1, 2)
+        nrm, c, dist = obstacle_halfplanes(a, b, obstacle.vertices)
+        near = np.flatnonzero(dist < settings.obstacle_reach * r)
+        if near.size == 0:
+            continue
+        kk0, ii = np.divmod(near, n)
+        nn, cc = nrm[near], c[near] + r * (1.0 + settings.obstacle_margin)
+        fixed_end = (kk0 == 0) | (kk0 == k_steps - 1)
+        if fixed_end.any():
+            have = np.einsum("md,md->m", nn, a[near]) - c[near]
+            cc = np.where(fixed_end, c[near] + np.minimum(cc - c[near], np.maximum(have, r)), cc)
+        slack_idx = nx + n_slack + np.arange(near.size)
+        n_slack += near.size
+        for end in (0, 1):
+            kk = kk0 + end
+            free = (kk != 0) & (kk != k_steps)
+            m = int(free.sum())
+            rr = np.arange(m)
+            add(
+                np.concatenate([rr, rr, rr]),
+                np.concatenate(
+                    [
+                        _col(kk[free], ii[free], 0, n),
+                        _col(kk[free], ii[free], 1, n),
+                        slack_idx[free],
+                    ]
+                ),
+                np.concatenate([-nn[free, 0], -nn[free, 1], -np.ones(m)]),
+                -cc[free],
+            )
+            obstacle_rows += m
+
+    nv = nx + n_slack
+    G = sp.csc_matrix(
+        (np.concatenate(g_vals), (np.concatenate(g_rows), np.concatenate(g_cols))), shape=(row0, nv)
+    )
+    h = np.concatenate(h_parts)
+
+    D = _acceleration_operator(k_steps, n)
+    w_acc = 1.0 / (problem.robot.max_accel * dt * dt) ** 2
+    w_prox = settings.proximal / r**2
+    P_pos = (2.0 * w_acc) * (D.T @ D) + (2.0 * w_prox) * sp.eye(nx)
+    P = sp.block_diag([P_pos, sp.csc_matrix((n_slack, n_slack))], format="csc")
+    xp = x_prev.reshape(-1)
+    q = np.concatenate([-2.0 * w_prox * xp, np.full(n_slack, settings.slack_weight / r)])
+
+    lb = np.full(nv, -np.inf)
+    ub = np.full(nv, np.inf)
+    for kf in (0, k_steps):
+        sl = slice(kf * n * 2, (kf + 1) * n * 2)
+        lb[sl] = xp[sl]
+        ub[sl] = xp[sl]
+    lb[nx:] = 0.0
+    init = np.concatenate([xp, np.zeros(n_slack)])
+    qp = qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub)
+    sol = qpsolvers.solve_problem(
+        qp,
+        solver="osqp",
+        initvals=init,
+        eps_abs=settings.eps,
+        eps_rel=settings.eps,
+        polish=True,
+        max_iter=settings.max_iter,
+        time_limit=max(time_limit, 1e-3),
+        verbose=False,
+    )
+    info = sol.extras.get("info") if sol.extras else None
+    status = str(getattr(info, "status", "unknown"))
+    iters = int(getattr(info, "iter", 0))
+    if sol.x is None or not np.all(np.isfinite(sol.x)) or "infeasible" in status:
+        raise SolverError("osqp", status, f"OSQP returned no usable point (status {status!r})")
+    x = sol.x[:nx].reshape(k_steps + 1, n, 2).copy()
+    x[0] = x_prev[0]
+    x[-1] = x_prev[-1]
+    max_slack = float(sol.x[nx:].max()) if n_slack else 0.0
+    return QpOutcome(x, max_slack, status, iters, pair_rows, obstacle_rows)

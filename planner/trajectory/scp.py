@@ -1,0 +1,247 @@
+"""Sequential convex programming in 2D (Augugliaro, Schoellig and D'Andrea, 2012).
+
+A discretised double integrator: waypoints at K uniform steps over a horizon T, at rest at the
+starts and goals, speed and acceleration inside polygons inscribed in the limit discs, separation
+and obstacle constraints linearised around the last iterate with the same separating line at both
+ends of every segment (continuous-time safe by construction; see
+:mod:`planner.trajectory._scpqp`). One sparse QP per iteration (OSQP through qpsolvers,
+warm-started). The horizon starts at the makespan lower bound times a factor and grows until a
+plan is certified, so the makespan is close to what the limits allow.
+
+The initial guess is either the straight synchronised lines or a "vortex" that turns every robot
+the same way about the common centre (the good guess for swaps through the centre); the one with
+fewer collisions per unit of extra path length is used.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.bounds import makespan_lower_bound, path_length_lower_bound, rest_to_rest_time
+from planner.certificate import certify
+from planner.errors import SolverError
+from planner.problem import Plan, PlanResult, Problem, Status
+from planner.trajectory._common import (
+    failed,
+    finished,
+    out_of_time,
+    precheck,
+    trapezoid_progress,
+)
+from planner.trajectory._scpqp import QpSettings, close_pairs, solve_subproblem
+from planner.trajectory.base import PlanOptions, register
+
+log = logging.getLogger(__name__)
+
+METHOD = "scp"
+
+
+@dataclass(frozen=True)
+class ScpSettings:
+    """Horizon search and iteration limits."""
+
+    steps: int = 24  # K, segments of the plan
+    steps_with_obstacles: int = 32
+    first_factor: float = 1.08  # first horizon = first_factor * makespan lower bound
+    growth: float = 1.12  # horizon growth after a failed horizon
+    max_factor: float = 6.0
+    iterations_per_horizon: int = 6
+    descents: int = 1
+    qp: QpSettings = QpSettings()
+
+
+def straight_guess(problem: Problem, k_steps: int) -> NDArray[Any]:
+    """Straight synchronised lines sampled at K+1 uniform times, shape (K+1, N, 2)."""
+    delta = problem.goals - problem.starts
+    longest = float(np.linalg.norm(delta, axis=1).max())
+    v, a = problem.robot.max_speed, problem.robot.max_accel
+    t_total = makespan_lower_bound(problem.starts, problem.goals, v, a)
+    t = np.linspace(0.0, t_total, k_steps + 1)
+    frac = trapezoid_progress(t, np.array(longest), v, a) / max(longest, 1e-12)
+    x = problem.starts[None] + frac[:, None, None] * delta[None]
+    x[-1] = problem.goals
+    return x
+
+
+def vortex_guess(problem: Problem, k_steps: int) -> NDArray[Any]:
+    """Every robot turns counter-clockwise about the centre of starts and goals while its radius
+    changes linearly, shape (K+1, N, 2). A common turn keeps relative positions, which is what
+    swaps through the centre need."""
+    centre = 0.5 * (problem.starts.mean(axis=0) + problem.goals.mean(axis=0))
+    rs, rg = problem.starts - centre, problem.goals - centre
+    phi_s = np.arctan2(rs[:, 1], rs[:, 0])
+    phi_g = np.arctan2(rg[:, 1], rg[:, 0])
+    dphi = np.mod(phi_g - phi_s, 2 * np.pi)
+    rho_s, rho_g = np.linalg.norm(rs, axis=1), np.linalg.norm(rg, axis=1)
+    tau = np.linspace(0.0, 1.0, k_steps + 1)
+    sig = (3 * tau**2 - 2 * tau**3)[:, None]
+    phi = phi_s[None] + sig * dphi[None]
+    rho = (1 - sig) * rho_s[None] + sig * rho_g[None]
+    x = centre + rho[..., None] * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
+    x[0], x[-1] = problem.starts, problem.goals
+    return x
+
+
+def _collisions(problem: Problem, x: NDArray[Any]) -> int:
+    """Number of (segment, pair) closer than 2R on the waypoints ``x``."""
+    k, _, _, d = close_pairs(x, 2.0 * problem.robot.radius)
+    return int(k.size)
+
+
+def choose_guess(problem: Problem, k_steps: int) -> tuple[str, NDArray[Any]]:
+    """The initial guess with the lower score: colliding pair-segments plus N times the relative
+    extra path length."""
+    lb = max(path_length_lower_bound(problem.starts, problem.goals), 1e-12)
+    best: tuple[float, str, NDArray[Any]] | None = None
+    for name, fn in (("straight", straight_guess), ("vortex", vortex_guess)):
+        x = fn(problem, k_steps)
+        length = float(np.linalg.norm(np.diff(x, axis=0), axis=2).sum())
+        score = _collisions(problem, x) + problem.n * (length / lb - 1.0)
+        log.debug("scp guess %s: score %.2f", name, score)
+        if best is None or score < best[0]:
+            best = (score, name, x)
+    assert best is not None
+    return best[1], best[2]
+
+
+def _attempt(
+    problem: Problem,
+    options: PlanOptions,
+    settings: ScpSettings,
+    x: NDArray[Any],
+    horizon: float,
+    log_state: dict[str, object],
+) -> tuple[Plan | None, NDArray[Any]]:
+    """SCP iterations at one horizon (s) from ``x``; (certified plan or None, last iterate).
+
+    Stops early when the largest slack stops shrinking. Raises TimeoutError at the deadline.
+    """
+    k_steps = x.shape[0] - 1
+    best_slack = np.inf
+    stall = 0
+    for _ in range(settings.iterations_per_horizon):
+        left = options.remaining()
+        if left <= 0:
+            raise TimeoutError
+        try:
+            out = solve_subproblem(problem, x, horizon, settings.qp, left)
+        except SolverError as exc:
+            log.debug("scp: %s at horizon %.3f", exc, horizon)
+            log_state["status"] = exc.solver_status
+            log_state["reason"] = str(exc)
+            return None, x
+        log_state["iterations"] = int(log_state.get("iterations", 0)) + 1  # type: ignore[call-overload]
+        log_state["status"] = out.status
+        x = out.x
+        plan = Plan(times=np.linspace(0.0, horizon, k_steps + 1), positions=x)
+        cert = certify(problem, plan)
+        log.debug(
+            "scp T=%.3f slack=%.2e pair rows=%d obstacle rows=%d osqp=%s (%d it) ok=%s",
+            horizon,
+            out.max_slack,
+            out.pair_rows,
+            out.obstacle_rows,
+            out.status,
+            out.iterations,
+            cert.ok,
+        )
+        if cert.ok:
+            return plan, x
+        log_state["reason"] = "; ".join(cert.violations)
+        if out.max_slack < 0.7 * best_slack:
+            best_slack = out.max_slack
+            stall = 0
+        else:
+            stall += 1
+            if stall >= 2:
+                break
+    return None, x
+
+
+def run_scp(
+    problem: Problem,
+    options: PlanOptions,
+    settings: ScpSettings,
+    x0: NDArray[Any] | None,
+    method: str,
+) -> PlanResult:
+    """Horizon search around the SCP loop; ``x0`` (K+1, N, 2) overrides the initial guess.
+
+    Upward: from the larger of ``first_factor`` times the makespan lower bound and the time the
+    guess itself needs, grow the horizon until a plan is certified. Downward: from the certified
+    plan, try shorter horizons while they keep certifying (at most ``descents`` times).
+    """
+    started = time.perf_counter()
+    pre = precheck(problem, method, started)
+    if pre is not None:
+        return pre
+    v, a = problem.robot.max_speed, problem.robot.max_accel
+    t_lb = max(makespan_lower_bound(problem.starts, problem.goals, v, a), 1e-3)
+    k_steps = settings.steps_with_obstacles if problem.obstacles else settings.steps
+    if x0 is None:
+        guess_name, x = choose_guess(problem, k_steps)
+    else:
+        guess_name, x = "given", x0
+        k_steps = x.shape[0] - 1
+    guess_len = float(np.linalg.norm(np.diff(x, axis=0), axis=2).sum(axis=0).max())
+    guess_time = float(rest_to_rest_time(guess_len, v, a)) / settings.qp.limit_margin
+    factor = max(settings.first_factor, 1.02 * guess_time / t_lb)
+    state: dict[str, object] = {"iterations": 0}
+    best: Plan | None = None
+    try:
+        while best is None and factor <= settings.max_factor:
+            plan, x = _attempt(problem, options, settings, x, factor * t_lb, state)
+            if plan is not None:
+                best = plan
+                break
+            factor *= settings.growth
+        if best is None:
+            return failed(
+                Status.NOT_CERTIFIED,
+                method,
+                f"no certified plan up to {settings.max_factor:g} x the makespan lower bound "
+                f"(last OSQP status {state.get('status')!r}; last check: {state.get('reason')})",
+                started,
+                int(state["iterations"]),  # type: ignore[call-overload]
+                solver_status=str(state.get("status")),
+            )
+        x_best = best.positions
+        for _ in range(settings.descents):
+            lower = max(factor / settings.growth, settings.first_factor)
+            if lower >= factor * 0.995 or options.remaining() < 0.5 * (
+                time.perf_counter() - started
+            ):
+                break
+            plan, _x = _attempt(problem, options, settings, x_best, lower * t_lb, state)
+            if plan is None:
+                break
+            best, x_best, factor = plan, plan.positions, lower
+    except TimeoutError:
+        if best is None:
+            return out_of_time(
+                options,
+                method,
+                started,
+                f"searching the horizon (reached {factor * t_lb:.3g} s, "
+                f"{factor:.2f} x the lower bound)",
+            )
+    return finished(
+        best,
+        method,
+        started,
+        int(state["iterations"]),  # type: ignore[call-overload]
+        guess=guess_name,
+        horizon_factor=factor,
+    )
+
+
+@register(METHOD, cost_rank=20, description="sequential convex programming (OSQP), horizon search")
+def plan_scp(problem: Problem, options: PlanOptions) -> PlanResult:
+    """SCP with the default settings; see the module docstring."""
+    return run_scp(problem, options, ScpSettings(), None, METHOD)
