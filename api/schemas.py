@@ -69,7 +69,9 @@ class MacroscopicSpec(Model):
     macroscopic: MacroscopicParams
 
 
-ComplexNumber = Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=2, max_length=2)]
+ComplexNumber = Annotated[
+    list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=2, max_length=2)
+]
 
 
 class Coefficients(Model):
@@ -82,7 +84,9 @@ class Coefficients(Model):
 class MobiusParams(Model):
     map: Literal["circle_to_line", "line_to_circle", "reciprocal", "custom"] = "circle_to_line"
     variant: Literal["exact", "paper"] = "exact"
-    magnification: Annotated[float, Field(gt=0, le=1e4, allow_inf_nan=False)] | Literal["auto"] = "auto"
+    magnification: Annotated[float, Field(gt=0, le=1e4, allow_inf_nan=False)] | Literal["auto"] = (
+        "auto"
+    )
     coefficients: Coefficients | None = None
     line_offset: Annotated[float, Field(allow_inf_nan=False, ge=-1e3, le=1e3)] = 1.0
     margin: Annotated[float, Field(ge=0, le=10, allow_inf_nan=False)] = 0.25
@@ -133,7 +137,15 @@ class PlannerSpec(Model):
 
 
 REQUEST_EXAMPLE: dict[str, Any] = {
-    "start": {"polygon": {"n": 6, "radius": 1.0, "elongation": 1.0, "orientation_deg": 0.0, "centroid": [0, 0]}},
+    "start": {
+        "polygon": {
+            "n": 6,
+            "radius": 1.0,
+            "elongation": 1.0,
+            "orientation_deg": 0.0,
+            "centroid": [0, 0],
+        }
+    },
     "target": {"mobius": {"map": "circle_to_line", "variant": "exact", "magnification": "auto"}},
     "robot": {"radius": 0.1, "max_speed": 1.0, "max_accel": 2.0},
     "obstacles": [],
@@ -173,8 +185,19 @@ PLAN_EXAMPLE: dict[str, Any] = {
     "assignment": [0, 1],
     "times": [0.0, 0.1, 0.2],
     "waypoints": [[[0.0, 0.0], [1.0, 0.0]], [[0.0, 0.1], [1.0, 0.1]], [[0.0, 0.2], [1.0, 0.2]]],
-    "metrics": {"makespan": 2.4, "path_length_sum": 4.0, "min_separation": 1.0, "makespan_lower_bound": 2.0},
-    "validation": {"ok": True, "min_separation": 1.0, "max_speed": 1.0, "max_accel": 2.0, "tracking_error": 0.001},
+    "metrics": {
+        "makespan": 2.4,
+        "path_length_sum": 4.0,
+        "min_separation": 1.0,
+        "makespan_lower_bound": 2.0,
+    },
+    "validation": {
+        "ok": True,
+        "min_separation": 1.0,
+        "max_speed": 1.0,
+        "max_accel": 2.0,
+        "tracking_error": 0.001,
+    },
     "solver": {"method": "straight", "iterations": 1, "solve_time_s": 0.002},
 }
 
@@ -187,6 +210,7 @@ class PlanResponse(BaseModel):
     id: str | None = None
     status: str
     reason: str | None = None
+    field: str | None = Field(default=None, description="the request field a non-ok status blames")
     case: int | None = None
     goals: list[list[float]] | None = None
     assignment: list[int] | None = None
@@ -198,3 +222,126 @@ class PlanResponse(BaseModel):
     certificate: dict[str, Any] | None = None
     solver: SolverReport | None = None
     details: dict[str, Any] = {}
+
+
+# --- Service-only models (POST /formations, POST /validate, GET /healthz, GET /version, errors) ---
+
+
+class FormationSecondary(BaseModel):
+    """Secondary primitives of a polygonal formation (MODEL.md section 1)."""
+
+    shaping_radii: list[float] = Field(description="(s_x, s_y) = (r*e, r/e) in m")
+    axis_ratio: float = Field(description="s_x / s_y (= e**2)")
+    angular_separation: float = Field(description="theta in rad")
+    neighbour_distances: list[float] = Field(description="d_i = |p_{i+1} - p_i| in m, shape (n,)")
+    regular: bool
+
+
+FORMATION_EXAMPLE: dict[str, Any] = {
+    "n": 4,
+    "positions": [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]],
+    "secondary": {
+        "shaping_radii": [1.0, 1.0],
+        "axis_ratio": 1.0,
+        "angular_separation": 1.5707963267948966,
+        "neighbour_distances": [1.4142135623730951] * 4,
+        "regular": True,
+    },
+}
+
+
+class FormationResponse(BaseModel):
+    """Robot positions of a polygon, shape (n, 2) m, and its secondary primitives."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [FORMATION_EXAMPLE]})
+
+    n: int
+    positions: list[list[float]]
+    secondary: FormationSecondary
+
+
+class PlanInput(Model):
+    """A plan to check: ``times`` (K+1,) s, ``waypoints`` (K+1, N, 2) m, ``goals`` (N, 2) m
+    (the last waypoint row when absent)."""
+
+    times: Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=2)]
+    waypoints: Annotated[list[Annotated[list[Point], Field(min_length=2)]], Field(min_length=2)]
+    goals: Annotated[list[Point], Field(min_length=2)] | None = None
+
+
+VALIDATE_EXAMPLE: dict[str, Any] = {
+    "request": {
+        "start": {"points": [[0.0, 0.0], [1.0, 0.0]]},
+        "target": {"points": [[0.0, 2.0], [1.0, 2.0]]},
+        "robot": {"radius": 0.1, "max_speed": 1.0, "max_accel": 2.0},
+    },
+    "plan": {
+        "times": [0.0, 1.0, 2.0, 3.0],
+        "waypoints": [
+            [[0.0, 0.0], [1.0, 0.0]],
+            [[0.0, 0.25], [1.0, 0.25]],
+            [[0.0, 1.75], [1.0, 1.75]],
+            [[0.0, 2.0], [1.0, 2.0]],
+        ],
+        "goals": [[0.0, 2.0], [1.0, 2.0]],
+    },
+}
+
+
+class ValidateRequest(Model):
+    """A request and a plan for it; the service simulates and certifies the plan."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [VALIDATE_EXAMPLE]})
+
+    request: TransformRequest
+    plan: PlanInput
+
+
+class ValidationResponse(BaseModel):
+    """The integrator's report (sim.integrator.ValidationReport) plus the exact certificate."""
+
+    model_config = ConfigDict(extra="allow")
+
+    ok: bool
+    violations: list[str] = []
+    certificate: dict[str, Any]
+
+
+class HealthResponse(BaseModel):
+    status: Literal["ok"] = "ok"
+    pool_size: int
+
+
+class VersionResponse(BaseModel):
+    version: str = Field(description="package version of formation-planner")
+    contract_version: str = Field(description="version of this contract (openapi/openapi.json)")
+    planners: list[str] = Field(description="trajectory planners, in the order 'auto' tries them")
+
+
+class FieldError(BaseModel):
+    field: str = Field(description="where, e.g. start.points[1][0]")
+    reason: str
+
+
+class ProblemDetails(BaseModel):
+    """An error (RFC 9457, media type application/problem+json)."""
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "type": "https://formation-planner.invalid/problems/invalid-input",
+                    "title": "Invalid request",
+                    "status": 422,
+                    "detail": "robot.radius: Input should be greater than 0",
+                    "errors": [{"field": "robot.radius", "reason": "Input should be greater than 0"}],
+                }
+            ]
+        }
+    )
+
+    type: str
+    title: str
+    status: int
+    detail: str
+    errors: list[FieldError] = []

@@ -1,0 +1,228 @@
+"""The HTTP service: ``create_app()`` builds the FastAPI app (``formation serve`` runs it with
+uvicorn's ``factory=True``). Planning is CPU-bound, so it runs in a process pool created in the
+app's lifespan; the event loop only waits, which keeps ``/healthz`` prompt while plans run.
+
+Routers live in ``api/routes_*.py``, one per resource; errors are mapped in ``api/errors.py``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import multiprocessing
+from collections.abc import AsyncIterator, Callable
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import asynccontextmanager
+from typing import Annotated, Any
+
+from fastapi import Depends, FastAPI, Request
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from api.errors import (
+    LimitExceededError,
+    install_error_handlers,
+    problem_response,
+    run_captured,
+    unwrap,
+)
+from api.schemas import CONTRACT_VERSION
+from api.settings import Settings, get_settings
+from planner.errors import TimeLimitError
+
+log = logging.getLogger(__name__)
+
+
+def _warm_worker() -> None:
+    """Import the pipeline once per planning process so the first request does not pay for it."""
+    import api.runner  # noqa: F401
+    import sim.integrator  # noqa: F401
+    from planner.trajectory import load_planners
+
+    load_planners()
+
+
+def _noop() -> None:
+    return None
+
+
+class PlanningPool:
+    """A process pool for CPU-bound work with a wall-clock limit per call.
+
+    Workers are started with ``spawn`` (forking a process that runs an event loop and threads is
+    unsafe). A call past its limit is answered at once; its worker finishes in the background (the
+    planner honours its own time limit). If every worker is stuck on abandoned calls, or a worker
+    died, the pool is replaced.
+    """
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._abandoned: set[Future[Any]] = set()
+        self._executor = self._new_executor()
+
+    def _new_executor(self) -> ProcessPoolExecutor:
+        context = multiprocessing.get_context("spawn")
+        return ProcessPoolExecutor(
+            max_workers=self.size, mp_context=context, initializer=_warm_worker
+        )
+
+    def warm_up(self) -> None:
+        """Start every worker now (without waiting for them)."""
+        for _ in range(self.size):
+            self._executor.submit(_noop)
+
+    async def run(self, fn: Callable[[Any], Any], payload: Any, timeout_s: float) -> Any:
+        """``fn(payload)`` in a worker; raises what ``fn`` raised, TimeLimitError after
+        ``timeout_s`` seconds, BrokenProcessPool if the worker died (the pool is then replaced)."""
+        try:
+            future = self._executor.submit(run_captured, fn, payload)
+        except (BrokenProcessPool, RuntimeError):
+            self._replace("the pool was broken")
+            future = self._executor.submit(run_captured, fn, payload)
+        try:
+            outcome = await asyncio.wait_for(asyncio.wrap_future(future), timeout_s)
+        except TimeoutError:
+            self._abandon(future)
+            raise TimeLimitError(
+                f"no answer within {timeout_s:g} s (the time limit plus the service's grace)"
+            ) from None
+        except BrokenProcessPool:
+            self._replace("a planning process died")
+            raise
+        return unwrap(outcome)
+
+    def _abandon(self, future: Future[Any]) -> None:
+        # wait_for cancelled the asyncio wrapper; a queued call is dropped, a running one is not.
+        if future.done():
+            return
+        self._abandoned.add(future)
+        future.add_done_callback(self._abandoned.discard)
+        running = sum(1 for f in self._abandoned if f.running())
+        log.warning("a call ran past its limit (%d of %d workers abandoned)", running, self.size)
+        if running >= self.size:
+            self._replace("every worker was stuck past its time limit")
+
+    def _replace(self, why: str) -> None:
+        log.warning("replacing the planning pool: %s", why)
+        old = self._executor
+        self._executor = self._new_executor()
+        self._abandoned.clear()
+        _terminate(old)
+
+    def shutdown(self) -> None:
+        _terminate(self._executor)
+
+
+def _terminate(executor: ProcessPoolExecutor) -> None:
+    processes = list(getattr(executor, "_processes", {}).values())
+    executor.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+
+
+def get_pool(request: Request) -> PlanningPool:
+    return request.app.state.pool  # type: ignore[no-any-return]
+
+
+PoolDep = Annotated[PlanningPool, Depends(get_pool)]
+
+
+class BodyLimitMiddleware:
+    """Answer 413 for a body past ``max_body_bytes``: the declared Content-Length first, then the
+    bytes actually received (a chunked body has no Content-Length)."""
+
+    def __init__(self, app: ASGIApp, settings: Settings) -> None:
+        self.app = app
+        self.limit = settings.max_body_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        headers = dict(scope.get("headers") or [])
+        declared = headers.get(b"content-length")
+        if declared is not None and declared.isdigit() and int(declared) > self.limit:
+            await self._too_large(scope, receive, send, int(declared))
+            return
+        chunks: list[bytes] = []
+        size = 0
+        more = True
+        while more:
+            message = await receive()
+            if message["type"] != "http.request":
+                break
+            chunk = message.get("body", b"")
+            size += len(chunk)
+            if size > self.limit:
+                await self._too_large(scope, receive, send, size, at_least=True)
+                return
+            chunks.append(chunk)
+            more = message.get("more_body", False)
+        body = b"".join(chunks)
+        replayed = False
+
+        async def replay() -> Message:
+            nonlocal replayed
+            if not replayed:
+                replayed = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            return await receive()
+
+        await self.app(scope, replay, send)
+
+    async def _too_large(
+        self, scope: Scope, receive: Receive, send: Send, size: int, at_least: bool = False
+    ) -> None:
+        got = f"at least {size}" if at_least else str(size)
+        reason = f"at most {self.limit} bytes (FORMATION_MAX_BODY_BYTES), got {got}"
+        response = problem_response(
+            413, "limit-exceeded", "Limit exceeded", f"body: {reason}",
+            [{"field": "body", "reason": reason}],
+        )  # fmt: skip
+        await response(scope, receive, send)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The service. ``settings`` (default :func:`get_settings`) also overrides the dependency."""
+    from api import routes_formations, routes_meta, routes_transform, routes_validate
+
+    settings = settings or get_settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        pool = PlanningPool(settings.pool_size)
+        pool.warm_up()
+        app.state.pool = pool
+        log.info("planning pool of %d processes started", settings.pool_size)
+        try:
+            yield
+        finally:
+            pool.shutdown()
+
+    app = FastAPI(
+        title="Formation planner",
+        version=CONTRACT_VERSION,
+        summary="Collision-free, certified transformations of robot swarm formations.",
+        description=(
+            "One JSON contract (shared/CONTRACT.md) for every way in. Invalid requests answer "
+            "4xx `application/problem+json` naming the field; a well-formed request with no safe "
+            "plan answers 200 with a non-ok `status` and a `reason`."
+        ),
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.dependency_overrides[get_settings] = lambda: settings
+    app.add_middleware(BodyLimitMiddleware, settings=settings)
+    install_error_handlers(app)
+
+    app.include_router(routes_transform.router)
+    app.include_router(routes_formations.router)
+    app.include_router(routes_validate.router)
+    app.include_router(routes_meta.router)
+    # --- Batch jobs: the /jobs router goes here (one include_router line). ---
+    # app.include_router(routes_jobs.router)
+    return app
+
+
+__all__ = ["LimitExceededError", "PlanningPool", "PoolDep", "create_app", "get_pool"]

@@ -1,0 +1,85 @@
+"""Service configuration from the environment (``FORMATION_*``), with embedded defaults so that
+``formation serve`` needs nothing else. Handlers receive it through the :data:`SettingsDep`
+dependency, which tests override with ``app.dependency_overrides[get_settings]``."""
+
+from __future__ import annotations
+
+import os
+from functools import lru_cache
+from typing import Annotated
+
+from fastapi import Depends
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from api.errors import LimitExceededError
+from api.schemas import TransformRequest
+
+
+def _cpu_count() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+class Settings(BaseSettings):
+    """Limits and sizes of the service; every field can be set as ``FORMATION_<NAME>``."""
+
+    model_config = SettingsConfigDict(env_prefix="FORMATION_", extra="ignore")
+
+    max_robots: int = Field(
+        default=1000, ge=2, description="largest swarm (start/target/polygon n)"
+    )
+    max_time_limit_s: float = Field(
+        default=60.0, gt=0, description="longest planner.time_limit_s a request may ask for (s)"
+    )
+    max_body_bytes: int = Field(default=5 * 1024 * 1024, ge=1024, description="largest body (B)")
+    pool_size: int = Field(
+        default_factory=_cpu_count, ge=1, description="planning processes per server worker"
+    )
+    request_grace_s: float = Field(
+        default=5.0, ge=0, description="extra wall-clock time past time_limit_s before answering"
+    )
+    validate_time_limit_s: float = Field(
+        default=60.0, gt=0, description="wall-clock limit of POST /validate and /formations (s)"
+    )
+
+
+@lru_cache
+def get_settings() -> Settings:
+    """The process-wide settings, read from the environment once."""
+    return Settings()
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+
+
+def _count(spec: object) -> tuple[str, int] | None:
+    """(field, robots) of a start/target spec that fixes a number of robots, else None."""
+    points = getattr(spec, "points", None)
+    if points is not None:
+        return "points", len(points)
+    polygon = getattr(spec, "polygon", None)
+    if polygon is not None:
+        return "polygon.n", int(polygon.n)
+    return None
+
+
+def enforce_robot_limit(n: int, field: str, settings: Settings) -> None:
+    """Raise LimitExceededError if ``n`` robots is past ``settings.max_robots``."""
+    if n > settings.max_robots:
+        raise LimitExceededError(
+            field, f"at most {settings.max_robots} robots (FORMATION_MAX_ROBOTS), got {n}"
+        )
+
+
+def enforce_limits(request: TransformRequest, settings: Settings, prefix: str = "") -> None:
+    """Raise LimitExceededError naming the field and the limit (robots, time limit)."""
+    for name in ("start", "target"):
+        counted = _count(getattr(request, name))
+        if counted is not None:
+            enforce_robot_limit(counted[1], f"{prefix}{name}.{counted[0]}", settings)
+    limit = request.planner.time_limit_s
+    if limit > settings.max_time_limit_s:
+        raise LimitExceededError(
+            f"{prefix}planner.time_limit_s",
+            f"at most {settings.max_time_limit_s:g} s (FORMATION_MAX_TIME_LIMIT_S), got {limit:g}",
+        )
