@@ -1,0 +1,340 @@
+"""Closed-loop validation of a plan: every robot a double integrator tracking the waypoints.
+
+This is the simulation check of MODEL.md section 7, independent of the certificate: it integrates
+``x'' = sat(a_ff + kp*(r - x) + kd*(v_ref - v))`` for each robot at a step much finer than the
+waypoints and measures what a real (acceleration-limited) robot would do. It checks two things:
+
+* the **reference** itself (the plan's piecewise-linear motion), sampled at the fine step *and* at
+  every waypoint time, so that between two consecutive samples motion is exactly linear and the
+  closed-form closest approach of :func:`planner.geometry.closest_approach` is exact. This is what
+  catches a plan that collides only between two waypoints;
+* the **tracked** trajectory, whose separation may dip slightly below the reference's because of
+  tracking error.
+
+Tolerance policy (the ``ok`` flag): the reference must keep every pair at least ``2R`` apart (up to
+a relative ``1e-6`` of round-off) and every robot at least ``R`` from every obstacle; the tracked
+trajectory must keep ``2R * (1 - 1e-3)`` and ``R * (1 - 1e-3)``. Speed is judged on the plan
+(``max_speed * (1 + 1e-6)``); the tracked speed and the commanded acceleration are reported, and the
+fraction of steps where the acceleration command was saturated is reported rather than hidden.
+The plan must start at the starts and end at the goals, and every robot must be within
+``arrive_tol`` of its goal after a short settle time.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from planner.geometry import (
+    closest_approach,
+    point_segment_distance,
+    points_in_convex,
+    segment_polygon_distance,
+)
+from planner.problem import Obstacle, Plan, Problem
+
+logger = logging.getLogger(__name__)
+
+#: Relative round-off slack on the plan (reference) checks.
+REF_TOL = 1e-6
+#: Relative slack on the tracked trajectory's separation and clearance.
+TRACK_TOL = 1e-3
+#: Largest number of integration steps; ``dt`` is enlarged to respect it.
+MAX_STEPS = 20_000
+#: Steps per chunk of trajectory kept in memory while checking separation.
+CHUNK = 64
+#: Swarms up to this size check every pair; larger ones prune with a k-d tree per chunk.
+ALL_PAIRS_MAX_N = 60
+
+
+@dataclass(frozen=True)
+class ValidationReport:
+    """Outcome of :func:`simulate_plan`. Distances in m, speeds in m/s, accelerations in m/s^2."""
+
+    ok: bool
+    tracking_error: float
+    min_separation: float
+    reference_min_separation: float
+    min_clearance: float
+    reference_min_clearance: float
+    max_speed: float
+    plan_max_speed: float
+    max_accel: float
+    saturated_fraction: float
+    arrived: bool
+    final_goal_error: float
+    goal_error: float
+    start_error: float
+    dt: float
+    steps: int
+    settle_time: float
+    violations: tuple[str, ...]
+
+    def to_dict(self) -> dict[str, object]:
+        """A JSON-ready dict (``inf`` clearance becomes ``None``)."""
+        d = asdict(self)
+        d["violations"] = list(self.violations)
+        for key, value in d.items():
+            if isinstance(value, float) and not math.isfinite(value):
+                d[key] = None
+        return d
+
+
+def _reference(plan: Plan, t: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+    """Reference positions (M, N, 2) and segment velocities (M, N, 2) at times ``t`` (M,)."""
+    times = plan.times
+    pos = plan.positions
+    seg = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    t0 = times[seg]
+    dur = times[seg + 1] - t0
+    vel = (pos[seg + 1] - pos[seg]) / dur[:, None, None]
+    tau = np.clip(t - t0, 0.0, dur)
+    ref = pos[seg] + tau[:, None, None] * vel
+    after = t >= times[-1]
+    ref[after] = pos[-1]
+    vel[after] = 0.0
+    before = t <= times[0]
+    ref[before] = pos[0]
+    vel[before] = 0.0
+    return ref, vel
+
+
+def _candidate_pairs(x: NDArray[np.float64]) -> NDArray[np.intp]:
+    """Pairs (P, 2) that can realise the smallest distance over samples ``x`` (L, N, 2).
+
+    The minimum over the chunk is at most the smallest distance at its first sample, d0; a pair
+    can get below d0 only if its first-sample distance is within d0 + twice the largest excursion.
+    Excursions are measured relative to the swarm's mean displacement, which leaves every pair
+    distance unchanged, so a swarm translating together prunes as well as one at rest.
+    """
+    n = x.shape[1]
+    if n <= ALL_PAIRS_MAX_N:
+        return np.stack(np.triu_indices(n, 1), axis=1)
+    first = x[0]
+    tree = cKDTree(first)
+    d_nn, _ = tree.query(first, k=2)
+    d0 = float(d_nn[:, 1].min())
+    disp = x - first[None]
+    disp -= disp.mean(axis=1, keepdims=True)
+    excursion = float(np.linalg.norm(disp, axis=2).max())
+    return tree.query_pairs(d0 + 2.0 * excursion + 1e-12, output_type="ndarray")
+
+
+def min_pair_distance(x: NDArray[np.float64]) -> tuple[float, tuple[int, int, int] | None]:
+    """Smallest pair distance over samples ``x`` (L, N, 2), motion linear between samples.
+
+    Returns (distance m, (sample index, i, j)) or (inf, None) for fewer than two robots.
+    """
+    if x.shape[1] < 2:
+        return math.inf, None
+    pairs = _candidate_pairs(x)
+    if len(pairs) == 0:
+        return math.inf, None
+    i, j = pairs[:, 0], pairs[:, 1]
+    rel = x[:, i] - x[:, j]  # (L, P, 2)
+    if x.shape[0] == 1:
+        d = np.linalg.norm(rel[0], axis=1)[None]
+    else:
+        d0 = rel[:-1].reshape(-1, 2)
+        dv = (rel[1:] - rel[:-1]).reshape(-1, 2)
+        d = closest_approach(d0, dv).reshape(x.shape[0] - 1, len(pairs))
+    flat = int(np.argmin(d))
+    k, p = divmod(flat, d.shape[1])
+    return float(d[k, p]), (k, int(i[p]), int(j[p]))
+
+
+def _point_polygon_distance(p: NDArray[np.float64], vertices: NDArray[np.float64]) -> NDArray:
+    """Distance from points (M, 2) to a convex polygon (V, 2); zero inside."""
+    v1 = np.roll(vertices, -1, axis=0)
+    d = point_segment_distance(p[:, None, :], vertices[None], v1[None]).min(axis=1)
+    return np.where(points_in_convex(p, vertices), 0.0, d)
+
+
+def min_obstacle_clearance(x: NDArray[np.float64], obstacles: tuple[Obstacle, ...]) -> float:
+    """Smallest robot-centre-to-obstacle distance over samples ``x`` (L, N, 2), linear between.
+
+    Robots whose first-sample distance minus their excursion cannot beat the best bound are
+    skipped, so large swarms far from the walls are cheap.
+    """
+    if not obstacles:
+        return math.inf
+    first = x[0]
+    excursion = np.linalg.norm(x - first[None], axis=2).max(axis=0)  # (N,)
+    best = math.inf
+    for obstacle in obstacles:
+        d0 = _point_polygon_distance(first, obstacle.vertices)
+        bound = float((d0 + excursion).min())
+        cand = np.flatnonzero(d0 - excursion <= bound)
+        if x.shape[0] == 1:
+            best = min(best, float(d0[cand].min()))
+            continue
+        a = x[:-1, cand].reshape(-1, 2)
+        b = x[1:, cand].reshape(-1, 2)
+        best = min(best, float(segment_polygon_distance(a, b, obstacle.vertices).min()))
+    return best
+
+
+def _sample_times(plan: Plan, dt: float, t_end: float) -> NDArray[np.float64]:
+    """The fine grid plus every waypoint time, so motion is linear between samples."""
+    t0 = float(plan.times[0])
+    steps = int(math.ceil((t_end - t0) / dt))
+    grid = t0 + dt * np.arange(steps + 1)
+    return np.unique(np.concatenate([grid, plan.times]))
+
+
+def simulate_plan(
+    problem: Problem,
+    plan: Plan,
+    *,
+    dt: float | None = None,
+    kp: float = 25.0,
+    kd: float = 10.0,
+    accel_factor: float = 1.0,
+    settle_time: float | None = None,
+    arrive_tol: float | None = None,
+) -> ValidationReport:
+    """Track ``plan`` with one PD-controlled double integrator per robot and check the result.
+
+    Args:
+        problem: starts/goals (N, 2) m, robot radius and limits, convex obstacles.
+        plan: ``times`` (K+1,) s and ``positions`` (K+1, N, 2) m, linear in between.
+        dt: integration step in s; default ``min segment duration / 20``, enlarged so that the
+            run takes at most :data:`MAX_STEPS` steps.
+        kp, kd: PD gains on position (1/s^2) and velocity (1/s) error; the defaults are critically
+            damped with natural frequency 5 rad/s. The feedforward is the segment's reference
+            velocity; the acceleration feedforward is zero (the reference is piecewise linear).
+        accel_factor: the command is saturated at ``accel_factor * max_accel`` (norm).
+        settle_time: extra simulated time after the plan ends (default ``8 / sqrt(kp)`` s).
+        arrive_tol: arrival tolerance in m (default ``0.05 * R``).
+
+    Returns:
+        A :class:`ValidationReport`; ``ok`` follows the tolerance policy of the module docstring.
+    """
+    r = problem.robot.radius
+    n = problem.n
+    violations: list[str] = []
+    if plan.positions.shape[1:] != problem.starts.shape:
+        raise ValueError(f"plan has {plan.positions.shape[1]} robots, problem has {problem.n}")
+    settle = 8.0 / math.sqrt(kp) if settle_time is None else float(settle_time)
+    tol = 0.05 * r if arrive_tol is None else float(arrive_tol)
+    t0, t_plan = float(plan.times[0]), float(plan.times[-1])
+    t_end = t_plan + settle
+    if dt is None:
+        dt = float(np.diff(plan.times).min()) / 20.0
+    dt = max(float(dt), (t_end - t0) / MAX_STEPS)
+    times = _sample_times(plan, dt, t_end)
+    a_lim = accel_factor * problem.robot.max_accel
+
+    start_err = float(np.linalg.norm(plan.positions[0] - problem.starts, axis=1).max())
+    goal_err = float(np.linalg.norm(plan.positions[-1] - problem.goals, axis=1).max())
+    if start_err > 1e-6:
+        violations.append(f"first waypoint is {start_err:.3g} m from the starts")
+    if goal_err > 1e-6:
+        violations.append(f"last waypoint is {goal_err:.3g} m from the goals")
+    seg_speed = (
+        np.linalg.norm(np.diff(plan.positions, axis=0), axis=2) / np.diff(plan.times)[:, None]
+    )
+    plan_vmax = float(seg_speed.max())
+    if plan_vmax > problem.robot.max_speed * (1.0 + REF_TOL):
+        k, i = np.unravel_index(int(np.argmax(seg_speed)), seg_speed.shape)
+        violations.append(
+            f"plan speed {plan_vmax:.4g} m/s (robot {i}, segment {k}) exceeds max_speed "
+            f"{problem.robot.max_speed:.4g}"
+        )
+
+    x = plan.positions[0].astype(float).copy()
+    v = np.zeros_like(x)
+    track_err = 0.0
+    sep_track = sep_ref = math.inf
+    clear_track = clear_ref = math.inf
+    worst_ref: tuple[float, int, int] | None = None
+    vmax = amax = 0.0
+    saturated = 0
+    prev_x = x.copy()
+    prev_ref = plan.positions[0].astype(float).copy()
+    steps = len(times) - 1
+    chunk = CHUNK
+    if n > ALL_PAIRS_MAX_N:
+        # Keep each chunk's excursion near R so the k-d tree pruning stays tight.
+        chunk = int(np.clip(r / max(plan_vmax * dt, 1e-12), 4, CHUNK))
+    for c0 in range(0, steps, chunk):
+        c1 = min(c0 + chunk, steps)
+        ref, vel = _reference(plan, times[c0 + 1 : c1 + 1])
+        xs = np.empty_like(ref)
+        for s in range(c1 - c0):
+            h = times[c0 + s + 1] - times[c0 + s]
+            a = kp * (ref[s] - x) + kd * (vel[s] - v)
+            norm = np.linalg.norm(a, axis=1)
+            over = norm > a_lim
+            if over.any():
+                saturated += int(over.sum())
+                a[over] *= (a_lim / norm[over])[:, None]
+                norm = np.minimum(norm, a_lim)
+            amax = max(amax, float(norm.max()))
+            # Semi-implicit Euler: exact enough at h << 1/sqrt(kp), and it does not gain energy.
+            v = v + h * a
+            x = x + h * v
+            xs[s] = x
+            vmax = max(vmax, float(np.linalg.norm(v, axis=1).max()))
+        track_err = max(track_err, float(np.linalg.norm(xs - ref, axis=2).max()))
+        path_x = np.concatenate([prev_x[None], xs])
+        path_r = np.concatenate([prev_ref[None], ref])
+        d, _ = min_pair_distance(path_x)
+        sep_track = min(sep_track, d)
+        d, where = min_pair_distance(path_r)
+        if d < sep_ref:
+            sep_ref = d
+            if where is not None:
+                worst_ref = (float(times[c0 + where[0]]), where[1], where[2])
+        if problem.obstacles:
+            clear_track = min(clear_track, min_obstacle_clearance(path_x, problem.obstacles))
+            clear_ref = min(clear_ref, min_obstacle_clearance(path_r, problem.obstacles))
+        prev_x, prev_ref = xs[-1].copy(), ref[-1].copy()
+
+    if sep_ref < 2.0 * r * (1.0 - REF_TOL) and worst_ref is not None:
+        t_hit, i, j = worst_ref
+        violations.append(
+            f"plan brings robots {i} and {j} to {sep_ref:.4g} m (< 2R = {2 * r:.4g} m) "
+            f"near t = {t_hit:.4g} s"
+        )
+    if sep_track < 2.0 * r * (1.0 - TRACK_TOL):
+        violations.append(f"tracked robots come {sep_track:.4g} m apart (< 2R = {2 * r:.4g} m)")
+    if clear_ref < r * (1.0 - REF_TOL):
+        violations.append(f"plan brings a robot {clear_ref:.4g} m from an obstacle (< R = {r:.4g})")
+    if clear_track < r * (1.0 - TRACK_TOL):
+        violations.append(f"tracked robot comes {clear_track:.4g} m from an obstacle (< R)")
+    final_err = float(np.linalg.norm(x - problem.goals, axis=1).max())
+    arrived = final_err <= tol and goal_err <= 1e-6
+    if final_err > tol:
+        late = int(np.sum(np.linalg.norm(x - problem.goals, axis=1) > tol))
+        violations.append(
+            f"{late} of {n} robots are more than {tol:.3g} m from their goals after a "
+            f"{settle:.3g} s settle (worst {final_err:.3g} m)"
+        )
+    report = ValidationReport(
+        ok=not violations,
+        tracking_error=track_err,
+        min_separation=sep_track,
+        reference_min_separation=sep_ref,
+        min_clearance=clear_track,
+        reference_min_clearance=clear_ref,
+        max_speed=vmax,
+        plan_max_speed=plan_vmax,
+        max_accel=amax,
+        saturated_fraction=saturated / max(1, steps * n),
+        arrived=arrived,
+        final_goal_error=final_err,
+        goal_error=goal_err,
+        start_error=start_err,
+        dt=dt,
+        steps=steps,
+        settle_time=settle,
+        violations=tuple(violations),
+    )
+    logger.debug("simulate_plan: %d robots, %d steps, ok=%s", n, steps, report.ok)
+    return report
