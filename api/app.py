@@ -20,6 +20,7 @@ from fastapi import Depends, FastAPI, Request
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api.errors import (
+    PROBLEM_JSON,
     LimitExceededError,
     install_error_handlers,
     problem_response,
@@ -83,9 +84,7 @@ class PlanningPool:
             outcome = await asyncio.wait_for(asyncio.wrap_future(future), timeout_s)
         except TimeoutError:
             self._abandon(future)
-            raise TimeLimitError(
-                f"no answer within {timeout_s:g} s (the time limit plus the service's grace)"
-            ) from None
+            raise TimeLimitError(f"no answer within {timeout_s:g} s") from None
         except BrokenProcessPool:
             self._replace("a planning process died")
             raise
@@ -183,6 +182,26 @@ class BodyLimitMiddleware:
         await response(scope, receive, send)
 
 
+def _problem_only_openapi(app: FastAPI) -> Callable[[], dict[str, Any]]:
+    """``app.openapi`` with error answers documented as problem+json only (FastAPI also lists
+    application/json for every ``responses=`` entry that has a model)."""
+    build = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            document = build()
+            for path in document.get("paths", {}).values():
+                for operation in path.values():
+                    for code, answer in operation.get("responses", {}).items():
+                        content = answer.get("content", {})
+                        if code.startswith("4") and PROBLEM_JSON in content:
+                            content.pop("application/json", None)
+            app.openapi_schema = document
+        return app.openapi_schema
+
+    return openapi
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service. ``settings`` (default :func:`get_settings`) also overrides the dependency."""
     from api import routes_formations, routes_meta, routes_transform, routes_validate
@@ -222,6 +241,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(routes_meta.router)
     # --- Batch jobs: the /jobs router goes here (one include_router line). ---
     # app.include_router(routes_jobs.router)
+    app.openapi = _problem_only_openapi(app)  # type: ignore[method-assign]
     return app
 
 

@@ -13,6 +13,7 @@ import json
 import logging
 import math
 from collections.abc import Callable
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,6 +61,8 @@ ERROR_TABLE: dict[type[BaseException], ErrorMapping] = {
     SolverError: ErrorMapping(503, "solver-error", "A numerical solver failed", "solver_error"),
     TimeLimitError: ErrorMapping(503, "time-limit", "Time limit reached", "time_limit"),
     PlannerError: ErrorMapping(422, "planner-error", "The planner rejected the request"),
+    # Not the request's fault: a planning process died (the pool is replaced); retrying is safe.
+    BrokenProcessPool: ErrorMapping(503, "unavailable", "A planning process died; retry"),
 }
 UNEXPECTED = ErrorMapping(422, "unprocessable", "The request could not be processed")
 

@@ -12,6 +12,7 @@ from api.errors import PROBLEM_RESPONSES, plan_for_error
 from api.runner import run_request
 from api.schemas import PlanResponse, TransformRequest
 from api.settings import Settings, SettingsDep, enforce_limits
+from planner.errors import TimeLimitError
 
 log = logging.getLogger(__name__)
 
@@ -28,6 +29,13 @@ async def plan_request(
     timeout_s = request.planner.time_limit_s + settings.request_grace_s
     try:
         return await pool.run(run_request, request.model_dump(), timeout_s)  # type: ignore[no-any-return]
+    except TimeLimitError as exc:
+        reason = (
+            f"no plan within planner.time_limit_s = {request.planner.time_limit_s:g} s "
+            f"(+ {settings.request_grace_s:g} s grace): {exc}; allow more time or simplify"
+        )
+        log.info("answering time_limit: %s", reason)
+        return {"status": "time_limit", "reason": reason, "field": "planner.time_limit_s"}
     except Exception as exc:
         plan = plan_for_error(exc)
         if plan is None:
