@@ -334,7 +334,9 @@ class ProblemDetails(BaseModel):
                     "title": "Invalid request",
                     "status": 422,
                     "detail": "robot.radius: Input should be greater than 0",
-                    "errors": [{"field": "robot.radius", "reason": "Input should be greater than 0"}],
+                    "errors": [
+                        {"field": "robot.radius", "reason": "Input should be greater than 0"}
+                    ],
                 }
             ]
         }
