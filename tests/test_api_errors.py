@@ -1,0 +1,308 @@
+"""The service's answers to invalid, oversized and infeasible requests, through FastAPI's
+TestClient with the lifespan running (so the planning pool is real). No answer is ever a 500."""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from api.app import create_app, get_pool
+from api.settings import Settings, get_settings
+from tests.requests import INVALID, POLYGON_TO_LINE, polygon, request
+
+PROBLEM = "application/problem+json"
+SETTINGS = Settings(pool_size=2, max_robots=1000, max_time_limit_s=60, max_body_bytes=1 << 20)
+
+
+@pytest.fixture(scope="module")
+def client() -> Iterator[TestClient]:
+    with TestClient(create_app(SETTINGS)) as c:
+        yield c
+
+
+def assert_problem(response: Any, status: int | tuple[int, ...], field: str) -> dict[str, Any]:
+    statuses = status if isinstance(status, tuple) else (status,)
+    assert response.status_code in statuses, response.text
+    assert response.headers["content-type"].startswith(PROBLEM)
+    body = response.json()
+    assert set(body) >= {"type", "title", "status", "detail", "errors"}
+    assert body["status"] == response.status_code
+    fields = [e["field"] for e in body["errors"]]
+    assert field in fields, (field, body)
+    assert field in body["detail"]
+    return body
+
+
+@pytest.mark.parametrize(("req", "field"), INVALID, ids=[f for _, f in INVALID])
+def test_invalid_request_names_the_field(client: TestClient, req: dict, field: str) -> None:
+    assert_problem(client.post("/transform", json=req), (413, 422), field)
+
+
+def post_raw(client: TestClient, body: bytes, path: str = "/transform") -> Any:
+    return client.post(path, content=body, headers={"content-type": "application/json"})
+
+
+def test_nan_in_a_raw_body(client: TestClient) -> None:
+    body = b'{"start": {"points": [[0, 0], [NaN, 0]]}, "target": {"points": [[0, 2], [1, 2]]}}'
+    assert_problem(post_raw(client, body), 422, "start.points[1][0]")
+
+
+def test_infinity_in_robot_limits(client: TestClient) -> None:
+    body = (
+        b'{"start": {"polygon": {"n": 6, "radius": 1}}, "target": {"mobius": {}},'
+        b' "robot": {"radius": 0.1, "max_speed": Infinity}}'
+    )
+    assert_problem(post_raw(client, body), 422, "robot.max_speed")
+
+
+def test_malformed_json_is_400(client: TestClient) -> None:
+    body = assert_problem(post_raw(client, b'{"start": {"points": [[0, 0],'), 400, "body")
+    assert "malformed JSON" in body["detail"]
+
+
+def test_wrong_shape(client: TestClient) -> None:
+    req = request({"points": [[0, 0, 1], [1, 0]]}, {"points": [[0, 2], [1, 2]]})
+    assert_problem(client.post("/transform", json=req), 422, "start.points[0]")
+
+
+def test_wrong_body_type(client: TestClient) -> None:
+    assert_problem(client.post("/transform", json=[1, 2, 3]), 422, "body")
+
+
+def test_too_many_robots_names_the_limit(client: TestClient) -> None:
+    req = request(polygon(1001, 100.0), {"mobius": {}})
+    body = assert_problem(client.post("/transform", json=req), 413, "start.polygon.n")
+    assert "1000" in body["detail"] and "FORMATION_MAX_ROBOTS" in body["detail"]
+
+
+def test_too_many_target_points(client: TestClient) -> None:
+    pts = [[float(i), 0.0] for i in range(1001)]
+    req = request({"points": pts}, {"points": [[x, 5.0] for x, _ in pts]})
+    body = assert_problem(client.post("/transform", json=req), 413, "start.points")
+    assert "1000" in body["detail"]
+
+
+def test_time_limit_too_long(client: TestClient) -> None:
+    req = {**POLYGON_TO_LINE, "planner": {"time_limit_s": 61}}
+    body = assert_problem(client.post("/transform", json=req), 413, "planner.time_limit_s")
+    assert "60" in body["detail"]
+
+
+def test_body_too_large_by_content_length(client: TestClient) -> None:
+    body = assert_problem(post_raw(client, b" " * (SETTINGS.max_body_bytes + 1)), 413, "body")
+    assert str(SETTINGS.max_body_bytes) in body["detail"]
+
+
+def test_body_too_large_when_chunked(client: TestClient) -> None:
+    def chunks() -> Iterator[bytes]:
+        for _ in range(3):
+            yield b" " * (SETTINGS.max_body_bytes // 2)
+
+    response = client.post(
+        "/transform", content=chunks(), headers={"content-type": "application/json"}
+    )
+    assert "content-length" not in response.request.headers
+    assert_problem(response, 413, "body")
+
+
+def test_singular_mobius_map(client: TestClient) -> None:
+    coefficients = {"a": [1, 0], "b": [1, 0], "c": [1, 0], "d": [1, 0]}
+    req = request(polygon(6), {"mobius": {"map": "custom", "coefficients": coefficients}})
+    assert_problem(client.post("/transform", json=req), 422, "target.mobius.coefficients")
+
+
+def test_robot_on_the_pole(client: TestClient) -> None:
+    # n=2, r=1, orientation 0 puts robot 1 at z = -1, the pole of w = z / (z + 1).
+    coefficients = {"a": [1, 0], "b": [0, 0], "c": [1, 0], "d": [1, 0]}
+    req = request(polygon(2), {"mobius": {"map": "custom", "coefficients": coefficients}})
+    body = assert_problem(client.post("/transform", json=req), 422, "start[1]")
+    assert "pole" in body["detail"]
+
+
+def test_goals_closer_than_2r(client: TestClient) -> None:
+    req = request({"points": [[0, 0], [1, 0]]}, {"points": [[0, 2], [0.15, 2]]})
+    body = assert_problem(client.post("/transform", json=req), 422, "target")
+    assert "2R" in body["detail"]
+
+
+def test_radius_not_positive(client: TestClient) -> None:
+    req = {**POLYGON_TO_LINE, "robot": {"radius": -0.1}}
+    assert_problem(client.post("/transform", json=req), 422, "robot.radius")
+
+
+def test_unknown_field(client: TestClient) -> None:
+    req = copy.deepcopy(POLYGON_TO_LINE)
+    req["planner"]["colour"] = "red"
+    assert_problem(client.post("/transform", json=req), 422, "planner.colour")
+
+
+def test_goals_inside_an_obstacle_is_a_status(client: TestClient) -> None:
+    req = request({"points": [[0, 0], [1, 0]]}, {"points": [[0, 2], [1, 2]]})
+    req["obstacles"] = [{"polygon": [[-1, 1.5], [2, 1.5], [2, 3], [-1, 3]]}]
+    response = client.post("/transform", json=req)
+    assert response.status_code == 200
+    plan = response.json()
+    assert plan["status"] != "ok" and plan["reason"]
+    assert "obstacle" in plan["reason"]
+
+
+def test_corridor_narrower_than_2r_is_a_status(client: TestClient) -> None:
+    # A gap of 0.15 m between two walls; the robots (2R = 0.2 m) must pass it.
+    walls = [
+        {"polygon": [[-0.5, 0.075], [0.5, 0.075], [0.5, 5], [-0.5, 5]]},
+        {"polygon": [[-0.5, -5], [0.5, -5], [0.5, -0.075], [-0.5, -0.075]]},
+    ]
+    req = request(
+        {"points": [[-1.5, 0], [-1.5, 0.3]]}, {"points": [[1.5, 0], [1.5, 0.3]]}, time_limit_s=5
+    )
+    req["obstacles"] = walls
+    response = client.post("/transform", json=req)
+    assert response.status_code == 200
+    plan = response.json()
+    assert plan["status"] != "ok" and plan["reason"]
+
+
+def test_time_limit_answers_a_status(client: TestClient) -> None:
+    app = client.app
+    app.dependency_overrides[get_settings] = lambda: SETTINGS.model_copy(
+        update={"request_grace_s": 0.0}
+    )
+    try:
+        req = {**POLYGON_TO_LINE, "planner": {"time_limit_s": 0.001}}
+        response = client.post("/transform", json=req)
+    finally:
+        app.dependency_overrides[get_settings] = lambda: SETTINGS
+    assert response.status_code == 200
+    plan = response.json()
+    assert plan["status"] == "time_limit"
+    assert "planner.time_limit_s" in plan["reason"]
+
+
+def test_unexpected_error_is_not_a_500() -> None:
+    class Exploding:
+        size = 1
+
+        async def run(self, *args: Any) -> Any:
+            raise RuntimeError("boom")
+
+    app = create_app(SETTINGS)
+    app.dependency_overrides[get_pool] = lambda: Exploding()
+    plain = TestClient(app, raise_server_exceptions=False)  # no lifespan: no pool needed
+    response = plain.post("/transform", json=POLYGON_TO_LINE)
+    assert response.status_code != 500 and 400 <= response.status_code < 500
+    assert response.headers["content-type"].startswith(PROBLEM)
+    assert "RuntimeError: boom" in response.json()["detail"]
+
+
+def test_unknown_path_and_method_are_problems(client: TestClient) -> None:
+    assert client.get("/nowhere").headers["content-type"].startswith(PROBLEM)
+    response = client.get("/transform")
+    assert response.status_code == 405
+    assert response.headers["content-type"].startswith(PROBLEM)
+
+
+# --- /formations, /validate, /healthz, /version --------------------------------------------
+
+
+def test_formations_positions_and_secondary(client: TestClient) -> None:
+    response = client.post("/formations", json={"n": 4, "radius": 2.0, "centroid": [1, 1]})
+    assert response.status_code == 200
+    body = response.json()
+    assert body["n"] == 4
+    assert body["positions"][0] == pytest.approx([3.0, 1.0])
+    assert body["secondary"]["shaping_radii"] == [2.0, 2.0]
+    assert len(body["secondary"]["neighbour_distances"]) == 4
+
+
+@pytest.mark.parametrize(
+    ("params", "status", "field"),
+    [
+        ({"n": 4, "radius": 0.0}, 422, "radius"),
+        ({"n": 1, "radius": 1.0}, 422, "n"),
+        ({"n": 1001, "radius": 1.0}, 413, "n"),
+        ({"n": 4, "radius": 1.0, "shape": "star"}, 422, "shape"),
+        ({"n": 4, "radius": 1.0, "centroid": [0]}, 422, "centroid"),
+    ],
+)
+def test_formations_errors(client: TestClient, params: dict, status: int, field: str) -> None:
+    assert_problem(client.post("/formations", json=params), status, field)
+
+
+def test_validate_a_served_plan(client: TestClient) -> None:
+    plan = client.post("/transform", json=POLYGON_TO_LINE).json()
+    assert plan["status"] == "ok"
+    body = {
+        "request": POLYGON_TO_LINE,
+        "plan": {k: plan[k] for k in ("times", "waypoints", "goals")},
+    }
+    response = client.post("/validate", json=body)
+    assert response.status_code == 200, response.text
+    report = response.json()
+    assert report["ok"] is True and report["violations"] == []
+    assert report["certificate"]["ok"] is True
+
+
+def test_validate_reports_a_collision(client: TestClient) -> None:
+    # Two robots swap places along one line: they meet in the middle.
+    req = request({"points": [[0, 0], [1, 0]]}, {"points": [[1, 0], [0, 0]]}, assignment="keep")
+    plan = {
+        "times": [0.0, 2.0],
+        "waypoints": [[[0, 0], [1, 0]], [[1, 0], [0, 0]]],
+        "goals": [[1, 0], [0, 0]],
+    }
+    response = client.post("/validate", json={"request": req, "plan": plan})
+    assert response.status_code == 200, response.text
+    report = response.json()
+    assert report["certificate"]["ok"] is False
+    assert report["certificate"]["violations"]
+
+
+@pytest.mark.parametrize(
+    ("plan", "field"),
+    [
+        (
+            {"times": [0, 1], "waypoints": [[[0, 0], [1, 0]], [[0, 1], [1, 1], [2, 1]]]},
+            "plan.waypoints",
+        ),
+        ({"times": [0, 1], "waypoints": [[[0, 0]], [[0, 1]]]}, "plan.waypoints[0]"),
+        ({"times": [0, 1, 2], "waypoints": [[[0, 0], [1, 0]], [[0, 2], [1, 2]]]}, "plan"),
+        ({"times": [1, 0], "waypoints": [[[0, 0], [1, 0]], [[0, 2], [1, 2]]]}, "plan.times"),
+        (
+            {
+                "times": [0, 1],
+                "waypoints": [[[0, 0], [1, 0], [2, 0]], [[0, 2], [1, 2], [2, 2]]],
+            },
+            "plan.waypoints",
+        ),
+        (
+            {
+                "times": [0, 1],
+                "waypoints": [[[0, 0], [1, 0]], [[0, 2], [0.05, 2]]],
+                "goals": [[0, 2], [0.05, 2]],
+            },
+            "plan.goals",
+        ),
+    ],
+)
+def test_validate_errors(client: TestClient, plan: dict, field: str) -> None:
+    req = request({"points": [[0, 0], [1, 0]]}, {"points": [[0, 2], [1, 2]]})
+    assert_problem(client.post("/validate", json={"request": req, "plan": plan}), 422, field)
+
+
+def test_validate_names_fields_inside_the_request(client: TestClient) -> None:
+    req = {**POLYGON_TO_LINE, "robot": {"radius": 0}}
+    plan = {"times": [0, 1], "waypoints": [[[0, 0], [1, 0]], [[0, 2], [1, 2]]]}
+    response = client.post("/validate", json={"request": req, "plan": plan})
+    assert_problem(response, 422, "request.robot.radius")
+
+
+def test_healthz_and_version(client: TestClient) -> None:
+    assert client.get("/healthz").json() == {"status": "ok", "pool_size": 2}
+    version = client.get("/version").json()
+    assert version["contract_version"] == "1.0.0"
+    assert "straight" in version["planners"]
+    assert version["version"]
