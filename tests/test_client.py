@@ -1,0 +1,211 @@
+"""The Python client against the REAL service: a uvicorn subprocess on a free port."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from api.client import (
+    AsyncClient,
+    Client,
+    InvalidRequest,
+    LimitExceeded,
+    ServiceError,
+    TransformPlan,
+)
+from api.schemas import TransformRequest
+from planner.formation import Formation
+from tests.requests import POLYGON_TO_LINE, request
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: A corridor of 0.15 m between two walls for robots of 2R = 0.2 m: a few seconds of trying.
+SLOW = request(
+    {"points": [[-1.5, 0], [-1.5, 0.3]]}, {"points": [[1.5, 0], [1.5, 0.3]]}, time_limit_s=5
+)
+SLOW["obstacles"] = [
+    {"polygon": [[-0.5, 0.075], [0.5, 0.075], [0.5, 5], [-0.5, 5]]},
+    {"polygon": [[-0.5, -5], [0.5, -5], [0.5, -0.075], [-0.5, -0.075]]},
+]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def base_url() -> Iterator[str]:
+    port = free_port()
+    env = {**os.environ, "FORMATION_POOL_SIZE": "2", "FORMATION_MAX_TIME_LIMIT_S": "60"}
+    cmd = [
+        sys.executable, "-m", "uvicorn", "api.app:create_app", "--factory",
+        "--host", "127.0.0.1", "--port", str(port),
+    ]  # fmt: skip
+    server = subprocess.Popen(cmd, cwd=ROOT, env=env)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                if httpx.get(url + "/healthz", timeout=1.0).status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if server.poll() is not None or time.monotonic() > deadline:
+                pytest.fail(f"the server did not start (exit code {server.poll()})")
+            time.sleep(0.1)
+        yield url
+    finally:
+        server.terminate()
+        try:
+            server.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait()
+
+
+@pytest.fixture(scope="module")
+def client(base_url: str) -> Iterator[Client]:
+    with Client(base_url) as c:
+        yield c
+
+
+def test_polygon_to_line_plan(client: Client) -> None:
+    plan = client.transform(POLYGON_TO_LINE)
+    assert isinstance(plan, TransformPlan)
+    assert plan.status == "ok" and plan.ok and plan.reason is None
+    n = 6
+    k1 = plan.times.shape[0]
+    assert plan.waypoints.shape == (k1, n, 2)
+    assert plan.goals.shape == (n, 2) and plan.assignment.shape == (n,)
+    np.testing.assert_allclose(plan.waypoints[0], Formation(6, 1.0).positions(), atol=1e-9)
+    np.testing.assert_allclose(plan.waypoints[-1], plan.goals, atol=1e-9)
+    assert np.all(np.diff(plan.times) > 0)
+    assert plan.validation["ok"] is True
+    assert plan.solver["method"]
+    assert plan.raw["status"] == "ok"
+
+
+def test_transform_accepts_a_model_and_overrides(client: Client) -> None:
+    model = TransformRequest.model_validate(POLYGON_TO_LINE)
+    plan = client.transform(model, planner={"method": "timing", "time_limit_s": 10})
+    assert plan.status == "ok"
+    assert plan.solver["method"] == "timing"
+
+
+def test_invalid_request_raises_naming_the_field(client: Client) -> None:
+    with pytest.raises(InvalidRequest) as info:
+        client.transform({**POLYGON_TO_LINE, "robot": {"radius": 0}})
+    err = info.value
+    assert err.status_code == 422
+    assert "robot.radius" in str(err)
+    assert err.errors[0]["field"] == "robot.radius"
+
+
+def test_limit_raises_limit_exceeded(client: Client) -> None:
+    with pytest.raises(LimitExceeded, match="planner.time_limit_s"):
+        client.transform(POLYGON_TO_LINE, planner={"time_limit_s": 600})
+
+
+def test_formations_validate_health_version(client: Client) -> None:
+    formation = client.formations(n=5, radius=1.0)
+    assert np.asarray(formation["positions"]).shape == (5, 2)
+    plan = client.transform(POLYGON_TO_LINE)
+    report = client.validate(POLYGON_TO_LINE, plan)
+    assert report["ok"] is True and report["certificate"]["ok"] is True
+    assert client.health()["status"] == "ok"
+    assert client.version()["contract_version"] == "1.0.0"
+
+
+def test_concurrent_plans_and_a_prompt_healthz(base_url: str) -> None:
+    async def scenario() -> None:
+        async with AsyncClient(base_url) as ac:
+            slow = [asyncio.create_task(ac.transform(SLOW)) for _ in range(2)]
+            await asyncio.sleep(0.5)  # both are planning now
+            health = await asyncio.wait_for(ac.health(), timeout=2.0)
+            assert health["status"] == "ok"
+            assert not any(t.done() for t in slow), "healthz waited for the plans"
+            fast = await asyncio.gather(*(ac.transform(POLYGON_TO_LINE) for _ in range(2)))
+            plans = await asyncio.gather(*slow)
+        assert all(p.status == "ok" for p in fast)
+        assert all(p.status != "ok" and p.reason for p in plans)
+
+    asyncio.run(scenario())
+
+
+# --- Retries, with a mock transport: only connection failures are retried ---------------------
+
+
+def counting(exc: Exception | None = None, status: int = 200):
+    calls = {"n": 0}
+
+    def handler(req: httpx.Request) -> httpx.Response:
+        calls["n"] += 1
+        if exc is not None:
+            raise exc
+        body = {"title": "Invalid request", "detail": "robot.radius: must be > 0", "errors": []}
+        return httpx.Response(status, json=body)
+
+    return calls, httpx.MockTransport(handler)
+
+
+def test_connection_errors_are_retried() -> None:
+    calls, transport = counting(httpx.ConnectError("refused"))
+    with (
+        Client(retries=2, backoff_s=0.001, transport=transport) as c,
+        pytest.raises(httpx.ConnectError),
+    ):
+        c.health()
+    assert calls["n"] == 3
+
+
+def test_read_timeouts_and_4xx_are_not_retried() -> None:
+    calls, transport = counting(httpx.ReadTimeout("slow"))
+    with (
+        Client(retries=3, backoff_s=0.001, transport=transport) as c,
+        pytest.raises(httpx.ReadTimeout),
+    ):
+        c.transform(POLYGON_TO_LINE)
+    assert calls["n"] == 1
+    calls, transport = counting(status=422)
+    with Client(retries=3, transport=transport) as c, pytest.raises(InvalidRequest) as info:
+        c.transform(POLYGON_TO_LINE)
+    assert calls["n"] == 1 and "robot.radius" in str(info.value)
+
+
+def test_other_errors_are_service_errors() -> None:
+    _, transport = counting(status=503)
+    with Client(transport=transport) as c, pytest.raises(ServiceError) as info:
+        c.health()
+    assert info.value.status_code == 503
+    assert not isinstance(info.value, InvalidRequest | LimitExceeded)
+
+
+def test_async_retries_connection_errors() -> None:
+    calls = {"n": 0}
+
+    def handler(req: httpx.Request) -> httpx.Response:
+        calls["n"] += 1
+        if calls["n"] < 3:
+            raise httpx.ConnectError("refused")
+        return httpx.Response(200, json={"status": "ok", "pool_size": 1})
+
+    async def go() -> dict:
+        transport = httpx.MockTransport(handler)
+        async with AsyncClient(retries=3, backoff_s=0.001, transport=transport) as ac:
+            return await ac.health()
+
+    assert asyncio.run(go())["status"] == "ok"
+    assert calls["n"] == 3
