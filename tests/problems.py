@@ -59,3 +59,8 @@ def goal_in_obstacle() -> Problem:
     return Problem.build(
         [[0.0, 0.0], [0.0, 1.0]], [[2.0, 0.0], [2.0, 1.0]], ROBOT, (rectangle(1.8, -0.2, 2.2, 0.2),)
     )
+
+
+def crossing_pair() -> Problem:
+    """Two robots whose lines cross at the origin at the same time when synchronised."""
+    return Problem.build([[-1.0, 0.0], [0.0, -1.0]], [[1.0, 0.0], [0.0, 1.0]], ROBOT)

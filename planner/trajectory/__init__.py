@@ -17,6 +17,7 @@ PLANNER_MODULES = (
     "planner.trajectory.straight",
     "planner.trajectory.timing",
     "planner.trajectory.scp",
+    "planner.trajectory.nlp",
 )
 
 

@@ -1,0 +1,1 @@
+"""Benchmarks of the trajectory planners: ``python -m bench.run [--quick] [--out FILE]``."""

@@ -1,0 +1,117 @@
+"""Run the trajectory benchmark: ``python -m bench.run [--quick] [--out bench/results.json]``.
+
+Prints a table and writes JSON with the machine description. Plan time is the median over runs
+(3, or 1 with ``--quick``) of ``plan_trajectory(problem, "auto")``, certification included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+import warnings
+from typing import Any
+
+import numpy as np
+
+from bench.cases import all_cases
+from bench.check import independent_violations
+from planner.bounds import makespan_lower_bound, path_length_lower_bound
+from planner.problem import Status
+from planner.trajectory import PlanOptions, plan_trajectory
+
+
+def machine() -> dict[str, Any]:
+    return {
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+    }
+
+
+def run_case(case: Any, repeats: int) -> dict[str, Any]:
+    problem = case.build()
+    times: list[float] = []
+    result = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = plan_trajectory(problem, "auto", PlanOptions(time_limit_s=case.time_limit_s))
+        times.append(time.perf_counter() - t0)
+    assert result is not None
+    r = problem.robot
+    row: dict[str, Any] = {
+        "case": case.name,
+        "n": case.n,
+        "planner": result.solver.method,
+        "status": result.status.value,
+        "plan_time_s": statistics.median(times),
+        "attempts": [list(a) for a in result.solver.attempts],
+        "reason": result.reason,
+    }
+    ok = result.status is Status.OK and result.plan is not None
+    if result.plan is not None:
+        plan = result.plan
+        lb_t = makespan_lower_bound(problem.starts, problem.goals, r.max_speed, r.max_accel)
+        lb_l = path_length_lower_bound(problem.starts, problem.goals)
+        cert = result.certificate
+        row.update(
+            makespan=plan.makespan,
+            makespan_ratio=plan.makespan / lb_t,
+            path_ratio=float(plan.path_lengths.sum()) / lb_l if lb_l > 0 else 1.0,
+            min_sep_ratio=float(cert.min_separation) / (2 * r.radius) if cert else None,
+        )
+    independent = independent_violations(problem, result.plan) if ok and result.plan else []
+    row["certified"] = ok
+    row["independent_check"] = "pass" if not independent else "; ".join(independent)
+    return row
+
+
+def fmt(row: dict[str, Any]) -> str:
+    def num(key: str, spec: str) -> str:
+        v = row.get(key)
+        return format(v, spec) if isinstance(v, float) else "-"
+
+    return (
+        f"{row['case']:<24} {row['n']:>5} {row['planner']:<9} {row['plan_time_s'] * 1e3:>9.1f} "
+        f"{num('makespan_ratio', '.3f'):>8} {num('path_ratio', '.3f'):>8} "
+        f"{num('min_sep_ratio', '.3f'):>8} {('yes' if row['certified'] else row['status']):>10} "
+        f"{row['independent_check']:>6}"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="one run per case instead of three")
+    parser.add_argument("--out", default="bench/results.json")
+    parser.add_argument("--only", default=None, help="run only cases whose name contains this")
+    args = parser.parse_args(argv)
+    warnings.simplefilter("ignore")  # qpsolvers reports OSQP statuses as warnings
+    info = machine()
+    print(
+        f"# {info['platform']}, {info['cpu_count']} CPUs, Python {info['python']}, "
+        f"numpy {info['numpy']}"
+    )
+    print(
+        f"{'case':<24} {'n':>5} {'planner':<9} {'time ms':>9} {'T/LB':>8} {'L/LB':>8} "
+        f"{'sep/2R':>8} {'certified':>10} {'indep':>6}"
+    )
+    rows = []
+    for case in all_cases():
+        if args.only and args.only not in case.name:
+            continue
+        row = run_case(case, 1 if args.quick else 3)
+        rows.append(row)
+        print(fmt(row), flush=True)
+    with open(args.out, "w") as fh:
+        json.dump({"machine": info, "quick": args.quick, "results": rows}, fh, indent=2)
+    print(f"# wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,72 @@
+"""The certificate on hand-made plans with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.certificate import accelerations, certify
+from planner.problem import Plan, Problem
+from tests.problems import ROBOT, crossing_pair, rectangle
+
+
+def _plan(times: list[float], positions: list[list[list[float]]]) -> Plan:
+    return Plan(times=np.array(times, dtype=float), positions=np.array(positions, dtype=float))
+
+
+def test_crossing_between_samples_is_rejected() -> None:
+    # Waypoints 2 m apart at both ends, yet the two robots meet at the origin mid-segment.
+    problem = crossing_pair()
+    plan = _plan([0.0, 4.0], [problem.starts.tolist(), problem.goals.tolist()])
+    cert = certify(problem, plan)
+    assert not cert.ok
+    assert cert.min_separation < 1e-9
+    assert cert.worst_pair is not None and cert.worst_pair[1:] == (0, 1)
+    assert any("robots 0 and 1" in v for v in cert.violations)
+
+
+def test_slow_separated_plan_is_accepted() -> None:
+    problem = Problem.build([[0.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [1.0, 1.0]], ROBOT)
+    t = np.linspace(0.0, 4.0, 41)
+    s = 0.5 * (1 - np.cos(np.pi * t / 4.0))  # smooth rest to rest, peak speed ~0.39 m/s
+    pos = problem.starts[None] + s[:, None, None] * (problem.goals - problem.starts)[None]
+    cert = certify(problem, Plan(times=t, positions=pos))
+    assert cert.ok, cert.violations
+    assert abs(cert.min_separation - 1.0) < 1e-12
+
+
+def test_speed_limit_is_enforced() -> None:
+    problem = Problem.build([[0.0, 0.0], [0.0, 1.0]], [[2.0, 0.0], [2.0, 1.0]], ROBOT)
+    plan = _plan([0.0, 1.0], [problem.starts.tolist(), problem.goals.tolist()])
+    cert = certify(problem, plan)
+    assert not cert.ok
+    assert abs(cert.max_speed - 2.0) < 1e-12
+    assert any("speed" in v for v in cert.violations)
+
+
+def test_acceleration_uses_mean_segment_duration_and_rest_padding() -> None:
+    # One robot, speeds 0.1 then 0.3 m/s over segments of 1 s and 3 s.
+    plan = _plan([0.0, 1.0, 4.0], [[[0.0, 0.0]], [[0.1, 0.0]], [[1.0, 0.0]]])
+    acc = accelerations(plan)[:, 0]
+    np.testing.assert_allclose(acc, [0.1 / 0.5, 0.2 / 2.0, 0.3 / 1.5])
+
+
+def test_last_waypoint_must_be_the_goal() -> None:
+    problem = Problem.build([[0.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [1.0, 1.0]], ROBOT)
+    end = problem.goals.copy()
+    end[1, 0] = 0.9
+    plan = _plan([0.0, 10.0], [problem.starts.tolist(), end.tolist()])
+    cert = certify(problem, plan)
+    assert not cert.ok
+    assert abs(cert.goal_error - 0.1) < 1e-12
+    assert any("goals" in v for v in cert.violations)
+
+
+def test_obstacle_hit_between_samples_is_rejected() -> None:
+    # A thin wall at x = 0; both waypoints are 1 m clear of it, the segment crosses it.
+    wall = rectangle(-0.01, -0.5, 0.01, 0.5)
+    problem = Problem.build([[-1.0, 0.0], [-1.0, 2.0]], [[1.0, 0.0], [1.0, 2.0]], ROBOT, (wall,))
+    plan = _plan([0.0, 10.0], [problem.starts.tolist(), problem.goals.tolist()])
+    cert = certify(problem, plan)
+    assert not cert.ok
+    assert cert.min_clearance == 0.0
+    assert any("obstacle" in v for v in cert.violations)

@@ -1,0 +1,121 @@
+"""Every trajectory planner on small named problems, each plan checked by the certificate and by
+an independent dense-sampling check written here."""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+from planner.certificate import certify
+from planner.problem import Plan, Problem, Status
+from planner.trajectory import PlanOptions, available_methods, load_planners, plan_trajectory
+from tests import problems
+
+warnings.filterwarnings("ignore", message="OSQP exited")
+
+TOL = 1e-9
+SUBSTEPS = 50
+
+
+def independent_check(problem: Problem, plan: Plan) -> None:
+    """Dense sampling of the linear interpolation: pair distances, obstacle clearance, limits."""
+    r = problem.robot.radius
+    p, t = plan.positions, plan.times
+    np.testing.assert_allclose(p[0], problem.starts, atol=1e-6)
+    np.testing.assert_allclose(p[-1], problem.goals, atol=1e-6)
+    s = np.linspace(0.0, 1.0, SUBSTEPS + 1)[:, None, None, None]
+    dense = ((1 - s) * p[None, :-1] + s * p[None, 1:]).reshape(-1, problem.n, 2)
+    diff = dense[:, :, None, :] - dense[:, None, :, :]
+    dist = np.linalg.norm(diff, axis=-1)
+    dist[:, np.arange(problem.n), np.arange(problem.n)] = np.inf
+    assert dist.min() >= 2 * r * (1 - 1e-6) - TOL, f"pair distance {dist.min():.6f} < 2R"
+    for o in problem.obstacles:
+        v0, v1 = o.vertices, np.roll(o.vertices, -1, axis=0)
+        e = v1 - v0
+        rel = dense.reshape(-1, 2)[:, None, :] - v0[None]
+        w = np.clip((rel * e).sum(-1) / (e * e).sum(-1), 0.0, 1.0)
+        d = np.linalg.norm(rel - w[..., None] * e, axis=-1).min(axis=1)
+        inside = (e[None, :, 0] * rel[..., 1] - e[None, :, 1] * rel[..., 0] >= 0).all(axis=1)
+        assert not inside.any(), "a robot centre enters an obstacle"
+        assert d.min() >= r * (1 - 1e-6) - TOL, f"obstacle clearance {d.min():.6f} < R"
+    dt = np.diff(t)
+    v = np.diff(p, axis=0) / dt[:, None, None]
+    assert np.linalg.norm(v, axis=2).max() <= problem.robot.max_speed * (1 + 1e-6)
+    dv = np.diff(np.concatenate([np.zeros_like(v[:1]), v, np.zeros_like(v[:1])]), axis=0)
+    mean = 0.5 * (np.concatenate([[0.0], dt]) + np.concatenate([dt, [0.0]]))
+    assert (np.linalg.norm(dv, axis=2) / mean[:, None]).max() <= problem.robot.max_accel * (
+        1 + 1e-6
+    )
+
+
+def check_ok(problem: Problem, method: str) -> Plan:
+    result = plan_trajectory(problem, method, PlanOptions(time_limit_s=30.0))
+    assert result.status is Status.OK, result.reason
+    assert result.plan is not None
+    assert certify(problem, result.plan).ok
+    independent_check(problem, result.plan)
+    return result.plan
+
+
+def test_registry_order() -> None:
+    load_planners()
+    methods = available_methods()
+    assert methods[:4] == ["straight", "timing", "scp", "nlp"]
+
+
+SMALL = {
+    "head_on_swap": problems.head_on_swap,
+    "cross4": problems.cross4,
+    "antipodal8": lambda: problems.antipodal(8),
+    "tunnel5": lambda: problems.tunnel(5),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SMALL))
+@pytest.mark.parametrize("method", ["scp", "auto"])
+def test_planner_certifies_small_cases(method: str, name: str) -> None:
+    problem = SMALL[name]()
+    plan = check_ok(problem, method)
+    # Swaps need a detour: the plan is longer than the straight lines, never shorter.
+    assert plan.path_lengths.sum() >= np.linalg.norm(problem.goals - problem.starts, axis=1).sum()
+
+
+@pytest.mark.parametrize("name", ["head_on_swap", "cross4", "antipodal8"])
+def test_nlp_certifies_swaps(name: str) -> None:
+    check_ok(SMALL[name](), "nlp")
+
+
+def test_timing_waits_instead_of_colliding() -> None:
+    problem = problems.crossing_pair()
+    straight = plan_trajectory(problem, "straight")
+    assert straight.status is Status.NOT_CERTIFIED  # synchronised, they meet at the origin
+    plan = check_ok(problem, "timing")
+    assert plan.makespan > straight.plan.makespan  # type: ignore[union-attr]
+    # Still on the straight lines: every waypoint of robot 0 has y = 0, of robot 1 has x = 0.
+    assert np.abs(plan.positions[:, 0, 1]).max() < 1e-12
+    assert np.abs(plan.positions[:, 1, 0]).max() < 1e-12
+
+
+def test_timing_reports_head_on_swap_it_cannot_solve() -> None:
+    result = plan_trajectory(problems.head_on_swap(), "timing")
+    assert result.status is Status.NOT_CERTIFIED
+    assert result.reason and "straight line" in result.reason
+
+
+@pytest.mark.parametrize("method", ["timing", "scp", "nlp", "auto"])
+@pytest.mark.parametrize("case", ["closed_room", "goal_in_obstacle"])
+def test_infeasible_instances_return_a_status(method: str, case: str) -> None:
+    result = plan_trajectory(getattr(problems, case)(), method, PlanOptions(time_limit_s=10.0))
+    assert result.status is Status.INFEASIBLE
+    assert result.reason and ("obstacle" in result.reason or "passage" in result.reason)
+
+
+@pytest.mark.parametrize("method", ["scp", "nlp", "timing"])
+def test_expired_deadline_is_time_limit(method: str) -> None:
+    options = PlanOptions(time_limit_s=1.0, deadline=time.monotonic() - 1.0)
+    result = plan_trajectory(problems.antipodal(8), method, options)
+    assert result.status is Status.TIME_LIMIT
+    assert result.reason and "time limit" in result.reason
