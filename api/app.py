@@ -109,15 +109,17 @@ class PlanningPool:
         _terminate(old)
 
     def shutdown(self) -> None:
-        _terminate(self._executor)
+        _terminate(self._executor, wait=True)
 
 
-def _terminate(executor: ProcessPoolExecutor) -> None:
-    processes = list(getattr(executor, "_processes", {}).values())
-    executor.shutdown(wait=False, cancel_futures=True)
+def _terminate(executor: ProcessPoolExecutor, wait: bool = False) -> None:
+    """Drop queued calls and stop the workers, even one still planning. ``wait`` joins them
+    (at shutdown; never while serving, where it would block the event loop)."""
+    processes = list((getattr(executor, "_processes", None) or {}).values())
     for process in processes:
         if process.is_alive():
             process.terminate()
+    executor.shutdown(wait=wait, cancel_futures=True)
 
 
 def get_pool(request: Request) -> PlanningPool:
