@@ -243,6 +243,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(routes_meta.router)
     # --- Batch jobs: the /jobs router goes here (one include_router line). ---
     # app.include_router(routes_jobs.router)
+    app.include_router(__import__("api.routes_jobs", fromlist=["router"]).router)
     app.openapi = _problem_only_openapi(app)  # type: ignore[method-assign]
     return app
 
