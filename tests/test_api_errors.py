@@ -9,6 +9,8 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from api.app import create_app, get_pool
 from api.settings import Settings, get_settings
@@ -306,3 +308,26 @@ def test_healthz_and_version(client: TestClient) -> None:
     assert version["contract_version"] == "1.0.0"
     assert "straight" in version["planners"]
     assert version["version"]
+
+
+JSON = st.recursive(
+    st.none() | st.booleans() | st.integers(-10, 10) | st.floats(-1e3, 1e3) | st.text(max_size=5),
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4)
+    ),
+    max_leaves=12,
+)
+KEYS = st.sampled_from(["start", "target", "robot", "obstacles", "planner", "points", "polygon"])
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(body=st.dictionaries(KEYS, JSON, max_size=4) | JSON)
+def test_no_input_answers_500(client: TestClient, body: Any) -> None:
+    for path in ("/transform", "/formations", "/validate"):
+        response = client.post(path, json=body)
+        assert response.status_code < 500, response.text
+        if response.status_code >= 400:
+            assert response.headers["content-type"].startswith(PROBLEM)
+            assert response.json()["errors"]
