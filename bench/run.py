@@ -22,7 +22,7 @@ from bench.cases import all_cases
 from bench.check import independent_violations
 from planner.bounds import makespan_lower_bound, path_length_lower_bound
 from planner.problem import Status
-from planner.trajectory import PlanOptions, plan_trajectory
+from planner.trajectory import PlanOptions, load_planners, plan_trajectory
 
 
 def machine() -> dict[str, Any]:
@@ -67,7 +67,10 @@ def run_case(case: Any, repeats: int) -> dict[str, Any]:
         )
     independent = independent_violations(problem, result.plan) if ok and result.plan else []
     row["certified"] = ok
-    row["independent_check"] = "pass" if not independent else "; ".join(independent)
+    if not ok:
+        row["independent_check"] = "-"
+    else:
+        row["independent_check"] = "pass" if not independent else "; ".join(independent)
     return row
 
 
@@ -92,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")  # qpsolvers reports OSQP statuses as warnings
     info = machine()
+    load_planners()  # one-off imports (CasADi, OSQP) are not charged to the first case
     print(
         f"# {info['platform']}, {info['cpu_count']} CPUs, Python {info['python']}, "
         f"numpy {info['numpy']}"
