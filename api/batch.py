@@ -47,6 +47,9 @@ MAX_POOL_RESTARTS = 2
 #: the parallelism, and the same arithmetic in both places keeps plans identical.
 _WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
 
+#: Changed lines named one by one in the log before the rest are only counted.
+MAX_CHANGED_LOGGED = 20
+
 K = TypeVar("K")
 
 
@@ -419,9 +422,14 @@ def run_batch(
     store = ResultStore(db_path or str(out) + ".sqlite")
     done = store.done_hashes()
     changed = [it for it in items if it.id in done and done[it.id] != it.input_hash]
-    for it in changed:
+    for it in changed[:MAX_CHANGED_LOGGED]:
         log.warning(
             "line %d (id %r) changed since its stored result; recomputing it", it.line_no, it.id
+        )
+    if len(changed) > MAX_CHANGED_LOGGED:
+        log.warning(
+            "%d more lines changed since their stored results; recomputing them",
+            len(changed) - MAX_CHANGED_LOGGED,
         )
     store.forget([it.id for it in changed])
     changed_ids = {it.id for it in changed}
