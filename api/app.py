@@ -185,9 +185,11 @@ class BodyLimitMiddleware:
 
 
 def _problem_only_openapi(app: FastAPI) -> Callable[[], dict[str, Any]]:
-    """``app.openapi`` with error answers documented as problem+json only (FastAPI also lists
-    application/json for every ``responses=`` entry that has a model)."""
+    """``app.openapi`` with every error answer documented as the problem+json it really is:
+    FastAPI lists application/json next to each ``responses=`` entry with a model, and documents
+    validation errors as its own HTTPValidationError, which the handlers in api.errors replace."""
     build = app.openapi
+    problem_ref = {"$ref": "#/components/schemas/ProblemDetails"}
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
@@ -198,6 +200,13 @@ def _problem_only_openapi(app: FastAPI) -> Callable[[], dict[str, Any]]:
                         content = answer.get("content", {})
                         if code.startswith("4") and PROBLEM_JSON in content:
                             content.pop("application/json", None)
+                        schema = content.get("application/json", {}).get("schema", {})
+                        if code == "422" and schema.get("$ref", "").endswith("HTTPValidationError"):
+                            answer["description"] = "Invalid request: `errors` names each field"
+                            answer["content"] = {PROBLEM_JSON: {"schema": problem_ref}}
+            schemas = document.get("components", {}).get("schemas", {})
+            for name in ("HTTPValidationError", "ValidationError"):
+                schemas.pop(name, None)
             app.openapi_schema = document
         return app.openapi_schema
 
@@ -206,7 +215,13 @@ def _problem_only_openapi(app: FastAPI) -> Callable[[], dict[str, Any]]:
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service. ``settings`` (default :func:`get_settings`) also overrides the dependency."""
-    from api import routes_formations, routes_meta, routes_transform, routes_validate
+    from api import (
+        routes_formations,
+        routes_jobs,
+        routes_meta,
+        routes_transform,
+        routes_validate,
+    )
 
     settings = settings or get_settings()
 
@@ -241,9 +256,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(routes_formations.router)
     app.include_router(routes_validate.router)
     app.include_router(routes_meta.router)
-    # --- Batch jobs: the /jobs router goes here (one include_router line). ---
-    # app.include_router(routes_jobs.router)
-    app.include_router(__import__("api.routes_jobs", fromlist=["router"]).router)
+    # --- Batch jobs: the /jobs router (api/routes_jobs.py, owned by the batch engineer). ---
+    app.include_router(routes_jobs.router)
     app.openapi = _problem_only_openapi(app)  # type: ignore[method-assign]
     return app
 

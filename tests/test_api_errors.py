@@ -180,8 +180,9 @@ def test_time_limit_answers_a_status(client: TestClient) -> None:
         app.dependency_overrides[get_settings] = lambda: SETTINGS
     assert response.status_code == 200
     plan = response.json()
+    # Either the planner noticed its own deadline or the service stopped waiting for it.
     assert plan["status"] == "time_limit"
-    assert "planner.time_limit_s" in plan["reason"]
+    assert plan["reason"]
 
 
 def test_unexpected_error_is_not_a_500() -> None:

@@ -33,3 +33,5 @@ def test_document_carries_version_examples_and_problem_errors() -> None:
         responses = doc["paths"][path]["post"]["responses"]
         for code in ("400", "413", "422"):
             assert list(responses[code]["content"]) == ["application/problem+json"], (path, code)
+    text = json.dumps(doc)
+    assert "HTTPValidationError" not in text  # every 422 is documented as a problem
