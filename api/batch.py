@@ -23,6 +23,7 @@ import logging
 import math
 import multiprocessing
 import os
+import shutil
 import sys
 import threading
 import time
@@ -439,13 +440,16 @@ def run_batch(
         log.info("%d of %d lines already done in %s", skipped, len(items), store.path)
 
     runner = runner or LocalRunner()
+    screen = shutil.get_terminal_size()
     bar = tqdm(
         total=len(items),
         initial=skipped,
         unit="plan",
         disable=not progress,
         file=sys.stderr,
-        dynamic_ncols=True,
+        # tqdm hides its bar on a terminal that reports a 0x0 size (a bare pty); shutil falls back
+        ncols=screen.columns,
+        nrows=screen.lines,
         smoothing=0.1,
     )
     try:

@@ -293,3 +293,39 @@ def test_parse_line_names_the_field() -> None:
     assert item.invalid is not None and item.invalid[0] == "start.polygon.radius"
     ok = batch.parse_line(json.dumps(small_requests(1)[0]), 1)
     assert ok.id == "r00" and ok.invalid is None and "id" not in (ok.request or {})
+
+
+def test_progress_bar_with_rate_and_eta_on_a_terminal(tmp_path: Path) -> None:
+    import pty
+
+    inp = tmp_path / "in.jsonl"
+    inp.write_text("\n".join(json.dumps(r) for r in small_requests(6)) + "\n")
+    controller, terminal = pty.openpty()  # a bare pty: it reports a 0x0 window
+    proc = subprocess.Popen(
+        batch_command(inp, tmp_path / "out.jsonl", "--workers", "1"),
+        cwd=ROOT, env=_clean_env(), stdout=subprocess.PIPE, stderr=terminal,
+    )  # fmt: skip
+    os.close(terminal)
+    seen = b""
+    while True:
+        try:
+            chunk = os.read(controller, 4096)
+        except OSError:  # the child closed the terminal
+            break
+        if not chunk:
+            break
+        seen += chunk
+    assert proc.wait(timeout=60) == 0
+    os.close(controller)
+    text = seen.decode(errors="replace")
+    assert "6/6" in text and "plan/s" in text and "<" in text  # count, rate, elapsed<remaining
+
+
+def test_scheduler_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(batch.SCHEDULER_ENV, "tcp://127.0.0.1:8786")
+    runner = batch.make_runner(workers=3)
+    assert isinstance(runner, batch.DaskRunner) and runner.address == "tcp://127.0.0.1:8786"
+    assert isinstance(batch.make_runner(2, scheduler=""), batch.DaskRunner)  # env still applies
+    monkeypatch.delenv(batch.SCHEDULER_ENV)
+    local = batch.make_runner(workers=3)
+    assert isinstance(local, batch.LocalRunner) and local.workers == 3

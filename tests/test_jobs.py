@@ -192,3 +192,15 @@ def test_resume_restarts_unfinished_jobs_without_a_request(tmp_path: Path) -> No
         assert info is not None and info.status == "done" and info.done == 3
     finally:
         second.shutdown()
+
+
+def test_results_of_a_running_job_are_those_finished_so_far(client: TestClient) -> None:
+    job_id = client.post("/jobs", json={"requests": requests_for_job(12)}).json()["id"]
+    early = result_lines(client, job_id)  # whatever has finished (possibly nothing)
+    assert len(early) <= 12 and len({r["id"] for r in early}) == len(early)
+    wait_done(client, job_id)
+    final = result_lines(client, job_id)
+    assert [r["id"] for r in final] == [str(k) for k in range(1, 13)]
+    assert [r["id"] for r in early] == [
+        r["id"] for r in final if r["id"] in {e["id"] for e in early}
+    ]
