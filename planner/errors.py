@@ -21,6 +21,10 @@ class InvalidInputError(PlannerError, ValueError):
         self.reason = reason
         super().__init__(f"{field}: {reason}")
 
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        # Survive pickling across process pools: rebuild from (field, reason), not the message.
+        return (type(self), (self.field, self.reason))
+
 
 class InfeasibleError(PlannerError):
     """The request is well formed but no safe answer exists (e.g. goals closer than 2R)."""
@@ -30,6 +34,9 @@ class InfeasibleError(PlannerError):
         self.reason = reason
         super().__init__(f"{field}: {reason}")
 
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        return (type(self), (self.field, self.reason))
+
 
 class SolverError(PlannerError):
     """A numerical solver failed; ``solver_status`` is the solver's own status string."""
@@ -37,7 +44,11 @@ class SolverError(PlannerError):
     def __init__(self, solver: str, solver_status: str, message: str = "") -> None:
         self.solver = solver
         self.solver_status = solver_status
+        self.message = message
         super().__init__(message or f"{solver} failed with status {solver_status!r}")
+
+    def __reduce__(self) -> tuple[type, tuple[str, str, str]]:
+        return (type(self), (self.solver, self.solver_status, self.message))
 
 
 class TimeLimitError(PlannerError):

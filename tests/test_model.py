@@ -157,3 +157,18 @@ def test_rest_to_rest_lower_bound_known_answers():
     s = np.zeros((2, 2))
     g = np.array([[10.0, 0.0], [0.25, 0.0]])
     assert makespan_lower_bound(s, g, 1.0, 2.0) == pytest.approx(10.5)
+
+
+def test_planner_errors_survive_pickling_with_their_fields():
+    import pickle
+
+    from planner.errors import InfeasibleError, SolverError
+
+    for err in (
+        InvalidInputError("start[1]", "on the pole"),
+        InfeasibleError("target", "too close"),
+        SolverError("osqp", "primal infeasible", "QP failed"),
+    ):
+        back = pickle.loads(pickle.dumps(err))
+        assert type(back) is type(err) and str(back) == str(err)
+        assert getattr(back, "field", None) == getattr(err, "field", None)
