@@ -207,9 +207,19 @@ def result_line(item_id: str, result: dict[str, Any]) -> dict[str, Any]:
 
 
 def _init_worker() -> None:
+    # Pool workers never notice on their own that the batch process died (SIGKILL): they would
+    # wait for work forever, and keep the forkserver alive with them. Exit with the parent.
+    parent = multiprocessing.parent_process()
+    if parent is not None:
+        threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
     # Importing the planner here, once per worker, keeps it out of the first request's time.
     import api.runner  # noqa: F401
     import sim.integrator  # noqa: F401
+
+
+def _exit_with(parent: Any) -> None:
+    parent.join()  # returns when the parent process has ended
+    os._exit(1)
 
 
 # --------------------------------------------------------------------------- runners

@@ -121,6 +121,35 @@ def by_id(results: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def descendants(pid: int) -> set[int]:
+    """Every live process below ``pid`` (its forkserver, the pool workers under it, ...)."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            ppid = int(stat.rsplit(")", 1)[1].split()[1])
+            children.setdefault(ppid, []).append(int(entry.name))
+    out: set[int] = set()
+    todo = [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            if child not in out:
+                out.add(child)
+                todo.append(child)
+    return out
+
+
+def alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
 def batch_command(inp: Path, out: Path, *extra: str) -> list[str]:
     return [sys.executable, "-m", "api.cli", "batch", str(inp), "--out", str(out), *extra]
 
@@ -207,10 +236,16 @@ def test_sigkill_halfway_then_restart_loses_and_repeats_nothing(
                     break
             time.sleep(0.005)
         assert proc.poll() is None, "the batch finished before it could be killed"
+        below = descendants(proc.pid)
         os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
+    # the pool's workers (and the forkserver they hold open) exit with the batch, not linger
+    deadline = time.monotonic() + 10
+    while any(alive(p) for p in below) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [p for p in below if alive(p)], "processes left behind by the killed batch"
     killed_at = ResultStore(db).count()
     assert 0 < killed_at < total
     assert not out.exists()  # OUT.jsonl is only ever written whole, at the end
