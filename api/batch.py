@@ -16,6 +16,7 @@ Shared by ``formation batch IN.jsonl --out OUT.jsonl`` (this module's CLI) and t
 from __future__ import annotations
 
 import argparse
+import atexit
 import concurrent.futures as cf
 import hashlib
 import json
@@ -28,6 +29,7 @@ import sys
 import threading
 import time
 import uuid
+import weakref
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
@@ -646,6 +648,7 @@ class JobManager:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._resumed = False
+        _LIVE_MANAGERS.add(self)
 
     def submit(self, items: Sequence[BatchItem]) -> str:
         """Store a queued job with these (valid) items and start it; return its id."""
@@ -733,3 +736,21 @@ class JobManager:
             threads = list(self._threads.values())
         for thread in threads:
             thread.join(timeout_s)
+        _LIVE_MANAGERS.discard(self)
+
+
+_LIVE_MANAGERS: weakref.WeakSet[JobManager] = weakref.WeakSet()
+
+
+def _stop_live_managers() -> None:
+    # At interpreter exit concurrent.futures runs every queued call before letting the process
+    # end, which for a big job means a service that will not stop. Unfinished jobs are resumed
+    # on the next start instead, so cancel what is queued first.
+    for manager in list(_LIVE_MANAGERS):
+        manager.shutdown(timeout_s=5.0)
+
+
+# threading's exit hooks run last-registered first, and concurrent.futures.process registered its
+# own when it was imported above: this one runs before it. (Private API; atexit is the fallback,
+# which runs too late to cancel but still stops the threads.)
+getattr(threading, "_register_atexit", atexit.register)(_stop_live_managers)
