@@ -63,7 +63,7 @@ def check_ok(problem: Problem, method: str) -> Plan:
 def test_registry_order() -> None:
     load_planners()
     methods = available_methods()
-    assert methods[:4] == ["straight", "timing", "scp", "nlp"]
+    assert methods[:5] == ["straight", "timing", "lanes", "scp", "nlp"]
 
 
 SMALL = {
@@ -119,3 +119,20 @@ def test_expired_deadline_is_time_limit(method: str) -> None:
     result = plan_trajectory(problems.antipodal(8), method, options)
     assert result.status is Status.TIME_LIMIT
     assert result.reason and "time limit" in result.reason
+
+
+def test_lanes_certifies_tunnel() -> None:
+    """The corridor: lanes route every robot through the gap in single file."""
+    plan = check_ok(problems.tunnel(5), "lanes")
+    assert plan.makespan > 0
+
+
+def test_lanes_certifies_polygon_to_line() -> None:
+    """Straight lines cannot do it (two lines pass each other's start and goal closer than 2R);
+    lanes bend them slightly and order the robots."""
+    from bench.cases import polygon_to_line
+
+    problem = polygon_to_line(25)
+    assert plan_trajectory(problem, "timing").status is not Status.OK
+    plan = check_ok(problem, "lanes")
+    assert plan.path_lengths.sum() >= np.linalg.norm(problem.goals - problem.starts, axis=1).sum()

@@ -16,6 +16,7 @@ from planner.trajectory.base import (
 PLANNER_MODULES = (
     "planner.trajectory.straight",
     "planner.trajectory.timing",
+    "planner.trajectory.lanes",
     "planner.trajectory.scp",
     "planner.trajectory.nlp",
 )

@@ -1,0 +1,408 @@
+"""Prioritised planning on lanes: every robot follows its own polyline, robots wait in turn.
+
+Robots are put in a priority order built from the conflict structure of the straight lines (a
+robot whose start lies on another's line leaves first, a robot whose goal lies on another's line
+arrives last; cycles are broken front first along the mean direction of motion). In that order,
+robot j gets a lane: its straight line if that keeps ``2R`` (plus margins) from the goals of every
+earlier robot, the starts of every later robot and ``R`` from the obstacles, else the shortest path
+on a grid around those discs and obstacles, shortened to a polyline with exact distance checks.
+Such lanes make planning complete for the order (a robot that starts after every earlier robot
+has arrived always succeeds), so each robot takes the smallest start delay, a whole number of
+steps of a common time grid, for which the exact continuous-time closest approach to every
+earlier robot is at least ``2R``. Along its lane a robot runs a rest-to-rest trapezoid on every
+segment (it stops at the corners), so sampling on any grid keeps the speed and the discrete
+acceleration within the limits. The certificate has the last word.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from planner._types import FloatArray
+from planner.bounds import makespan_lower_bound
+from planner.geometry import closest_approach, point_segment_distance, segment_polygon_distance
+from planner.problem import Plan, PlanResult, Problem, Status
+from planner.trajectory._checks import points_polygon_distance
+from planner.trajectory._common import (
+    failed,
+    finished,
+    line_conflicts,
+    out_of_time,
+    precheck,
+    profile_duration,
+    segment_segment_distance,
+    trapezoid_progress,
+)
+from planner.trajectory.base import PlanOptions, register
+
+log = logging.getLogger(__name__)
+
+METHOD = "lanes"
+#: Grid steps per lower-bound makespan (the step is also capped, see :func:`_time_step`).
+STEPS = 60
+#: Limits are scaled down by this factor so round-off never crosses the certificate's limits.
+LIMIT_MARGIN = 1.0 - 1e-4
+#: Separation margin (relative to 2R) demanded by the planner's own pair checks.
+SEP_MARGIN = 1.0 + 1e-6
+#: Extra clearance (relative to R) of lanes from obstacles.
+OBSTACLE_MARGIN = 1.0 + 1e-3
+#: Largest corner cut of a sampled lane, as a fraction of R (sets the largest time step).
+CORNER_CUT = 0.05
+#: Cells per side of the lane search grid, at most.
+MAX_CELLS = 320
+DELAY_CHUNK = 32
+
+
+@dataclass(frozen=True)
+class Lane:
+    """A polyline ``points`` (M+1, 2) run segment by segment, rest to rest."""
+
+    points: FloatArray
+    lengths: FloatArray  # (M,)
+    begins: FloatArray  # (M,) start time of each segment
+    duration: float
+
+    @staticmethod
+    def make(points: FloatArray, v: float, a: float) -> Lane:
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-12])
+        pts = points[keep]
+        if pts.shape[0] == 1:
+            pts = np.vstack([pts, pts])
+        lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        durations = np.where(lengths > 0, profile_duration(lengths, v, a), 0.0)
+        begins = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
+        return Lane(pts, lengths, begins, float(durations.sum()))
+
+    def at(self, t: FloatArray, v: float, a: float) -> FloatArray:
+        """Positions (len(t), 2) at local times ``t`` (rest at the ends outside [0, duration])."""
+        idx = np.clip(np.searchsorted(self.begins, t, side="right") - 1, 0, self.lengths.size - 1)
+        length = self.lengths[idx]
+        s = trapezoid_progress(t - self.begins[idx], length, v, a)
+        p0 = self.points[idx]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(length[:, None] > 0, (self.points[idx + 1] - p0) / length[:, None], 0.0)
+        return np.asarray(p0 + s[:, None] * u)
+
+
+def _time_step(t_lb: float, r: float, a: float) -> float:
+    return float(min(t_lb / STEPS, math.sqrt(2.0 * CORNER_CUT * r / a)))
+
+
+def priority_order(problem: Problem, reach: float) -> list[int]:
+    """Robots in priority order from the straight lines' conflicts; see the module docstring."""
+    n = problem.n
+    s, g = problem.starts, problem.goals
+    before: list[set[int]] = [set() for _ in range(n)]  # before[y]: robots that must precede y
+    for i, j in line_conflicts(problem, reach):
+        for x, y in ((int(i), int(j)), (int(j), int(i))):
+            if float(point_segment_distance(s[x], s[y], g[y])) < reach:
+                before[y].add(x)  # y passes x's start: x leaves first
+            if float(point_segment_distance(g[x], s[y], g[y])) < reach:
+                before[x].add(y)  # y passes x's goal: y passes before x arrives
+    d = (g - s).mean(axis=0)
+    norm = float(np.linalg.norm(d))
+    u = d / norm if norm > 1e-9 else np.zeros(2)
+    key = -(s @ u)  # front first
+    left = set(range(n))
+    order: list[int] = []
+    while left:
+        indeg = {k: len(before[k] & left) for k in left}
+        pick = min(left, key=lambda k: (indeg[k], key[k], k))
+        order.append(pick)
+        left.remove(pick)
+    return order
+
+
+def _segments_clear(
+    a: FloatArray,
+    b: FloatArray,
+    discs: FloatArray,
+    rho: float,
+    problem: Problem,
+    clearance: float,
+) -> FloatArray:
+    """Whether each segment a-b ((M, 2) each) keeps ``rho`` from every disc centre (D, 2) and
+    ``clearance`` from every obstacle. Returns a boolean (M,)."""
+    ok = np.ones(a.shape[0], dtype=bool)
+    if discs.size:
+        d = point_segment_distance(discs[None, :, :], a[:, None, :], b[:, None, :])
+        ok &= d.min(axis=1) >= rho
+    for o in problem.obstacles:
+        ok &= segment_polygon_distance(a, b, o.vertices) >= clearance
+    return ok
+
+
+def grid_lane(
+    start: FloatArray,
+    goal: FloatArray,
+    discs: FloatArray,
+    rho: float,
+    problem: Problem,
+    clearance: float,
+    margin: float,
+) -> FloatArray | None:
+    """Shortest 8-connected grid path from ``start`` to ``goal`` keeping ``rho`` from the discs and
+    ``clearance`` from the obstacles, within a box ``margin`` around both, shortened greedily to
+    a polyline whose every segment passes the exact check. None if there is none."""
+    r = problem.robot.radius
+    lo = np.minimum(start, goal) - margin
+    hi = np.maximum(start, goal) + margin
+    h = max(r / 4.0, float((hi - lo).max()) / MAX_CELLS)
+    nx = int(math.ceil((hi[0] - lo[0]) / h)) + 1
+    ny = int(math.ceil((hi[1] - lo[1]) / h)) + 1
+    xs = lo[0] + h * np.arange(nx)
+    ys = lo[1] + h * np.arange(ny)
+    centres = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
+    free = np.ones(centres.shape[0], dtype=bool)
+    pad = 0.75 * h
+    if discs.size:
+        near = discs[np.all((discs > lo - rho - pad) & (discs < hi + rho + pad), axis=1)]
+        for lo_i in range(0, near.shape[0], 64):
+            c = near[lo_i : lo_i + 64]
+            dd = np.linalg.norm(centres[:, None, :] - c[None, :, :], axis=2).min(axis=1)
+            free &= dd >= rho + pad
+    for o in problem.obstacles:
+        free &= points_polygon_distance(centres, o.vertices) >= clearance + pad
+    grid = free.reshape(nx, ny)
+    ids = -np.ones((nx, ny), dtype=int)
+    ids[grid] = np.arange(int(grid.sum()))
+    rows: list[FloatArray] = []
+    cols: list[FloatArray] = []
+    wts: list[FloatArray] = []
+    for dx, dy in ((1, 0), (0, 1), (1, 1), (1, -1)):
+        a = ids[max(0, -dx) : nx - max(0, dx), max(0, -dy) : ny - max(0, dy)]
+        b = ids[max(0, dx) : nx + min(0, dx) or None, max(0, dy) : ny + min(0, dy) or None]
+        both = (a >= 0) & (b >= 0)
+        rows.append(a[both])
+        cols.append(b[both])
+        wts.append(np.full(int(both.sum()), h * math.hypot(dx, dy)))
+    m = int(grid.sum())
+    if m == 0:
+        return None
+    graph = csr_matrix(
+        (np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(m, m)
+    )
+
+    def nearest_free(p: FloatArray) -> int:
+        ij = np.clip(np.round((p - lo) / h).astype(int), 0, [nx - 1, ny - 1])
+        best = -1
+        best_d = np.inf
+        for di in range(-2, 3):
+            for dj in range(-2, 3):
+                i, j = ij[0] + di, ij[1] + dj
+                if 0 <= i < nx and 0 <= j < ny and ids[i, j] >= 0:
+                    dist = math.hypot(xs[i] - p[0], ys[j] - p[1])
+                    if dist < best_d:
+                        best, best_d = int(ids[i, j]), dist
+        return best
+
+    src, dst = nearest_free(start), nearest_free(goal)
+    if src < 0 or dst < 0:
+        return None
+    dist, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True)
+    if not np.isfinite(dist[dst]):
+        return None
+    chain = [dst]
+    while chain[-1] != src:
+        chain.append(int(pred[chain[-1]]))
+    cell_xy = centres[np.flatnonzero(free)]
+    pts = np.vstack([start[None], cell_xy[chain[::-1]], goal[None]])
+    # Greedy shortcut: from each kept point, jump to the farthest point reachable in one segment.
+    out = [pts[0]]
+    i = 0
+    last = pts.shape[0] - 1
+    while i < last:
+        cand = np.arange(i + 1, last + 1)
+        ok = _segments_clear(
+            np.repeat(pts[i][None], cand.size, axis=0), pts[cand], discs, rho, problem, clearance
+        )
+        if not ok.any():
+            return None
+        i = int(cand[np.flatnonzero(ok)[-1]])
+        out.append(pts[i])
+    return np.array(out)
+
+
+def plan_lanes(
+    problem: Problem, order: list[int], rho: float, clearance: float, v: float, a: float
+) -> tuple[list[Lane | None], int | None]:
+    """A lane per robot for ``order``; (lanes, None) or (partial lanes, robot without a lane)."""
+    n = problem.n
+    s, g = problem.starts, problem.goals
+    lanes: list[Lane | None] = [None] * n
+    r = problem.robot.radius
+    for rank, j in enumerate(order):
+        blocked = np.vstack([g[order[:rank]], s[order[rank + 1 :]]]).reshape(-1, 2)
+        if _segments_clear(s[[j]], g[[j]], blocked, rho, problem, clearance)[0]:
+            lanes[j] = Lane.make(np.stack([s[j], g[j]]), v, a)
+            continue
+        length = float(np.linalg.norm(g[j] - s[j]))
+        pts = None
+        for margin in (max(10.0 * r, 0.2 * length), max(30.0 * r, 0.6 * length)):
+            pts = grid_lane(s[j], g[j], blocked, rho, problem, clearance, margin)
+            if pts is not None:
+                break
+        if pts is None:
+            return lanes, j
+        lanes[j] = Lane.make(pts, v, a)
+    return lanes, None
+
+
+def _lane_distance(p: Lane, q: Lane) -> float:
+    """Smallest distance between two polylines."""
+    a0, a1 = p.points[:-1], p.points[1:]
+    b0, b1 = q.points[:-1], q.points[1:]
+    ga, gb = np.meshgrid(np.arange(a0.shape[0]), np.arange(b0.shape[0]), indexing="ij")
+    ia, ib = ga.ravel(), gb.ravel()
+    return float(segment_segment_distance(a0[ia], a1[ia], b0[ib], b1[ib]).min())
+
+
+def schedule(
+    problem: Problem,
+    order: list[int],
+    lanes: list[Lane],
+    dt: float,
+    sep: float,
+    v: float,
+    a: float,
+    options: PlanOptions,
+) -> tuple[FloatArray, FloatArray] | None:
+    """Delays (N,) in whole steps of ``dt`` and positions (K+1, N, 2); None at the deadline."""
+    n = problem.n
+    total = sum(lane.duration for lane in lanes)
+    k_cap = int(math.ceil(total / dt)) + 4
+    traj = np.repeat(problem.starts[None], k_cap + 1, axis=0).astype(float)
+    bounds = [np.vstack([ln.points.min(axis=0), ln.points.max(axis=0)]) for ln in lanes]
+    delays = np.zeros(n, dtype=int)
+    planned: list[int] = []
+    for j in order:
+        if options.remaining() <= 0:
+            return None
+        lane = lanes[j]
+        w = int(math.ceil(lane.duration / dt)) + 1  # steps from departure to rest at the goal
+        local = lane.at(dt * np.arange(w + 1), v, a)  # (w+1, 2)
+        others = []
+        for i in planned:
+            bi, bj = bounds[i], bounds[j]
+            if np.any(bi[0] > bj[1] + sep) or np.any(bj[0] > bi[1] + sep):
+                continue
+            if _lane_distance(lanes[i], lane) < sep:
+                others.append(i)
+        if not others:
+            delays[j] = 0
+        else:
+            oth = np.array(others)
+            ot = traj[:, oth, :]  # (K+1, C, 2)
+            # The goal must stay free from the arrival on: arrive after the last visit of others.
+            d0 = (ot[:-1] - problem.goals[j]).reshape(-1, 2)
+            dv = (ot[1:] - ot[:-1]).reshape(-1, 2)
+            near = closest_approach(d0, dv).reshape(k_cap, -1).min(axis=1) < sep
+            hits = np.flatnonzero(near)
+            lo = max(0, int(hits[-1]) + 1 - w + 1) if hits.size else 0
+            chosen = -1
+            while chosen < 0:
+                if options.remaining() <= 0:
+                    return None
+                cand = np.arange(lo, min(lo + DELAY_CHUNK, k_cap - w + 1))
+                if cand.size == 0:
+                    return None
+                # windows of others: (D, w+1, C, 2)
+                idx = cand[:, None] + np.arange(w + 1)[None, :]
+                win = ot[idx]
+                pj = np.broadcast_to(local[None, :, None, :], win.shape)
+                rel0 = (pj[:, :-1] - win[:, :-1]).reshape(-1, 2)
+                rel1 = (pj[:, 1:] - win[:, 1:]).reshape(-1, 2)
+                dmin = closest_approach(rel0, rel1 - rel0).reshape(cand.size, -1).min(axis=1)
+                # While waiting at the start, nobody may come near it.
+                ok = np.flatnonzero(dmin >= sep)
+                for c in ok:
+                    k0 = int(cand[c])
+                    if k0 == 0 or _rest_ok(ot[: k0 + 1], problem.starts[j], sep):
+                        chosen = k0
+                        break
+                lo = int(cand[-1]) + 1
+            delays[j] = chosen
+        k0 = int(delays[j])
+        traj[k0 : k0 + w + 1, j, :] = local
+        traj[k0 + w + 1 :, j, :] = local[-1]
+        planned.append(j)
+    k_end = max(2, int(np.max(delays + np.array([math.ceil(ln.duration / dt) for ln in lanes]))))
+    pos = traj[: k_end + 1].copy()
+    pos[0] = problem.starts
+    pos[-1] = problem.goals
+    return delays * dt, np.asarray(pos)
+
+
+def _rest_ok(others: FloatArray, point: FloatArray, sep: float) -> bool:
+    """Whether trajectories ``others`` (K+1, C, 2) keep ``sep`` from a robot resting at point."""
+    if others.shape[0] < 2:
+        return bool(np.linalg.norm(others - point, axis=-1).min() >= sep)
+    d0 = (others[:-1] - point).reshape(-1, 2)
+    dv = (others[1:] - others[:-1]).reshape(-1, 2)
+    return bool(closest_approach(d0, dv).min() >= sep)
+
+
+@register(
+    METHOD, cost_rank=15, description="prioritised lanes around obstacles, robots wait in turn"
+)
+def plan_lanes_method(problem: Problem, options: PlanOptions) -> PlanResult:
+    """Plan by prioritised lanes; see the module docstring."""
+    started = time.perf_counter()
+    pre = precheck(problem, METHOD, started)
+    if pre is not None:
+        return pre
+    r = problem.robot.radius
+    v = problem.robot.max_speed * LIMIT_MARGIN
+    a = problem.robot.max_accel * LIMIT_MARGIN
+    t_lb = max(makespan_lower_bound(problem.starts, problem.goals, v, a), 1e-6)
+    dt = _time_step(t_lb, r, a)
+    cut = 0.5 * a * dt * dt
+    sep = 2.0 * r * SEP_MARGIN
+    rho = sep + cut + 1e-9
+    clearance = r * OBSTACLE_MARGIN + cut
+    order = priority_order(problem, rho)
+    tried: list[list[int]] = []
+    for _attempt in range(3):
+        tried.append(list(order))
+        lanes, stuck = plan_lanes(problem, order, rho, clearance, v, a)
+        if stuck is None:
+            break
+        # Move the robot without a lane one place earlier and try again.
+        rank = order.index(stuck)
+        if rank == 0:
+            break
+        order.insert(rank - 1, order.pop(rank))
+        if options.remaining() <= 0:
+            return out_of_time(options, METHOD, started, "finding lanes")
+    if stuck is not None:
+        return failed(
+            Status.NOT_CERTIFIED,
+            METHOD,
+            f"robot {stuck} finds no lane that keeps 2R from the goals of the robots before it "
+            "and the starts of the robots after it; try scp or nlp",
+            started,
+            len(tried),
+        )
+    full = [ln for ln in lanes if ln is not None]
+    out = schedule(problem, order, full, dt, sep, v, a, options)
+    if out is None:
+        return out_of_time(options, METHOD, started, "choosing waiting times")
+    delays, pos = out
+    times = dt * np.arange(pos.shape[0])
+    bent = sum(1 for ln in full if ln.points.shape[0] > 2)
+    log.debug("lanes: makespan %.3f s, %d bent lanes", times[-1], bent)
+    return finished(
+        Plan(times=times, positions=pos),
+        METHOD,
+        started,
+        len(tried),
+        delays=delays.tolist(),
+        bent_lanes=bent,
+    )
