@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse.csgraph import connected_components, dijkstra
 
 from planner._types import FloatArray
 from planner.bounds import makespan_lower_bound
@@ -53,8 +53,6 @@ LIMIT_MARGIN = 1.0 - 1e-4
 SEP_MARGIN = 1.0 + 1e-6
 #: Extra clearance (relative to R) of lanes from obstacles.
 OBSTACLE_MARGIN = 1.0 + 1e-3
-#: Largest corner cut of a sampled lane, as a fraction of R (sets the largest time step).
-CORNER_CUT = 0.05
 #: Cells per side of the lane search grid, at most.
 MAX_CELLS = 320
 DELAY_CHUNK = 32
@@ -62,37 +60,53 @@ DELAY_CHUNK = 32
 
 @dataclass(frozen=True)
 class Lane:
-    """A polyline ``points`` (M+1, 2) run segment by segment, rest to rest."""
+    """A polyline ``points`` (M+1, 2) run segment by segment, rest to rest.
+
+    Each segment lasts a whole number of grid steps (its fastest profile, slowed in time to the
+    next whole step), so every corner is reached at a grid time and sampled exactly: the sampled
+    lane never cuts a corner.
+    """
 
     points: FloatArray
     lengths: FloatArray  # (M,)
     begins: FloatArray  # (M,) start time of each segment
+    rates: FloatArray  # (M,) fastest duration / used duration, <= 1
     duration: float
 
     @staticmethod
-    def make(points: FloatArray, v: float, a: float) -> Lane:
+    def make(points: FloatArray, v: float, a: float, dt: float) -> Lane:
         keep = np.concatenate([[True], np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-12])
         pts = points[keep]
         if pts.shape[0] == 1:
             pts = np.vstack([pts, pts])
         lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-        durations = np.where(lengths > 0, profile_duration(lengths, v, a), 0.0)
-        begins = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
-        return Lane(pts, lengths, begins, float(durations.sum()))
+        fastest = np.where(lengths > 0, profile_duration(lengths, v, a), 0.0)
+        if lengths.size == 1:
+            used = fastest  # a straight lane needs no corner on the grid
+        else:
+            used = np.ceil(fastest / dt - 1e-9) * dt
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rates = np.where(used > 0, fastest / used, 1.0)
+        begins = np.concatenate([[0.0], np.cumsum(used)[:-1]])
+        return Lane(pts, lengths, begins, np.minimum(rates, 1.0), float(used.sum()))
+
+    @property
+    def bent(self) -> bool:
+        return bool(self.points.shape[0] > 2)
 
     def at(self, t: FloatArray, v: float, a: float) -> FloatArray:
         """Positions (len(t), 2) at local times ``t`` (rest at the ends outside [0, duration])."""
         idx = np.clip(np.searchsorted(self.begins, t, side="right") - 1, 0, self.lengths.size - 1)
         length = self.lengths[idx]
-        s = trapezoid_progress(t - self.begins[idx], length, v, a)
+        s = trapezoid_progress((t - self.begins[idx]) * self.rates[idx], length, v, a)
         p0 = self.points[idx]
         with np.errstate(invalid="ignore", divide="ignore"):
             u = np.where(length[:, None] > 0, (self.points[idx + 1] - p0) / length[:, None], 0.0)
         return np.asarray(p0 + s[:, None] * u)
 
 
-def _time_step(t_lb: float, r: float, a: float) -> float:
-    return float(min(t_lb / STEPS, math.sqrt(2.0 * CORNER_CUT * r / a)))
+def _time_step(t_lb: float) -> float:
+    return t_lb / STEPS
 
 
 def priority_order(problem: Problem, reach: float) -> list[int]:
@@ -110,11 +124,20 @@ def priority_order(problem: Problem, reach: float) -> list[int]:
     norm = float(np.linalg.norm(d))
     u = d / norm if norm > 1e-9 else np.zeros(2)
     key = -(s @ u)  # front first
+    # Strongly connected components of "x before y"; components in topological order, and
+    # inside a component (a cycle) the robot with the fewest unmet predecessors first.
+    src = [x for y in range(n) for x in before[y]]
+    dst = [y for y in range(n) for _x in before[y]]
+    graph = csr_matrix((np.ones(len(src)), (src, dst)), shape=(n, n))
+    _count, comp = connected_components(graph, directed=True, connection="strong")
     left = set(range(n))
     order: list[int] = []
     while left:
         indeg = {k: len(before[k] & left) for k in left}
-        pick = min(left, key=lambda k: (indeg[k], key[k], k))
+        # A component is ready when no robot outside it must precede one of its robots.
+        blocked = {int(comp[k]) for k in left for x in before[k] & left if comp[x] != comp[k]}
+        ready = [k for k in left if int(comp[k]) not in blocked]
+        pick = min(ready, key=lambda k: (indeg[k], key[k], k))
         order.append(pick)
         left.remove(pick)
     return order
@@ -137,6 +160,44 @@ def _segments_clear(
     for o in problem.obstacles:
         ok &= segment_polygon_distance(a, b, o.vertices) >= clearance
     return ok
+
+
+def via_lane(
+    start: FloatArray,
+    goal: FloatArray,
+    discs: FloatArray,
+    rho: float,
+    problem: Problem,
+    clearance: float,
+) -> FloatArray | None:
+    """A small detour of the straight line around the discs it passes too close to: one or two
+    via points beside the nearest offending disc, the shortest candidate that passes the exact
+    check. None if no candidate does."""
+    if not discs.size:
+        return None
+    ab = goal - start
+    length = float(np.linalg.norm(ab))
+    if length <= 1e-12:
+        return None
+    tang = ab / length
+    normal = np.array([-tang[1], tang[0]])
+    d = point_segment_distance(discs, start[None], goal[None])
+    bad = np.flatnonzero(d < rho)
+    if bad.size == 0 or bad.size > 4:
+        return None
+    cands: list[FloatArray] = []
+    for c in discs[bad]:
+        side = float(np.sign((c - start) @ normal)) or 1.0
+        for sgn in (-side, side):  # pass on the far side of the disc first
+            for k in (1.02, 1.1, 1.3, 1.7):
+                off = c + sgn * k * rho * normal
+                cands.append(np.stack([start, off, goal]))
+                cands.append(np.stack([start, off - rho * tang, off + rho * tang, goal]))
+    cands.sort(key=lambda p: float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()))
+    for pts in cands:
+        if _segments_clear(pts[:-1], pts[1:], discs, rho, problem, clearance).all():
+            return pts
+    return None
 
 
 def grid_lane(
@@ -231,7 +292,13 @@ def grid_lane(
 
 
 def plan_lanes(
-    problem: Problem, order: list[int], rho: float, clearance: float, v: float, a: float
+    problem: Problem,
+    order: list[int],
+    rho: float,
+    clearance: float,
+    v: float,
+    a: float,
+    dt: float,
 ) -> tuple[list[Lane | None], int | None]:
     """A lane per robot for ``order``; (lanes, None) or (partial lanes, robot without a lane)."""
     n = problem.n
@@ -241,17 +308,19 @@ def plan_lanes(
     for rank, j in enumerate(order):
         blocked = np.vstack([g[order[:rank]], s[order[rank + 1 :]]]).reshape(-1, 2)
         if _segments_clear(s[[j]], g[[j]], blocked, rho, problem, clearance)[0]:
-            lanes[j] = Lane.make(np.stack([s[j], g[j]]), v, a)
+            lanes[j] = Lane.make(np.stack([s[j], g[j]]), v, a, dt)
             continue
         length = float(np.linalg.norm(g[j] - s[j]))
-        pts = None
+        pts = via_lane(s[j], g[j], blocked, rho, problem, clearance)
         for margin in (max(10.0 * r, 0.2 * length), max(30.0 * r, 0.6 * length)):
+            if pts is not None:
+                break
             pts = grid_lane(s[j], g[j], blocked, rho, problem, clearance, margin)
             if pts is not None:
                 break
         if pts is None:
             return lanes, j
-        lanes[j] = Lane.make(pts, v, a)
+        lanes[j] = Lane.make(pts, v, a, dt)
     return lanes, None
 
 
@@ -362,16 +431,15 @@ def plan_lanes_method(problem: Problem, options: PlanOptions) -> PlanResult:
     v = problem.robot.max_speed * LIMIT_MARGIN
     a = problem.robot.max_accel * LIMIT_MARGIN
     t_lb = max(makespan_lower_bound(problem.starts, problem.goals, v, a), 1e-6)
-    dt = _time_step(t_lb, r, a)
-    cut = 0.5 * a * dt * dt
+    dt = _time_step(t_lb)
     sep = 2.0 * r * SEP_MARGIN
-    rho = sep + cut + 1e-9
-    clearance = r * OBSTACLE_MARGIN + cut
+    rho = sep * (1.0 + 1e-6)
+    clearance = r * OBSTACLE_MARGIN
     order = priority_order(problem, rho)
     tried: list[list[int]] = []
     for _attempt in range(3):
         tried.append(list(order))
-        lanes, stuck = plan_lanes(problem, order, rho, clearance, v, a)
+        lanes, stuck = plan_lanes(problem, order, rho, clearance, v, a, dt)
         if stuck is None:
             break
         # Move the robot without a lane one place earlier and try again.
@@ -396,7 +464,7 @@ def plan_lanes_method(problem: Problem, options: PlanOptions) -> PlanResult:
         return out_of_time(options, METHOD, started, "choosing waiting times")
     delays, pos = out
     times = dt * np.arange(pos.shape[0])
-    bent = sum(1 for ln in full if ln.points.shape[0] > 2)
+    bent = sum(1 for ln in full if ln.bent)
     log.debug("lanes: makespan %.3f s, %d bent lanes", times[-1], bent)
     return finished(
         Plan(times=times, positions=pos),
