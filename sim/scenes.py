@@ -35,7 +35,12 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.distance import pdist
 
-from planner.geometry import points_in_convex, segment_polygon_distance
+from planner.geometry import (
+    point_segment_distance,
+    points_in_convex,
+    segment_polygon_distance,
+    segments_intersect,
+)
 from planner.problem import Obstacle
 from sim.particles import ParticleSystem
 
@@ -51,7 +56,7 @@ SCENES = ("tunnel", "funnel", "macroscopic", "mobius")
 def ellipse_slots(
     n: int, s_x: float, s_y: float, phi: float, centre: NDArray[np.float64] | tuple = (0.0, 0.0)
 ) -> NDArray[np.float64]:
-    """Slot positions (n, 2) m: ``centre + (s_x cos a_i, s_y sin a_i)``, ``a_i = phi + 2 pi i/n``."""
+    """Slot positions (n, 2) m: ``centre + (s_x cos a_i, s_y sin a_i)``, a_i = phi + 2 pi i/n."""
     a = phi + 2.0 * np.pi * np.arange(n) / n
     return np.asarray(centre, dtype=float)[None] + np.stack([s_x * np.cos(a), s_y * np.sin(a)], 1)
 
@@ -501,47 +506,55 @@ def macroscopic_plan(
 ) -> tuple[list[Phase], dict]:
     """Method 1 as phases: rotate by an offset, deflate (inflating s_x if needed), correct.
 
-    The line ``x_i = s_x cos(phi + i theta)`` has coincidences exactly at ``phi = k pi/n`` and
-    is most even (Chebyshev nodes) at the interval midpoints ``pi/(2n) + k pi/n``. The offset is
-    the smallest whole degree past ``phi0`` whose line keeps ``2R(1 + margin)`` at ``s_x = r``;
-    the corrective rotation then goes to the midpoint of the same interval. If no offset works,
-    the rotation goes straight to the midpoint, ``s_x`` is inflated just enough, and the
-    corrective rotation is not needed.
+    The line ``x_i = s_x cos(phi + i theta)`` has coincidences exactly at ``phi = k pi/n``, so
+    every rotation stays inside one interval ``(k pi/n, (k+1) pi/n)`` (the order along the line
+    never changes, so no two robots cross). The corrective rotation goes to ``phi*``, the angle of
+    that interval that maximises the smallest gap (0.01 degree grid). The offset is the smallest
+    whole degree past ``phi0`` whose line already keeps ``2R(1 + margin)`` at ``s_x = r``, all the
+    way along the corrective rotation; if there is none, the first rotation goes straight to
+    ``phi*``, ``s_x`` is inflated just enough (during the deflation), and the corrective rotation
+    is not needed.
     """
     r = p.formation_radius
     c = np.asarray(centre, dtype=float)
     width = math.pi / n
     k = math.floor(phi0 / width + 1e-9)
-    mid = (k + 0.5) * width
+    grid = np.linspace(k * width, (k + 1) * width, int(math.degrees(width) * 100) + 1)[1:-1]
+    gaps = np.array([line_gap(n, g) for g in grid])
+    best = float(grid[int(np.argmax(gaps))])
+
+    def path_gap(a: float, b: float) -> float:
+        return min(line_gap(n, g) for g in np.linspace(a, b, 60))
+
     offset = None
     for deg in range(1, int(math.degrees(width)) + 1):
         phi = phi0 + math.radians(deg)
         if phi >= (k + 1) * width:
             break
-        if r * line_gap(n, phi) >= p.need:
+        if r * path_gap(phi, best) >= p.need:
             offset = phi - phi0
             break
     if offset is None:
-        phi1, s_x = mid, max(r, p.need / line_gap(n, mid))
+        phi1, s_x = best, max(r, p.need / line_gap(n, best))
     else:
         phi1, s_x = phi0 + offset, r
     phases = [
         _primitive_phase("rotate", n, (phi0, r, r), (phi1, r, r), c, p.slot_speed),
         _primitive_phase("deflate", n, (phi1, r, r), (phi1, s_x, 0.0), c, p.slot_speed),
     ]
-    if abs(mid - phi1) > 1e-9:
+    if abs(best - phi1) > 1e-9:
         phases.append(
             _primitive_phase(
-                "corrective_rotation", n, (phi1, s_x, 0.0), (mid, s_x, 0.0), c, p.slot_speed
+                "corrective_rotation", n, (phi1, s_x, 0.0), (best, s_x, 0.0), c, p.slot_speed
             )
         )
     info = {
         "method": "macroscopic",
         "offset_deg": math.degrees(phi1 - phi0),
-        "corrective_rotation_deg": math.degrees(mid - phi1),
+        "corrective_rotation_deg": math.degrees(best - phi1),
         "s_x_line": s_x,
         "inflated": s_x > r,
-        "line_min_gap": s_x * line_gap(n, mid),
+        "line_min_gap": s_x * line_gap(n, best),
     }
     return phases, info
 
@@ -562,9 +575,10 @@ def schedule_straight_lines(
     speed: float,
     need: float,
     *,
-    check_dt: float = 0.1,
+    check_dt: float = 0.05,
     max_delay: float = 30.0,
     delay_step: float = 0.25,
+    repairs: int = 3,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
     """Time straight lines so robots keep ``need`` m apart: (delays (n,) s, speeds (n,), worst).
 
@@ -572,61 +586,95 @@ def schedule_straight_lines(
     each odd robot (and any even robot that would still collide) takes the earliest-finishing
     option among speed factors 1, 0.8, 0.6, 0.4 and start delays in steps of ``delay_step`` that
     keeps ``need`` from every robot already scheduled (checked every ``check_dt`` s). If the
-    alternate order fails, robots are scheduled longest path first instead, and the order with
-    the better result is kept. ``worst`` is the smallest planned separation (m).
+    alternate order fails, robots that found no safe option are moved to the front of the order
+    and the schedule is rebuilt (up to ``repairs`` times, from the alternate order and from
+    longest path first); the best schedule found is kept. ``worst`` is the smallest planned
+    separation (m); samples every ``check_dt`` s, so between samples it can be lower by at most
+    ``speed * check_dt`` (0.0125 m at the defaults).
     """
     n = len(starts)
     lengths = np.linalg.norm(goals - starts, axis=1)
     delays = np.arange(0.0, max_delay, delay_step)
     factors = (1.0, 0.8, 0.6, 0.4)
+    # Distance between every two straight paths (segments): pairs farther than need never meet.
+    ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    ii, jj = ii.ravel(), jj.ravel()
+    a, b, c, d = starts[ii], goals[ii], starts[jj], goals[jj]
+    path_gap = np.minimum.reduce(
+        [
+            point_segment_distance(a, c, d),
+            point_segment_distance(b, c, d),
+            point_segment_distance(c, a, b),
+            point_segment_distance(d, a, b),
+        ]
+    )
+    path_gap = np.where(segments_intersect(a, b, c, d), 0.0, path_gap).reshape(n, n)
 
-    def run(order: list[int]) -> tuple[NDArray, NDArray, float]:
+    def run(order: list[int]) -> tuple[NDArray, NDArray, float, list[int]]:
         delay = np.zeros(n)
         spd = np.full(n, float(speed))
         done: list[int] = []
+        failed: list[int] = []
         worst = math.inf
         for i in order:
             if not done:
                 done.append(i)
                 continue
-            busy = float((delay[done] + lengths[done] / spd[done]).max())
+            near = [j for j in done if path_gap[i, j] < need]
+            if not near:  # the two straight paths never come within need: timing is free
+                worst = min(worst, float(path_gap[i, done].min()))
+                done.append(i)
+                continue
+            busy = float((delay[near] + lengths[near] / spd[near]).max())
             best: tuple[float, float, float, float] | None = None  # finish, sep, delay, speed
             fallback = (-math.inf, 0.0, speed)
+            # Once every nearby robot has finished, any later start is as good as starting then.
+            cand = delays[delays <= busy + delay_step]
             for f in factors:
                 v = f * speed
                 if best is not None and lengths[i] / v >= best[0]:
                     break  # slower options cannot finish earlier
-                t = np.arange(0.0, max(busy, delays[-1] + lengths[i] / v) + check_dt, check_dt)
-                others = _line_positions(starts[done], goals[done], t, delay[done], spd[done])
-                frac = np.clip((t[None] - delays[:, None]) * v / max(lengths[i], 1e-12), 0, 1)
+                t = np.arange(0.0, max(busy, cand[-1] + lengths[i] / v) + check_dt, check_dt)
+                others = _line_positions(starts[near], goals[near], t, delay[near], spd[near])
+                frac = np.clip((t[None] - cand[:, None]) * v / max(lengths[i], 1e-12), 0, 1)
                 mine = starts[i][None, None] + frac[..., None] * (goals[i] - starts[i])
-                sep = np.linalg.norm(others[None] - mine[:, :, None], axis=3).min(axis=(1, 2))
+                dx = others[None, :, :, 0] - mine[:, :, None, 0]
+                dy = others[None, :, :, 1] - mine[:, :, None, 1]
+                sep = np.sqrt((dx * dx + dy * dy).min(axis=(1, 2)))
                 ok = np.flatnonzero(sep >= need)
                 if len(ok):
                     k = int(ok[0])
-                    finish = delays[k] + lengths[i] / v
+                    finish = cand[k] + lengths[i] / v
                     if best is None or finish < best[0]:
-                        best = (finish, float(sep[k]), float(delays[k]), v)
+                        best = (finish, float(sep[k]), float(cand[k]), v)
                 k = int(np.argmax(sep))
                 if sep[k] > fallback[0]:
-                    fallback = (float(sep[k]), float(delays[k]), v)
+                    fallback = (float(sep[k]), float(cand[k]), v)
             if best is not None:
                 _, sep_i, delay[i], spd[i] = best
             else:
                 sep_i, delay[i], spd[i] = fallback
+                failed.append(i)
             worst = min(worst, sep_i)
             done.append(i)
-        return delay, spd, worst
+        return delay, spd, worst, failed
 
+    # Prioritised planning with repair: robots that found no safe option move to the front.
     alternate = list(range(0, n, 2)) + list(range(1, n, 2))
-    result = run(alternate)
-    if result[2] < need:
-        other = run([int(i) for i in np.argsort(-lengths)])
-        if other[2] > result[2]:
-            result = other
+    result = None
+    for order in (alternate, [int(i) for i in np.argsort(-lengths, kind="stable")]):
+        for _ in range(repairs + 1):
+            attempt = run(order)
+            if result is None or attempt[2] > result[2]:
+                result = attempt
+            if not attempt[3]:
+                break
+            order = attempt[3] + [i for i in order if i not in attempt[3]]
+        if result[2] >= need:
+            break
     if result[2] < need:
         logger.warning("straight lines keep only %.3g m (< %.3g m)", result[2], need)
-    return result
+    return result[0], result[1], result[2]
 
 
 def reverse_schedule(
@@ -688,17 +736,25 @@ def mobius_plan(
     r = p.formation_radius
     c = np.asarray(centre, dtype=float)
     starts = ellipse_slots(n, r, r, phi0, c)
-    rho = math.pi + math.pi / n - phi0  # robot angle phi0 - pi/n (mid-gap) goes to pi
+    # Any gap may hold the pole: rho_j sends the gap between robots j-1 and j to pi. Mapping back
+    # to the global frame turns the real axis into the line through the centroid at angle -rho;
+    # pick the gap that makes this line closest to the x axis (exactly, for odd n).
+    rhos = math.pi + math.pi / n + 2.0 * math.pi * np.arange(n) / n - phi0
+    tilts = np.angle(np.exp(-2j * rhos)) / 2.0  # line angle wrapped to (-pi/2, pi/2]
+    j = int(np.argmin(np.abs(tilts)))
+    rho, tilt = float(rhos[j]), float(tilts[j])
     z = np.exp(1j * rho) * ((starts[:, 0] - c[0]) + 1j * (starts[:, 1] - c[1])) / r
     w = circle_to_line(z).real
     gaps = np.diff(np.sort(w))
     mag = max(1.0 / float(np.abs(w).max()), p.need / (r * float(gaps.min())))
-    goals = c[None] + np.stack([mag * r * w, np.zeros(n)], axis=1)
+    q = mag * r * w * np.exp(-1j * rho)
+    goals = c[None] + np.stack([q.real, q.imag], axis=1)
     delay, speeds, sep = schedule_straight_lines(starts, goals, p.slot_speed, p.need)
     phase = _straight_phase("circle_to_line", starts, goals, delay, speeds, r, 0.0)
     info = {
         "method": "mobius",
         "rho_deg": math.degrees(rho),
+        "line_angle_deg": math.degrees(tilt),
         "magnification": mag,
         "line_half_length": float(mag * r * np.abs(w).max()),
         "line_min_gap": float(mag * r * gaps.min()),
@@ -711,8 +767,12 @@ def mobius_plan(
 def mobius_inverse(
     line: NDArray[np.float64], centre: NDArray[np.float64], r: float, mag: float, rho: float
 ) -> NDArray[np.float64]:
-    """Line back to circle with the exact inverse: positions (n, 2) on the original polygon."""
-    w = (line[:, 0] - centre[0]) / (mag * r) + 0j
+    """Line back to circle with the exact inverse: positions (n, 2) on the original polygon.
+
+    ``line`` (n, 2) lies on the line through ``centre`` at angle ``-rho`` (see :func:`mobius_plan`).
+    """
+    q = (line[:, 0] - centre[0]) + 1j * (line[:, 1] - centre[1])
+    w = (q * np.exp(1j * rho)).real / (mag * r) + 0j
     z = line_to_circle(w) * np.exp(-1j * rho)
     return centre[None] + r * np.stack([z.real, z.imag], axis=1)
 
@@ -783,6 +843,26 @@ def run_scripted(
     )
 
 
+def _rotate_points(points: NDArray, centre: NDArray, angle: float) -> NDArray[np.float64]:
+    c, s = math.cos(angle), math.sin(angle)
+    rel = points - centre[None]
+    return centre[None] + rel @ np.array([[c, s], [-s, c]])
+
+
+def _rigid_rotation_phase(
+    name: str, points: NDArray, centre: NDArray, angle: float, speed: float
+) -> Phase:
+    """Rotate slots rigidly about ``centre`` by ``angle`` (rad); no slot faster than ``speed``."""
+    reach = float(np.linalg.norm(points - centre[None], axis=1).max())
+    return Phase(
+        name,
+        reach * abs(angle) / speed,
+        lambda tau: _rotate_points(points, centre, tau * angle),
+        lambda tau: math.nan,
+        lambda tau: 0.0,
+    )
+
+
 def _translate_phase(name: str, slots: NDArray, shift: NDArray, speed: float, sx, sy) -> Phase:
     dist = float(np.linalg.norm(shift))
     return Phase(
@@ -824,8 +904,16 @@ def run_mobius(n: int = 17, *, params: SwarmParams | None = None, max_steps: int
     half = info["line_half_length"]
     shift = np.array([2.0 * half + 4.0, 0.0])
     walls = _tunnel_walls(half + 0.5, half + 3.5, 3 * p.radius + 0.05)
-    phases.append(_translate_phase("translate", line, shift, p.slot_speed, p.formation_radius, 0))
+    tilt = math.radians(info["line_angle_deg"])
+    flat = _rotate_points(line, c0, -tilt)
+    if abs(tilt) > 1e-12:  # even n: the line comes out tilted by pi/n; turn it rigidly to x
+        phases.append(_rigid_rotation_phase("rotate_line", line, c0, -tilt, p.slot_speed))
+    phases.append(_translate_phase("translate", flat, shift, p.slot_speed, p.formation_radius, 0))
     c1 = c0 + shift
+    if abs(tilt) > 1e-12:
+        phases.append(
+            _rigid_rotation_phase("rotate_line_back", flat + shift[None], c1, tilt, p.slot_speed)
+        )
     back = mobius_inverse(line + shift[None], c1, p.formation_radius, mag, plan.rho)
     # Line to circle is circle to line played backwards (same lines), so reuse its timing.
     delay = reverse_schedule(starts, line, plan.delay, plan.speeds)

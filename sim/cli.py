@@ -1,0 +1,173 @@
+"""Subcommands of the ``formation`` CLI for the simulator: ``simulate``, ``study`` and ``validate``.
+
+The parent CLI (``api/cli.py``) calls :func:`register` with its argparse subparsers object. Each
+subcommand's ``func(args)`` returns the exit code: 0 ok, 1 a plan that fails validation,
+2 bad input (one line on stderr naming the field).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+EXIT_OK = 0
+EXIT_NOT_OK = 1
+EXIT_BAD_INPUT = 2
+
+SCENES = ("tunnel", "funnel", "macroscopic", "mobius")
+
+
+def register(subparsers: Any) -> None:
+    """Add ``simulate``, ``study`` and ``validate`` to the parent CLI's ``subparsers``."""
+    p = subparsers.add_parser("simulate", help="run one of the paper's simulation scenes")
+    p.add_argument("scene", choices=SCENES)
+    p.add_argument("--n", type=int, default=None, help="number of robots (scene default if unset)")
+    p.add_argument("--out", default="sim_out", help="output directory")
+    p.add_argument("--max-steps", type=int, default=None, help="step cap (scene default if unset)")
+    p.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
+    p.set_defaults(func=cmd_simulate)
+
+    p = subparsers.add_parser("study", help="run a study from the paper (fig5)")
+    p.add_argument("study", choices=("fig5",))
+    p.add_argument("--out", default="fig5_out", help="output directory")
+    p.add_argument("--n-min", type=int, default=3)
+    p.add_argument("--n-max", type=int, default=25)
+    p.set_defaults(func=cmd_study)
+
+    p = subparsers.add_parser(
+        "validate", help="simulate a plan (PLAN.json) for a request (REQUEST.json)"
+    )
+    p.add_argument("request", help="request JSON (CONTRACT.md)")
+    p.add_argument("plan", help="plan response JSON with 'times', 'waypoints' and 'goals'")
+    p.set_defaults(func=cmd_validate)
+
+
+def _default_n(scene: str) -> int:
+    return {"tunnel": 5, "funnel": 5, "macroscopic": 6, "mobius": 17}[scene]
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from sim.plotting import animate_scene, plot_scene
+    from sim.scenes import run_scene
+
+    n = args.n if args.n is not None else _default_n(args.scene)
+    if n < 2 or n > 200:
+        print(f"error: --n: must be between 2 and 200, got {n}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    result = run_scene(args.scene, n, max_steps=args.max_steps)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "run.json").write_text(json.dumps(result.to_dict(), indent=1))
+    plot_scene(result, out / "paths.png")
+    written = [out / "run.json", out / "paths.png"]
+    if not args.no_gif:
+        animate_scene(result, out / "run.gif")
+        written.append(out / "run.gif")
+    print(
+        f"{args.scene} n={n}: time {result.time_taken:.2f} s "
+        f"({'reached' if result.completed else 'step cap'}), min separation "
+        f"{result.min_separation:.3f} m (2R = {2 * result.radius:.3f}), wall clearance "
+        f"{result.min_wall_clearance:.3f} m, passed through a wall: {result.passed_through_wall}"
+    )
+    for path in written:
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    from sim.fig5 import run_fig5, write_fig5
+
+    if not 3 <= args.n_min <= args.n_max <= 60:
+        print("error: --n-min/--n-max: need 3 <= n-min <= n-max <= 60", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    result = run_fig5(range(args.n_min, args.n_max + 1))
+    json_path, png_path = write_fig5(result, args.out)
+    print(result.table())
+    print(f"wrote {json_path}")
+    print(f"wrote {png_path}")
+    return EXIT_OK
+
+
+def _load_json(path: str, field: str) -> Any:
+    try:
+        text = sys.stdin.read() if path == "-" else Path(path).read_text()
+        return json.loads(text)
+    except OSError as exc:
+        raise _BadInput(field, f"cannot read {path}: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise _BadInput(field, f"not valid JSON ({exc.msg} at line {exc.lineno})") from None
+
+
+class _BadInput(Exception):
+    def __init__(self, field: str, reason: str) -> None:
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{field}: {reason}")
+
+
+def validate_files(request_path: str, plan_path: str) -> tuple[int, dict[str, Any] | str]:
+    """(exit code, report dict or error line) for the ``validate`` subcommand."""
+    import numpy as np
+
+    from planner.errors import InfeasibleError, InvalidInputError
+    from planner.problem import Plan, Problem
+    from sim.integrator import simulate_plan
+
+    try:
+        request = _load_json(request_path, "request")
+        plan_doc = _load_json(plan_path, "plan")
+        if not isinstance(plan_doc, dict):
+            raise _BadInput("plan", "must be a JSON object")
+        for key in ("times", "waypoints", "goals"):
+            if key not in plan_doc or plan_doc[key] is None:
+                raise _BadInput(f"plan.{key}", "missing (a plan response carries it)")
+        from api.convert import problem_from_request
+
+        base = problem_from_request(request)
+        try:
+            times = np.asarray(plan_doc["times"], dtype=float)
+            waypoints = np.asarray(plan_doc["waypoints"], dtype=float)
+        except (TypeError, ValueError):
+            raise _BadInput("plan.waypoints", "times and waypoints must be numbers") from None
+        plan = Plan(times=times, positions=waypoints)
+        problem = Problem.build(
+            starts=base.starts,
+            goals=np.asarray(plan_doc["goals"], dtype=float),
+            robot=base.robot,
+            obstacles=base.obstacles,
+        )
+        if plan.positions.shape[1:] != problem.starts.shape:
+            raise _BadInput(
+                "plan.waypoints",
+                f"{plan.positions.shape[1]} robots per waypoint, request has {problem.n}",
+            )
+    except _BadInput as exc:
+        return EXIT_BAD_INPUT, f"error: {exc.field}: {exc.reason}"
+    except (InvalidInputError, InfeasibleError) as exc:
+        return EXIT_BAD_INPUT, f"error: {exc.field}: {exc.reason}"
+    report = simulate_plan(problem, plan)
+    return (EXIT_OK if report.ok else EXIT_NOT_OK), report.to_dict()
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    code, payload = validate_files(args.request, args.plan)
+    if isinstance(payload, str):
+        print(payload, file=sys.stderr)
+    else:
+        print(json.dumps(payload, indent=2))
+    return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry (``python -m sim.cli``) for when the parent CLI is not wired yet."""
+    parser = argparse.ArgumentParser(prog="formation-sim")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,149 @@
+"""Figures for the simulator: path PNGs, animated GIFs and plan plots (matplotlib, Agg backend).
+
+This is the only module of the project that imports matplotlib; everything else stays headless.
+Robots are drawn as discs of their true radius, walls as filled polygons, axes in metres with an
+equal aspect ratio.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
+from matplotlib.patches import Circle, Polygon  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
+
+from planner.problem import Obstacle, Plan, Problem  # noqa: E402
+
+logger = logging.getLogger(__name__)
+
+WALL_STYLE = {"facecolor": "0.55", "edgecolor": "0.25", "alpha": 0.9}
+
+
+def _draw_walls(ax, walls) -> None:
+    for w in walls:
+        ax.add_patch(Polygon(np.asarray(w.vertices), closed=True, **WALL_STYLE))
+
+
+def _draw_discs(ax, points: NDArray[np.float64], radius: float, **style) -> None:
+    for x, y in points:
+        ax.add_patch(Circle((x, y), radius, **style))
+
+
+def _frame(ax, points: NDArray[np.float64], walls, pad: float) -> None:
+    """Equal-aspect limits around the trajectory (and the walls only where they are near)."""
+    lo = points.reshape(-1, 2).min(axis=0) - pad
+    hi = points.reshape(-1, 2).max(axis=0) + pad
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+
+
+def plot_paths(
+    positions: NDArray[np.float64],
+    radius: float,
+    path: str | Path,
+    *,
+    walls: tuple[Obstacle, ...] = (),
+    title: str = "",
+    dpi: int = 110,
+) -> Path:
+    """PNG of robot paths: ``positions`` (T, n, 2) m, discs of ``radius`` m at start and end."""
+    path = Path(path)
+    fig, ax = plt.subplots(figsize=(9, 5))
+    _draw_walls(ax, walls)
+    colours = plt.cm.viridis(np.linspace(0, 1, positions.shape[1]))
+    for i in range(positions.shape[1]):
+        ax.plot(positions[:, i, 0], positions[:, i, 1], lw=0.8, color=colours[i])
+    _draw_discs(ax, positions[0], radius, facecolor="none", edgecolor="tab:blue", lw=1.0)
+    _draw_discs(ax, positions[-1], radius, facecolor="tab:red", edgecolor="k", lw=0.5, alpha=0.7)
+    ax.plot([], [], "o", mfc="none", mec="tab:blue", label="start")
+    ax.plot([], [], "o", color="tab:red", label="end")
+    ax.legend(loc="upper right", fontsize=8)
+    _frame(ax, positions, walls, pad=3 * radius + 0.3)
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    logger.info("wrote %s", path)
+    return path
+
+
+def plot_scene(result, path: str | Path) -> Path:
+    """PNG of a :class:`sim.scenes.SceneResult`: paths, walls, title with scene, n and time."""
+    title = (
+        f"{result.scene}, n = {result.n}, t = {result.time_taken:.2f} s"
+        f"{'' if result.completed else ' (step cap)'}; min sep {result.min_separation:.3f} m"
+    )
+    return plot_paths(result.positions, result.radius, path, walls=result.walls, title=title)
+
+
+def animate_scene(result, path: str | Path, *, frames: int = 60, dpi: int = 80) -> Path:
+    """Animated GIF (at most ``frames`` <= 80 frames) of a scene run."""
+    path = Path(path)
+    frames = int(min(max(frames, 2), 80))
+    idx = np.unique(np.linspace(0, len(result.times) - 1, frames).astype(int))
+    pos = result.positions
+    fig, ax = plt.subplots(figsize=(7, 4))
+    _draw_walls(ax, result.walls)
+    _frame(ax, pos, result.walls, pad=3 * result.radius + 0.3)
+    discs = [
+        ax.add_patch(Circle(tuple(p), result.radius, facecolor="tab:red", edgecolor="k", lw=0.4))
+        for p in pos[0]
+    ]
+    title = ax.set_title("")
+
+    def update(k: int):
+        f = idx[k]
+        for disc, p in zip(discs, pos[f], strict=True):
+            disc.center = (float(p[0]), float(p[1]))
+        title.set_text(
+            f"{result.scene}, n = {result.n}, t = {result.times[f]:.1f} s, {result.state[f]}"
+        )
+        return [*discs, title]
+
+    anim = FuncAnimation(fig, update, frames=len(idx), blit=False)
+    anim.save(str(path), writer=PillowWriter(fps=12), dpi=dpi)
+    plt.close(fig)
+    logger.info("wrote %s (%d frames)", path, len(idx))
+    return path
+
+
+def plot_plan(problem: Problem, plan: Plan, path: str | Path, *, title: str | None = None) -> Path:
+    """PNG of a planner plan: waypoints (K+1, N, 2) as paths, starts and goals as true discs."""
+    t = title or f"plan, n = {problem.n}, makespan = {plan.makespan:.2f} s"
+    return plot_paths(plan.positions, problem.robot.radius, path, walls=problem.obstacles, title=t)
+
+
+def plot_fig5(ns, method1, method2, path: str | Path, *, paper=(20.35, 21.40)) -> Path:
+    """Figure 5: time to transform vs n for both methods (two labelled panels)."""
+    path = Path(path)
+    ns = np.asarray(ns)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    for ax, times, name, ref in (
+        (axes[0], method1, "method 1 (macroscopic)", paper[0]),
+        (axes[1], method2, "method 2 (Mobius)", paper[1]),
+    ):
+        times = np.asarray(times, dtype=float)
+        ax.plot(ns, times, "o-", label=f"this simulator (mean {np.nanmean(times):.2f} s)")
+        ax.axhline(ref, color="tab:red", ls="--", lw=1, label=f"paper's mean {ref:.2f} s")
+        ax.set_xlabel("number of robots n")
+        ax.set_title(name)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0].set_ylabel("time to transform polygon to line [s] (simulated)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    logger.info("wrote %s", path)
+    return path

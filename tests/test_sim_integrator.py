@@ -1,0 +1,117 @@
+"""The plan-tracking integrator catches what a waypoint-only check can miss."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from planner.problem import Obstacle, Plan, Problem, RobotLimits
+from sim.integrator import min_pair_distance, simulate_plan
+
+ROBOT = RobotLimits(radius=0.1, max_speed=1.0, max_accel=2.0)
+
+
+def trapezoid_plan(starts: np.ndarray, goals: np.ndarray, count: int = 21) -> Plan:
+    """Straight synchronised lines under one rest-to-rest trapezoidal profile."""
+    length = float(np.linalg.norm(goals - starts, axis=1).max())
+    v, a = ROBOT.max_speed, ROBOT.max_accel
+    t_acc = v / a
+    total = length / v + t_acc
+    t = np.linspace(0.0, total, count)
+    s = np.where(
+        t < t_acc,
+        0.5 * a * t**2,
+        np.where(
+            t > total - t_acc,
+            length - 0.5 * a * (total - t) ** 2,
+            0.5 * a * t_acc**2 + v * (t - t_acc),
+        ),
+    )
+    frac = np.clip(s / length, 0.0, 1.0)
+    return Plan(times=t, positions=starts[None] + frac[:, None, None] * (goals - starts)[None])
+
+
+def test_good_parallel_plan_passes():
+    starts = np.array([[0.0, 0.0], [0.0, 1.0]])
+    goals = starts + [3.0, 0.0]
+    report = simulate_plan(Problem.build(starts, goals, ROBOT), trapezoid_plan(starts, goals))
+    assert report.ok, report.violations
+    assert report.arrived
+    assert report.reference_min_separation == pytest.approx(1.0)
+    assert report.min_separation > 0.99
+    assert report.plan_max_speed <= ROBOT.max_speed * (1 + 1e-9)
+    assert math.isinf(report.min_clearance)
+    d = report.to_dict()
+    assert d["ok"] is True and d["min_clearance"] is None and d["violations"] == []
+
+
+def test_swap_through_each_other_between_two_waypoints_is_caught():
+    # Far apart at both waypoints (t = 0 and t = 1); they pass through each other at t = 0.5.
+    starts = np.array([[0.0, 0.0], [1.0, 0.0]])
+    goals = starts[::-1].copy()
+    plan = Plan(times=np.array([0.0, 1.0]), positions=np.stack([starts, goals]))
+    assert np.linalg.norm(plan.positions[0, 0] - plan.positions[0, 1]) >= 2 * ROBOT.radius
+    assert np.linalg.norm(plan.positions[1, 0] - plan.positions[1, 1]) >= 2 * ROBOT.radius
+    report = simulate_plan(Problem.build(starts, goals, ROBOT), plan)
+    assert not report.ok
+    assert report.reference_min_separation < 1e-9
+    assert any("plan brings robots 0 and 1" in v for v in report.violations)
+
+
+def test_speed_limit_violation_is_caught():
+    starts = np.array([[0.0, 0.0], [0.0, 1.0]])
+    goals = starts + [3.0, 0.0]
+    plan = Plan(times=np.array([0.0, 1.0]), positions=np.stack([starts, goals]))  # 3 m/s
+    report = simulate_plan(Problem.build(starts, goals, ROBOT), plan)
+    assert not report.ok
+    assert report.plan_max_speed == pytest.approx(3.0)
+    assert any("exceeds max_speed" in v for v in report.violations)
+
+
+def test_last_waypoint_not_goal_is_caught():
+    starts = np.array([[0.0, 0.0], [0.0, 1.0]])
+    goals = starts + [3.0, 0.0]
+    short = starts + [2.5, 0.0]
+    plan = trapezoid_plan(starts, short)
+    report = simulate_plan(Problem.build(starts, goals, ROBOT), plan)
+    assert not report.ok
+    assert not report.arrived
+    assert report.goal_error == pytest.approx(0.5)
+    assert any("last waypoint" in v for v in report.violations)
+
+
+def test_obstacle_touched_between_waypoints_is_caught():
+    starts = np.array([[0.0, 0.0], [0.0, 2.0]])
+    goals = starts + [4.0, 0.0]
+    wall = Obstacle.from_points([[1.9, -0.05], [2.1, -0.05], [2.1, 0.05], [1.9, 0.05]])
+    problem = Problem.build(starts, goals, ROBOT, (wall,))
+    report = simulate_plan(problem, trapezoid_plan(starts, goals, count=3))
+    assert not report.ok
+    assert report.reference_min_clearance == pytest.approx(0.0)
+
+
+def test_min_pair_distance_matches_closed_form_with_pruning():
+    rng = np.random.default_rng(0)
+    n = 150  # above the all-pairs threshold, so the k-d tree pruning is exercised
+    start = rng.uniform(0, 30, size=(n, 2))
+    end = start + rng.normal(scale=0.3, size=(n, 2))
+    path = np.stack([start + s * (end - start) for s in np.linspace(0, 1, 5)])
+    d, _ = min_pair_distance(path)
+    i, j = np.triu_indices(n, 1)
+    rel = path[:, i] - path[:, j]
+    brute = np.linalg.norm(
+        rel[0][None] + np.linspace(0, 1, 401)[:, None, None] * (rel[-1] - rel[0])[None], axis=2
+    ).min()
+    assert d == pytest.approx(brute, abs=1e-3)
+    assert d <= brute + 1e-12
+
+
+def test_large_swarm_runs():
+    xx, yy = np.meshgrid(np.arange(20), np.arange(10))
+    starts = np.c_[xx.ravel(), yy.ravel()] * 0.5
+    goals = starts + [4.0, 1.0]
+    report = simulate_plan(Problem.build(starts, goals, ROBOT), trapezoid_plan(starts, goals, 31))
+    assert report.ok, report.violations
+    assert report.min_separation == pytest.approx(0.5, abs=1e-6)
