@@ -63,7 +63,7 @@ def check_ok(problem: Problem, method: str) -> Plan:
 def test_registry_order() -> None:
     load_planners()
     methods = available_methods()
-    assert methods[:5] == ["straight", "timing", "lanes", "scp", "nlp"]
+    assert methods[:5] == ["straight", "lanes", "timing", "scp", "nlp"]
 
 
 SMALL = {

@@ -419,7 +419,7 @@ def _rest_ok(others: FloatArray, point: FloatArray, sep: float) -> bool:
 
 
 @register(
-    METHOD, cost_rank=15, description="prioritised lanes around obstacles, robots wait in turn"
+    METHOD, cost_rank=5, description="prioritised lanes around obstacles, robots wait in turn"
 )
 def plan_lanes_method(problem: Problem, options: PlanOptions) -> PlanResult:
     """Plan by prioritised lanes; see the module docstring."""
