@@ -526,7 +526,7 @@ def register(subparsers: Any) -> None:
         default=None,
         help=f"Dask scheduler address tcp://HOST:PORT (default: ${SCHEDULER_ENV}; local if unset)",
     )
-    p.add_argument("--db", default=None, help="SQLite results file (default: OUT.sqlite)")
+    p.add_argument("--db", default=None, help="SQLite results file (default: OUT path + .sqlite)")
     p.set_defaults(func=cmd_batch)
 
 
