@@ -6,6 +6,7 @@ acceleration 2 m/s^2 unless stated.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -13,7 +14,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from planner.problem import Obstacle, Problem, RobotLimits
+from planner.errors import InfeasibleError, InvalidInputError
+from planner.formation import Formation
+from planner.macroscopic import macroscopic_transform
+from planner.problem import Obstacle, PlanResult, Problem, RobotLimits
+from planner.trajectory.pattern import time_pattern_path
 
 ROBOT = RobotLimits(radius=0.1, max_speed=1.0, max_accel=2.0)
 R = ROBOT.radius
@@ -25,6 +30,8 @@ class Case:
     n: int
     build: Callable[[], Problem]
     time_limit_s: float = 20.0
+    #: Plans the built problem itself instead of ``plan_trajectory(problem, "auto")``.
+    plan: Callable[[Problem], PlanResult] | None = None
 
 
 def polygon(n: int, radius: float, offset: float = 0.0) -> NDArray[np.float64]:
@@ -52,6 +59,37 @@ def polygon_to_line(n: int) -> Problem:
     perp = np.array([-np.sin(pole), np.cos(pole)])
     goals = -w[:, None] * perp[None, :]
     return Problem.build(starts, goals, ROBOT)
+
+
+@functools.cache
+def macro_line_radius(n: int) -> float:
+    """Smallest s_x in r * 1.25**k (k = 0, 1, ...) for which method 1 deflates the polygon of
+    :func:`polygon_radius` onto the line (s_x, 0) keeping 2R, and the goals are valid."""
+    r = polygon_radius(n)
+    s_x = r
+    for _ in range(60):
+        try:
+            res = macroscopic_transform(Formation(n, r), (s_x, 0.0), robot_radius=R)
+            Problem.build(Formation(n, r).positions(), res.goals, ROBOT)
+            return s_x
+        except (InfeasibleError, InvalidInputError):
+            s_x *= 1.25
+    raise RuntimeError(f"no line radius found for n={n}")
+
+
+def polygon_to_line_macro(n: int) -> Problem:
+    """Polygon (as :func:`polygon_to_line`) to the line of method 1 (macroscopic transformation,
+    s_y = 0), with s_x from :func:`macro_line_radius`."""
+    r = polygon_radius(n)
+    res = macroscopic_transform(Formation(n, r), (macro_line_radius(n), 0.0), robot_radius=R)
+    return Problem.build(Formation(n, r).positions(), res.goals, ROBOT)
+
+
+def plan_macro(n: int, problem: Problem) -> PlanResult:
+    """Method 1's own path (transform included), timed by the pattern timing."""
+    r = polygon_radius(n)
+    res = macroscopic_transform(Formation(n, r), (macro_line_radius(n), 0.0), robot_radius=R)
+    return time_pattern_path(res.path, problem)
 
 
 def antipodal(n: int) -> Problem:
@@ -115,6 +153,15 @@ def polygon_to_grid(n: int) -> Problem:
 
 def all_cases() -> list[Case]:
     cases = [Case("polygon_to_line", n, lambda n=n: polygon_to_line(n)) for n in (6, 17, 25, 100)]
+    cases += [
+        Case(
+            "polygon_to_line_macro",
+            n,
+            lambda n=n: polygon_to_line_macro(n),
+            plan=lambda problem, n=n: plan_macro(n, problem),
+        )
+        for n in (6, 17, 25, 100)
+    ]
     cases += [Case("antipodal_keep", n, lambda n=n: antipodal(n)) for n in (8, 20, 50, 100)]
     cases += [Case("random_box_min_sum", n, lambda n=n: random_box(n)) for n in (20, 100)]
     cases += [Case("tunnel", n, lambda n=n: tunnel(n)) for n in (5, 6, 10, 20)]

@@ -1,7 +1,8 @@
 """Run the trajectory benchmark: ``python -m bench.run [--quick] [--out bench/results.json]``.
 
 Prints a table and writes JSON with the machine description. Plan time is the median over runs
-(3, or 1 with ``--quick``) of ``plan_trajectory(problem, "auto")``, certification included.
+(3, or 1 with ``--quick``) of ``plan_trajectory(problem, "auto")``, certification included
+(``polygon_to_line_macro`` rows: method 1's transform and the pattern timing, certified).
 """
 
 from __future__ import annotations
@@ -40,7 +41,10 @@ def run_case(case: Any, repeats: int) -> dict[str, Any]:
     result = None
     for _ in range(repeats):
         t0 = time.perf_counter()
-        result = plan_trajectory(problem, "auto", PlanOptions(time_limit_s=case.time_limit_s))
+        if case.plan is not None:
+            result = case.plan(problem)
+        else:
+            result = plan_trajectory(problem, "auto", PlanOptions(time_limit_s=case.time_limit_s))
         times.append(time.perf_counter() - t0)
     assert result is not None
     r = problem.robot
