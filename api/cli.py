@@ -121,7 +121,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 Registrar = Callable[[Any], None]
 
 #: Modules that add their own subcommands through ``register(subparsers)``.
-SUBCOMMAND_MODULES: tuple[str, ...] = ("api.batch",)
+SUBCOMMAND_MODULES: tuple[str, ...] = ("api.batch", "sim.cli")
 
 
 def _registrars() -> list[Registrar]:
