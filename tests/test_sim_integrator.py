@@ -115,3 +115,15 @@ def test_large_swarm_runs():
     report = simulate_plan(Problem.build(starts, goals, ROBOT), trapezoid_plan(starts, goals, 31))
     assert report.ok, report.violations
     assert report.min_separation == pytest.approx(0.5, abs=1e-6)
+
+
+def test_headless_sim_modules_do_not_import_matplotlib():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, sim.integrator, sim.particles, sim.scenes, sim.fig5, sim.cli\n"
+        "print('matplotlib' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
