@@ -16,6 +16,7 @@ acceleration within the limits. The certificate has the last word.
 
 from __future__ import annotations
 
+import heapq
 import logging
 import math
 import time
@@ -114,12 +115,15 @@ def priority_order(problem: Problem, reach: float) -> list[int]:
     n = problem.n
     s, g = problem.starts, problem.goals
     before: list[set[int]] = [set() for _ in range(n)]  # before[y]: robots that must precede y
-    for i, j in line_conflicts(problem, reach):
-        for x, y in ((int(i), int(j)), (int(j), int(i))):
-            if float(point_segment_distance(s[x], s[y], g[y])) < reach:
-                before[y].add(x)  # y passes x's start: x leaves first
-            if float(point_segment_distance(g[x], s[y], g[y])) < reach:
-                before[x].add(y)  # y passes x's goal: y passes before x arrives
+    pairs = line_conflicts(problem, reach)
+    xs = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    ys = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    on_start = point_segment_distance(s[xs], s[ys], g[ys]) < reach
+    on_goal = point_segment_distance(g[xs], s[ys], g[ys]) < reach
+    for x, y in zip(xs[on_start].tolist(), ys[on_start].tolist(), strict=True):
+        before[y].add(x)  # y passes x's start: x leaves first
+    for x, y in zip(xs[on_goal].tolist(), ys[on_goal].tolist(), strict=True):
+        before[x].add(y)  # y passes x's goal: y passes before x arrives
     d = (g - s).mean(axis=0)
     norm = float(np.linalg.norm(d))
     u = d / norm if norm > 1e-9 else np.zeros(2)
@@ -129,17 +133,32 @@ def priority_order(problem: Problem, reach: float) -> list[int]:
     src = [x for y in range(n) for x in before[y]]
     dst = [y for y in range(n) for _x in before[y]]
     graph = csr_matrix((np.ones(len(src)), (src, dst)), shape=(n, n))
-    _count, comp = connected_components(graph, directed=True, connection="strong")
-    left = set(range(n))
+    count, comp = connected_components(graph, directed=True, connection="strong")
+    members: list[list[int]] = [[] for _ in range(count)]
+    for k in range(n):
+        members[int(comp[k])].append(k)
+    succ: list[set[int]] = [set() for _ in range(count)]
+    for x, y in zip(src, dst, strict=True):
+        if comp[x] != comp[y]:
+            succ[int(comp[x])].add(int(comp[y]))
+    indeg_c = [0] * count
+    for c in range(count):
+        for e in succ[c]:
+            indeg_c[e] += 1
+    heap = [(min(float(key[k]) for k in members[c]), c) for c in range(count) if indeg_c[c] == 0]
+    heapq.heapify(heap)
     order: list[int] = []
-    while left:
-        indeg = {k: len(before[k] & left) for k in left}
-        # A component is ready when no robot outside it must precede one of its robots.
-        blocked = {int(comp[k]) for k in left for x in before[k] & left if comp[x] != comp[k]}
-        ready = [k for k in left if int(comp[k]) not in blocked]
-        pick = min(ready, key=lambda k: (indeg[k], key[k], k))
-        order.append(pick)
-        left.remove(pick)
+    while heap:
+        _k, c = heapq.heappop(heap)
+        left = set(members[c])
+        while left:
+            pick = min(left, key=lambda k: (len(before[k] & left), float(key[k]), k))
+            order.append(pick)
+            left.remove(pick)
+        for e in succ[c]:
+            indeg_c[e] -= 1
+            if indeg_c[e] == 0:
+                heapq.heappush(heap, (min(float(key[k]) for k in members[e]), e))
     return order
 
 
@@ -299,14 +318,21 @@ def plan_lanes(
     v: float,
     a: float,
     dt: float,
+    options: PlanOptions,
 ) -> tuple[list[Lane | None], int | None]:
-    """A lane per robot for ``order``; (lanes, None) or (partial lanes, robot without a lane)."""
+    """A lane per robot for ``order``; (lanes, None) or (partial lanes, robot without a lane).
+    Raises TimeoutError at the deadline."""
     n = problem.n
     s, g = problem.starts, problem.goals
     lanes: list[Lane | None] = [None] * n
     r = problem.robot.radius
     for rank, j in enumerate(order):
+        if options.remaining() <= 0:
+            raise TimeoutError
         blocked = np.vstack([g[order[:rank]], s[order[rank + 1 :]]]).reshape(-1, 2)
+        ends = np.stack([s[j], g[j]])
+        if blocked.size and not _segments_clear(ends, ends, blocked, rho, problem, clearance).all():
+            return lanes, j  # its own start or goal is too close to a blocked disc
         if _segments_clear(s[[j]], g[[j]], blocked, rho, problem, clearance)[0]:
             lanes[j] = Lane.make(np.stack([s[j], g[j]]), v, a, dt)
             continue
@@ -324,13 +350,28 @@ def plan_lanes(
     return lanes, None
 
 
-def _lane_distance(p: Lane, q: Lane) -> float:
-    """Smallest distance between two polylines."""
-    a0, a1 = p.points[:-1], p.points[1:]
-    b0, b1 = q.points[:-1], q.points[1:]
-    ga, gb = np.meshgrid(np.arange(a0.shape[0]), np.arange(b0.shape[0]), indexing="ij")
-    ia, ib = ga.ravel(), gb.ravel()
-    return float(segment_segment_distance(a0[ia], a1[ia], b0[ib], b1[ib]).min())
+def _near_lanes(
+    lanes: list[Lane], bounds: list[FloatArray], planned: list[int], j: int, sep: float
+) -> list[int]:
+    """Robots in ``planned`` whose lanes come within ``sep`` of robot j's lane."""
+    bj = bounds[j]
+    cand = [
+        i
+        for i in planned
+        if not (np.any(bounds[i][0] > bj[1] + sep) or np.any(bj[0] > bounds[i][1] + sep))
+    ]
+    if not cand:
+        return []
+    a0, a1 = lanes[j].points[:-1], lanes[j].points[1:]
+    segs = [(i, lanes[i].points[:-1], lanes[i].points[1:]) for i in cand]
+    owner = np.concatenate([np.full(p0.shape[0], i) for i, p0, _p1 in segs])
+    b0 = np.concatenate([p0 for _i, p0, _p1 in segs])
+    b1 = np.concatenate([p1 for _i, _p0, p1 in segs])
+    ia = np.repeat(np.arange(a0.shape[0]), b0.shape[0])
+    ib = np.tile(np.arange(b0.shape[0]), a0.shape[0])
+    d = segment_segment_distance(a0[ia], a1[ia], b0[ib], b1[ib])
+    close = np.unique(owner[ib[d < sep]])
+    return [int(i) for i in close]
 
 
 def schedule(
@@ -357,13 +398,7 @@ def schedule(
         lane = lanes[j]
         w = int(math.ceil(lane.duration / dt)) + 1  # steps from departure to rest at the goal
         local = lane.at(dt * np.arange(w + 1), v, a)  # (w+1, 2)
-        others = []
-        for i in planned:
-            bi, bj = bounds[i], bounds[j]
-            if np.any(bi[0] > bj[1] + sep) or np.any(bj[0] > bi[1] + sep):
-                continue
-            if _lane_distance(lanes[i], lane) < sep:
-                others.append(i)
+        others = _near_lanes(lanes, bounds, planned, j, sep)
         if not others:
             delays[j] = 0
         else:
@@ -439,7 +474,10 @@ def plan_lanes_method(problem: Problem, options: PlanOptions) -> PlanResult:
     tried: list[list[int]] = []
     for _attempt in range(3):
         tried.append(list(order))
-        lanes, stuck = plan_lanes(problem, order, rho, clearance, v, a, dt)
+        try:
+            lanes, stuck = plan_lanes(problem, order, rho, clearance, v, a, dt, options)
+        except TimeoutError:
+            return out_of_time(options, METHOD, started, "finding lanes")
         if stuck is None:
             break
         # Move the robot without a lane one place earlier and try again.
