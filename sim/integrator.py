@@ -179,6 +179,28 @@ def min_obstacle_clearance(x: NDArray[np.float64], obstacles: tuple[Obstacle, ..
     return best
 
 
+def _smooth_feedforward(plan: Plan, t: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+    """Velocity (M, N, 2) and acceleration (M, N, 2) feedforward at times ``t`` (M,).
+
+    The velocity is interpolated linearly between segment velocities placed at segment
+    midpoints (rest at the first and last waypoint), so its slope at waypoint k is exactly the
+    plan's discrete acceleration of MODEL.md section 6, ``(v_k - v_{k-1}) / mean duration``.
+    """
+    times = plan.times
+    vseg = np.diff(plan.positions, axis=0) / np.diff(times)[:, None, None]  # (K, N, 2)
+    knots = np.concatenate([[times[0]], 0.5 * (times[:-1] + times[1:]), [times[-1]]])
+    values = np.concatenate([np.zeros_like(vseg[:1]), vseg, np.zeros_like(vseg[:1])])
+    k = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)
+    span = knots[k + 1] - knots[k]
+    slope = (values[k + 1] - values[k]) / span[:, None, None]
+    tau = np.clip(t - knots[k], 0.0, span)
+    vel = values[k] + tau[:, None, None] * slope
+    outside = (t <= times[0]) | (t >= times[-1])
+    vel[outside] = 0.0
+    slope[outside] = 0.0
+    return vel, slope
+
+
 def _sample_times(plan: Plan, dt: float, t_end: float) -> NDArray[np.float64]:
     """The fine grid plus every waypoint time, so motion is linear between samples."""
     t0 = float(plan.times[0])
@@ -197,6 +219,7 @@ def simulate_plan(
     accel_factor: float = 1.0,
     settle_time: float | None = None,
     arrive_tol: float | None = None,
+    feedforward: str = "smooth",
 ) -> ValidationReport:
     """Track ``plan`` with one PD-controlled double integrator per robot and check the result.
 
@@ -206,8 +229,12 @@ def simulate_plan(
         dt: integration step in s; default ``min segment duration / 20``, enlarged so that the
             run takes at most :data:`MAX_STEPS` steps.
         kp, kd: PD gains on position (1/s^2) and velocity (1/s) error; the defaults are critically
-            damped with natural frequency 5 rad/s. The feedforward is the segment's reference
-            velocity; the acceleration feedforward is zero (the reference is piecewise linear).
+            damped with natural frequency 5 rad/s. The position reference is always the plan's
+            piecewise-linear motion.
+        feedforward: ``"smooth"`` (default): velocity feedforward interpolated between segment
+            velocities and acceleration feedforward equal to the plan's finite-difference
+            acceleration (see :func:`_smooth_feedforward`); ``"segment"``: the segment's own
+            velocity and zero acceleration feedforward (velocity steps at every waypoint).
         accel_factor: the command is saturated at ``accel_factor * max_accel`` (norm).
         settle_time: extra simulated time after the plan ends (default ``8 / sqrt(kp)`` s).
         arrive_tol: arrival tolerance in m (default ``0.05 * R``).
@@ -215,6 +242,8 @@ def simulate_plan(
     Returns:
         A :class:`ValidationReport`; ``ok`` follows the tolerance policy of the module docstring.
     """
+    if feedforward not in ("smooth", "segment"):
+        raise ValueError(f"feedforward must be 'smooth' or 'segment', got {feedforward!r}")
     r = problem.robot.radius
     n = problem.n
     violations: list[str] = []
@@ -265,10 +294,14 @@ def simulate_plan(
     for c0 in range(0, steps, chunk):
         c1 = min(c0 + chunk, steps)
         ref, vel = _reference(plan, times[c0 + 1 : c1 + 1])
+        if feedforward == "smooth":
+            vel, acc_ff = _smooth_feedforward(plan, times[c0 + 1 : c1 + 1])
+        else:
+            acc_ff = np.zeros_like(vel)
         xs = np.empty_like(ref)
         for s in range(c1 - c0):
             h = times[c0 + s + 1] - times[c0 + s]
-            a = kp * (ref[s] - x) + kd * (vel[s] - v)
+            a = acc_ff[s] + kp * (ref[s] - x) + kd * (vel[s] - v)
             norm = np.linalg.norm(a, axis=1)
             over = norm > a_lim
             if over.any():
