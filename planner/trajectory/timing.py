@@ -66,6 +66,24 @@ def _positions(
     return s0[None] + s[:, :, None] * u[None]
 
 
+def swapping_pair(problem: Problem) -> tuple[int, int] | None:
+    """Two robots x, y with goal x within R/2 of start y and goal y within R/2 of start x, or None.
+
+    On straight lines such a pair always collides, whatever the timing: along the direction
+    from start x to start y their order must flip, and when it does both are within R/2 of the
+    line through the starts, so at most R apart.
+    """
+    from scipy.spatial import cKDTree
+
+    half = 0.5 * problem.robot.radius
+    dist, idx = cKDTree(problem.starts).query(problem.goals, distance_upper_bound=half)
+    for x in np.flatnonzero(np.isfinite(dist)):
+        y = int(idx[x])
+        if y != x and np.linalg.norm(problem.goals[y] - problem.starts[x]) < half:
+            return int(x), y
+    return None
+
+
 @register(METHOD, cost_rank=10, description="straight lines, robots wait in priority order")
 def plan_timing(problem: Problem, options: PlanOptions) -> PlanResult:
     """Plan by delaying robots along their straight lines; see the module docstring."""
@@ -73,6 +91,16 @@ def plan_timing(problem: Problem, options: PlanOptions) -> PlanResult:
     pre = precheck(problem, METHOD, started)
     if pre is not None:
         return pre
+    swap = swapping_pair(problem)
+    if swap is not None:
+        x, y = swap
+        return failed(
+            Status.NOT_CERTIFIED,
+            METHOD,
+            f"robots {x} and {y} swap places on one straight line: waiting on it cannot "
+            "help; use a planner that leaves the straight lines (scp, nlp)",
+            started,
+        )
     n = problem.n
     r = problem.robot.radius
     v = problem.robot.max_speed * LIMIT_MARGIN
