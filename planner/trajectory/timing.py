@@ -91,6 +91,8 @@ def plan_timing(problem: Problem, options: PlanOptions) -> PlanResult:
     pre = precheck(problem, METHOD, started)
     if pre is not None:
         return pre
+    if options.remaining() <= 0:
+        return out_of_time(options, METHOD, started, "checking the straight lines")
     swap = swapping_pair(problem)
     if swap is not None:
         x, y = swap
