@@ -127,3 +127,17 @@ def test_headless_sim_modules_do_not_import_matplotlib():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_smooth_feedforward_tracks_better_than_segment_velocity():
+    starts = np.array([[0.0, 0.0], [0.0, 1.0]])
+    goals = starts + [3.0, 0.0]
+    problem = Problem.build(starts, goals, ROBOT)
+    plan = trapezoid_plan(starts, goals)
+    smooth = simulate_plan(problem, plan, feedforward="smooth")
+    segment = simulate_plan(problem, plan, feedforward="segment")
+    assert smooth.ok and segment.ok
+    assert smooth.tracking_error < 0.5 * segment.tracking_error
+    assert smooth.max_accel <= ROBOT.max_accel * (1 + 1e-9)  # saturated, never above the limit
+    with pytest.raises(ValueError):
+        simulate_plan(problem, plan, feedforward="bogus")
