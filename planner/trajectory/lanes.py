@@ -110,8 +110,12 @@ def _time_step(t_lb: float) -> float:
     return t_lb / STEPS
 
 
-def priority_order(problem: Problem, reach: float) -> list[int]:
-    """Robots in priority order from the straight lines' conflicts; see the module docstring."""
+def priority_order(problem: Problem, reach: float, interleave: bool = False) -> list[int]:
+    """Robots in priority order from the straight lines' conflicts; see the module docstring.
+
+    Strongly connected components go in topological order; ``interleave`` merges ready
+    components robot by robot (front first) instead of running each component as a block.
+    """
     n = problem.n
     s, g = problem.starts, problem.goals
     before: list[set[int]] = [set() for _ in range(n)]  # before[y]: robots that must precede y
@@ -128,8 +132,6 @@ def priority_order(problem: Problem, reach: float) -> list[int]:
     norm = float(np.linalg.norm(d))
     u = d / norm if norm > 1e-9 else np.zeros(2)
     key = -(s @ u)  # front first
-    # Strongly connected components of "x before y"; components in topological order, and
-    # inside a component (a cycle) the robot with the fewest unmet predecessors first.
     src = [x for y in range(n) for x in before[y]]
     dst = [y for y in range(n) for _x in before[y]]
     graph = csr_matrix((np.ones(len(src)), (src, dst)), shape=(n, n))
@@ -145,20 +147,44 @@ def priority_order(problem: Problem, reach: float) -> list[int]:
     for c in range(count):
         for e in succ[c]:
             indeg_c[e] += 1
-    heap = [(min(float(key[k]) for k in members[c]), c) for c in range(count) if indeg_c[c] == 0]
-    heapq.heapify(heap)
-    order: list[int] = []
-    while heap:
-        _k, c = heapq.heappop(heap)
+    # Inside a component (a cycle) the robot with the fewest unmet predecessors goes first.
+    seqs: list[list[int]] = []
+    for c in range(count):
         left = set(members[c])
+        seq: list[int] = []
         while left:
             pick = min(left, key=lambda k: (len(before[k] & left), float(key[k]), k))
-            order.append(pick)
+            seq.append(pick)
             left.remove(pick)
+        seqs.append(seq)
+    order: list[int] = []
+    if not interleave:
+        heap = [(float(key[seqs[c][0]]), c) for c in range(count) if indeg_c[c] == 0]
+        heapq.heapify(heap)
+        while heap:
+            _k, c = heapq.heappop(heap)
+            order.extend(seqs[c])
+            for e in succ[c]:
+                indeg_c[e] -= 1
+                if indeg_c[e] == 0:
+                    heapq.heappush(heap, (float(key[seqs[e][0]]), e))
+        return order
+    # Interleaved: a merge of the ready components' sequences by the key of their next robot.
+    pos = [0] * count
+    heap2 = [(float(key[seqs[c][0]]), seqs[c][0], c) for c in range(count) if indeg_c[c] == 0]
+    heapq.heapify(heap2)
+    while heap2:
+        _k, _r, c = heapq.heappop(heap2)
+        order.append(seqs[c][pos[c]])
+        pos[c] += 1
+        if pos[c] < len(seqs[c]):
+            nxt = seqs[c][pos[c]]
+            heapq.heappush(heap2, (float(key[nxt]), nxt, c))
+            continue
         for e in succ[c]:
             indeg_c[e] -= 1
             if indeg_c[e] == 0:
-                heapq.heappush(heap, (min(float(key[k]) for k in members[e]), e))
+                heapq.heappush(heap2, (float(key[seqs[e][0]]), seqs[e][0], e))
     return order
 
 
@@ -470,37 +496,37 @@ def plan_lanes_method(problem: Problem, options: PlanOptions) -> PlanResult:
     sep = 2.0 * r * SEP_MARGIN
     rho = sep * (1.0 + 1e-6)
     clearance = r * OBSTACLE_MARGIN
-    order = priority_order(problem, rho)
-    tried: list[list[int]] = []
-    for _attempt in range(3):
-        tried.append(list(order))
+    best: tuple[FloatArray, FloatArray, list[Lane]] | None = None
+    reason = ""
+    attempts = 0
+    # With obstacles, also the interleaved order (often better through a corridor); keep the
+    # shorter plan.
+    for interleave in (False, True) if problem.obstacles else (False,):
         try:
-            lanes, stuck = plan_lanes(problem, order, rho, clearance, v, a, dt, options)
-        except TimeoutError:
-            return out_of_time(options, METHOD, started, "finding lanes")
-        if stuck is None:
-            break
-        # Move the robot without a lane one place earlier and try again.
-        rank = order.index(stuck)
-        if rank == 0:
-            break
-        order.insert(rank - 1, order.pop(rank))
-        if options.remaining() <= 0:
-            return out_of_time(options, METHOD, started, "finding lanes")
-    if stuck is not None:
-        return failed(
-            Status.NOT_CERTIFIED,
-            METHOD,
-            f"robot {stuck} finds no lane that keeps 2R from the goals of the robots before it "
-            "and the starts of the robots after it; try scp or nlp",
-            started,
-            len(tried),
-        )
-    full = [ln for ln in lanes if ln is not None]
-    out = schedule(problem, order, full, dt, sep, v, a, options)
-    if out is None:
-        return out_of_time(options, METHOD, started, "choosing waiting times")
-    delays, pos = out
+            got = _plan_order(
+                problem,
+                priority_order(problem, rho, interleave),
+                rho,
+                clearance,
+                sep,
+                v,
+                a,
+                dt,
+                options,
+            )
+        except TimeoutError as exc:
+            if best is not None:
+                break
+            return out_of_time(options, METHOD, started, str(exc))
+        attempts += 1
+        if isinstance(got, str):
+            reason = reason or got
+            continue
+        if best is None or got[1].shape[0] < best[1].shape[0]:
+            best = got
+    if best is None:
+        return failed(Status.NOT_CERTIFIED, METHOD, reason, started, attempts)
+    delays, pos, full = best
     times = dt * np.arange(pos.shape[0])
     bent = sum(1 for ln in full if ln.bent)
     log.debug("lanes: makespan %.3f s, %d bent lanes", times[-1], bent)
@@ -508,7 +534,45 @@ def plan_lanes_method(problem: Problem, options: PlanOptions) -> PlanResult:
         Plan(times=times, positions=pos),
         METHOD,
         started,
-        len(tried),
+        attempts,
         delays=delays.tolist(),
         bent_lanes=bent,
     )
+
+
+def _plan_order(
+    problem: Problem,
+    order: list[int],
+    rho: float,
+    clearance: float,
+    sep: float,
+    v: float,
+    a: float,
+    dt: float,
+    options: PlanOptions,
+) -> tuple[FloatArray, FloatArray, list[Lane]] | str:
+    """Lanes and delays for ``order`` (moving a robot without a lane up to twice one place
+    earlier): (delays, positions, lanes), or the reason there are none. Raises TimeoutError."""
+    stuck: int | None = None
+    lanes: list[Lane | None] = []
+    for _attempt in range(3):
+        try:
+            lanes, stuck = plan_lanes(problem, order, rho, clearance, v, a, dt, options)
+        except TimeoutError:
+            raise TimeoutError("finding lanes") from None
+        if stuck is None:
+            break
+        rank = order.index(stuck)
+        if rank == 0:
+            break
+        order.insert(rank - 1, order.pop(rank))
+    if stuck is not None:
+        return (
+            f"robot {stuck} finds no lane that keeps 2R from the goals of the robots before it "
+            "and the starts of the robots after it; try scp or nlp"
+        )
+    full = [ln for ln in lanes if ln is not None]
+    out = schedule(problem, order, full, dt, sep, v, a, options)
+    if out is None:
+        raise TimeoutError("choosing waiting times")
+    return out[0], out[1], full
