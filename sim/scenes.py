@@ -559,14 +559,33 @@ def macroscopic_plan(
     return phases, info
 
 
-def _line_positions(
-    starts: NDArray, goals: NDArray, t: NDArray, delay: NDArray, speed: NDArray
-) -> NDArray[np.float64]:
-    """Positions (T, m, 2) at times ``t`` (T,) of robots on straight lines with start ``delay``
-    (m,) s and constant ``speed`` (m,) m/s; they wait at the start before and at the goal after."""
-    lengths = np.maximum(np.linalg.norm(goals - starts, axis=1), 1e-12)
-    frac = np.clip((t[:, None] - delay[None]) * speed[None] / lengths[None], 0.0, 1.0)
-    return starts[None] + frac[..., None] * (goals - starts)[None]
+@dataclass(frozen=True)
+class LineSchedule:
+    """Timing of straight-line motion: robot i is at ``start_i + progress[k, i] * (goal_i -
+    start_i)`` at ``times[k]`` (uniform grid, s); linear in between. ``progress`` (K+1, n) is
+    non-decreasing in [0, 1]. ``min_separation`` (m) is the smallest planned distance at the
+    samples; ``waits`` counts robots that were delayed, slowed or made to pause."""
+
+    times: NDArray[np.float64]
+    progress: NDArray[np.float64]
+    min_separation: float
+    waits: int
+
+    @property
+    def duration(self) -> float:
+        done = np.all(self.progress >= 1.0 - 1e-12, axis=1)
+        return float(self.times[int(np.argmax(done))]) if done.any() else float(self.times[-1])
+
+    def positions(self, starts: NDArray, goals: NDArray, t: float) -> NDArray[np.float64]:
+        """Positions (n, 2) at time ``t`` (s)."""
+        frac = np.array([np.interp(t, self.times, self.progress[:, i]) for i in range(len(starts))])
+        return starts + frac[:, None] * (goals - starts)
+
+    def reversed(self) -> LineSchedule:
+        """The same motion played backwards (goals to starts): identical separations."""
+        k = int(np.searchsorted(self.times, self.duration - 1e-12))
+        prog = 1.0 - self.progress[: k + 1][::-1]
+        return LineSchedule(self.times[: k + 1], prog, self.min_separation, self.waits)
 
 
 def schedule_straight_lines(
@@ -579,23 +598,29 @@ def schedule_straight_lines(
     max_delay: float = 30.0,
     delay_step: float = 0.25,
     repairs: int = 3,
-) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
-    """Time straight lines so robots keep ``need`` m apart: (delays (n,) s, speeds (n,), worst).
+) -> LineSchedule:
+    """Time straight lines so that robots keep ``need`` m apart (checked every ``check_dt`` s).
 
-    The paper's rule, "alternate robots decelerated": the even robots go first at full speed;
-    each odd robot (and any even robot that would still collide) takes the earliest-finishing
-    option among speed factors 1, 0.8, 0.6, 0.4 and start delays in steps of ``delay_step`` that
-    keeps ``need`` from every robot already scheduled (checked every ``check_dt`` s). If the
-    alternate order fails, robots that found no safe option are moved to the front of the order
-    and the schedule is rebuilt (up to ``repairs`` times, from the alternate order and from
-    longest path first); the best schedule found is kept. ``worst`` is the smallest planned
-    separation (m); samples every ``check_dt`` s, so between samples it can be lower by at most
-    ``speed * check_dt`` (0.0125 m at the defaults).
+    The paper's rule, "alternate robots decelerated": even robots are scheduled first, then odd
+    ones; each takes the earliest-finishing option that keeps ``need`` from every robot already
+    scheduled: a start delay (steps of ``delay_step``) with a speed factor of 1, 0.8, 0.6 or 0.4.
+    Robots that find nothing move to the front of the order and the schedule is rebuilt (up to
+    ``repairs`` times). Orders tried: alternate; then the precedence order of the static
+    conflicts (if i's path passes near j's start, j goes first; near j's goal, i goes first);
+    then longest path first. The best schedule is kept. Between samples the separation can be
+    lower than planned by at most ``speed * check_dt`` (0.0125 m at the defaults).
     """
     n = len(starts)
-    lengths = np.linalg.norm(goals - starts, axis=1)
-    delays = np.arange(0.0, max_delay, delay_step)
+    delta = goals - starts
+    lengths = np.maximum(np.linalg.norm(delta, axis=1), 1e-12)
     factors = (1.0, 0.8, 0.6, 0.4)
+    horizon = (
+        max_delay
+        + 3.0 * float(lengths.max()) / (factors[-1] * speed)
+        + float(lengths.sum()) / speed
+    )
+    times = np.arange(0.0, horizon + check_dt, check_dt)
+    step = int(round(delay_step / check_dt))
     # Distance between every two straight paths (segments): pairs farther than need never meet.
     ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
     ii, jj = ii.ravel(), jj.ravel()
@@ -610,99 +635,129 @@ def schedule_straight_lines(
     )
     path_gap = np.where(segments_intersect(a, b, c, d), 0.0, path_gap).reshape(n, n)
 
-    def run(order: list[int]) -> tuple[NDArray, NDArray, float, list[int]]:
-        delay = np.zeros(n)
-        spd = np.full(n, float(speed))
+    def finish_index(prog: NDArray) -> NDArray:
+        done = prog >= 1.0 - 1e-12
+        return np.where(done.any(axis=0), np.argmax(done, axis=0), len(times))
+
+    def constant_options(i: int, others: NDArray, k_busy: int) -> tuple | None:
+        """Best (finish index, sep, progress) among delay x speed-factor options, or None."""
+        best = None
+        fallback = None
+        k_delays = np.arange(0, min(k_busy, int(max_delay / check_dt)) + step + 1, step)
+        for f in factors:
+            v = f * speed
+            k_run = int(math.ceil(lengths[i] / (v * check_dt)))
+            if best is not None and k_run >= best[0]:
+                break
+            k_end = min(len(times), max(k_busy, int(k_delays[-1]) + k_run) + 2)
+            t = times[:k_end]
+            frac = np.clip((t[None] - times[k_delays][:, None]) * v / lengths[i], 0.0, 1.0)
+            mine = starts[i] + frac[..., None] * delta[i]  # (D, T, 2)
+            oth = others[:k_end]  # (T, m, 2)
+            dx = oth[None, :, :, 0] - mine[:, :, None, 0]
+            dy = oth[None, :, :, 1] - mine[:, :, None, 1]
+            sep = np.sqrt((dx * dx + dy * dy).min(axis=(1, 2)))
+            ok = np.flatnonzero(sep >= need)
+            if len(ok):
+                kk = int(ok[0])
+                fin = int(k_delays[kk]) + k_run
+                if best is None or fin < best[0]:
+                    prog = np.clip((times - times[k_delays[kk]]) * v / lengths[i], 0.0, 1.0)
+                    best = (fin, float(sep[kk]), prog)
+            kk = int(np.argmax(sep))
+            if fallback is None or sep[kk] > fallback[1]:
+                prog = np.clip((times - times[k_delays[kk]]) * v / lengths[i], 0.0, 1.0)
+                fallback = (len(times), float(sep[kk]), prog)
+        return best, fallback
+
+    def run(order: list[int]) -> tuple[NDArray, float, list[int], int]:
+        prog = np.zeros((len(times), n))
         done: list[int] = []
         failed: list[int] = []
         worst = math.inf
+        waits = 0
         for i in order:
-            if not done:
-                done.append(i)
-                continue
             near = [j for j in done if path_gap[i, j] < need]
             if not near:  # the two straight paths never come within need: timing is free
-                worst = min(worst, float(path_gap[i, done].min()))
+                prog[:, i] = np.clip(times * speed / lengths[i], 0.0, 1.0)
+                if done:
+                    worst = min(worst, float(path_gap[i, done].min()))
                 done.append(i)
                 continue
-            busy = float((delay[near] + lengths[near] / spd[near]).max())
-            best: tuple[float, float, float, float] | None = None  # finish, sep, delay, speed
-            fallback = (-math.inf, 0.0, speed)
-            # Once every nearby robot has finished, any later start is as good as starting then.
-            cand = delays[delays <= busy + delay_step]
-            for f in factors:
-                v = f * speed
-                if best is not None and lengths[i] / v >= best[0]:
-                    break  # slower options cannot finish earlier
-                t = np.arange(0.0, max(busy, cand[-1] + lengths[i] / v) + check_dt, check_dt)
-                others = _line_positions(starts[near], goals[near], t, delay[near], spd[near])
-                frac = np.clip((t[None] - cand[:, None]) * v / max(lengths[i], 1e-12), 0, 1)
-                mine = starts[i][None, None] + frac[..., None] * (goals[i] - starts[i])
-                dx = others[None, :, :, 0] - mine[:, :, None, 0]
-                dy = others[None, :, :, 1] - mine[:, :, None, 1]
-                sep = np.sqrt((dx * dx + dy * dy).min(axis=(1, 2)))
-                ok = np.flatnonzero(sep >= need)
-                if len(ok):
-                    k = int(ok[0])
-                    finish = cand[k] + lengths[i] / v
-                    if best is None or finish < best[0]:
-                        best = (finish, float(sep[k]), float(cand[k]), v)
-                k = int(np.argmax(sep))
-                if sep[k] > fallback[0]:
-                    fallback = (float(sep[k]), float(cand[k]), v)
-            if best is not None:
-                _, sep_i, delay[i], spd[i] = best
-            else:
-                sep_i, delay[i], spd[i] = fallback
+            others = starts[near][None] + prog[:, near][..., None] * delta[near][None]
+            k_busy = int(finish_index(prog[:, near]).max())
+            best, fallback = constant_options(i, others, k_busy)
+            if best is None:
+                best = fallback
                 failed.append(i)
-            worst = min(worst, sep_i)
+            prog[:, i] = best[2]
+            worst = min(worst, best[1])
+            waits += int(np.any(best[2][1:] < np.clip(times[1:] * speed / lengths[i], 0, 1) - 1e-9))
             done.append(i)
-        return delay, spd, worst, failed
+        return prog, worst, failed, waits
 
-    # Prioritised planning with repair: robots that found no safe option move to the front.
     alternate = list(range(0, n, 2)) + list(range(1, n, 2))
     result = None
-    for order in (alternate, [int(i) for i in np.argsort(-lengths, kind="stable")]):
+    orders = (
+        alternate,
+        _precedence_order(starts, goals, need, alternate),
+        [int(i) for i in np.argsort(-lengths, kind="stable")],
+    )
+    for order in orders:
         for _ in range(repairs + 1):
             attempt = run(order)
-            if result is None or attempt[2] > result[2]:
+            if result is None or attempt[1] > result[1]:
                 result = attempt
-            if not attempt[3]:
+            if not attempt[2]:
                 break
-            order = attempt[3] + [i for i in order if i not in attempt[3]]
-        if result[2] >= need:
+            order = attempt[2] + [i for i in order if i not in attempt[2]]
+        if result[1] >= need:
             break
-    if result[2] < need:
-        logger.warning("straight lines keep only %.3g m (< %.3g m)", result[2], need)
-    return result[0], result[1], result[2]
+    prog, worst, _, waits = result
+    if worst < need:
+        logger.warning("straight lines keep only %.3g m (< %.3g m)", worst, need)
+    sched = LineSchedule(times, prog, worst, waits)
+    k = int(np.searchsorted(times, sched.duration - 1e-12))
+    return LineSchedule(times[: k + 1], prog[: k + 1], worst, waits)
 
 
-def reverse_schedule(
-    starts: NDArray, goals: NDArray, delay: NDArray, speeds: NDArray
-) -> NDArray[np.float64]:
-    """Delays (n,) that play a straight-line schedule backwards (goals to starts); same speeds.
+def _precedence_order(
+    starts: NDArray, goals: NDArray, need: float, tie_order: list[int]
+) -> list[int]:
+    """Robot order from static conflicts (Kahn's algorithm, ties and cycles by ``tie_order``).
 
-    The reversed motion is the same set of curves traversed in reverse time, so it keeps exactly
-    the same separations.
+    If robot i's straight path passes within ``need`` of robot j's start, j must leave first;
+    if it passes within ``need`` of j's goal, i must pass before j arrives.
     """
-    finish = delay + np.linalg.norm(goals - starts, axis=1) / speeds
-    return float(finish.max()) - finish
+    n = len(starts)
+    before = [set() for _ in range(n)]  # before[i]: robots that must be scheduled before i
+    for i in range(n):
+        near_start = point_segment_distance(starts, starts[i][None], goals[i][None]) < need
+        near_goal = point_segment_distance(goals, starts[i][None], goals[i][None]) < need
+        for j in range(n):
+            if j == i:
+                continue
+            if near_start[j]:
+                before[i].add(j)
+            if near_goal[j]:
+                before[j].add(i)
+    order: list[int] = []
+    left = list(tie_order)
+    while left:
+        ready = [i for i in left if not (before[i] - set(order))]
+        pick = ready[0] if ready else left[0]  # a cycle: break it in tie order
+        order.append(pick)
+        left.remove(pick)
+    return order
 
 
 def _straight_phase(
-    name: str,
-    starts: NDArray,
-    goals: NDArray,
-    delay: NDArray,
-    speeds: NDArray,
-    sx: float,
-    sy: float,
+    name: str, starts: NDArray, goals: NDArray, schedule: LineSchedule, sx: float, sy: float
 ) -> Phase:
-    lengths = np.linalg.norm(goals - starts, axis=1)
-    duration = float((delay + lengths / speeds).max())
+    duration = schedule.duration
 
     def slots(tau: float) -> NDArray[np.float64]:
-        return _line_positions(starts, goals, np.array([tau * duration]), delay, speeds)[0]
+        return schedule.positions(starts, goals, tau * duration)
 
     return Phase(name, duration, slots, lambda tau: sx, lambda tau: sy)
 
@@ -711,7 +766,7 @@ def _straight_phase(
 class MobiusPlan:
     """Method 2's circle-to-line step: slot ``phases``, the polygon ``starts`` (n, 2) m, the
     line ``goals`` (n, 2) m, ``magnification``, local rotation ``rho`` (rad) and the straight-line
-    timing (``delay`` (n,) s, ``speeds`` (n,) m/s); ``info`` is JSON-ready."""
+    ``schedule``; ``info`` is JSON-ready."""
 
     phases: list[Phase]
     info: dict
@@ -719,8 +774,7 @@ class MobiusPlan:
     goals: NDArray[np.float64]
     magnification: float
     rho: float
-    delay: NDArray[np.float64]
-    speeds: NDArray[np.float64]
+    schedule: LineSchedule
 
 
 def mobius_plan(
@@ -749,8 +803,8 @@ def mobius_plan(
     mag = max(1.0 / float(np.abs(w).max()), p.need / (r * float(gaps.min())))
     q = mag * r * w * np.exp(-1j * rho)
     goals = c[None] + np.stack([q.real, q.imag], axis=1)
-    delay, speeds, sep = schedule_straight_lines(starts, goals, p.slot_speed, p.need)
-    phase = _straight_phase("circle_to_line", starts, goals, delay, speeds, r, 0.0)
+    schedule = schedule_straight_lines(starts, goals, p.slot_speed, p.need)
+    phase = _straight_phase("circle_to_line", starts, goals, schedule, r, 0.0)
     info = {
         "method": "mobius",
         "rho_deg": math.degrees(rho),
@@ -758,10 +812,10 @@ def mobius_plan(
         "magnification": mag,
         "line_half_length": float(mag * r * np.abs(w).max()),
         "line_min_gap": float(mag * r * gaps.min()),
-        "robots_slowed_or_delayed": int(np.sum((speeds < p.slot_speed) | (delay > 0))),
-        "planned_min_separation": sep,
+        "robots_slowed_or_delayed": schedule.waits,
+        "planned_min_separation": schedule.min_separation,
     }
-    return MobiusPlan([phase], info, starts, goals, mag, rho, delay, speeds)
+    return MobiusPlan([phase], info, starts, goals, mag, rho, schedule)
 
 
 def mobius_inverse(
@@ -916,14 +970,12 @@ def run_mobius(n: int = 17, *, params: SwarmParams | None = None, max_steps: int
         )
     back = mobius_inverse(line + shift[None], c1, p.formation_radius, mag, plan.rho)
     # Line to circle is circle to line played backwards (same lines), so reuse its timing.
-    delay = reverse_schedule(starts, line, plan.delay, plan.speeds)
     phases.append(
         _straight_phase(
             "line_to_circle",
             line + shift[None],
             back,
-            delay,
-            plan.speeds,
+            plan.schedule.reversed(),
             p.formation_radius,
             p.formation_radius,
         )
