@@ -57,6 +57,8 @@ OBSTACLE_MARGIN = 1.0 + 1e-3
 #: Cells per side of the lane search grid, at most.
 MAX_CELLS = 320
 DELAY_CHUNK = 32
+#: Bound on (time steps x robots) of the schedule, about 16 bytes each.
+MAX_TRAJ_ROWS = 5_000_000
 
 
 @dataclass(frozen=True)
@@ -409,11 +411,12 @@ def schedule(
     v: float,
     a: float,
     options: PlanOptions,
-) -> tuple[FloatArray, FloatArray] | None:
-    """Delays (N,) in whole steps of ``dt`` and positions (K+1, N, 2); None at the deadline."""
+) -> tuple[FloatArray, FloatArray] | str | None:
+    """Delays (N,) in whole steps of ``dt`` and positions (K+1, N, 2); None at the deadline, a
+    reason if some robot finds no delay within the horizon (capped to bound the memory)."""
     n = problem.n
     total = sum(lane.duration for lane in lanes)
-    k_cap = int(math.ceil(total / dt)) + 4
+    k_cap = min(int(math.ceil(total / dt)) + 4, max(4 * STEPS, MAX_TRAJ_ROWS // max(n, 1)))
     traj = np.repeat(problem.starts[None], k_cap + 1, axis=0).astype(float)
     bounds = [np.vstack([ln.points.min(axis=0), ln.points.max(axis=0)]) for ln in lanes]
     delays = np.zeros(n, dtype=int)
@@ -423,6 +426,8 @@ def schedule(
             return None
         lane = lanes[j]
         w = int(math.ceil(lane.duration / dt)) + 1  # steps from departure to rest at the goal
+        if w >= k_cap:
+            return f"robot {j}'s lane lasts longer than the horizon of {k_cap * dt:.3g} s"
         local = lane.at(dt * np.arange(w + 1), v, a)  # (w+1, 2)
         others = _near_lanes(lanes, bounds, planned, j, sep)
         if not others:
@@ -442,7 +447,10 @@ def schedule(
                     return None
                 cand = np.arange(lo, min(lo + DELAY_CHUNK, k_cap - w + 1))
                 if cand.size == 0:
-                    return None
+                    return (
+                        f"robot {j} finds no waiting time on its lane within "
+                        f"{k_cap * dt:.3g} s; try scp or nlp"
+                    )
                 # windows of others: (D, w+1, C, 2)
                 idx = cand[:, None] + np.arange(w + 1)[None, :]
                 win = ot[idx]
@@ -575,4 +583,6 @@ def _plan_order(
     out = schedule(problem, order, full, dt, sep, v, a, options)
     if out is None:
         raise TimeoutError("choosing waiting times")
+    if isinstance(out, str):
+        return out
     return out[0], out[1], full
