@@ -1,17 +1,24 @@
 """Prioritised planning on lanes: every robot follows its own polyline, robots wait in turn.
 
-Robots are put in a priority order built from the conflict structure of the straight lines (a
-robot whose start lies on another's line leaves first, a robot whose goal lies on another's line
-arrives last; cycles are broken front first along the mean direction of motion). In that order,
-robot j gets a lane: its straight line if that keeps ``2R`` (plus margins) from the goals of every
-earlier robot, the starts of every later robot and ``R`` from the obstacles, else the shortest path
-on a grid around those discs and obstacles, shortened to a polyline with exact distance checks.
-Such lanes make planning complete for the order (a robot that starts after every earlier robot
-has arrived always succeeds), so each robot takes the smallest start delay, a whole number of
-steps of a common time grid, for which the exact continuous-time closest approach to every
-earlier robot is at least ``2R``. Along its lane a robot runs a rest-to-rest trapezoid on every
-segment (it stops at the corners), so sampling on any grid keeps the speed and the discrete
-acceleration within the limits. The certificate has the last word.
+Order: "x before y" when y's straight line passes x's start (x leaves first) or x's goal (y
+passes before x arrives). Strongly connected components of that relation go in topological
+order; inside a component (a cycle) the robot with the fewest unmet predecessors goes first,
+ties front first along the mean direction of motion. With obstacles a second order, with ready
+components merged robot by robot, is also tried and the shorter plan kept.
+
+Lanes: in that order robot j gets its straight line if it keeps ``2R`` from the goals of every
+earlier robot and the starts of every later robot and ``R`` from the obstacles; else one or two
+via points beside the offending disc; else the shortest path on a grid around those discs and
+the obstacles, shortened greedily to a polyline. Every lane segment passes an exact distance
+check. Such lanes make planning complete for the order (a robot that starts after every earlier
+robot has arrived always succeeds).
+
+Timing: each robot takes the smallest start delay, a whole number of steps of a common time
+grid, for which the exact continuous-time closest approach to every earlier robot whose lane
+comes near is at least ``2R``. Along its lane a robot runs a rest-to-rest trapezoid on every
+segment, stretched to whole grid steps when the lane is bent, so it stops at every corner
+exactly at a grid time: the sampled plan follows the lane exactly and its speed and discrete
+acceleration stay within the limits. The certificate has the last word.
 """
 
 from __future__ import annotations
