@@ -136,3 +136,20 @@ def test_lanes_certifies_polygon_to_line() -> None:
     assert plan_trajectory(problem, "timing").status is not Status.OK
     plan = check_ok(problem, "lanes")
     assert plan.path_lengths.sum() >= np.linalg.norm(problem.goals - problem.starts, axis=1).sum()
+
+
+def test_auto_picks_lanes_before_scp_for_polygon_to_line() -> None:
+    from bench.cases import polygon_to_line
+
+    problem = polygon_to_line(25)
+    result = plan_trajectory(problem, "auto", PlanOptions(time_limit_s=30.0))
+    assert result.status is Status.OK, result.reason
+    assert result.solver.method == "lanes"
+    assert result.plan is not None
+    independent_check(problem, result.plan)
+
+
+def test_timing_detects_swapping_pairs_at_once() -> None:
+    result = plan_trajectory(problems.antipodal(8), "timing")
+    assert result.status is Status.NOT_CERTIFIED
+    assert result.reason and "swap places" in result.reason
