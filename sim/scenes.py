@@ -715,7 +715,7 @@ def schedule_straight_lines(
             break
     prog, worst, _, waits = result
     if worst < need:
-        logger.warning("straight lines keep only %.3g m (< %.3g m)", worst, need)
+        logger.info("straight lines keep only %.3g m (< %.3g m)", worst, need)
     sched = LineSchedule(times, prog, worst, waits)
     k = int(np.searchsorted(times, sched.duration - 1e-12))
     return LineSchedule(times[: k + 1], prog[: k + 1], worst, waits)
@@ -804,6 +804,20 @@ def mobius_plan(
     q = mag * r * w * np.exp(-1j * rho)
     goals = c[None] + np.stack([q.real, q.imag], axis=1)
     schedule = schedule_straight_lines(starts, goals, p.slot_speed, p.need)
+    # If the margin cannot be kept everywhere, settle for 2R plus the sampling allowance, which
+    # still guarantees 2R in continuous time for the slots.
+    floor = 2.0 * p.radius + p.slot_speed * 0.05
+    if schedule.min_separation < floor:
+        retry = schedule_straight_lines(starts, goals, p.slot_speed, floor)
+        if retry.min_separation > schedule.min_separation:
+            schedule = retry
+    if schedule.min_separation < floor:
+        logger.warning(
+            "method 2, n = %d: slot paths keep only %.3g m (< 2R + allowance = %.3g m)",
+            n,
+            schedule.min_separation,
+            floor,
+        )
     phase = _straight_phase("circle_to_line", starts, goals, schedule, r, 0.0)
     info = {
         "method": "mobius",
