@@ -432,7 +432,9 @@ def schedule(
         if options.remaining() <= 0:
             return None
         lane = lanes[j]
-        w = int(math.ceil(lane.duration / dt)) + 1  # steps from departure to rest at the goal
+        w = (
+            int(math.ceil(lane.duration / dt - 1e-9)) + 1
+        )  # steps from departure to rest at the goal
         if w >= k_cap:
             return f"robot {j}'s lane lasts longer than the horizon of {k_cap * dt:.3g} s"
         local = lane.at(dt * np.arange(w + 1), v, a)  # (w+1, 2)
@@ -478,7 +480,9 @@ def schedule(
         traj[k0 : k0 + w + 1, j, :] = local
         traj[k0 + w + 1 :, j, :] = local[-1]
         planned.append(j)
-    k_end = max(2, int(np.max(delays + np.array([math.ceil(ln.duration / dt) for ln in lanes]))))
+    k_end = max(
+        2, int(np.max(delays + np.array([math.ceil(ln.duration / dt - 1e-9) for ln in lanes])))
+    )
     pos = traj[: k_end + 1].copy()
     pos[0] = problem.starts
     pos[-1] = problem.goals
