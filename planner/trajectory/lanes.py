@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.spatial import cKDTree
 
 from planner._types import FloatArray
 from planner.bounds import makespan_lower_bound
@@ -279,9 +280,8 @@ def grid_lane(
     pad = 0.75 * h
     if discs.size:
         near = discs[np.all((discs > lo - rho - pad) & (discs < hi + rho + pad), axis=1)]
-        for lo_i in range(0, near.shape[0], 64):
-            c = near[lo_i : lo_i + 64]
-            dd = np.linalg.norm(centres[:, None, :] - c[None, :, :], axis=2).min(axis=1)
+        if near.size:
+            dd, _ = cKDTree(near).query(centres, distance_upper_bound=rho + pad)
             free &= dd >= rho + pad
     for o in problem.obstacles:
         free &= points_polygon_distance(centres, o.vertices) >= clearance + pad
