@@ -30,6 +30,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
@@ -205,7 +206,7 @@ def _segments_clear(
     rho: float,
     problem: Problem,
     clearance: float,
-) -> FloatArray:
+) -> NDArray[np.bool_]:
     """Whether each segment a-b ((M, 2) each) keeps ``rho`` from every disc centre (D, 2) and
     ``clearance`` from every obstacle. Returns a boolean (M,)."""
     ok = np.ones(a.shape[0], dtype=bool)
@@ -249,10 +250,15 @@ def via_lane(
                 cands.append(np.stack([start, off, goal]))
                 cands.append(np.stack([start, off - rho * tang, off + rho * tang, goal]))
     cands.sort(key=lambda p: float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()))
-    for pts in cands:
-        if _segments_clear(pts[:-1], pts[1:], discs, rho, problem, clearance).all():
-            return pts
-    return None
+    # Every candidate's segments in one exact check.
+    a = np.concatenate([p[:-1] for p in cands])
+    b = np.concatenate([p[1:] for p in cands])
+    owner = np.concatenate([np.full(p.shape[0] - 1, k) for k, p in enumerate(cands)])
+    ok = _segments_clear(a, b, discs, rho, problem, clearance)
+    bad_owner = np.zeros(len(cands), dtype=bool)
+    bad_owner[owner[~ok]] = True
+    good = np.flatnonzero(~bad_owner)
+    return cands[int(good[0])] if good.size else None
 
 
 def grid_lane(
