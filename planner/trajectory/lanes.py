@@ -121,11 +121,15 @@ def _time_step(t_lb: float) -> float:
     return t_lb / STEPS
 
 
-def priority_order(problem: Problem, reach: float, interleave: bool = False) -> list[int]:
+def priority_order(
+    problem: Problem, reach: float, interleave: bool = False, centre_first: bool = False
+) -> list[int]:
     """Robots in priority order from the straight lines' conflicts; see the module docstring.
 
     Strongly connected components go in topological order; ``interleave`` merges ready
-    components robot by robot (front first) instead of running each component as a block.
+    components robot by robot (front first) instead of running each component as a block;
+    ``centre_first`` breaks ties of the front-first key by the distance from the mean line of
+    motion (nearest first).
     """
     n = problem.n
     s, g = problem.starts, problem.goals
@@ -143,6 +147,8 @@ def priority_order(problem: Problem, reach: float, interleave: bool = False) -> 
     norm = float(np.linalg.norm(d))
     u = d / norm if norm > 1e-9 else np.zeros(2)
     key = -(s @ u)  # front first
+    if centre_first:
+        key = key + 1e-3 * np.abs((s - s.mean(axis=0)) @ np.array([-u[1], u[0]]))
     src = [x for y in range(n) for x in before[y]]
     dst = [y for y in range(n) for _x in before[y]]
     graph = csr_matrix((np.ones(len(src)), (src, dst)), shape=(n, n))
@@ -524,13 +530,21 @@ def plan_lanes_method(problem: Problem, options: PlanOptions) -> PlanResult:
     best: tuple[FloatArray, FloatArray, list[Lane]] | None = None
     reason = ""
     attempts = 0
-    # With obstacles, also the interleaved order (often better through a corridor); keep the
-    # shorter plan.
-    for interleave in (False, True) if problem.obstacles else (False,):
+    # With obstacles, also the interleaved order and centre-first ties (often better through a
+    # corridor); keep the shortest plan.
+    variants = [(False, False)]
+    if problem.obstacles:
+        variants = [(False, False), (True, False), (False, True), (True, True)]
+    seen: set[tuple[int, ...]] = set()
+    for interleave, centre_first in variants:
+        order = priority_order(problem, rho, interleave, centre_first)
+        if tuple(order) in seen:
+            continue
+        seen.add(tuple(order))
         try:
             got = _plan_order(
                 problem,
-                priority_order(problem, rho, interleave),
+                order,
                 rho,
                 clearance,
                 sep,
