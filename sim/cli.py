@@ -35,6 +35,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--out", default="fig5_out", help="output directory")
     p.add_argument("--n-min", type=int, default=3)
     p.add_argument("--n-max", type=int, default=25)
+    p.add_argument("--robot-radius", type=float, default=0.05, help="robot radius R (m)")
+    p.add_argument("--radius", type=float, default=1.0, help="formation radius r (m)")
+    p.add_argument("--slot-speed", type=float, default=0.25, help="slot speed (m/s)")
     p.set_defaults(func=cmd_study)
 
     p = subparsers.add_parser(
@@ -78,12 +81,32 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
+    import math
+
     from sim.fig5 import run_fig5, write_fig5
+    from sim.scenes import SwarmParams
 
     if not 3 <= args.n_min <= args.n_max <= 60:
         print("error: --n-min/--n-max: need 3 <= n-min <= n-max <= 60", file=sys.stderr)
         return EXIT_BAD_INPUT
-    result = run_fig5(range(args.n_min, args.n_max + 1))
+    for name in ("robot_radius", "radius", "slot_speed"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value > 0):
+            print(f"error: --{name.replace('_', '-')}: must be > 0", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    # The polygon itself must keep 2R(1 + margin) between neighbours at the largest n.
+    params = SwarmParams(
+        radius=args.robot_radius, formation_radius=args.radius, slot_speed=args.slot_speed
+    )
+    chord = 2.0 * args.radius * math.sin(math.pi / args.n_max)
+    if chord < params.need:
+        print(
+            f"error: --robot-radius: neighbours at n = {args.n_max} are {chord:.3g} m apart, "
+            f"less than 2R(1 + margin) = {params.need:.3g} m",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    result = run_fig5(range(args.n_min, args.n_max + 1), params)
     json_path, png_path = write_fig5(result, args.out)
     print(result.table())
     print(f"wrote {json_path}")

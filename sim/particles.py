@@ -1,9 +1,11 @@
 """A small particle-physics engine in the spirit of Traer Physics (the paper's simulator).
 
 Particles have mass, position, velocity, age and a fixed flag; springs join two particles with a
-rest length, strength and damping; attractions (negative strength: repulsions) pull two particles
-together with ``strength * m_a * m_b / max(d, min_distance)**2`` and, as an extension, act only
-within ``max_distance``. The system adds drag ``-drag * v`` and gravity, plus any external force
+rest length, strength and damping (damping acts along the spring, as in Traer, except for
+zero-rest-length springs, which damp the whole relative velocity); attractions (negative
+strength: repulsions) pull two particles together with
+``strength * m_a * m_b / max(d, min_distance)**2`` and, as an extension, act only within
+``max_distance``. The system adds drag ``-drag * v`` and gravity, plus any external force
 callable ``f(x, v, t) -> (P, 2)``. Everything is stored in numpy arrays; a step is vectorised.
 
 Integrators: ``"euler"`` (semi-implicit / symplectic Euler, the default: cheap and it does not
@@ -109,10 +111,14 @@ class ParticleSystem:
             stretch = self.spring_strength * (length - self.spring_rest)
             damp = self.spring_damping * np.einsum("ij,ij->i", v[j] - v[i], u)
             fs = (stretch + damp)[:, None] * u
-            # Rest length 0: a zero-length spring still damps along the relative velocity.
-            zero = length == 0
+            # A zero-rest-length spring is isotropic: it damps the whole relative velocity, not
+            # only its component along the (ill-defined, spinning) spring direction, which would
+            # leave sideways motion undamped and the particle orbiting its anchor.
+            zero = self.spring_rest == 0
             if zero.any():
-                fs[zero] = self.spring_damping[zero, None] * (v[j][zero] - v[i][zero])
+                fs[zero] = self.spring_strength[zero, None] * d[zero] + self.spring_damping[
+                    zero, None
+                ] * (v[j][zero] - v[i][zero])
             np.add.at(f, i, fs)
             np.add.at(f, j, -fs)
         if len(self.attr_ij):

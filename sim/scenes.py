@@ -166,9 +166,13 @@ class SwarmParams:
     spring_strength: float = 20.0
     spring_damping: float = 8.9  # ~critical for unit mass
     drag: float = 0.5
-    robot_repulsion: float = 0.02  # strength of the robot-robot repulsion
-    wall_repulsion: float = 0.002
-    wall_reach: float = 0.12  # robot wall repulsion acts within this gap (m)
+    # Safety forces scale with R so that a scene behaves the same at any robot size: the
+    # robot-robot repulsion has strength robot_repulsion * R**2 (N m^2) and acts only closer than
+    # 2R(1 + margin/2), i.e. never between slots that keep the planned spacing; the wall
+    # repulsion has strength wall_repulsion * R**2 and acts within a gap of wall_reach * R.
+    robot_repulsion: float = 8.0
+    wall_repulsion: float = 0.2
+    wall_reach: float = 1.2
     dt: float = 0.01
     integrator: str = "euler"
     settle_tol: float = (
@@ -252,7 +256,11 @@ class _Swarm:
         if self.n > 1:
             i, j = np.triu_indices(self.n, 1)
             self.sys.make_attractions(
-                self.robots[i], self.robots[j], -p.robot_repulsion, p.radius, 2.5 * p.radius
+                self.robots[i],
+                self.robots[j],
+                -p.robot_repulsion * p.radius**2,
+                p.radius,
+                2.0 * p.radius * (1.0 + 0.5 * p.margin),
             )
         if walls:
             self.sys.external.append(self._wall_push)
@@ -260,7 +268,11 @@ class _Swarm:
     def _wall_push(self, x: NDArray, v: NDArray, t: float) -> NDArray:
         f = np.zeros_like(x)
         f[self.robots] = wall_forces(
-            x[self.robots], self.walls, self.p.wall_repulsion, self.p.wall_reach, self.p.radius
+            x[self.robots],
+            self.walls,
+            self.p.wall_repulsion * self.p.radius**2,
+            self.p.wall_reach * self.p.radius,
+            self.p.radius,
         )
         return f
 
