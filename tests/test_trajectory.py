@@ -105,7 +105,7 @@ def test_timing_reports_head_on_swap_it_cannot_solve() -> None:
     assert result.reason and "straight line" in result.reason
 
 
-@pytest.mark.parametrize("method", ["timing", "scp", "nlp", "auto"])
+@pytest.mark.parametrize("method", ["timing", "lanes", "scp", "nlp", "auto"])
 @pytest.mark.parametrize("case", ["closed_room", "goal_in_obstacle"])
 def test_infeasible_instances_return_a_status(method: str, case: str) -> None:
     result = plan_trajectory(getattr(problems, case)(), method, PlanOptions(time_limit_s=10.0))
@@ -113,7 +113,7 @@ def test_infeasible_instances_return_a_status(method: str, case: str) -> None:
     assert result.reason and ("obstacle" in result.reason or "passage" in result.reason)
 
 
-@pytest.mark.parametrize("method", ["scp", "nlp", "timing"])
+@pytest.mark.parametrize("method", ["scp", "nlp", "timing", "lanes"])
 def test_expired_deadline_is_time_limit(method: str) -> None:
     options = PlanOptions(time_limit_s=1.0, deadline=time.monotonic() - 1.0)
     result = plan_trajectory(problems.antipodal(8), method, options)
@@ -153,3 +153,12 @@ def test_timing_detects_swapping_pairs_at_once() -> None:
     result = plan_trajectory(problems.antipodal(8), "timing")
     assert result.status is Status.NOT_CERTIFIED
     assert result.reason and "swap places" in result.reason
+
+
+def test_lanes_order_lets_a_robot_on_another_line_leave_first() -> None:
+    from planner.trajectory.lanes import priority_order
+
+    # Robot 1 starts on robot 0's line: it must leave first.
+    problem = Problem.build([[0.0, 0.0], [1.0, 0.0]], [[3.0, 0.0], [4.0, 0.0]], problems.ROBOT)
+    assert priority_order(problem, 0.2) == [1, 0]
+    check_ok(problem, "lanes")
