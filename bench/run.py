@@ -99,10 +99,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")  # qpsolvers reports OSQP statuses as warnings
     info = machine()
+    runs = 1 if args.quick else 3
     load_planners()  # one-off imports (CasADi, OSQP) are not charged to the first case
     print(
         f"# {info['platform']}, {info['cpu_count']} CPUs, Python {info['python']}, "
-        f"numpy {info['numpy']}"
+        f"numpy {info['numpy']}; plan time is the median of {runs} run(s)"
     )
     print(
         f"{'case':<24} {'n':>5} {'planner':<9} {'time ms':>9} {'T/LB':>8} {'L/LB':>8} "
@@ -112,11 +113,13 @@ def main(argv: list[str] | None = None) -> int:
     for case in all_cases():
         if args.only and args.only not in case.name:
             continue
-        row = run_case(case, 1 if args.quick else 3)
+        row = run_case(case, runs)
         rows.append(row)
         print(fmt(row), flush=True)
     with open(args.out, "w") as fh:
-        json.dump({"machine": info, "quick": args.quick, "results": rows}, fh, indent=2)
+        json.dump(
+            {"machine": info, "quick": args.quick, "runs": runs, "results": rows}, fh, indent=2
+        )
     print(f"# wrote {args.out}")
     return 0
 
