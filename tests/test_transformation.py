@@ -86,3 +86,24 @@ def test_identity_is_case_zero_and_a_trivial_plan():
     out = plan(rq.request(rq.polygon(4), {"elementary": {"rotate_deg": 0.0}}))
     assert out.goals.case is Case.IDENTITY
     assert out.result.status is Status.OK
+
+
+def test_the_contract_accepts_every_registered_planner_by_name():
+    from typing import get_args
+
+    from api.schemas import PlannerSpec
+    from planner.trajectory import available_methods, load_planners
+
+    load_planners()
+    allowed = set(get_args(PlannerSpec.model_fields["method"].annotation))
+    assert set(available_methods()) | {"auto", "formation"} == allowed
+
+
+@pytest.mark.parametrize("method", ["straight", "lanes", "timing", "scp"])
+def test_a_planner_chosen_by_name_is_the_one_that_runs(method):
+    req = rq.request(
+        {"points": [[0.0, 0.0], [2.0, 0.0]]}, {"points": [[0.0, 3.0], [2.0, 3.0]]}, method=method
+    )
+    out = plan(req)
+    assert out.result.solver.method == method
+    assert out.result.status is Status.OK, out.result.reason
