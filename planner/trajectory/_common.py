@@ -53,37 +53,6 @@ def finished(
     return PlanResult(Status.OK, plan, info, extra=dict(extra))
 
 
-def trapezoid_progress(
-    t: NDArray[Any], length: NDArray[Any], v_max: float, a_max: float
-) -> NDArray[Any]:
-    """Arc length at times ``t`` (..., N) of the fastest rest-to-rest profile over ``length`` (N,).
-
-    Before t = 0 the robot rests at 0, after its profile ends it rests at ``length``.
-    """
-    L = np.asarray(length, dtype=float)
-    long = L >= v_max**2 / a_max
-    t_acc = np.where(long, v_max / a_max, np.sqrt(np.maximum(L, 0.0) / a_max))
-    total = np.where(long, L / v_max + v_max / a_max, 2.0 * t_acc)
-    v_peak = a_max * t_acc
-    tc = np.clip(t, 0.0, total)
-    s = np.where(
-        tc < t_acc,
-        0.5 * a_max * tc**2,
-        np.where(
-            tc > total - t_acc,
-            L - 0.5 * a_max * (total - tc) ** 2,
-            0.5 * a_max * t_acc**2 + v_peak * (tc - t_acc),
-        ),
-    )
-    return np.clip(s, 0.0, L)
-
-
-def profile_duration(length: NDArray[Any], v_max: float, a_max: float) -> NDArray[Any]:
-    """Duration (s) of :func:`trapezoid_progress` for each length (N,)."""
-    L = np.asarray(length, dtype=float)
-    return np.where(L >= v_max**2 / a_max, L / v_max + v_max / a_max, 2.0 * np.sqrt(L / a_max))
-
-
 def segment_segment_distance(
     a: NDArray[Any], b: NDArray[Any], c: NDArray[Any], d: NDArray[Any]
 ) -> NDArray[Any]:

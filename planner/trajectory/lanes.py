@@ -36,7 +36,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from planner._types import FloatArray
-from planner.bounds import makespan_lower_bound
+from planner.bounds import makespan_lower_bound, rest_to_rest_time
 from planner.geometry import closest_approach, point_segment_distance, segment_polygon_distance
 from planner.problem import Plan, PlanResult, Problem, Status
 from planner.trajectory._checks import points_polygon_distance
@@ -46,11 +46,10 @@ from planner.trajectory._common import (
     line_conflicts,
     out_of_time,
     precheck,
-    profile_duration,
     segment_segment_distance,
-    trapezoid_progress,
 )
 from planner.trajectory.base import PlanOptions, register
+from planner.trajectory.profile import trapezoid_progress
 
 log = logging.getLogger(__name__)
 
@@ -92,7 +91,7 @@ class Lane:
         if pts.shape[0] == 1:
             pts = np.vstack([pts, pts])
         lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-        fastest = np.where(lengths > 0, profile_duration(lengths, v, a), 0.0)
+        fastest = np.where(lengths > 0, rest_to_rest_time(lengths, v, a), 0.0)
         if lengths.size == 1:
             used = fastest  # a straight lane needs no corner on the grid
         else:

@@ -2,9 +2,38 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from numpy.typing import NDArray
 
 from planner._types import FloatArray
+from planner.bounds import rest_to_rest_time
+
+
+def trapezoid_progress(
+    t: NDArray[Any], length: NDArray[Any], v_max: float, a_max: float
+) -> NDArray[Any]:
+    """Arc length at times ``t`` (..., N) of the fastest rest-to-rest profile over ``length`` (N,).
+
+    Before t = 0 the robot rests at 0, after its profile ends it rests at ``length``.
+    """
+    L = np.asarray(length, dtype=float)
+    long = L >= v_max**2 / a_max
+    t_acc = np.where(long, v_max / a_max, np.sqrt(np.maximum(L, 0.0) / a_max))
+    total = np.where(long, L / v_max + v_max / a_max, 2.0 * t_acc)
+    v_peak = a_max * t_acc
+    tc = np.clip(t, 0.0, total)
+    s = np.where(
+        tc < t_acc,
+        0.5 * a_max * tc**2,
+        np.where(
+            tc > total - t_acc,
+            L - 0.5 * a_max * (total - tc) ** 2,
+            0.5 * a_max * t_acc**2 + v_peak * (tc - t_acc),
+        ),
+    )
+    return np.clip(s, 0.0, L)
 
 
 def trapezoid_samples(
@@ -17,22 +46,6 @@ def trapezoid_samples(
     """
     if length <= 0:
         return np.linspace(0.0, 1e-3, count), np.zeros(count)
-    if length >= v_max**2 / a_max:
-        t_acc = v_max / a_max
-        total = length / v_max + t_acc
-        v_peak = v_max
-    else:
-        t_acc = np.sqrt(length / a_max)
-        total = 2 * t_acc
-        v_peak = a_max * t_acc
+    total = float(rest_to_rest_time(length, v_max, a_max))
     t = np.linspace(0.0, total, count)
-    s = np.where(
-        t < t_acc,
-        0.5 * a_max * t**2,
-        np.where(
-            t > total - t_acc,
-            length - 0.5 * a_max * (total - t) ** 2,
-            0.5 * a_max * t_acc**2 + v_peak * (t - t_acc),
-        ),
-    )
-    return t, np.clip(s, 0.0, length)
+    return t, trapezoid_progress(t, np.asarray(length), v_max, a_max)

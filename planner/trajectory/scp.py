@@ -32,10 +32,10 @@ from planner.trajectory._common import (
     finished,
     out_of_time,
     precheck,
-    trapezoid_progress,
 )
 from planner.trajectory._scpqp import QpSettings, close_pairs, solve_subproblem
 from planner.trajectory.base import PlanOptions, register
+from planner.trajectory.profile import trapezoid_progress
 
 log = logging.getLogger(__name__)
 

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.bounds import makespan_lower_bound
+from planner.bounds import makespan_lower_bound, rest_to_rest_time
 from planner.problem import Plan, PlanResult, Problem, Status
 from planner.trajectory._common import (
     failed,
@@ -30,10 +30,9 @@ from planner.trajectory._common import (
     line_conflicts,
     out_of_time,
     precheck,
-    profile_duration,
-    trapezoid_progress,
 )
 from planner.trajectory.base import PlanOptions, register
+from planner.trajectory.profile import trapezoid_progress
 
 log = logging.getLogger(__name__)
 
@@ -108,7 +107,7 @@ def plan_timing(problem: Problem, options: PlanOptions) -> PlanResult:
     v = problem.robot.max_speed * LIMIT_MARGIN
     a = problem.robot.max_accel * LIMIT_MARGIN
     lengths = np.linalg.norm(problem.goals - problem.starts, axis=1)
-    durations = profile_duration(lengths, v, a)
+    durations = rest_to_rest_time(lengths, v, a)
     t_lb = max(makespan_lower_bound(problem.starts, problem.goals, v, a), 1e-6)
     dt = t_lb / STEPS
     k_cap = int(math.ceil((HORIZON_FACTOR + n / 10.0) * t_lb / dt))
