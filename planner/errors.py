@@ -13,8 +13,8 @@ class PlannerError(Exception):
     """Root of every error the planner raises on purpose."""
 
 
-class InvalidInputError(PlannerError, ValueError):
-    """The input itself is wrong: ``field`` names where, ``reason`` says why."""
+class FieldError(PlannerError):
+    """An error about one field of the input: ``field`` names where, ``reason`` says why."""
 
     def __init__(self, field: str, reason: str) -> None:
         self.field = field
@@ -26,16 +26,12 @@ class InvalidInputError(PlannerError, ValueError):
         return (type(self), (self.field, self.reason))
 
 
-class InfeasibleError(PlannerError):
+class InvalidInputError(FieldError, ValueError):
+    """The input itself is wrong."""
+
+
+class InfeasibleError(FieldError):
     """The request is well formed but no safe answer exists (e.g. goals closer than 2R)."""
-
-    def __init__(self, field: str, reason: str) -> None:
-        self.field = field
-        self.reason = reason
-        super().__init__(f"{field}: {reason}")
-
-    def __reduce__(self) -> tuple[type, tuple[str, str]]:
-        return (type(self), (self.field, self.reason))
 
 
 class SolverError(PlannerError):
