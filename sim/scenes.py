@@ -35,12 +35,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.distance import pdist
 
+from planner.formation import ellipse_positions
 from planner.geometry import (
     point_segment_distance,
     points_in_convex,
     segment_polygon_distance,
     segments_intersect,
 )
+from planner.mobius import CIRCLE_TO_LINE, LINE_TO_CIRCLE
 from planner.problem import Obstacle
 from sim.particles import ParticleSystem
 
@@ -50,30 +52,25 @@ SCENES = ("tunnel", "funnel", "macroscopic", "mobius")
 
 
 # --------------------------------------------------------------------------------------------
-# Formation maths (MODEL.md sections 1, 3 and 4), kept local to the simulator.
+# Formation maths (MODEL.md sections 1, 3 and 4), from the planner core.
+
+#: The Mobius map ``w = i(1 - z)/(1 + z)`` (pole at -1) and its exact inverse.
+circle_to_line = CIRCLE_TO_LINE
+line_to_circle = LINE_TO_CIRCLE
 
 
 def ellipse_slots(
     n: int, s_x: float, s_y: float, phi: float, centre: NDArray[np.float64] | tuple = (0.0, 0.0)
 ) -> NDArray[np.float64]:
     """Slot positions (n, 2) m: ``centre + (s_x cos a_i, s_y sin a_i)``, a_i = phi + 2 pi i/n."""
-    a = phi + 2.0 * np.pi * np.arange(n) / n
-    return np.asarray(centre, dtype=float)[None] + np.stack([s_x * np.cos(a), s_y * np.sin(a)], 1)
+    c = np.asarray(centre, dtype=float)
+    angles = phi + 2.0 * np.pi * np.arange(n) / n
+    return ellipse_positions(angles, s_x, s_y, (float(c[0]), float(c[1])))
 
 
 def min_distance(points: NDArray[np.float64]) -> float:
     """Smallest pairwise distance of (M, 2) points (inf for fewer than two)."""
     return float(pdist(points).min()) if len(points) > 1 else math.inf
-
-
-def circle_to_line(z: NDArray[np.complex128]) -> NDArray[np.complex128]:
-    """The Mobius map ``w = i(1 - z)/(1 + z)``: unit circle onto the real axis (pole at -1)."""
-    return 1j * (1.0 - z) / (1.0 + z)
-
-
-def line_to_circle(w: NDArray[np.complex128]) -> NDArray[np.complex128]:
-    """Exact inverse of :func:`circle_to_line`: ``z = (i - w)/(i + w)``."""
-    return (1j - w) / (1j + w)
 
 
 # --------------------------------------------------------------------------------------------
