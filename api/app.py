@@ -231,9 +231,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         pool.warm_up()
         app.state.pool = pool
         log.info("planning pool of %d processes started", settings.pool_size)
+        if routes_jobs.jobs_dir_exists():
+            # Jobs survive a restart: pick up unfinished ones now rather than on the next request.
+            routes_jobs.resume_jobs()
         try:
             yield
         finally:
+            routes_jobs.shutdown_jobs()
             pool.shutdown()
 
     app = FastAPI(

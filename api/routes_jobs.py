@@ -72,6 +72,11 @@ def get_job_manager() -> JobManager:
     )
 
 
+def jobs_dir_exists() -> bool:
+    """Whether the configured jobs directory exists (so there may be jobs to resume)."""
+    return os.path.isdir(os.environ.get(JOBS_DIR_ENV) or DEFAULT_JOBS_DIR)
+
+
 def resume_jobs() -> list[str]:
     """Restart the unfinished jobs of the jobs directory (call it from the app's lifespan)."""
     return get_job_manager().resume()

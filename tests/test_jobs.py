@@ -204,3 +204,27 @@ def test_results_of_a_running_job_are_those_finished_so_far(client: TestClient) 
     assert [r["id"] for r in early] == [
         r["id"] for r in final if r["id"] in {e["id"] for e in early}
     ]
+
+
+def test_the_real_app_resumes_unfinished_jobs_at_startup(tmp_path: Path, monkeypatch) -> None:
+    from api import routes_jobs
+    from api.app import create_app
+    from api.batch import parse_requests
+
+    jobs_dir = tmp_path / "jobs"
+    first = JobManager(jobs_dir, workers=1)
+    first.shutdown()  # a service that stopped with this job still queued
+    items = parse_requests(list(enumerate(requests_for_job(2), start=1)), lambda n: f"r[{n}]")
+    job_id = first.submit(items)
+
+    monkeypatch.setenv(routes_jobs.JOBS_DIR_ENV, str(jobs_dir))
+    routes_jobs.get_job_manager.cache_clear()
+    try:
+        with TestClient(create_app()):
+            manager = routes_jobs.get_job_manager()
+            # No request reached /jobs: the lifespan resumed the job on its own.
+            assert manager.wait(job_id, timeout_s=60)
+        info = JobManager(jobs_dir, workers=1).store.info(job_id)
+        assert info is not None and info.status == "done" and info.done == 2
+    finally:
+        routes_jobs.shutdown_jobs()
