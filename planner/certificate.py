@@ -16,6 +16,7 @@ from scipy.spatial import cKDTree
 from planner._types import FloatArray
 from planner.geometry import closest_approach, segment_polygon_distance
 from planner.problem import Plan, Problem
+from planner.validation import closest_pair
 
 #: Relative slack on limits and distances, to absorb floating-point round-off only.
 REL_TOL = 1e-6
@@ -128,6 +129,11 @@ def certify(problem: Problem, plan: Plan) -> Certificate:
     if goal_err > POS_TOL:
         violations.append(f"last waypoint is {goal_err:.3g} m from the goals")
     sep, worst = pair_min_distances(plan, 2.0 * r)
+    if not np.isfinite(sep) and problem.n > 1:
+        # Nobody came near 2R: measure the true smallest separation for the report. It is no
+        # larger than the closest pair at any waypoint, so that distance bounds the search.
+        reach = min(closest_pair(p)[0] for p in plan.positions)
+        sep, worst = pair_min_distances(plan, reach * (1.0 + 1e-9))
     if sep < 2.0 * r * (1.0 - REL_TOL):
         k, i, j = worst if worst else (-1, -1, -1)
         violations.append(

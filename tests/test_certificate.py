@@ -70,3 +70,20 @@ def test_obstacle_hit_between_samples_is_rejected() -> None:
     assert not cert.ok
     assert cert.min_clearance == 0.0
     assert any("obstacle" in v for v in cert.violations)
+
+
+def test_min_separation_is_reported_even_when_nobody_comes_near():
+    # 100 robots on a 2 m grid, all moving 1 m up: the pruned search finds no pair within 2R,
+    # but the report still gives the true smallest separation (2 m), not infinity.
+    import numpy as np
+
+    from planner.certificate import certify
+    from planner.problem import Plan, Problem, RobotLimits
+
+    s = np.stack(np.meshgrid(np.arange(10.0), np.arange(10.0)), -1).reshape(-1, 2) * 2.0
+    g = s + [0.0, 1.0]
+    p = Problem.build(s, g, RobotLimits(0.1, 1.0, 2.0))
+    t = np.linspace(0.0, 3.0, 4)
+    plan = Plan(t, s[None] + (t / 3.0)[:, None, None] * (g - s)[None])
+    cert = certify(p, plan)
+    assert abs(cert.min_separation - 2.0) < 1e-9
