@@ -57,8 +57,16 @@ class ElementarySpec(Model):
 class MacroscopicParams(Model):
     rotation_deg: AngleDeg | Literal["auto"] = "auto"
     shaping_radii: Annotated[
-        list[Annotated[float, Field(ge=0, le=1e5, allow_inf_nan=False)]],
-        Field(min_length=2, max_length=2, description="target (s_x, s_y) in m"),
+        list[Annotated[float, Field(ge=0, le=1e5, allow_inf_nan=False)] | Literal["auto"]],
+        Field(
+            min_length=2,
+            max_length=2,
+            description=(
+                "target (s_x, s_y) in m; s_x may be 'auto': the smallest inflation that keeps "
+                "every pair 2R(1 + 0.25) apart through the deflation"
+            ),
+            examples=[[1.5, 0.0], ["auto", 0.0]],
+        ),
     ]
     corrective_rotation: AngleDeg | Literal["auto", "none"] = Field(
         default="auto", description="degrees, 'auto' (maximise the smallest gap) or 'none'"

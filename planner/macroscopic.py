@@ -24,6 +24,8 @@ Angle = float | Literal["auto"]
 
 #: Grid resolution of the automatic offsets (samples per angular separation theta).
 OFFSET_SAMPLES = 360
+#: Whole deflation paths checked at most, best candidates first (see deflation_offset).
+MAX_PATH_CHECKS = 24
 
 
 @dataclass(frozen=True)
@@ -91,16 +93,28 @@ def deflation_offset(
     offsets = np.linspace(-theta / 2, theta / 2, OFFSET_SAMPLES, endpoint=False)
     offsets = offsets[np.argsort(np.abs(offsets), kind="stable")]
     reach = 4.0 * robot_radius
+    index = np.arange(formation.n) * theta
+
+    def ends(alpha: float) -> tuple[FloatArray, FloatArray]:
+        angles = formation.orientation + alpha + index
+        return (
+            ellipse_positions(angles, s0[0], s0[1], formation.centroid),
+            ellipse_positions(angles, target[0], target[1], formation.centroid),
+        )
+
+    # The smallest distance along the path is at most the one at its end, which is cheap to
+    # compute (one k-d tree per offset); so rank the offsets by it and check whole paths in that
+    # order, stopping as soon as a path is as good as its own end (no later one can beat it).
+    final = np.array([min(closest_pair(ends(float(a))[1])[0], reach) for a in offsets])
+    order = np.argsort(-final, kind="stable")  # stable: ties keep the smallest |alpha| first
     best_alpha, best_d = 0.0, -1.0
-    for alpha in offsets:
-        angles = formation.orientation + alpha + np.arange(formation.n) * theta
-        p0 = ellipse_positions(angles, s0[0], s0[1], formation.centroid)
-        p1 = ellipse_positions(angles, target[0], target[1], formation.centroid)
-        d = min(linear_min_separation(p0, p1, reach), reach)
+    for k in order[:MAX_PATH_CHECKS]:
+        alpha = float(offsets[k])
+        d = min(linear_min_separation(*ends(alpha), reach), reach)
         if d > best_d + 1e-12:
-            best_alpha, best_d = float(alpha), d
-            if d >= reach:
-                break  # far enough: a smaller rotation is better than a larger gap
+            best_alpha, best_d = alpha, d
+        if best_d >= final[k] - 1e-12:
+            break
     return best_alpha, best_d
 
 
@@ -129,6 +143,39 @@ def corrective_offset(path_state: PatternState, formation: Formation, robot_radi
     return best_beta
 
 
+#: Gap kept by an automatic inflation, as a fraction of 2R beyond 2R.
+AUTO_MARGIN = 0.25
+#: Largest automatic inflation, as a multiple of the current s_x.
+MAX_INFLATION = 1000.0
+
+
+def inflated_width(formation: Formation, s_y: float, robot_radius: float, rotation: Angle) -> float:
+    """The s_x (m) for deflating to ``s_y`` that keeps ``2R * (1 + AUTO_MARGIN)`` between every
+    pair, grown geometrically from the current s_x; raises InfeasibleError past MAX_INFLATION."""
+    s_x0, s_y0 = formation.shaping_radii
+    want = 2.0 * robot_radius * (1.0 + AUTO_MARGIN)
+    s_x = s_x0
+    while s_x <= MAX_INFLATION * s_x0:
+        if rotation == "auto":
+            _, d = deflation_offset(formation, (s_x, s_y), robot_radius)
+        else:
+            angles = formation.angles() + float(rotation)
+            d = linear_min_separation(
+                ellipse_positions(angles, s_x0, s_y0, formation.centroid),
+                ellipse_positions(angles, s_x, s_y, formation.centroid),
+                4.0 * robot_radius,
+            )
+        if d >= want:
+            return s_x
+        # On the deflated line every gap grows in proportion to s_x; never grow by less than 10%.
+        s_x *= float(np.clip(want / max(d, 1e-12), 1.1, 10.0))
+    raise InfeasibleError(
+        "target.macroscopic.shaping_radii",
+        f"no inflation of s_x up to {MAX_INFLATION:g} times {s_x0:g} m keeps 2R between "
+        f"{formation.n} robots deflated to s_y = {s_y:g} m",
+    )
+
+
 @dataclass(frozen=True)
 class MacroscopicResult:
     path: MacroscopicPath
@@ -143,7 +190,7 @@ class MacroscopicResult:
 
 def macroscopic_transform(
     formation: Formation,
-    shaping_radii: tuple[float, float],
+    shaping_radii: tuple[float | Literal["auto"], float],
     *,
     robot_radius: float,
     rotation: Angle = "auto",
@@ -151,15 +198,20 @@ def macroscopic_transform(
 ) -> MacroscopicResult:
     """Plan method 1 on ``formation`` to the shaping radii ``(s_x, s_y)`` (m, >= 0, not both 0).
 
-    ``rotation`` and ``corrective_rotation`` are angles in radians, ``"auto"``, or for the
-    corrective rotation ``None`` (none). Raises InfeasibleError when no offset keeps 2R.
+    ``s_x`` may be ``"auto"``: the smallest inflation of s_x (from the current one) that keeps
+    every pair at least ``2R * (1 + AUTO_MARGIN)`` apart through the deflation, as the paper does
+    for n = 10 and 20. ``rotation`` and ``corrective_rotation`` are angles in radians, ``"auto"``,
+    or for the corrective rotation ``None`` (none). Raises InfeasibleError when no offset keeps 2R.
     """
-    s_x1 = finite(shaping_radii[0], "target.macroscopic.shaping_radii[0]")
+    s_x0, s_y0 = formation.shaping_radii
     s_y1 = finite(shaping_radii[1], "target.macroscopic.shaping_radii[1]")
+    if shaping_radii[0] == "auto":
+        s_x1 = inflated_width(formation, s_y1, robot_radius, rotation)
+    else:
+        s_x1 = finite(shaping_radii[0], "target.macroscopic.shaping_radii[0]")
     if s_x1 < 0 or s_y1 < 0 or (s_x1 == 0 and s_y1 == 0):
         raise InvalidInputError("target.macroscopic.shaping_radii", "must be >= 0 and not both 0")
     theta = formation.angular_separation
-    s_x0, s_y0 = formation.shaping_radii
     if rotation == "auto":
         alpha, _ = deflation_offset(formation, (s_x1, s_y1), robot_radius)
     else:

@@ -51,9 +51,10 @@ class ElementaryTarget:
 
 @dataclass(frozen=True)
 class MacroscopicTarget:
-    """Method 1: ``rotation`` and ``corrective_rotation`` in rad, ``"auto"``, or None (none)."""
+    """Method 1: shaping radii (m; s_x may be ``"auto"``); ``rotation`` and
+    ``corrective_rotation`` in rad, ``"auto"``, or None (none)."""
 
-    shaping_radii: tuple[float, float]
+    shaping_radii: tuple[float | Literal["auto"], float]
     rotation: Angle = "auto"
     corrective_rotation: Angle | None = "auto"
 

@@ -236,3 +236,27 @@ def test_auto_magnification_separates_crowded_goals():
     res = mobius_goals(Formation(40, 1.0).positions(), "circle_to_line", robot_radius=R)
     assert res.magnification > 1.0
     assert closest_pair(res.goals)[0] == pytest.approx(2 * R * 1.25)
+
+
+def test_automatic_inflation_finds_a_width_that_keeps_the_robots_apart():
+    f = Formation(25, radius=2.0)
+    res = macroscopic_transform(f, ("auto", 0.0), robot_radius=R)
+    s_x = res.path.keyframes[-1].s_x
+    assert s_x > 2.0  # it had to inflate: s_x = r is infeasible for 25 robots
+    assert res.min_separation >= 2 * R * 1.25 - 1e-9
+    assert closest_pair(res.goals)[0] >= 2 * R
+    # and it is not wasteful: a line half as wide would not even keep 2R
+    with pytest.raises(InfeasibleError):
+        macroscopic_transform(f, (0.5 * s_x, 0.0), robot_radius=R)
+
+
+def test_automatic_inflation_keeps_the_width_when_no_inflation_is_needed():
+    f = Formation(4, radius=2.0)
+    res = macroscopic_transform(f, ("auto", 0.0), robot_radius=R)
+    assert res.path.keyframes[-1].s_x == pytest.approx(2.0)
+
+
+def test_automatic_inflation_gives_up_with_a_reason():
+    with pytest.raises(InfeasibleError) as exc:
+        macroscopic_transform(Formation(400, radius=15.0), ("auto", 0.0), robot_radius=R)
+    assert "no inflation of s_x" in exc.value.reason

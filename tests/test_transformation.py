@@ -107,3 +107,12 @@ def test_a_planner_chosen_by_name_is_the_one_that_runs(method):
     out = plan(req)
     assert out.result.solver.method == method
     assert out.result.status is Status.OK, out.result.reason
+
+
+def test_paper_inflation_case_n20_with_automatic_s_x_is_planned_by_method_one():
+    req = rq.request(rq.polygon(20, 2.0), {"macroscopic": {"shaping_radii": ["auto", 0.0]}})
+    out = plan(req)
+    assert out.result.status is Status.OK, out.result.reason
+    assert out.result.solver.method == "formation"
+    np.testing.assert_allclose(out.goals.goals[:, 1], 0.0, atol=1e-9)
+    assert np.ptp(out.goals.goals[:, 0]) > 2 * 2.0  # inflated beyond the original diameter
