@@ -133,6 +133,7 @@ def request_from_schema(req: s.TransformRequest) -> TransformationRequest:
         assignment=req.planner.assignment,
         method=req.planner.method,
         time_limit_s=req.planner.time_limit_s,
+        refine=req.planner.refine,
     )
 
 

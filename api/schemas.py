@@ -142,6 +142,13 @@ class PlannerSpec(Model):
     assignment: Literal["keep", "min_sum", "bottleneck"] | None = None
     method: Literal["auto", "straight", "lanes", "timing", "scp", "nlp", "formation"] = "auto"
     time_limit_s: Annotated[float, Field(gt=0, le=3600, allow_inf_nan=False)] = 10.0
+    refine: bool = Field(
+        default=False,
+        description=(
+            "after the first certified plan, spend the rest of time_limit_s shortening it by "
+            "SCP warm-started from it (the pattern's own path of method 1 is never refined)"
+        ),
+    )
 
 
 REQUEST_EXAMPLE: dict[str, Any] = {

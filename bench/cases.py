@@ -32,6 +32,8 @@ class Case:
     time_limit_s: float = 20.0
     #: Plans the built problem itself instead of ``plan_trajectory(problem, "auto")``.
     plan: Callable[[Problem], PlanResult] | None = None
+    #: Spend the time left shortening the first certified plan (PlanOptions.refine).
+    refine: bool = False
 
 
 def polygon(n: int, radius: float, offset: float = 0.0) -> NDArray[np.float64]:
@@ -165,5 +167,6 @@ def all_cases() -> list[Case]:
     cases += [Case("antipodal_keep", n, lambda n=n: antipodal(n)) for n in (8, 20, 50, 100)]
     cases += [Case("random_box_min_sum", n, lambda n=n: random_box(n)) for n in (20, 100)]
     cases += [Case("tunnel", n, lambda n=n: tunnel(n)) for n in (5, 6, 10, 20)]
+    cases += [Case("tunnel_refined", n, lambda n=n: tunnel(n), refine=True) for n in (5, 6, 10, 20)]
     cases += [Case("polygon_to_grid_min_sum", 1000, lambda: polygon_to_grid(1000), 10.0)]
     return cases

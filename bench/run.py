@@ -44,7 +44,8 @@ def run_case(case: Any, repeats: int) -> dict[str, Any]:
         if case.plan is not None:
             result = case.plan(problem)
         else:
-            result = plan_trajectory(problem, "auto", PlanOptions(time_limit_s=case.time_limit_s))
+            options = PlanOptions(time_limit_s=case.time_limit_s, refine=case.refine)
+            result = plan_trajectory(problem, "auto", options)
         times.append(time.perf_counter() - t0)
     assert result is not None
     r = problem.robot

@@ -86,6 +86,7 @@ class TransformationRequest:
     assignment: str | None = None  # default: min_sum for explicit goals, keep for method targets
     method: str = "auto"
     time_limit_s: float = 10.0
+    refine: bool = False  # spend the time left shortening the first certified plan
     case_tol: float = 1e-6
 
 
@@ -211,7 +212,9 @@ def plan_transformation(req: TransformationRequest) -> TransformationResult:
             Status.OK, plan, SolverInfo("identity"), certificate=certify(problem, plan)
         )
         return TransformationResult(goals, done, _metrics(problem, done))
-    options = PlanOptions(time_limit_s=req.time_limit_s, deadline=started + req.time_limit_s)
+    options = PlanOptions(
+        time_limit_s=req.time_limit_s, deadline=started + req.time_limit_s, refine=req.refine
+    )
     result: PlanResult | None = None
     if goals.pattern_path is not None and req.method in ("auto", "formation") and not req.obstacles:
         result = time_pattern_path(goals.pattern_path, problem)

@@ -162,3 +162,30 @@ def test_lanes_order_lets_a_robot_on_another_line_leave_first() -> None:
     problem = Problem.build([[0.0, 0.0], [1.0, 0.0]], [[3.0, 0.0], [4.0, 0.0]], problems.ROBOT)
     assert priority_order(problem, 0.2) == [1, 0]
     check_ok(problem, "lanes")
+
+
+def test_refine_shortens_a_lanes_plan_through_a_tunnel_and_keeps_it_certified():
+
+    from planner.trajectory.refine import resample
+
+    problem = problems.tunnel(5)
+    first = plan_trajectory(problem, "lanes", PlanOptions(time_limit_s=30.0))
+    refined = plan_trajectory(problem, "lanes", PlanOptions(time_limit_s=30.0, refine=True))
+    assert first.status is Status.OK and refined.status is Status.OK
+    assert refined.solver.method == "lanes+scp"
+    assert refined.plan.makespan < 0.9 * first.plan.makespan
+    assert refined.certificate.ok
+    independent_check(problem, refined.plan)
+    # the warm start is the plan itself, resampled on a uniform grid
+    x0 = resample(first.plan, 8)
+    np.testing.assert_allclose(x0[0], problem.starts)
+    np.testing.assert_allclose(x0[-1], problem.goals)
+
+
+def test_refine_never_makes_a_plan_worse():
+
+    problem = problems.head_on_swap()
+    first = plan_trajectory(problem, "auto", PlanOptions(time_limit_s=20.0))
+    refined = plan_trajectory(problem, "auto", PlanOptions(time_limit_s=20.0, refine=True))
+    assert refined.status is Status.OK
+    assert refined.plan.makespan <= first.plan.makespan + 1e-9

@@ -24,6 +24,8 @@ class PlanOptions:
 
     time_limit_s: float = 10.0
     deadline: float | None = None
+    #: After the first certified plan, spend the remaining time shortening it (refine.py).
+    refine: bool = False
 
     def with_deadline(self) -> PlanOptions:
         if self.deadline is not None:
@@ -104,6 +106,17 @@ def available_methods() -> list[str]:
 def plan_trajectory(
     problem: Problem, method: str = "auto", options: PlanOptions | None = None
 ) -> PlanResult:
+    """Plan and certify; with ``options.refine``, then shorten the plan in the time left."""
+    opts = (options or PlanOptions()).with_deadline()
+    result = _plan_trajectory(problem, method, opts)
+    if opts.refine and result.status is Status.OK:
+        from planner.trajectory.refine import refine_plan
+
+        result = refine_plan(problem, result, opts)
+    return result
+
+
+def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> PlanResult:
     """Plan and certify. ``method`` is a registered planner name or ``auto`` (cheapest first,
     first certified plan wins). Never raises for an infeasible instance: the status says so."""
     from planner.trajectory import load_planners

@@ -1,0 +1,72 @@
+"""Refinement: shorten a certified plan by sequential convex programming warm-started from it.
+
+The cheap planners (lanes, timing) stop at corners and wait; SCP started from their plan, resampled
+on a uniform time grid, keeps the same homotopy (who passes whom, which side of each wall) and
+searches the horizon down to what the limits allow. The certificate judges the result and the
+shorter certified plan wins; the original is kept if refinement fails or runs out of time.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+
+import numpy as np
+
+from planner._types import FloatArray
+from planner.certificate import certify
+from planner.problem import Plan, PlanResult, Problem, Status
+from planner.trajectory.base import PlanOptions
+
+log = logging.getLogger(__name__)
+
+#: Segments of the resampled warm start.
+STEPS = 32
+#: Planners whose plans are already optimised over time; refining them adds nothing.
+OPTIMISED = frozenset({"scp", "nlp", "identity"})
+
+
+def resample(plan: Plan, steps: int) -> FloatArray:
+    """Positions (steps+1, N, 2) of ``plan`` at ``steps + 1`` uniform times."""
+    t = np.linspace(plan.times[0], plan.times[-1], steps + 1)
+    k = np.clip(np.searchsorted(plan.times, t, side="right") - 1, 0, len(plan.times) - 2)
+    u = (t - plan.times[k]) / (plan.times[k + 1] - plan.times[k])
+    p = plan.positions
+    return p[k] + u[:, None, None] * (p[k + 1] - p[k])
+
+
+def refine_plan(problem: Problem, result: PlanResult, options: PlanOptions) -> PlanResult:
+    """A shorter certified plan than ``result`` (an ok PlanResult) if SCP finds one in time."""
+    from planner.trajectory.scp import METHOD, ScpSettings, run_scp
+
+    if result.plan is None or result.status is not Status.OK:
+        return result
+    if result.solver.method in OPTIMISED or options.remaining() <= 0:
+        return result
+    x0 = resample(result.plan, STEPS)
+    refined = run_scp(problem, options, ScpSettings(descents=4), x0, METHOD)
+    attempts = result.solver.attempts + (("refine", refined.status.value),)
+    cert = certify(problem, refined.plan) if refined.plan is not None else None
+    better = (
+        refined.status is Status.OK
+        and refined.plan is not None
+        and cert is not None
+        and cert.ok
+        and refined.plan.makespan < result.plan.makespan
+    )
+    log.debug("refine %s: %s", result.solver.method, refined.status.value)
+    if not better:
+        return replace(result, solver=replace(result.solver, attempts=attempts))
+    assert refined.plan is not None
+    method = f"{result.solver.method}+{METHOD}"
+    return replace(
+        refined,
+        certificate=cert,
+        solver=replace(
+            refined.solver,
+            method=method,
+            iterations=refined.solver.iterations + result.solver.iterations,
+            solve_time_s=refined.solver.solve_time_s + result.solver.solve_time_s,
+            attempts=attempts,
+        ),
+    )
