@@ -74,21 +74,47 @@ class PlanningPool:
 
     async def run(self, fn: Callable[[Any], Any], payload: Any, timeout_s: float) -> Any:
         """``fn(payload)`` in a worker; raises what ``fn`` raised, TimeLimitError after
-        ``timeout_s`` seconds, BrokenProcessPool if the worker died (the pool is then replaced)."""
+        ``timeout_s`` seconds, BrokenProcessPool if the worker died (the pool is then replaced).
+
+        A call caught in a pool that was replaced under it (every worker stuck on abandoned
+        calls, or another call's worker died) is not at fault: it is run again, once, on the new
+        pool within what is left of ``timeout_s``, rather than failing with the old pool."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        for attempt in range(2):
+            executor, future = self._submit(fn, payload)
+            try:
+                outcome = await asyncio.wait_for(
+                    asyncio.wrap_future(future), max(0.0, deadline - loop.time())
+                )
+            except TimeoutError:
+                self._abandon(future)
+                raise TimeLimitError(f"no answer within {timeout_s:g} s") from None
+            except BrokenProcessPool:
+                if executor is self._executor:
+                    self._replace("a planning process died")
+                    raise
+                if attempt:
+                    raise
+                continue
+            except asyncio.CancelledError:
+                # The old pool's shutdown cancelled our queued call, not our caller.
+                task = asyncio.current_task()
+                ours = task is not None and task.cancelling() > 0
+                if ours or not future.cancelled() or executor is self._executor or attempt:
+                    raise
+                continue
+            return unwrap(outcome)
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def _submit(
+        self, fn: Callable[[Any], Any], payload: Any
+    ) -> tuple[ProcessPoolExecutor, Future[Any]]:
         try:
-            future = self._executor.submit(run_captured, fn, payload)
+            return self._executor, self._executor.submit(run_captured, fn, payload)
         except (BrokenProcessPool, RuntimeError):
             self._replace("the pool was broken")
-            future = self._executor.submit(run_captured, fn, payload)
-        try:
-            outcome = await asyncio.wait_for(asyncio.wrap_future(future), timeout_s)
-        except TimeoutError:
-            self._abandon(future)
-            raise TimeLimitError(f"no answer within {timeout_s:g} s") from None
-        except BrokenProcessPool:
-            self._replace("a planning process died")
-            raise
-        return unwrap(outcome)
+            return self._executor, self._executor.submit(run_captured, fn, payload)
 
     def _abandon(self, future: Future[Any]) -> None:
         # wait_for cancelled the asyncio wrapper; a queued call is dropped, a running one is not.

@@ -53,7 +53,11 @@ def validate_plan(data: dict[str, Any]) -> dict[str, Any]:
     try:
         problem = Problem.build(base.starts, goals, base.robot, base.obstacles)
     except InvalidInputError as exc:
-        raise InvalidInputError(exc.field.replace("target", "plan.goals", 1), exc.reason) from None
+        # The plan's goals stand in for the request's target; any other field is the request's.
+        if exc.field.startswith("target"):
+            field = exc.field.replace("target", "plan.goals", 1)
+            raise InvalidInputError(field, exc.reason) from None
+        raise InvalidInputError(f"request.{exc.field}", exc.reason) from None
     plan = Plan(times=times, positions=waypoints)
     report = simulate_plan(problem, plan).to_dict()
     report["certificate"] = certify(problem, plan).to_dict()

@@ -47,6 +47,19 @@ class Formation:
         finite(self.centroid[1], "start.polygon.centroid[1]")
         if self.theta is not None:
             positive(self.theta, "start.polygon.theta_deg")
+        s_x, s_y = self.shaping_radii
+        with np.errstate(over="ignore", invalid="ignore"):
+            ok = (
+                math.isfinite(s_x) and math.isfinite(s_y) and s_x > 0.0 and s_y > 0.0
+                and math.isfinite(s_x / s_y)
+                and bool(np.isfinite(neighbour_distances(self.positions())).all())
+            )  # fmt: skip
+        if not ok:
+            raise InvalidInputError(
+                "start.polygon.elongation",
+                f"shaping radii (r*e, r/e) = ({s_x:g}, {s_y:g}) m overflow or underflow "
+                "(the positions or their distances are not finite); choose e nearer 1",
+            )
 
     @property
     def angular_separation(self) -> float:

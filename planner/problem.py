@@ -6,6 +6,7 @@ Shapes: positions ``(N, 2)`` metres; a plan is ``times`` ``(K+1,)`` seconds and 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
@@ -13,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from planner._types import FloatArray
+from planner.bounds import makespan_lower_bound
 from planner.errors import InvalidInputError
 from planner.validation import as_points, check_separation, positive
 
@@ -79,6 +81,14 @@ class Problem:
             raise InvalidInputError("target", f"{g.shape[0]} goals for {s.shape[0]} robots")
         check_separation(s, robot.radius, "start")
         check_separation(g, robot.radius, "target")
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            bound = makespan_lower_bound(s, g, robot.max_speed, robot.max_accel)
+        if not math.isfinite(bound):
+            raise InvalidInputError(
+                "robot.max_speed",
+                "max_speed and max_accel are too small for these distances: the shortest "
+                "travel time overflows",
+            )
         s.setflags(write=False)
         g.setflags(write=False)
         return Problem(starts=s, goals=g, robot=robot, obstacles=tuple(obstacles))

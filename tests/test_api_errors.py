@@ -332,3 +332,79 @@ def test_no_input_answers_500(client: TestClient, body: Any) -> None:
         if response.status_code >= 400:
             assert response.headers["content-type"].startswith(PROBLEM)
             assert response.json()["errors"]
+
+
+# --- Regressions found by fuzzing the served contract (schemathesis) ---------------------------
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"n": 4, "radius": 1e5, "elongation": 1e-300},  # r/e overflows: positions at 1e305 m
+        {"n": 4, "radius": 1.0, "elongation": 1e-320},  # r/e = inf
+        {"n": 2, "radius": 5e-324},  # neighbour distances of subnormal positions
+    ],
+)
+def test_formations_that_overflow_are_422_not_null_numbers(
+    client: TestClient, params: dict
+) -> None:
+    # Was a 200 whose positions/shaping_radii/neighbour_distances held null (not numbers).
+    response = client.post("/formations", json=params)
+    if response.status_code == 200:
+        body = response.json()
+        numbers = [*body["secondary"]["shaping_radii"], *body["secondary"]["neighbour_distances"]]
+        numbers += [x for p in body["positions"] for x in p] + [body["secondary"]["axis_ratio"]]
+        assert all(isinstance(x, float | int) for x in numbers), body
+    else:
+        assert_problem(response, 422, "elongation")
+
+
+def test_polygon_that_overflows_names_the_field(client: TestClient) -> None:
+    bad = polygon(6, 1e5, elongation=1e-300)
+    req = request(bad, {"mobius": {}}, time_limit_s=5)
+    assert_problem(client.post("/transform", json=req), 422, "start.polygon.elongation")
+    req = request(polygon(6), bad, time_limit_s=5)
+    assert_problem(client.post("/transform", json=req), 422, "target.polygon.elongation")
+
+
+def test_robot_limits_whose_travel_time_overflows(client: TestClient) -> None:
+    # Was a 422 "unprocessable" WorkerError (ValueError: cannot convert float NaN to integer in
+    # the lanes planner), i.e. a masked 500: the travel times overflow to inf.
+    starts = [[0.0, 0.0], [1.0, 0.0]]
+    goals = [[1e6 - 1, 1e6], [1e6, 1e6]]
+    req = request({"points": starts}, {"points": goals}, time_limit_s=5)
+    req["robot"] = {"radius": 0.1, "max_speed": 5e-324, "max_accel": 5e-324}
+    body = assert_problem(client.post("/transform", json=req), 422, "robot.max_speed")
+    assert "unprocessable" not in body["type"]
+    # /validate: the plan's goals (its last row) are far although the request's target is near.
+    near = request({"points": starts}, {"points": [[0.0, 1.0], [1.0, 1.0]]}, time_limit_s=5)
+    near["robot"] = {"radius": 0.1, "max_speed": 1e-308, "max_accel": 1e-308}  # 1 m: 1e308 s
+    plan = {"times": [0.0, 1.0], "waypoints": [starts, goals]}
+    response = client.post("/validate", json={"request": near, "plan": plan})
+    assert_problem(response, 422, "request.robot.max_speed")
+
+
+def test_a_call_caught_in_a_replaced_pool_is_run_again() -> None:
+    # Was a 503 "A planning process died" (or a cancelled call) for an innocent request queued
+    # behind calls stuck past their limit: the pool replaced for them took it down as well, and
+    # its BrokenProcessPool replaced the new pool in turn (a cascade).
+    import asyncio
+    import time
+
+    from planner.errors import TimeLimitError
+
+    with TestClient(create_app(Settings(pool_size=1, max_time_limit_s=60))) as client:
+        pool = client.app.state.pool  # type: ignore[attr-defined]
+        assert client.portal.call(pool.run, abs, -1, 60.0) == 1  # the worker is up
+
+        async def stuck_then_innocent() -> list[Any]:
+            stuck = asyncio.ensure_future(pool.run(time.sleep, 3.0, 0.5))
+            await asyncio.sleep(0.05)
+            innocent = asyncio.ensure_future(pool.run(abs, -3, 30.0))
+            return await asyncio.gather(stuck, innocent, return_exceptions=True)
+
+        assert client.portal is not None
+        stuck, innocent = client.portal.call(stuck_then_innocent)
+        assert isinstance(stuck, TimeLimitError)
+        assert innocent == 3, repr(innocent)
+        assert client.portal.call(pool.run, abs, -4, 30.0) == 4
