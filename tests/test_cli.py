@@ -117,3 +117,21 @@ def test_plan_writes_a_certified_plan(tmp_path):
     w = np.array(plan["waypoints"])
     assert w.shape == (len(plan["times"]), 6, 2)
     np.testing.assert_allclose(w[-1], plan["goals"])
+
+
+def test_a_closed_pipe_is_not_a_traceback(tmp_path):
+    f = tmp_path / "req.json"
+    # Large enough (hundreds of kB of waypoints) to overflow the pipe's buffer.
+    f.write_text(json.dumps(rq.request(rq.polygon(60, 6.0), {"mobius": {}})))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "api.cli", "plan", str(f)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.read(10)
+    proc.stdout.close()  # like `| head -c 10`
+    err = proc.stderr.read()
+    proc.wait(timeout=120)
+    assert "Traceback" not in err
