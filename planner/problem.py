@@ -7,6 +7,7 @@ Shapes: positions ``(N, 2)`` metres; a plan is ``times`` ``(K+1,)`` seconds and 
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
@@ -29,6 +30,13 @@ class RobotLimits:
 
     def __post_init__(self) -> None:
         positive(self.radius, "robot.radius")
+        if float(self.radius) ** 2 < sys.float_info.min:
+            # The planners weigh by 1/R**2; a radius whose square underflows divides by zero.
+            raise InvalidInputError(
+                "robot.radius",
+                f"too small: R**2 underflows (R must be at least "
+                f"{math.sqrt(sys.float_info.min):.3g} m), got {self.radius!r}",
+            )
         positive(self.max_speed, "robot.max_speed")
         positive(self.max_accel, "robot.max_accel")
 

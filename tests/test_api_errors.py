@@ -408,3 +408,12 @@ def test_a_call_caught_in_a_replaced_pool_is_run_again() -> None:
         assert isinstance(stuck, TimeLimitError)
         assert innocent == 3, repr(innocent)
         assert client.portal.call(pool.run, abs, -4, 30.0) == 4
+
+
+def test_robot_radius_whose_square_underflows(client: TestClient) -> None:
+    # Was a 422 "unprocessable" WorkerError (ZeroDivisionError in the SCP subproblem, 1/R**2).
+    req = request(polygon(12, 300.0), {"macroscopic": {"shaping_radii": [1e5, 0]}})
+    req["planner"] = {"time_limit_s": 0.5, "method": "scp"}
+    req["robot"] = {"radius": 1e-200, "max_speed": 1000.0, "max_accel": 0.2}
+    body = assert_problem(client.post("/transform", json=req), 422, "robot.radius")
+    assert "unprocessable" not in body["type"]
