@@ -9,10 +9,10 @@ from fastapi import APIRouter
 
 from api.app import PoolDep
 from api.convert import problem_from_request
-from api.errors import PROBLEM_RESPONSES
+from api.errors import PROBLEM_RESPONSES, LimitExceededError
 from api.schemas import ValidateRequest, ValidationResponse
 from api.settings import SettingsDep, enforce_limits
-from planner.errors import InvalidInputError
+from planner.errors import InvalidInputError, TimeLimitError
 
 router = APIRouter(tags=["plans"])
 
@@ -74,4 +74,13 @@ async def validate(body: ValidateRequest, settings: SettingsDep, pool: PoolDep) 
     """Tracks the plan with the double-integrator simulation and checks it exactly; ``ok`` is the
     integrator's verdict, ``certificate.ok`` the exact continuous-time check."""
     enforce_limits(body.request, settings, prefix="request.")
-    return await pool.run(validate_plan, body.model_dump(), settings.validate_time_limit_s)  # type: ignore[no-any-return]
+    limit = settings.validate_time_limit_s
+    try:
+        return await pool.run(validate_plan, body.model_dump(), limit)  # type: ignore[no-any-return]
+    except TimeLimitError:
+        # A configured limit the request's size exceeded (413), not a server failure (503).
+        raise LimitExceededError(
+            "body",
+            f"the plan was not checked within {limit:g} s (FORMATION_VALIDATE_TIME_LIMIT_S); "
+            "send fewer waypoint rows, robots or obstacle vertices",
+        ) from None

@@ -417,3 +417,16 @@ def test_robot_radius_whose_square_underflows(client: TestClient) -> None:
     req["robot"] = {"radius": 1e-200, "max_speed": 1000.0, "max_accel": 0.2}
     body = assert_problem(client.post("/transform", json=req), 422, "robot.radius")
     assert "unprocessable" not in body["type"]
+
+
+def test_validate_past_its_time_limit_is_413_not_503() -> None:
+    # Was a 503 "time-limit": a plan within every size limit (20 obstacles of 1000 vertices and
+    # 20 000 rows, 1.6 MB) took longer than FORMATION_VALIDATE_TIME_LIMIT_S to check.
+    settings = Settings(pool_size=1, validate_time_limit_s=0.001)
+    with TestClient(create_app(settings)) as client:
+        body = {
+            "request": request({"points": [[0, 0], [1, 0]]}, {"points": [[0, 2], [1, 2]]}),
+            "plan": {"times": [0, 3], "waypoints": [[[0, 0], [1, 0]], [[0, 2], [1, 2]]]},
+        }
+        problem = assert_problem(client.post("/validate", json=body), 413, "body")
+        assert "FORMATION_VALIDATE_TIME_LIMIT_S" in problem["errors"][0]["reason"]
