@@ -21,6 +21,8 @@ from planner.validation import closest_pair
 #: Relative slack on limits and distances, to absorb floating-point round-off only.
 REL_TOL = 1e-6
 POS_TOL = 1e-6
+#: Segment-edge pairs measured at once in the obstacle check (bounds temporary memory).
+CHUNK_PAIRS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -104,7 +106,14 @@ def obstacle_clearance(plan: Plan, problem: Problem) -> float:
         return float("inf")
     a = plan.positions[:-1].reshape(-1, 2)
     b = plan.positions[1:].reshape(-1, 2)
-    return float(min(segment_polygon_distance(a, b, o.vertices).min() for o in problem.obstacles))
+    best = np.inf
+    for o in problem.obstacles:
+        # Bounded memory: segment-edge pairs in chunks of about CHUNK_PAIRS.
+        step = max(1, CHUNK_PAIRS // len(o.vertices))
+        for k in range(0, len(a), step):
+            d = segment_polygon_distance(a[k : k + step], b[k : k + step], o.vertices)
+            best = min(best, float(d.min()))
+    return best
 
 
 def certify(problem: Problem, plan: Plan) -> Certificate:

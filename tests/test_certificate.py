@@ -87,3 +87,29 @@ def test_min_separation_is_reported_even_when_nobody_comes_near():
     plan = Plan(t, s[None] + (t / 3.0)[:, None, None] * (g - s)[None])
     cert = certify(p, plan)
     assert abs(cert.min_separation - 2.0) < 1e-9
+
+
+def test_chunked_obstacle_distances_equal_the_whole_computation(monkeypatch):
+    import numpy as np
+
+    from planner import certificate
+    from planner.problem import Obstacle, Plan, Problem, RobotLimits
+    from planner.trajectory import _checks
+
+    a = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    circle = Obstacle.from_points(np.column_stack([5 + np.cos(a), np.sin(a)]))
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-1, 8, size=(500, 2))
+    whole = _checks.points_polygon_distance(pts, circle.vertices)
+    monkeypatch.setattr(_checks, "CHUNK_PAIRS", 1000)
+    np.testing.assert_allclose(_checks.points_polygon_distance(pts, circle.vertices), whole)
+
+    s = np.array([[0.0, -2.0], [0.0, 2.0]])
+    g = np.array([[9.0, -2.0], [9.0, 2.0]])
+    p = Problem.build(s, g, RobotLimits(0.1, 1.0, 2.0), (circle,))
+    t = np.linspace(0, 10, 11)
+    plan = Plan(t, s[None] + (t / 10)[:, None, None] * (g - s)[None])
+    full = certificate.obstacle_clearance(plan, p)
+    monkeypatch.setattr(certificate, "CHUNK_PAIRS", 300)
+    assert certificate.obstacle_clearance(plan, p) == full
+    assert abs(full - 1.0) < 1e-3  # the robots pass 2 m from the centre of a unit circle

@@ -26,12 +26,30 @@ log = logging.getLogger(__name__)
 MAX_CELLS_PER_SIDE = 400
 
 
+#: Point-edge pairs evaluated at once, to bound memory (about 100 MB of temporaries).
+CHUNK_PAIRS = 2_000_000
+
+
 def points_polygon_distance(p: NDArray[Any], vertices: NDArray[Any]) -> NDArray[Any]:
-    """Distance from points ``p`` (M, 2) to a convex CCW polygon (V, 2); 0 inside. Returns (M,)."""
+    """Distance from points ``p`` (M, 2) to a convex CCW polygon (V, 2); 0 inside. Returns (M,).
+
+    Works in chunks of points so that large polygons and grids stay within bounded memory."""
     v0 = vertices[None, :, :]
     v1 = np.roll(vertices, -1, axis=0)[None, :, :]
-    d = point_segment_distance(p[:, None, :], v0, v1).min(axis=1)
-    return np.where(points_in_convex(p, vertices), 0.0, d)
+    out = np.empty(len(p))
+    step = max(1, CHUNK_PAIRS // max(1, len(vertices)))
+    for a in range(0, len(p), step):
+        q = p[a : a + step]
+        d = point_segment_distance(q[:, None, :], v0, v1).min(axis=1)
+        out[a : a + step] = np.where(points_in_convex(q, vertices), 0.0, d)
+    return out
+
+
+def _near_box(points: NDArray[Any], vertices: NDArray[Any], margin: float) -> NDArray[Any]:
+    """Mask of the points within ``margin`` of the polygon's bounding box."""
+    lo = vertices.min(axis=0) - margin
+    hi = vertices.max(axis=0) + margin
+    return np.all((points >= lo) & (points <= hi), axis=1)
 
 
 def endpoint_obstacle_reason(problem: Problem) -> str | None:
@@ -72,10 +90,15 @@ def unreachable_goal_reason(problem: Problem) -> str | None:
     centres = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
     # A cell may contain a free point only if its centre is farther than R - h/sqrt(2) from
     # every obstacle (the centre is within h/sqrt(2) of every point of the cell).
+    # Only centres near an obstacle's bounding box can be that close, so only those are measured.
+    threshold = r - h / math.sqrt(2.0) - 1e-12
     dist = np.full(centres.shape[0], np.inf)
     for obstacle in problem.obstacles:
-        dist = np.minimum(dist, points_polygon_distance(centres, obstacle.vertices))
-    maybe_free = (dist > r - h / math.sqrt(2.0) - 1e-12).reshape(nx, ny)
+        near = np.flatnonzero(_near_box(centres, obstacle.vertices, max(threshold, 0.0) + h))
+        if near.size:
+            d = points_polygon_distance(centres[near], obstacle.vertices)
+            dist[near] = np.minimum(dist[near], d)
+    maybe_free = (dist > threshold).reshape(nx, ny)
     labels, _ = ndimage.label(maybe_free, structure=np.ones((3, 3), dtype=int))
 
     def cell_label(p: NDArray[Any]) -> NDArray[Any]:
