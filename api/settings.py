@@ -72,11 +72,16 @@ def enforce_robot_limit(n: int, field: str, settings: Settings) -> None:
 
 
 def enforce_limits(request: TransformRequest, settings: Settings, prefix: str = "") -> None:
-    """Raise LimitExceededError naming the field and the limit (robots, time limit)."""
+    """Raise LimitExceededError naming the field and the limit (robots, time limit).
+
+    A request that leaves ``planner.time_limit_s`` out gets the default clamped to the configured
+    maximum (in place), rather than an error for a value it never asked for."""
     for name in ("start", "target"):
         counted = _count(getattr(request, name))
         if counted is not None:
             enforce_robot_limit(counted[1], f"{prefix}{name}.{counted[0]}", settings)
+    if "time_limit_s" not in request.planner.model_fields_set:
+        request.planner.time_limit_s = min(request.planner.time_limit_s, settings.max_time_limit_s)
     limit = request.planner.time_limit_s
     if limit > settings.max_time_limit_s:
         raise LimitExceededError(

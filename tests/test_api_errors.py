@@ -430,3 +430,21 @@ def test_validate_past_its_time_limit_is_413_not_503() -> None:
         }
         problem = assert_problem(client.post("/validate", json=body), 413, "body")
         assert "FORMATION_VALIDATE_TIME_LIMIT_S" in problem["errors"][0]["reason"]
+
+
+def test_an_omitted_time_limit_is_clamped_to_the_configured_maximum(client: TestClient) -> None:
+    app = client.app
+    app.dependency_overrides[get_settings] = lambda: SETTINGS.model_copy(
+        update={"max_time_limit_s": 5.0}
+    )
+    try:
+        # The default time_limit_s is 10 s: a request that never asked for it must still plan.
+        req = {k: v for k, v in POLYGON_TO_LINE.items() if k != "planner"}
+        ok = client.post("/transform", json=req)
+        # Asking for more than the maximum explicitly is still refused, naming the field.
+        too_long = client.post("/transform", json={**req, "planner": {"time_limit_s": 10.0}})
+    finally:
+        app.dependency_overrides[get_settings] = lambda: SETTINGS
+    assert ok.status_code == 200 and ok.json()["status"] == "ok"
+    assert too_long.status_code == 413
+    assert "planner.time_limit_s" in too_long.text
