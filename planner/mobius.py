@@ -38,8 +38,15 @@ class MobiusMap:
         if not all(math.isfinite(z.real) and math.isfinite(z.imag) for z in map(complex, coeffs)):
             raise InvalidInputError("target.mobius.coefficients", "coefficients must be finite")
         scale = max(abs(complex(z)) for z in coeffs)
-        det = complex(self.a) * complex(self.d) - complex(self.b) * complex(self.c)
-        if scale == 0.0 or abs(det) <= 1e-12 * scale * scale:
+        if scale == 0.0:
+            raise InvalidInputError(
+                "target.mobius.coefficients", "singular map: a*d - b*c = 0, so it is not invertible"
+            )
+        # The map does not change when all four are scaled, so judge a*d - b*c on the scaled
+        # coefficients and against its own terms: cancellation, not size, makes a map singular.
+        a, b, c, d = (complex(z) / scale for z in coeffs)
+        det = a * d - b * c
+        if abs(det) <= 1e-12 * (abs(a * d) + abs(b * c)) or abs(det) == 0.0:
             raise InvalidInputError(
                 "target.mobius.coefficients", "singular map: a*d - b*c = 0, so it is not invertible"
             )

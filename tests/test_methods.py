@@ -260,3 +260,14 @@ def test_automatic_inflation_gives_up_with_a_reason():
     with pytest.raises(InfeasibleError) as exc:
         macroscopic_transform(Formation(400, radius=15.0), ("auto", 0.0), robot_radius=R)
     assert "no inflation of s_x" in exc.value.reason
+
+
+def test_singularity_is_judged_by_cancellation_not_by_size():
+    # a*d - b*c = 1 exactly, however unequal the coefficients: a perfectly good map.
+    m = MobiusMap(1e150, 0, 0, 1e-150)
+    np.testing.assert_allclose(m(np.array([2.0 + 0j])), [2e300])
+    # huge but proportional rows: singular however they are scaled
+    with pytest.raises(InvalidInputError):
+        MobiusMap(1e300, 2e300, 1e300, 2e300)
+    with pytest.raises(InvalidInputError):
+        MobiusMap(1 + 1e-14, 1, 1, 1)  # cancels to round-off
