@@ -46,6 +46,8 @@ REF_TOL = 1e-6
 TRACK_TOL = 1e-3
 #: Largest number of integration steps; ``dt`` is enlarged to respect it.
 MAX_STEPS = 20_000
+#: Largest stable ``dt * sqrt(kp)`` of the PD loop's integration.
+STABLE_STEP = 0.5
 #: Steps per chunk of trajectory kept in memory while checking separation.
 CHUNK = 64
 #: Swarms up to this size check every pair; larger ones prune with a k-d tree per chunk.
@@ -256,7 +258,17 @@ def simulate_plan(
     if dt is None:
         dt = float(np.diff(plan.times).min()) / 20.0
     dt = max(float(dt), (t_end - t0) / MAX_STEPS)
+    if dt * math.sqrt(kp) > STABLE_STEP:
+        # Semi-implicit Euler on the PD loop is only trustworthy well below 1/sqrt(kp); a plan
+        # that long cannot be judged with MAX_STEPS steps, so say so instead of guessing.
+        violations.append(
+            f"the plan lasts {t_plan - t0:.4g} s: too long to simulate at a stable step with "
+            f"{MAX_STEPS} steps (at most {STABLE_STEP / math.sqrt(kp) * MAX_STEPS:.4g} s)"
+        )
+        dt = STABLE_STEP / math.sqrt(kp)
+        t_end = min(t_end, t0 + dt * MAX_STEPS)
     times = _sample_times(plan, dt, t_end)
+    times = times[times <= t_end]
     a_lim = accel_factor * problem.robot.max_accel
 
     start_err = float(np.linalg.norm(plan.positions[0] - problem.starts, axis=1).max())
@@ -341,6 +353,8 @@ def simulate_plan(
         violations.append(f"plan brings a robot {clear_ref:.4g} m from an obstacle (< R = {r:.4g})")
     if clear_track < r * (1.0 - TRACK_TOL):
         violations.append(f"tracked robot comes {clear_track:.4g} m from an obstacle (< R)")
+    if not (np.isfinite(x).all() and math.isfinite(track_err)):
+        violations.append("the simulation diverged (non-finite state)")
     final_err = float(np.linalg.norm(x - problem.goals, axis=1).max())
     arrived = final_err <= tol and goal_err <= 1e-6
     if final_err > tol:

@@ -141,3 +141,19 @@ def test_smooth_feedforward_tracks_better_than_segment_velocity():
     assert smooth.max_accel <= ROBOT.max_accel * (1 + 1e-9)  # saturated, never above the limit
     with pytest.raises(ValueError):
         simulate_plan(problem, plan, feedforward="bogus")
+
+
+def test_a_plan_too_long_to_simulate_stably_is_not_ok():
+    # Two robots 1 m apart take 1e300 s to move 1 m: within every limit, but no stable step
+    # exists for 20 000 steps; the report must say so rather than call it ok.
+    import numpy as np
+
+    from planner.problem import Plan, Problem, RobotLimits
+    from sim.integrator import simulate_plan
+
+    s = np.array([[0.0, 0.0], [1.0, 0.0]])
+    g = s + [0.0, 1.0]
+    problem = Problem.build(s, g, RobotLimits(0.1, 1.0, 2.0))
+    report = simulate_plan(problem, Plan(np.array([0.0, 1e300]), np.stack([s, g])))
+    assert not report.ok
+    assert any("too long to simulate" in v for v in report.violations)
