@@ -257,8 +257,8 @@ def simulate_plan(
     t_end = t_plan + settle
     if dt is None:
         dt = float(np.diff(plan.times).min()) / 20.0
-    dt = max(float(dt), (t_end - t0) / MAX_STEPS)
-    if dt * math.sqrt(kp) > STABLE_STEP:
+    dt = max(min(float(dt), STABLE_STEP / math.sqrt(kp)), (t_end - t0) / MAX_STEPS)
+    if dt * math.sqrt(kp) > STABLE_STEP * (1.0 + 1e-9):
         # Semi-implicit Euler on the PD loop is only trustworthy well below 1/sqrt(kp); a plan
         # that long cannot be judged with MAX_STEPS steps, so say so instead of guessing.
         violations.append(
