@@ -114,65 +114,27 @@ def cmd_study(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _load_json(path: str, field: str) -> Any:
-    try:
-        text = sys.stdin.read() if path == "-" else Path(path).read_text()
-        return json.loads(text)
-    except OSError as exc:
-        raise _BadInput(field, f"cannot read {path}: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise _BadInput(field, f"not valid JSON ({exc.msg} at line {exc.lineno})") from None
-
-
-class _BadInput(Exception):
-    def __init__(self, field: str, reason: str) -> None:
-        self.field = field
-        self.reason = reason
-        super().__init__(f"{field}: {reason}")
-
-
 def validate_files(request_path: str, plan_path: str) -> tuple[int, dict[str, Any] | str]:
-    """(exit code, report dict or error line) for the ``validate`` subcommand."""
-    import numpy as np
-
+    """(exit code, report dict or error line) for the ``validate`` subcommand: the same check as
+    ``POST /validate`` (the integrator's report plus the exact certificate); exit 0 only when
+    both accept the plan."""
+    from api.cli import load_json
+    from api.runner import run_validate
     from planner.errors import InfeasibleError, InvalidInputError
-    from planner.problem import Plan, Problem
-    from sim.integrator import simulate_plan
 
     try:
-        request = _load_json(request_path, "request")
-        plan_doc = _load_json(plan_path, "plan")
+        request = load_json(request_path, "request")
+        plan_doc = load_json(plan_path, "plan")
         if not isinstance(plan_doc, dict):
-            raise _BadInput("plan", "must be a JSON object")
-        for key in ("times", "waypoints", "goals"):
-            if key not in plan_doc or plan_doc[key] is None:
-                raise _BadInput(f"plan.{key}", "missing (a plan response carries it)")
-        from api.convert import problem_from_request
-
-        base = problem_from_request(request)
-        try:
-            times = np.asarray(plan_doc["times"], dtype=float)
-            waypoints = np.asarray(plan_doc["waypoints"], dtype=float)
-        except (TypeError, ValueError):
-            raise _BadInput("plan.waypoints", "times and waypoints must be numbers") from None
-        plan = Plan(times=times, positions=waypoints)
-        problem = Problem.build(
-            starts=base.starts,
-            goals=np.asarray(plan_doc["goals"], dtype=float),
-            robot=base.robot,
-            obstacles=base.obstacles,
-        )
-        if plan.positions.shape[1:] != problem.starts.shape:
-            raise _BadInput(
-                "plan.waypoints",
-                f"{plan.positions.shape[1]} robots per waypoint, request has {problem.n}",
-            )
-    except _BadInput as exc:
-        return EXIT_BAD_INPUT, f"error: {exc.field}: {exc.reason}"
+            raise InvalidInputError("plan", "must be a JSON object (a plan response)")
+        for key in ("times", "waypoints"):
+            if plan_doc.get(key) is None:
+                raise InvalidInputError(f"plan.{key}", "missing (a plan response carries it)")
+        report = run_validate({"request": request, "plan": plan_doc})
     except (InvalidInputError, InfeasibleError) as exc:
         return EXIT_BAD_INPUT, f"error: {exc.field}: {exc.reason}"
-    report = simulate_plan(problem, plan)
-    return (EXIT_OK if report.ok else EXIT_NOT_OK), report.to_dict()
+    accepted = bool(report.get("ok")) and bool(report["certificate"].get("ok"))
+    return (EXIT_OK if accepted else EXIT_NOT_OK), report
 
 
 def cmd_validate(args: argparse.Namespace) -> int:

@@ -135,3 +135,32 @@ def test_a_closed_pipe_is_not_a_traceback(tmp_path):
     err = proc.stderr.read()
     proc.wait(timeout=120)
     assert "Traceback" not in err
+
+
+def test_validate_checks_a_hand_edited_plan_with_the_certificate_too(tmp_path):
+    req = tmp_path / "req.json"
+    req.write_text(json.dumps(rq.EXPLICIT))
+    plan_file = tmp_path / "plan.json"
+    assert formation("plan", str(req), "--out", str(plan_file)).returncode == 0
+    ok = formation("validate", str(req), str(plan_file))
+    assert ok.returncode == 0, ok.stderr
+    report = json.loads(ok.stdout)
+    assert report["ok"] and report["certificate"]["ok"]
+
+    # Stretch the time scale by 1.2: slower everywhere (speed fine), but then squeeze the last
+    # segment so the robots brake harder than max_accel allows. Only the certificate sees that.
+    plan = json.loads(plan_file.read_text())
+    t = [1.2 * x for x in plan["times"]]
+    t[-1] = t[-2] + 0.3 * (t[-1] - t[-2])
+    plan["times"] = t
+    edited = tmp_path / "edited.json"
+    edited.write_text(json.dumps(plan))
+    bad = formation("validate", str(req), str(edited))
+    assert bad.returncode == 1
+    report = json.loads(bad.stdout)
+    assert any("acceleration" in v for v in report["certificate"]["violations"])
+
+    missing = tmp_path / "missing.json"
+    missing.write_text(json.dumps({"times": plan["times"]}))
+    out = formation("validate", str(req), str(missing))
+    assert out.returncode == 2 and out.stderr.startswith("error: plan.waypoints")
