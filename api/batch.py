@@ -129,14 +129,19 @@ def parse_line(text: str, line_no: int) -> BatchItem:
     return parse_item(data, line_no)
 
 
-def check_unique_ids(items: Sequence[BatchItem]) -> None:
-    """Raise InvalidInputError naming the line whose id an earlier line already used."""
+def check_unique_ids(
+    items: Sequence[BatchItem],
+    label: Callable[[int], str] = lambda n: f"line {n}",
+    suffix: str = "",
+) -> None:
+    """Raise InvalidInputError naming ``label(line) + suffix`` of the item whose id an earlier
+    item already used."""
     first: dict[str, int] = {}
     for item in items:
         if item.id in first:
             raise InvalidInputError(
-                f"line {item.line_no}",
-                f"duplicate id {item.id!r} (already used by line {first[item.id]})",
+                f"{label(item.line_no)}{suffix}",
+                f"duplicate id {item.id!r} (already used by {label(first[item.id])})",
             )
         first[item.id] = item.line_no
 
@@ -555,14 +560,7 @@ def parse_requests(
             raise InvalidInputError(prefix if sub == "line" else f"{prefix}.{sub}", reason)
         if check is not None and item.request is not None:
             check(item.request, prefix + ".")
-    first: dict[str, int] = {}
-    for item in items:
-        if item.id in first:
-            raise InvalidInputError(
-                f"{label(item.line_no)}.id",
-                f"duplicate id {item.id!r} (already used by {label(first[item.id])})",
-            )
-        first[item.id] = item.line_no
+    check_unique_ids(items, label, ".id")
     return items
 
 
