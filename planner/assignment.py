@@ -10,8 +10,6 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import maximum_bipartite_matching
 from scipy.spatial.distance import cdist
 
 from planner._types import FloatArray
@@ -36,8 +34,14 @@ def assign_min_sum(starts: FloatArray, goals: FloatArray) -> NDArray[np.intp]:
 
 
 def _has_perfect_matching(mask: NDArray[np.bool_]) -> bool:
-    match = maximum_bipartite_matching(csr_matrix(mask.astype(np.int8)), perm_type="column")
-    return bool(np.all(match >= 0))
+    """Whether the bipartite graph of allowed pairs ``mask`` (N, N) has a perfect matching.
+
+    Solved as an assignment of cost 1 per forbidden pair (zero cost <=> perfect matching): the
+    LSAP solver's time barely depends on the threshold, where Hopcroft-Karp slows down sharply
+    near the critical one that a bottleneck search keeps probing."""
+    forbidden = ~mask
+    rows, cols = linear_sum_assignment(forbidden.astype(np.float64))
+    return not bool(forbidden[rows, cols].any())
 
 
 def assign_bottleneck(starts: FloatArray, goals: FloatArray) -> NDArray[np.intp]:
