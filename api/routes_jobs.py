@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import os
+from dataclasses import replace
 from functools import lru_cache
 from typing import Annotated, Any
 
@@ -23,6 +24,7 @@ from starlette.concurrency import run_in_threadpool
 from api.batch import (
     MAX_JOB_REQUESTS_DEFAULT,
     NDJSON,
+    BatchItem,
     BatchTooLargeError,
     JobManager,
     MalformedBodyError,
@@ -30,6 +32,7 @@ from api.batch import (
 )
 from api.convert import parse_request
 from api.errors import PROBLEM_RESPONSES, LimitExceededError, problem_response
+from api.schemas import PlannerSpec
 from api.settings import Settings, SettingsDep, enforce_limits
 from planner.errors import InvalidInputError
 
@@ -105,7 +108,21 @@ def create_job(manager: JobManager, body: bytes, content_type: str, settings: Se
         enforce_limits(parse_request(request), settings, prefix=prefix)
 
     items = parse_job_body(body, content_type, manager.max_requests, check)
-    return manager.submit(items)
+    return manager.submit([_with_time_limit(item, settings) for item in items])
+
+
+def _with_time_limit(item: BatchItem, settings: Settings) -> BatchItem:
+    """The item with an omitted ``planner.time_limit_s`` set to the default clamped to the
+    configured maximum, as ``POST /transform`` does (the input hash stays the user's line's)."""
+    request = item.request
+    if request is None:
+        return item
+    planner = request.get("planner") or {}
+    if "time_limit_s" in planner:
+        return item
+    default = PlannerSpec.model_fields["time_limit_s"].default
+    limited = {**planner, "time_limit_s": min(default, settings.max_time_limit_s)}
+    return replace(item, request={**request, "planner": limited})
 
 
 def _not_found(job_id: str) -> JSONResponse:

@@ -228,3 +228,22 @@ def test_the_real_app_resumes_unfinished_jobs_at_startup(tmp_path: Path, monkeyp
         assert info is not None and info.status == "done" and info.done == 2
     finally:
         routes_jobs.shutdown_jobs()
+
+
+def test_an_omitted_time_limit_is_clamped_like_transform_does(manager: JobManager) -> None:
+    from api.settings import Settings, get_settings
+
+    app = make_app(manager)
+    app.dependency_overrides[get_settings] = lambda: Settings(max_time_limit_s=3.0)
+    request = {k: v for k, v in requests_for_job(1)[0].items() if k != "planner"}
+    with TestClient(app) as client:
+        created = client.post("/jobs", json={"requests": [request]})
+        assert created.status_code == 202, created.text
+        job_id = created.json()["id"]
+        wait_done(client, job_id)
+        too_long = client.post(
+            "/jobs", json={"requests": [{**request, "planner": {"time_limit_s": 10.0}}]}
+        )
+    stored = manager.store.items(job_id)
+    assert json.loads(stored[0].request)["planner"]["time_limit_s"] == 3.0
+    assert too_long.status_code == 413
