@@ -151,10 +151,12 @@ MAX_INFLATION = 1000.0
 
 def inflated_width(formation: Formation, s_y: float, robot_radius: float, rotation: Angle) -> float:
     """The s_x (m) for deflating to ``s_y`` that keeps ``2R * (1 + AUTO_MARGIN)`` between every
-    pair, grown geometrically from the current s_x; raises InfeasibleError past MAX_INFLATION."""
+    pair (or at least 2R once more width stops helping), grown geometrically from the current
+    s_x; raises InfeasibleError past MAX_INFLATION."""
     s_x0, s_y0 = formation.shaping_radii
     want = 2.0 * robot_radius * (1.0 + AUTO_MARGIN)
     s_x = s_x0
+    previous = -1.0
     while s_x <= MAX_INFLATION * s_x0:
         if rotation == "auto":
             _, d = deflation_offset(formation, (s_x, s_y), robot_radius)
@@ -167,12 +169,19 @@ def inflated_width(formation: Formation, s_y: float, robot_radius: float, rotati
             )
         if d >= want:
             return s_x
+        if d < 1.02 * previous:
+            # More width buys almost nothing: the tightest moment is mid-deflation (a start
+            # already spaced near 2R), not the line's ends. Stop: safe, or never will be.
+            if d >= 2.0 * robot_radius:
+                return s_x
+            break
+        previous = d
         # On the deflated line every gap grows in proportion to s_x; never grow by less than 10%.
         s_x *= float(np.clip(want / max(d, 1e-12), 1.1, 10.0))
     raise InfeasibleError(
         "target.macroscopic.shaping_radii",
-        f"no inflation of s_x up to {MAX_INFLATION:g} times {s_x0:g} m keeps 2R between "
-        f"{formation.n} robots deflated to s_y = {s_y:g} m",
+        f"no inflation of s_x (tried up to {s_x:.4g} m) keeps 2R between {formation.n} robots "
+        f"deflated to s_y = {s_y:g} m; space the start wider or deflate less",
     )
 
 

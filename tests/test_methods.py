@@ -257,9 +257,19 @@ def test_automatic_inflation_keeps_the_width_when_no_inflation_is_needed():
 
 
 def test_automatic_inflation_gives_up_with_a_reason():
+    # Neighbours start just 2R apart: the deflation always squeezes them below 2R mid-way,
+    # however wide the line is made.
+    n = 60
+    radius = 2 * R * 1.0001 / (2 * math.sin(math.pi / n))
     with pytest.raises(InfeasibleError) as exc:
-        macroscopic_transform(Formation(400, radius=15.0), ("auto", 0.0), robot_radius=R)
+        macroscopic_transform(Formation(n, radius), ("auto", 0.0), robot_radius=R)
     assert "no inflation of s_x" in exc.value.reason
+
+
+def test_automatic_inflation_accepts_2R_when_more_width_stops_helping():
+    # Starts spaced 2.5R: the margin 2.5R cannot be kept mid-deflation, but 2R can.
+    res = macroscopic_transform(Formation(25, 1.0), ("auto", 0.0), robot_radius=R)
+    assert 2 * R <= res.min_separation < 2 * R * 1.25
 
 
 def test_singularity_is_judged_by_cancellation_not_by_size():
