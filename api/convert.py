@@ -107,7 +107,10 @@ def target_from_schema(t: Any) -> Target:
             coeffs = MobiusMap(_complex(c.a), _complex(c.b), _complex(c.c), _complex(c.d))
         elif mp.map == "custom":
             raise InvalidInputError("target.mobius.coefficients", "required when map is 'custom'")
-        return MobiusTarget(mp.map, mp.variant, mp.magnification, coeffs, mp.line_offset, mp.margin)
+        angle = None if mp.line_angle_deg is None else math.radians(mp.line_angle_deg)
+        return MobiusTarget(
+            mp.map, mp.variant, mp.magnification, coeffs, mp.line_offset, mp.margin, angle
+        )
     raise InvalidInputError("target", "unknown target kind")
 
 

@@ -98,6 +98,13 @@ class MobiusParams(Model):
     coefficients: Coefficients | None = None
     line_offset: Annotated[float, Field(allow_inf_nan=False, ge=-1e3, le=1e3)] = 1.0
     margin: Annotated[float, Field(ge=0, le=10, allow_inf_nan=False)] = 0.25
+    line_angle_deg: AngleDeg | None = Field(
+        default=None,
+        description=(
+            "circle_to_line: direction of the line (default horizontal); the pole is put mid-gap "
+            "as nearly perpendicular to it as the gaps allow"
+        ),
+    )
 
 
 class MobiusSpec(Model):

@@ -6,7 +6,6 @@ acceleration 2 m/s^2 unless stated.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -14,9 +13,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from planner.errors import InfeasibleError, InvalidInputError
 from planner.formation import Formation
-from planner.macroscopic import macroscopic_transform
+from planner.macroscopic import MacroscopicResult, macroscopic_transform
+from planner.mobius import mobius_goals
 from planner.problem import Obstacle, PlanResult, Problem, RobotLimits
 from planner.trajectory.pattern import time_pattern_path
 
@@ -48,50 +47,26 @@ def polygon_radius(n: int, gap: float = 2.5 * R) -> float:
 
 
 def polygon_to_line(n: int) -> Problem:
-    """Circle-to-line (Mobius-style) goals: stereographic projection from a pole placed mid-gap
-    between robots n-1 and 0 onto the line through the centre perpendicular to the pole,
-    w = tan(alpha / 2) with alpha the angle from the point opposite the pole; scaled so
-    neighbours on the line are at least 2.5R apart (keep assignment)."""
-    r = polygon_radius(n)
-    starts = polygon(n, r)
-    pole = -np.pi / n  # mid-gap
-    alpha = np.angle(np.exp(1j * (2 * np.pi * np.arange(n) / n - pole - np.pi)))
-    w = np.tan(alpha / 2)
-    w = w * (2.5 * R / np.diff(np.sort(w)).min())
-    perp = np.array([-np.sin(pole), np.cos(pole)])
-    goals = -w[:, None] * perp[None, :]
+    """Method 2's goals, as the product makes them: the exact circle-to-line Möbius map with the
+    pole mid-gap and auto magnification (neighbours on the line at least 2.5R apart), keep."""
+    starts = Formation(n, polygon_radius(n)).positions()
+    goals = mobius_goals(starts, "circle_to_line", robot_radius=R, margin=0.25).goals
     return Problem.build(starts, goals, ROBOT)
 
 
-@functools.cache
-def macro_line_radius(n: int) -> float:
-    """Smallest s_x in r * 1.25**k (k = 0, 1, ...) for which method 1 deflates the polygon of
-    :func:`polygon_radius` onto the line (s_x, 0) keeping 2R, and the goals are valid."""
-    r = polygon_radius(n)
-    s_x = r
-    for _ in range(60):
-        try:
-            res = macroscopic_transform(Formation(n, r), (s_x, 0.0), robot_radius=R)
-            Problem.build(Formation(n, r).positions(), res.goals, ROBOT)
-            return s_x
-        except (InfeasibleError, InvalidInputError):
-            s_x *= 1.25
-    raise RuntimeError(f"no line radius found for n={n}")
+def _macro(n: int) -> MacroscopicResult:
+    """Method 1 onto a line (s_y = 0) with the automatic inflation of s_x."""
+    return macroscopic_transform(Formation(n, polygon_radius(n)), ("auto", 0.0), robot_radius=R)
 
 
 def polygon_to_line_macro(n: int) -> Problem:
-    """Polygon (as :func:`polygon_to_line`) to the line of method 1 (macroscopic transformation,
-    s_y = 0), with s_x from :func:`macro_line_radius`."""
-    r = polygon_radius(n)
-    res = macroscopic_transform(Formation(n, r), (macro_line_radius(n), 0.0), robot_radius=R)
-    return Problem.build(Formation(n, r).positions(), res.goals, ROBOT)
+    """Polygon to the line of method 1 (macroscopic transformation, s_x auto, s_y = 0)."""
+    return Problem.build(Formation(n, polygon_radius(n)).positions(), _macro(n).goals, ROBOT)
 
 
 def plan_macro(n: int, problem: Problem) -> PlanResult:
     """Method 1's own path (transform included), timed by the pattern timing."""
-    r = polygon_radius(n)
-    res = macroscopic_transform(Formation(n, r), (macro_line_radius(n), 0.0), robot_radius=R)
-    return time_pattern_path(res.path, problem)
+    return time_pattern_path(_macro(n).path, problem)
 
 
 def antipodal(n: int) -> Problem:

@@ -139,15 +139,25 @@ def circle_frame(points: FloatArray) -> LocalFrame:
     return LocalFrame(centre, scale)
 
 
-def pole_clearing_rotation(z: ComplexArray, pole: complex) -> float:
-    """Rotation (rad) of the local frame that puts ``pole`` in the middle of the largest angular
-    gap between robots (seen from the origin), as far from every robot as it can be."""
+def pole_clearing_rotation(
+    z: ComplexArray, pole: complex, prefer: float | None = None, wide: float = 1.0 - 1e-9
+) -> float:
+    """Rotation (rad) of the local frame that puts ``pole`` in the middle of a gap between robots
+    (seen from the origin): the largest gap, or with ``prefer`` (an angle, rad, in the frame of
+    ``z``) the gap, among those at least ``wide`` times as wide as the largest, whose middle is
+    nearest ``prefer`` or ``prefer + pi`` (by default only ties with the largest compete)."""
     ang = np.sort(np.mod(np.angle(z), 2 * math.pi))
     gaps = np.diff(np.concatenate([ang, [ang[0] + 2 * math.pi]]))
-    k = int(np.argmax(gaps))
-    mid = ang[k] + gaps[k] / 2.0
+    mids = ang + gaps / 2.0
+    if prefer is None:
+        k = int(np.argmax(gaps))
+    else:
+        wide_enough = gaps >= wide * gaps.max()
+        # distance of each middle to the nearer of prefer and prefer + pi
+        off = np.abs(np.angle(np.exp(2j * (mids - prefer)))) / 2.0
+        k = int(np.argmin(np.where(wide_enough, off, np.inf)))
     # Rotating the frame by rho moves robot angles by -rho; we want mid - rho = angle(pole).
-    rot = float(np.mod(mid - np.angle(pole) + math.pi, 2 * math.pi) - math.pi)
+    rot = float(np.mod(mids[k] - np.angle(pole) + math.pi, 2 * math.pi) - math.pi)
     return 0.0 if abs(rot) < 1e-12 else rot
 
 
@@ -235,11 +245,15 @@ def mobius_goals(
     custom: MobiusMap | None = None,
     line_offset: float = 1.0,
     rotate_off_pole: bool = True,
+    line_angle: float | None = None,
 ) -> MobiusResult:
     """Goals for method 2 applied to the pattern ``points`` (N, 2); robot radius R in metres.
 
     - ``circle_to_line``: circle frame; when ``rotate_off_pole`` the frame is first rotated so the
-      pole z = -1 sits mid-gap; the line comes out along global x through the centroid.
+      pole z = -1 sits mid-gap (among the widest gaps, or with ``line_angle`` (rad) any gap at
+      least half the widest, the one nearest perpendicular to the line); the line comes out
+      through the centroid along ``line_angle`` (default 0, horizontal), so the robots a quarter
+      turn from the pole barely move.
     - ``line_to_circle``: the exact inverse, in the line's own frame.
     - ``reciprocal``: w = 1/z in the line frame shifted to ``y = line_offset`` (a line through the
       origin, the pole, would map to itself); gives the irregular circle the paper observed.
@@ -261,8 +275,20 @@ def mobius_goals(
             fmap = custom
         else:
             fmap = CIRCLE_TO_LINE if variant == "exact" else None
+            # The line goes along `angle` (horizontal by default) and the pole sits mid-gap as
+            # nearly perpendicular to it as a wide gap allows (only the widest by default), so
+            # the robots a quarter turn from the pole barely move.
+            angle = 0.0 if line_angle is None else line_angle
             if rotate_off_pole:
-                pre_rotation = pole_clearing_rotation(frame.to_local(points), -1.0 + 0j)
+                wide = 1.0 - 1e-9 if line_angle is None else 0.5
+                local = frame.to_local(points)
+                prefer = angle + math.pi / 2
+                pre_rotation = pole_clearing_rotation(local, -1.0 + 0j, prefer, wide=wide)
+            # The real axis turned a quarter turn from the pole (at pre_rotation + pi), then
+            # snapped to `angle` or `angle + pi`, whichever is nearer.
+            same_way = math.cos(pre_rotation + math.pi / 2 - angle) >= 0
+            out_rotation = angle if same_way else angle + math.pi
+            out_frame = LocalFrame(frame.centre, frame.scale, out_rotation)
     elif map_name in ("line_to_circle", "reciprocal"):
         frame = line_frame(points)
         out_frame = frame

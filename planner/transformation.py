@@ -69,6 +69,7 @@ class MobiusTarget:
     coefficients: MobiusMap | None = None
     line_offset: float = 1.0
     margin: float = 0.25
+    line_angle: float | None = None  # rad; circle_to_line's line direction (None: horizontal)
 
 
 Target = PointsTarget | ElementaryTarget | MacroscopicTarget | MobiusTarget
@@ -148,6 +149,7 @@ def _target_points(
             margin=t.margin,
             custom=t.coefficients,
             line_offset=t.line_offset,
+            line_angle=t.line_angle,
         )
         details = {
             "magnification": m.magnification,

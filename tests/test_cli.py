@@ -34,7 +34,7 @@ def goals(req: dict, tmp_path: Path) -> dict:
 @pytest.mark.parametrize(
     "req, case",
     [
-        (rq.POLYGON_TO_LINE, 3),
+        (rq.POLYGON_TO_LINE, 4),  # the two robots a quarter turn from the pole stay: case 4
         (rq.MACRO_DEFLATE, 3),
         (rq.ROTATE_CENTROID, 1),
         (rq.ROTATE_PIVOT, 2),

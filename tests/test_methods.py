@@ -225,9 +225,12 @@ def test_circle_to_line_moves_the_pole_off_robots_automatically():
     p = Formation(6, 1.0).positions()  # robot 3 sits on z = -1
     res = mobius_goals(p, "circle_to_line", robot_radius=R)
     assert np.isfinite(res.goals).all()
-    assert res.pre_rotation == pytest.approx(-math.pi / 6) or res.pre_rotation == pytest.approx(
-        math.pi / 6
-    )
+    # The pole (global direction pre_rotation + pi) sits mid-gap: half a gap from every robot.
+    pole = res.pre_rotation + math.pi
+    robots = np.arctan2(p[:, 1], p[:, 0])
+    clearance = np.abs(np.angle(np.exp(1j * (robots - pole)))).min()
+    assert clearance == pytest.approx(math.pi / 6)
+    np.testing.assert_allclose(res.goals[:, 1], 0.0, atol=1e-12)  # the line is horizontal
     with pytest.raises(InvalidInputError):
         mobius_goals(p, "circle_to_line", robot_radius=R, rotate_off_pole=False)
 
@@ -281,3 +284,17 @@ def test_singularity_is_judged_by_cancellation_not_by_size():
         MobiusMap(1e300, 2e300, 1e300, 2e300)
     with pytest.raises(InvalidInputError):
         MobiusMap(1 + 1e-14, 1, 1, 1)  # cancels to round-off
+
+
+def test_the_line_runs_along_line_angle_and_the_quarter_turn_robots_stay():
+    p = Formation(6, 1.0).positions()
+    for angle in (0.0, math.pi / 2, math.pi / 3):
+        res = mobius_goals(p, "circle_to_line", robot_radius=R, line_angle=angle)
+        d = res.goals - res.goals.mean(axis=0)
+        direction = np.array([math.cos(angle), math.sin(angle)])
+        np.testing.assert_allclose(d @ np.array([-direction[1], direction[0]]), 0.0, atol=1e-9)
+        # when a gap's middle is perpendicular to the line (0 and 60 degrees here, not 90 where
+        # robots sit), the two robots a quarter turn from the pole are on the line: they stay
+        fixed = np.sum(np.linalg.norm(res.goals - p, axis=1) < 1e-9)
+        assert fixed == (0 if angle == math.pi / 2 else 2)
+        np.testing.assert_allclose(res.invert(res.goals), p, atol=1e-12)
