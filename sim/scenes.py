@@ -338,6 +338,46 @@ class DriveParams:
     goal_tol: float = 0.05
 
 
+def _scene_result(
+    scene: str,
+    n: int,
+    p: SwarmParams,
+    walls: tuple,
+    completed: bool,
+    rec_t: list,
+    rec_x: list,
+    rec_c: list,
+    rec_sx: list,
+    rec_sy: list,
+    rec_state: list,
+    rec_f: list,
+    extra: dict,
+) -> SceneResult:
+    """A SceneResult from a run's per-step records, with its separation and wall statistics."""
+    traj = np.array(rec_x)
+    clearance, touched, through = _wall_stats(traj, walls, p.radius)
+    return SceneResult(
+        scene=scene,
+        n=n,
+        radius=p.radius,
+        times=np.array(rec_t),
+        positions=traj,
+        centroid=np.array(rec_c),
+        s_x=np.array(rec_sx),
+        s_y=np.array(rec_sy),
+        state=tuple(rec_state),
+        repulsion=np.array(rec_f, dtype=float),
+        walls=walls,
+        time_taken=float(rec_t[-1]),
+        completed=completed,
+        min_separation=_min_separation(traj),
+        min_wall_clearance=clearance,
+        touched_wall=touched,
+        passed_through_wall=through,
+        extra=extra,
+    )
+
+
 def run_driven(
     scene: str,
     n: int,
@@ -418,33 +458,9 @@ def run_driven(
             completed = True
             break
         swarm.sys.step(p.dt)
-    traj = np.array(rec_x)
-    clearance, touched, through = _wall_stats(traj, walls, p.radius)
-    return SceneResult(
-        scene=scene,
-        n=n,
-        radius=p.radius,
-        times=np.array(rec_t),
-        positions=traj,
-        centroid=np.array(rec_c),
-        s_x=np.array(rec_sx),
-        s_y=np.array(rec_sy),
-        state=tuple(rec_state),
-        repulsion=np.array(rec_f),
-        walls=walls,
-        time_taken=float(rec_t[-1]),
-        completed=completed,
-        min_separation=_min_separation(traj),
-        min_wall_clearance=clearance,
-        touched_wall=touched,
-        passed_through_wall=through,
-        extra={
-            "e": e,
-            "s_x": sx0,
-            "s_y_nominal": sy0,
-            "s_y_floor": floor,
-            "s_y_min": float(min(rec_sy)),
-        },
+    extra = {"e": e, "s_x": sx0, "s_y_nominal": sy0, "s_y_floor": floor, "s_y_min": min(rec_sy)}
+    return _scene_result(
+        scene, n, p, walls, completed, rec_t, rec_x, rec_c, rec_sx, rec_sy, rec_state, rec_f, extra
     )
 
 
@@ -894,29 +910,11 @@ def run_scripted(
             completed = True
             break
         swarm.sys.step(p.dt)
-    traj = np.array(rec_x)
-    clearance, touched, through = _wall_stats(traj, walls, p.radius)
     info = dict(extra or {})
     info.update({"script_time": script_end, "phase_start_times": phase_times})
-    return SceneResult(
-        scene=scene,
-        n=n,
-        radius=p.radius,
-        times=np.array(rec_t),
-        positions=traj,
-        centroid=np.array(rec_c),
-        s_x=np.array(rec_sx),
-        s_y=np.array(rec_sy),
-        state=tuple(rec_state),
-        repulsion=np.zeros(len(rec_t)),
-        walls=walls,
-        time_taken=float(rec_t[-1]),
-        completed=completed,
-        min_separation=_min_separation(traj),
-        min_wall_clearance=clearance,
-        touched_wall=touched,
-        passed_through_wall=through,
-        extra=info,
+    rec_f = [0.0] * len(rec_t)  # scripted: no wall forces drive it
+    return _scene_result(
+        scene, n, p, walls, completed, rec_t, rec_x, rec_c, rec_sx, rec_sy, rec_state, rec_f, info
     )
 
 
