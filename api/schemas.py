@@ -152,8 +152,8 @@ class PlannerSpec(Model):
     refine: bool = Field(
         default=False,
         description=(
-            "after the first certified plan, spend the rest of time_limit_s shortening it by "
-            "SCP warm-started from it (the pattern's own path of method 1 is never refined)"
+            "after the first certified plan, spend the rest of time_limit_s shortening it: by "
+            "SCP warm-started from it, or for method 1's own path by retiming its waypoints"
         ),
     )
 

@@ -201,6 +201,19 @@ def _metrics(problem: Problem, result: PlanResult) -> dict[str, float]:
     return m
 
 
+def _retimed(problem: Problem, result: PlanResult) -> PlanResult:
+    """Method 1's plan with its segments shortened (same waypoints), if that certifies."""
+    from planner.trajectory.retime import retime
+
+    assert result.plan is not None
+    plan = retime(result.plan, problem.robot)
+    cert = certify(problem, plan)
+    if not cert.ok or plan.makespan >= result.plan.makespan:
+        return result
+    solver = replace(result.solver, method=f"{result.solver.method}+retime")
+    return replace(result, plan=plan, certificate=cert, solver=solver)
+
+
 def plan_transformation(req: TransformationRequest) -> TransformationResult:
     """Goals and a certified plan. Bad input raises; an infeasible plan is a status."""
     from planner.trajectory.pattern import time_pattern_path
@@ -220,6 +233,8 @@ def plan_transformation(req: TransformationRequest) -> TransformationResult:
     result: PlanResult | None = None
     if goals.pattern_path is not None and req.method in ("auto", "formation") and not req.obstacles:
         result = time_pattern_path(goals.pattern_path, problem)
+        if req.refine and result.status is Status.OK:
+            result = _retimed(problem, result)
         if result.status is not Status.OK and req.method == "auto":
             log.info(
                 "pattern path not certified (%s); trying the trajectory planners", result.reason

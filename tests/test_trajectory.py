@@ -189,3 +189,21 @@ def test_refine_never_makes_a_plan_worse():
     refined = plan_trajectory(problem, "auto", PlanOptions(time_limit_s=20.0, refine=True))
     assert refined.status is Status.OK
     assert refined.plan.makespan <= first.plan.makespan + 1e-9
+
+
+def test_retime_shortens_a_slow_plan_within_the_limits_and_keeps_its_waypoints():
+    from planner.trajectory.retime import retime
+
+    problem = Problem.build(
+        [[0.0, 0.0], [1.0, 0.0]], [[0.0, 3.0], [1.0, 3.0]], problems.ROBOT
+    )  # two robots side by side: straight lines certify
+    fast = plan_trajectory(problem, "straight")
+    assert fast.status is Status.OK
+    slow = Plan(fast.plan.times * 3.0, fast.plan.positions)  # three times slower: lots of slack
+    out = retime(slow, problem.robot)
+    np.testing.assert_array_equal(out.positions, slow.positions)
+    cert = certify(problem, out)
+    assert cert.ok, cert.violations
+    assert out.makespan < 0.5 * slow.makespan
+    # the straight plan is already time-optimal for its profile: retiming cannot beat it by much
+    assert out.makespan >= 0.95 * fast.plan.makespan

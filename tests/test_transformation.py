@@ -116,3 +116,17 @@ def test_paper_inflation_case_n20_with_automatic_s_x_is_planned_by_method_one():
     assert out.result.solver.method == "formation"
     np.testing.assert_allclose(out.goals.goals[:, 1], 0.0, atol=1e-9)
     assert np.ptp(out.goals.goals[:, 0]) > 2 * 2.0  # inflated beyond the original diameter
+
+
+def test_refine_retimes_method_one_without_moving_a_waypoint():
+    base = rq.request(rq.polygon(6), {"macroscopic": {"shaping_radii": [1.5, 0.0]}})
+    first = plan(base)
+    refined = plan({**base, "planner": {"refine": True}})
+    assert refined.result.status is Status.OK and refined.result.certificate.ok
+    assert refined.result.solver.method == "formation+retime"
+    a, b = first.result, refined.result
+    np.testing.assert_array_equal(a.plan.positions, b.plan.positions)
+    assert b.plan.makespan < 0.9 * a.plan.makespan
+    # same joint waypoints: every pair's closest approach is exactly the same
+    assert b.certificate.min_separation == pytest.approx(a.certificate.min_separation)
+    assert dense_min_separation(b.plan.times, b.plan.positions) >= 2 * rq.ROBOT["radius"] - 1e-9
