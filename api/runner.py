@@ -13,7 +13,7 @@ import numpy as np
 
 from api import schemas as s
 from api.convert import goals_response, parse_request, problem_from_request, request_from_schema
-from planner.errors import InfeasibleError, InvalidInputError
+from planner.errors import InfeasibleError, InvalidInputError, TimeLimitError
 from planner.problem import Problem
 from planner.transformation import plan_transformation, resolve_goals
 
@@ -38,6 +38,8 @@ def run_request(data: dict[str, Any] | s.TransformRequest) -> dict[str, Any]:
         result = plan_transformation(req)
     except InfeasibleError as exc:
         return {"status": "infeasible", "reason": str(exc), "field": exc.field, "metrics": {}}
+    except TimeLimitError as exc:
+        return {"status": "time_limit", "reason": str(exc), "field": "planner.time_limit_s"}
     out = goals_response(result)
     plan = result.result.plan
     if plan is not None:

@@ -10,13 +10,14 @@ moves on a straight line, so its closest approaches are exact), and a corrective
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
 from planner._types import FloatArray
-from planner.errors import InfeasibleError, InvalidInputError
+from planner.errors import InfeasibleError, InvalidInputError, TimeLimitError
 from planner.formation import Formation, ellipse_positions
 from planner.validation import closest_pair, finite
 
@@ -149,7 +150,13 @@ AUTO_MARGIN = 0.25
 MAX_INFLATION = 1000.0
 
 
-def inflated_width(formation: Formation, s_y: float, robot_radius: float, rotation: Angle) -> float:
+def inflated_width(
+    formation: Formation,
+    s_y: float,
+    robot_radius: float,
+    rotation: Angle,
+    deadline: float | None = None,
+) -> float:
     """The s_x (m) for deflating to ``s_y`` that keeps ``2R * (1 + AUTO_MARGIN)`` between every
     pair (or at least 2R once more width stops helping), grown geometrically from the current
     s_x; raises InfeasibleError past MAX_INFLATION."""
@@ -158,6 +165,11 @@ def inflated_width(formation: Formation, s_y: float, robot_radius: float, rotati
     s_x = s_x0
     previous = -1.0
     while s_x <= MAX_INFLATION * s_x0:
+        if deadline is not None and time.monotonic() > deadline:
+            raise TimeLimitError(
+                f"the time limit ran out while choosing the inflation of s_x for {formation.n} "
+                f"robots (reached s_x = {s_x:.4g} m); raise planner.time_limit_s or give s_x"
+            )
         if rotation == "auto":
             _, d = deflation_offset(formation, (s_x, s_y), robot_radius)
         else:
@@ -204,18 +216,20 @@ def macroscopic_transform(
     robot_radius: float,
     rotation: Angle = "auto",
     corrective_rotation: Angle | None = "auto",
+    deadline: float | None = None,
 ) -> MacroscopicResult:
     """Plan method 1 on ``formation`` to the shaping radii ``(s_x, s_y)`` (m, >= 0, not both 0).
 
     ``s_x`` may be ``"auto"``: the smallest inflation of s_x (from the current one) that keeps
     every pair at least ``2R * (1 + AUTO_MARGIN)`` apart through the deflation, as the paper does
     for n = 10 and 20. ``rotation`` and ``corrective_rotation`` are angles in radians, ``"auto"``,
-    or for the corrective rotation ``None`` (none). Raises InfeasibleError when no offset keeps 2R.
+    or for the corrective rotation ``None`` (none). Raises InfeasibleError when no offset keeps 2R
+    and TimeLimitError past ``deadline`` (a ``time.monotonic()`` instant) while inflating.
     """
     s_x0, s_y0 = formation.shaping_radii
     s_y1 = finite(shaping_radii[1], "target.macroscopic.shaping_radii[1]")
     if shaping_radii[0] == "auto":
-        s_x1 = inflated_width(formation, s_y1, robot_radius, rotation)
+        s_x1 = inflated_width(formation, s_y1, robot_radius, rotation, deadline)
     else:
         s_x1 = finite(shaping_radii[0], "target.macroscopic.shaping_radii[0]")
     if s_x1 < 0 or s_y1 < 0 or (s_x1 == 0 and s_y1 == 0):

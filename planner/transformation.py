@@ -104,7 +104,7 @@ class Goals:
 
 
 def _target_points(
-    req: TransformationRequest,
+    req: TransformationRequest, deadline: float | None
 ) -> tuple[FloatArray, dict[str, Any], MacroscopicPath | None]:
     """Target points in the method's own order, details, and method 1's path if any."""
     p = req.start
@@ -132,6 +132,7 @@ def _target_points(
             robot_radius=req.robot.radius,
             rotation=t.rotation,
             corrective_rotation=t.corrective_rotation,
+            deadline=deadline,
         )
         details = {
             "rotation_deg": math.degrees(res.rotation),
@@ -160,10 +161,11 @@ def _target_points(
     raise InvalidInputError("target", f"unknown target kind {type(t).__name__}")
 
 
-def resolve_goals(req: TransformationRequest) -> Goals:
-    """Goals, assignment and case for ``req``; raises InvalidInputError / InfeasibleError."""
+def resolve_goals(req: TransformationRequest, deadline: float | None = None) -> Goals:
+    """Goals, assignment and case for ``req``; raises InvalidInputError / InfeasibleError, and
+    TimeLimitError past ``deadline`` (``time.monotonic()``) where making goals can take long."""
     check_separation(req.start, req.robot.radius, "start")
-    points, details, path = _target_points(req)
+    points, details, path = _target_points(req, deadline)
     if points.shape != req.start.shape:
         raise InvalidInputError(
             "target", f"{points.shape[0]} goals for {req.start.shape[0]} robots"
@@ -219,7 +221,7 @@ def plan_transformation(req: TransformationRequest) -> TransformationResult:
     from planner.trajectory.pattern import time_pattern_path
 
     started = time.monotonic()
-    goals = resolve_goals(req)
+    goals = resolve_goals(req, started + req.time_limit_s)
     problem = Problem.build(req.start, goals.goals, req.robot, req.obstacles)
     if goals.case is Case.IDENTITY:
         plan = Plan(np.array([0.0, 1e-3]), np.stack([problem.starts, problem.starts]))

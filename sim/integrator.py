@@ -46,6 +46,9 @@ REF_TOL = 1e-6
 TRACK_TOL = 1e-3
 #: Largest number of integration steps; ``dt`` is enlarged to respect it.
 MAX_STEPS = 20_000
+#: Largest number of robot-steps (robots times steps) of one run, and the fewest steps allowed.
+MAX_ROBOT_STEPS = 5_000_000
+MIN_STEPS = 2_000
 #: Largest stable ``dt * sqrt(kp)`` of the PD loop's integration.
 STABLE_STEP = 0.5
 #: Steps per chunk of trajectory kept in memory while checking separation.
@@ -229,7 +232,7 @@ def simulate_plan(
         problem: starts/goals (N, 2) m, robot radius and limits, convex obstacles.
         plan: ``times`` (K+1,) s and ``positions`` (K+1, N, 2) m, linear in between.
         dt: integration step in s; default ``min segment duration / 20``, enlarged so that the
-            run takes at most :data:`MAX_STEPS` steps.
+            run takes at most :data:`MAX_STEPS` steps and :data:`MAX_ROBOT_STEPS` robot-steps.
         kp, kd: PD gains on position (1/s^2) and velocity (1/s) error; the defaults are critically
             damped with natural frequency 5 rad/s. The position reference is always the plan's
             piecewise-linear motion.
@@ -257,16 +260,19 @@ def simulate_plan(
     t_end = t_plan + settle
     if dt is None:
         dt = float(np.diff(plan.times).min()) / 20.0
-    dt = max(min(float(dt), STABLE_STEP / math.sqrt(kp)), (t_end - t0) / MAX_STEPS)
+    # Bounded work: at most MAX_STEPS steps, and at most MAX_ROBOT_STEPS robot-steps in all.
+    max_steps = int(min(MAX_STEPS, max(MIN_STEPS, MAX_ROBOT_STEPS // max(n, 1))))
+    dt = max(min(float(dt), STABLE_STEP / math.sqrt(kp)), (t_end - t0) / max_steps)
     if dt * math.sqrt(kp) > STABLE_STEP * (1.0 + 1e-9):
         # Semi-implicit Euler on the PD loop is only trustworthy well below 1/sqrt(kp); a plan
         # that long cannot be judged with MAX_STEPS steps, so say so instead of guessing.
         violations.append(
             f"the plan lasts {t_plan - t0:.4g} s: too long to simulate at a stable step with "
-            f"{MAX_STEPS} steps (at most {STABLE_STEP / math.sqrt(kp) * MAX_STEPS:.4g} s)"
+            f"{max_steps} steps for {n} robots (at most "
+            f"{STABLE_STEP / math.sqrt(kp) * max_steps:.4g} s)"
         )
         dt = STABLE_STEP / math.sqrt(kp)
-        t_end = min(t_end, t0 + dt * MAX_STEPS)
+        t_end = min(t_end, t0 + dt * max_steps)
     times = _sample_times(plan, dt, t_end)
     times = times[times <= t_end]
     a_lim = accel_factor * problem.robot.max_accel

@@ -130,3 +130,24 @@ def test_refine_retimes_method_one_without_moving_a_waypoint():
     # same joint waypoints: every pair's closest approach is exactly the same
     assert b.certificate.min_separation == pytest.approx(a.certificate.min_separation)
     assert dense_min_separation(b.plan.times, b.plan.positions) >= 2 * rq.ROBOT["radius"] - 1e-9
+
+
+def test_goal_making_honours_the_time_limit_with_a_status():
+    import time
+
+    from planner.errors import TimeLimitError
+    from planner.formation import Formation
+    from planner.macroscopic import macroscopic_transform
+
+    with pytest.raises(TimeLimitError) as exc:
+        macroscopic_transform(
+            Formation(25, 1.0), ("auto", 0.0), robot_radius=0.1, deadline=time.monotonic() - 1
+        )
+    assert "planner.time_limit_s" in str(exc.value)
+    # through the whole pipeline it is an answer, not an error
+    from api.runner import run_request
+
+    req = rq.request(rq.polygon(400, 15.0), {"macroscopic": {"shaping_radii": ["auto", 0.0]}})
+    req["planner"] = {"time_limit_s": 0.001}
+    out = run_request(req)
+    assert out["status"] == "time_limit" and "s_x" in out["reason"]
