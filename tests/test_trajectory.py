@@ -207,3 +207,18 @@ def test_retime_shortens_a_slow_plan_within_the_limits_and_keeps_its_waypoints()
     assert out.makespan < 0.5 * slow.makespan
     # the straight plan is already time-optimal for its profile: retiming cannot beat it by much
     assert out.makespan >= 0.95 * fast.plan.makespan
+
+
+def test_auto_runs_the_infeasibility_grid_once_for_all_its_planners(monkeypatch):
+    from planner.trajectory import _checks
+
+    calls = []
+    original = _checks.unreachable_goal_reason
+    monkeypatch.setattr(
+        _checks, "unreachable_goal_reason", lambda p: calls.append(p) or original(p)
+    )
+    problem = problems.closed_room()  # door narrower than 2R: every planner pre-checks it
+    result = plan_trajectory(problem, "auto", PlanOptions(time_limit_s=20.0))
+    assert result.status is Status.INFEASIBLE
+    assert len(result.solver.attempts) >= 3
+    assert len(calls) == 1

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import math
+import weakref
 from typing import Any
 
 import numpy as np
@@ -119,6 +120,17 @@ def unreachable_goal_reason(problem: Problem) -> str | None:
     return None
 
 
+#: The last problem checked and its answer: ``auto`` and ``refine`` run several planners on one
+#: problem, and each planner starts with these checks; the grid test is the costly part.
+_last: tuple[weakref.ref[Problem], str | None] | None = None
+
+
 def infeasibility_reason(problem: Problem) -> str | None:
-    """Run every pre-check; the first reason found, or None if none applies."""
-    return endpoint_obstacle_reason(problem) or unreachable_goal_reason(problem)
+    """Run every pre-check; the first reason found, or None if none applies. Remembers the
+    answer for the last problem (by identity: Problem is immutable)."""
+    global _last
+    if _last is not None and _last[0]() is problem:
+        return _last[1]
+    reason = endpoint_obstacle_reason(problem) or unreachable_goal_reason(problem)
+    _last = (weakref.ref(problem), reason)
+    return reason

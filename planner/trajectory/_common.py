@@ -1,5 +1,5 @@
-"""Small pieces shared by the timing, SCP and NLP planners: result builders, a vectorised
-rest-to-rest profile, straight-line pair pruning and exact pair checks on a common time grid."""
+"""Small pieces shared by the lanes, timing, SCP and NLP planners: result builders, the
+infeasibility pre-check, straight-line pair pruning and exact pair checks on a common time grid."""
 
 from __future__ import annotations
 
