@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from planner.problem import Obstacle, Plan, Problem, RobotLimits
+from planner.trajectory.profile import trapezoid_samples
 from sim.integrator import min_pair_distance, simulate_plan
 
 ROBOT = RobotLimits(radius=0.1, max_speed=1.0, max_accel=2.0)
@@ -16,19 +17,7 @@ ROBOT = RobotLimits(radius=0.1, max_speed=1.0, max_accel=2.0)
 def trapezoid_plan(starts: np.ndarray, goals: np.ndarray, count: int = 21) -> Plan:
     """Straight synchronised lines under one rest-to-rest trapezoidal profile."""
     length = float(np.linalg.norm(goals - starts, axis=1).max())
-    v, a = ROBOT.max_speed, ROBOT.max_accel
-    t_acc = v / a
-    total = length / v + t_acc
-    t = np.linspace(0.0, total, count)
-    s = np.where(
-        t < t_acc,
-        0.5 * a * t**2,
-        np.where(
-            t > total - t_acc,
-            length - 0.5 * a * (total - t) ** 2,
-            0.5 * a * t_acc**2 + v * (t - t_acc),
-        ),
-    )
+    t, s = trapezoid_samples(length, ROBOT.max_speed, ROBOT.max_accel, count)
     frac = np.clip(s / length, 0.0, 1.0)
     return Plan(times=t, positions=starts[None] + frac[:, None, None] * (goals - starts)[None])
 
