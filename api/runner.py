@@ -43,8 +43,7 @@ def run_request(data: dict[str, Any] | s.TransformRequest) -> dict[str, Any]:
     out = goals_response(result)
     plan = result.result.plan
     if plan is not None:
-        problem = Problem.build(req.start, result.goals.goals, req.robot, req.obstacles)
-        report = simulate_plan(problem, plan).to_dict()
+        report = simulate_plan(result.problem, plan).to_dict()
         out["validation"] = report
         if out["status"] == "ok" and not report.get("ok", False):
             out["status"] = "not_validated"

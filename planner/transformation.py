@@ -185,6 +185,7 @@ class TransformationResult:
     goals: Goals
     result: PlanResult
     metrics: dict[str, float]
+    problem: Problem  # the validated starts, assigned goals, limits and obstacles that were planned
 
 
 def _metrics(problem: Problem, result: PlanResult) -> dict[str, float]:
@@ -228,7 +229,7 @@ def plan_transformation(req: TransformationRequest) -> TransformationResult:
         done = PlanResult(
             Status.OK, plan, SolverInfo("identity"), certificate=certify(problem, plan)
         )
-        return TransformationResult(goals, done, _metrics(problem, done))
+        return TransformationResult(goals, done, _metrics(problem, done), problem)
     options = PlanOptions(
         time_limit_s=req.time_limit_s, deadline=started + req.time_limit_s, refine=req.refine
     )
@@ -252,4 +253,4 @@ def plan_transformation(req: TransformationRequest) -> TransformationResult:
         )
     if result is None:
         result = plan_trajectory(problem, req.method, options)
-    return TransformationResult(goals, result, _metrics(problem, result))
+    return TransformationResult(goals, result, _metrics(problem, result), problem)
