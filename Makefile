@@ -30,4 +30,4 @@ bench: $(STAMP)
 	$(BIN)/python -m bench.run
 
 openapi: $(STAMP)
-	$(BIN)/python -m api.openapi_export
+	$(BIN)/python -m api.service.openapi

@@ -1,6 +1,6 @@
 """Regenerate the README's figure from a real plan: ``python docs/make_figures.py``.
 
-Plans the contract's polygon-to-line Möbius request (api.schemas.REQUEST_EXAMPLE) through the same
+Plans the contract's polygon-to-line Möbius request (api.contract.schemas.REQUEST_EXAMPLE) through the same
 pipeline as ``POST /transform`` and draws it with ``sim.plotting.plot_plan`` to docs/plan.png.
 """
 
@@ -14,9 +14,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from api.convert import problem_from_request  # noqa: E402
-from api.runner import run_request  # noqa: E402
-from api.schemas import REQUEST_EXAMPLE  # noqa: E402
+from api.contract.convert import problem_from_request  # noqa: E402
+from api.pipeline.run import run_request  # noqa: E402
+from api.contract.schemas import REQUEST_EXAMPLE  # noqa: E402
 from planner.problem import Plan  # noqa: E402
 from sim.plotting import plot_plan  # noqa: E402
 

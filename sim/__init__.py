@@ -6,7 +6,7 @@
 * :mod:`sim.scenes`: the paper's section VI study (tunnel, funnel, methods 1 and 2);
 * :mod:`sim.fig5`: the Figure 5 timing study;
 * :mod:`sim.plotting`: PNG/GIF output (the only module that imports matplotlib);
-* :mod:`sim.cli`: the ``simulate``, ``study`` and ``validate`` subcommands.
+* :mod:`api.cli.sim`: the ``simulate``, ``study`` and ``validate`` subcommands.
 
 Importing the package imports none of them.
 """

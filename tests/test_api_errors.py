@@ -12,8 +12,8 @@ from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from api.app import create_app, get_pool
-from api.settings import Settings, get_settings
+from api.service.app import create_app, get_pool
+from api.service.settings import Settings, get_settings
 from tests.requests import INVALID, POLYGON_TO_LINE, polygon, request
 
 PROBLEM = "application/problem+json"

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import json
 
-from api.openapi_export import DEFAULT_PATH, main, openapi_document, render
-from api.schemas import CONTRACT_VERSION
+from api.contract.schemas import CONTRACT_VERSION
+from api.service.openapi import DEFAULT_PATH, main, openapi_document, render
 
 
 def test_committed_file_matches_the_app() -> None:
     assert DEFAULT_PATH.read_text() == render(openapi_document()), (
-        "openapi/openapi.json is out of date: run `python -m api.openapi_export`"
+        "openapi/openapi.json is out of date: run `python -m api.service.openapi`"
     )
 
 

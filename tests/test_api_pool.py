@@ -1,4 +1,4 @@
-"""The planning pool and the error plumbing of api.errors: planner exceptions survive the
+"""The planning pool and the error plumbing of api.pipeline.errors: planner exceptions survive the
 process boundary, time limits are answered, the error table is the single mapping."""
 
 from __future__ import annotations
@@ -11,9 +11,16 @@ from concurrent.futures.process import BrokenProcessPool
 import numpy as np
 import pytest
 
-from api.app import PlanningPool
-from api.errors import ERROR_TABLE, UNEXPECTED, json_safe, mapping_for, run_captured, unwrap
-from api.runner import run_request
+from api.pipeline.errors import (
+    ERROR_TABLE,
+    UNEXPECTED,
+    json_safe,
+    mapping_for,
+    run_captured,
+    unwrap,
+)
+from api.pipeline.run import run_request
+from api.service.app import PlanningPool
 from planner.errors import (
     InfeasibleError,
     InvalidInputError,

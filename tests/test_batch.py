@@ -15,8 +15,8 @@ from typing import Any
 
 import pytest
 
-from api import batch
-from api.jobstore import ResultStore
+from api.jobs import batch
+from api.jobs.store import ResultStore
 
 ROOT = Path(__file__).resolve().parents[1]
 INVALID_IDS = {"6", "bad-n", "24"}  # 6: not JSON; 24: its id is not a string
@@ -308,17 +308,17 @@ def test_duplicate_id_is_an_error_naming_the_line(tmp_path: Path) -> None:
 
 
 def test_solve_turns_exceptions_into_error_results(monkeypatch: pytest.MonkeyPatch) -> None:
-    import api.runner
+    import api.pipeline.run
 
     def broken(request: dict[str, Any]) -> dict[str, Any]:
         raise RuntimeError("solver exploded")
 
-    monkeypatch.setattr(api.runner, "run_request", broken)
+    monkeypatch.setattr(api.pipeline.run, "run_request", broken)
     result = batch.solve(small_requests(1)[0])
     assert result["status"] == "error"
     assert result["reason"] == "RuntimeError: solver exploded"
 
-    monkeypatch.setattr(api.runner, "run_request", lambda r: {"status": "ok", "x": float("nan")})
+    monkeypatch.setattr(api.pipeline.run, "run_request", lambda r: {"status": "ok", "x": float("nan")})
     assert batch.solve({})["x"] is None  # NaN is stored as null, never as invalid JSON
 
 

@@ -13,8 +13,8 @@ import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
-from api.batch import JobManager
-from api.routes_jobs import get_job_manager, router
+from api.jobs.batch import JobManager
+from api.service.routes.jobs import get_job_manager, router
 
 PROBLEM = "application/problem+json"
 
@@ -178,7 +178,7 @@ def test_jobs_survive_a_restart_of_the_service(tmp_path: Path) -> None:
 def test_resume_restarts_unfinished_jobs_without_a_request(tmp_path: Path) -> None:
     first = JobManager(tmp_path / "jobs", workers=1)
     first.shutdown()  # nothing runs: the job below stays queued
-    from api.batch import parse_requests
+    from api.jobs.batch import parse_requests
 
     items = parse_requests(list(enumerate(requests_for_job(3), start=1)), lambda n: f"r[{n}]")
     job_id = first.submit(items)
@@ -207,9 +207,9 @@ def test_results_of_a_running_job_are_those_finished_so_far(client: TestClient) 
 
 
 def test_the_real_app_resumes_unfinished_jobs_at_startup(tmp_path: Path, monkeypatch) -> None:
-    from api import routes_jobs
-    from api.app import create_app
-    from api.batch import parse_requests
+    from api.jobs.batch import parse_requests
+    from api.service.app import create_app
+    from api.service.routes import jobs as routes_jobs
 
     jobs_dir = tmp_path / "jobs"
     first = JobManager(jobs_dir, workers=1)
@@ -231,7 +231,7 @@ def test_the_real_app_resumes_unfinished_jobs_at_startup(tmp_path: Path, monkeyp
 
 
 def test_an_omitted_time_limit_is_clamped_like_transform_does(manager: JobManager) -> None:
-    from api.settings import Settings, get_settings
+    from api.service.settings import Settings, get_settings
 
     app = make_app(manager)
     app.dependency_overrides[get_settings] = lambda: Settings(max_time_limit_s=3.0)

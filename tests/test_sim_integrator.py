@@ -111,7 +111,7 @@ def test_headless_sim_modules_do_not_import_matplotlib():
     import sys
 
     code = (
-        "import sys, sim.integrator, sim.particles, sim.scenes, sim.fig5, sim.cli\n"
+        "import sys, sim.integrator, sim.particles, sim.scenes, sim.fig5, api.cli.sim\n"
         "print('matplotlib' in sys.modules)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 import pytest
 from PIL import Image
 
-from sim import cli
 from sim.fig5 import run_fig5, write_fig5
 from sim.particles import ParticleSystem
 from sim.plotting import animate_scene, plot_plan, plot_scene
@@ -131,51 +128,3 @@ def test_pngs_and_gif_are_written(tmp_path):
     plan = Plan(np.array([0.0, 2.0]), np.stack([starts, starts + [0, 2.0]]))
     with Image.open(plot_plan(problem, plan, tmp_path / "plan.png")) as im:
         assert im.size[0] > 50
-
-
-def _parse(argv):
-    parser = argparse.ArgumentParser()
-    cli.register(parser.add_subparsers(dest="command", required=True))
-    return parser.parse_args(argv)
-
-
-def test_cli_simulate_writes_files(tmp_path, capsys):
-    args = _parse(["simulate", "tunnel", "--n", "5", "--out", str(tmp_path), "--max-steps", "300"])
-    assert args.func(args) == 0
-    for name in ("run.json", "paths.png", "run.gif"):
-        assert (tmp_path / name).stat().st_size > 0
-    assert "wrote" in capsys.readouterr().out
-
-
-def test_cli_validate(tmp_path, capsys):
-    pytest.importorskip("api.convert")
-    import json
-
-    request = {
-        "start": {"points": [[0.0, 0.0], [1.0, 0.0]]},
-        "target": {"points": [[0.0, 2.0], [1.0, 2.0]]},
-        "robot": {"radius": 0.1, "max_speed": 1.0, "max_accel": 2.0},
-    }
-    good = {
-        "times": [0.0, 3.0],
-        "waypoints": [[[0, 0], [1, 0]], [[0, 2], [1, 2]]],
-        "goals": [[0, 2], [1, 2]],
-    }
-    crossing = {
-        "times": [0.0, 3.0],
-        "waypoints": [[[0, 0], [1, 0]], [[1, 2], [0, 2]]],
-        "goals": [[1, 2], [0, 2]],
-    }
-    req = tmp_path / "req.json"
-    req.write_text(json.dumps(request))
-    for plan, code in ((good, 0), (crossing, 1)):
-        path = tmp_path / "plan.json"
-        path.write_text(json.dumps(plan))
-        args = _parse(["validate", str(req), str(path)])
-        assert args.func(args) == code
-        assert json.loads(capsys.readouterr().out)["ok"] is (code == 0)
-    bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps({"times": [0, 1]}))
-    args = _parse(["validate", str(req), str(bad)])
-    assert args.func(args) == 2
-    assert "plan.waypoints" in capsys.readouterr().err

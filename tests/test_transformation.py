@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from api.convert import parse_request, request_from_schema
+from api.contract.convert import parse_request, request_from_schema
 from planner.cases import Case
 from planner.problem import Status
 from planner.transformation import plan_transformation
@@ -91,7 +91,7 @@ def test_identity_is_case_zero_and_a_trivial_plan():
 def test_the_contract_accepts_every_registered_planner_by_name():
     from typing import get_args
 
-    from api.schemas import PlannerSpec
+    from api.contract.schemas import PlannerSpec
     from planner.trajectory import available_methods, load_planners
 
     load_planners()
@@ -145,7 +145,7 @@ def test_goal_making_honours_the_time_limit_with_a_status():
         )
     assert "planner.time_limit_s" in str(exc.value)
     # through the whole pipeline it is an answer, not an error
-    from api.runner import run_request
+    from api.pipeline.run import run_request
 
     req = rq.request(rq.polygon(400, 15.0), {"macroscopic": {"shaping_radii": ["auto", 0.0]}})
     req["planner"] = {"time_limit_s": 0.001}

@@ -118,8 +118,8 @@ def validate_files(request_path: str, plan_path: str) -> tuple[int, dict[str, An
     """(exit code, report dict or error line) for the ``validate`` subcommand: the same check as
     ``POST /validate`` (the integrator's report plus the exact certificate); exit 0 only when
     both accept the plan."""
-    from api.cli import load_json
-    from api.runner import run_validate
+    from api.cli.main import load_json
+    from api.pipeline.run import run_validate
     from planner.errors import InfeasibleError, InvalidInputError
 
     try:
@@ -147,7 +147,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry (``python -m sim.cli``) for when the parent CLI is not wired yet."""
+    """Stand-alone entry (``python -m api.cli.sim``) for when the parent CLI is not wired yet."""
     parser = argparse.ArgumentParser(prog="formation-sim")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)

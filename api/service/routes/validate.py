@@ -6,11 +6,11 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from api.app import PoolDep
-from api.errors import PROBLEM_RESPONSES, LimitExceededError
-from api.runner import run_validate
-from api.schemas import ValidateRequest, ValidationResponse
-from api.settings import SettingsDep, enforce_limits
+from api.contract.schemas import ValidateRequest, ValidationResponse
+from api.pipeline.errors import PROBLEM_RESPONSES, LimitExceededError
+from api.pipeline.run import run_validate
+from api.service.app import PoolDep
+from api.service.settings import SettingsDep, enforce_limits
 from planner.errors import TimeLimitError
 
 router = APIRouter(tags=["plans"])

@@ -1,7 +1,7 @@
 """Write the service's OpenAPI document to ``openapi/openapi.json`` (``make openapi``), or with
 ``--check`` fail when the committed file and the app disagree (CI and ``tests/test_api_openapi``).
 
-    python -m api.openapi_export [--check] [--out PATH]
+    python -m api.service.openapi [--check] [--out PATH]
 """
 
 from __future__ import annotations
@@ -13,17 +13,17 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from api.schemas import CONTRACT_VERSION
+from api.contract.schemas import CONTRACT_VERSION
 
 log = logging.getLogger(__name__)
 
-DEFAULT_PATH = Path(__file__).resolve().parent.parent / "openapi" / "openapi.json"
+DEFAULT_PATH = Path(__file__).resolve().parents[2] / "openapi" / "openapi.json"
 
 
 def openapi_document() -> dict[str, Any]:
     """The app's OpenAPI schema with ``info.version`` = the contract version."""
-    from api.app import create_app
-    from api.settings import Settings
+    from api.service.app import create_app
+    from api.service.settings import Settings
 
     # Fixed settings so the document does not depend on the environment of whoever exports it.
     document = create_app(Settings(pool_size=1)).openapi()
@@ -36,7 +36,7 @@ def render(document: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m api.openapi_export", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m api.service.openapi", description=__doc__)
     parser.add_argument("--check", action="store_true", help="fail if the file is out of date")
     parser.add_argument("--out", type=Path, default=DEFAULT_PATH, help="the OpenAPI file")
     args = parser.parse_args(argv)
@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
         current = args.out.read_text() if args.out.exists() else ""
         if current != text:
             sys.stderr.write(
-                f"{args.out} is out of date with the app: run `python -m api.openapi_export`\n"
+                f"{args.out} is out of date with the app: run `python -m api.service.openapi`\n"
             )
             return 1
         sys.stdout.write(f"{args.out} is up to date (contract {CONTRACT_VERSION})\n")

@@ -8,8 +8,8 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from api.app import PoolDep
-from api.schemas import CONTRACT_VERSION, HealthResponse, VersionResponse
+from api.contract.schemas import CONTRACT_VERSION, HealthResponse, VersionResponse
+from api.service.app import PoolDep
 
 router = APIRouter(tags=["service"])
 

@@ -23,8 +23,8 @@ from fastapi.exceptions import RequestValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.responses import JSONResponse
 
-from api.convert import format_loc
-from api.schemas import ProblemDetails
+from api.contract.convert import format_loc
+from api.contract.schemas import ProblemDetails
 from planner.errors import (
     InfeasibleError,
     InvalidInputError,

@@ -1,15 +1,15 @@
 """Batch execution: many requests, one plan each, durable and resumable.
 
 Shared by ``formation batch IN.jsonl --out OUT.jsonl`` (this module's CLI) and the service's
-``/jobs`` routes (:class:`JobManager`, used by ``api.routes_jobs``). The pieces:
+``/jobs`` routes (:class:`JobManager`, used by ``api.service.routes.jobs``). The pieces:
 
 - :func:`parse_lines` / :func:`parse_requests` turn input lines into :class:`BatchItem` values
   (id, input hash, the request, or the "invalid" result of a line that is not a valid request);
-- :func:`solve` is the one function that runs in a worker: ``api.runner.run_request`` wrapped so
+- :func:`solve` is the one function that runs in a worker: ``api.pipeline.run.run_request`` wrapped so
   that it never raises (an invalid request becomes status ``invalid``, anything else ``error``);
 - :class:`LocalRunner` (a ``ProcessPoolExecutor``) and :class:`DaskRunner` (a Dask distributed
   cluster) run the items and yield results as they finish;
-- :func:`run_batch` records each result in SQLite as it finishes (``api.jobstore``), skips what a
+- :func:`run_batch` records each result in SQLite as it finishes (``api.jobs.store``), skips what a
   previous run already did, and rewrites OUT.jsonl atomically from the database at the end.
 """
 
@@ -98,8 +98,8 @@ def error_result(reason: str) -> dict[str, Any]:
 def parse_item(data: Any, line_no: int) -> BatchItem:
     """A batch item from one decoded line (``data``, any JSON value). Never raises: a line that
     is not a valid request comes back with ``invalid`` set."""
-    from api import schemas as s
-    from api.convert import parse_request
+    from api.contract import schemas as s
+    from api.contract.convert import parse_request
 
     default_id = str(line_no)
     if not isinstance(data, dict):
@@ -174,7 +174,7 @@ def solve(request: dict[str, Any]) -> dict[str, Any]:
     An invalid request gives status ``invalid``, any exception status ``error``; a plan that is
     not JSON-serialisable (NaN, an odd type) is an ``error`` too, so the parent can always store it.
     """
-    from api.runner import run_request
+    from api.pipeline.run import run_request
 
     try:
         plan = run_request(request)
@@ -220,7 +220,7 @@ def _init_worker() -> None:
     if parent is not None:
         threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
     # Importing the planner here, once per worker, keeps it out of the first request's time.
-    import api.runner  # noqa: F401
+    import api.pipeline.run  # noqa: F401
     import sim.integrator  # noqa: F401
 
 
@@ -261,7 +261,7 @@ class LocalRunner:
                     os.environ.setdefault(key, value)
                 # forkserver, not fork: the service forks from a process with threads running.
                 ctx = multiprocessing.get_context("forkserver")
-                ctx.set_forkserver_preload(["api.runner", "sim.integrator"])
+                ctx.set_forkserver_preload(["api.pipeline.run", "sim.integrator"])
                 self._pool = cf.ProcessPoolExecutor(
                     self.workers, mp_context=ctx, initializer=_init_worker
                 )
@@ -432,7 +432,7 @@ def run_batch(
     """
     from tqdm import tqdm
 
-    from api.jobstore import ResultStore
+    from api.jobs.store import ResultStore
 
     t0 = time.perf_counter()
     out = Path(out_path)
@@ -622,7 +622,7 @@ class MalformedBodyError(InvalidInputError):
 
 
 class JobManager:
-    """The service's batch jobs: stored in a :class:`api.jobstore.JobStore`, each run by its own
+    """The service's batch jobs: stored in a :class:`api.jobs.store.JobStore`, each run by its own
     background thread that feeds one shared :class:`LocalRunner`.
 
     A job's results are recorded as they finish, so a stopped or killed service loses nothing;
@@ -637,7 +637,7 @@ class JobManager:
         max_requests: int = MAX_JOB_REQUESTS_DEFAULT,
         runner: Runner | None = None,
     ) -> None:
-        from api.jobstore import JobStore
+        from api.jobs.store import JobStore
 
         self.store = JobStore(jobs_dir)
         self.max_requests = max_requests
@@ -650,7 +650,7 @@ class JobManager:
 
     def submit(self, items: Sequence[BatchItem]) -> str:
         """Store a queued job with these (valid) items and start it; return its id."""
-        from api.jobstore import JobItem
+        from api.jobs.store import JobItem
 
         rows = [
             JobItem(it.line_no, it.id, it.input_hash, json.dumps(it.request, sort_keys=True))

@@ -11,8 +11,13 @@ from typing import Any
 
 import numpy as np
 
-from api import schemas as s
-from api.convert import goals_response, parse_request, problem_from_request, request_from_schema
+from api.contract import schemas as s
+from api.contract.convert import (
+    goals_response,
+    parse_request,
+    problem_from_request,
+    request_from_schema,
+)
 from planner.errors import InfeasibleError, InvalidInputError, TimeLimitError
 from planner.problem import Problem
 from planner.transformation import plan_transformation, resolve_goals

@@ -12,8 +12,8 @@ from fastapi import Depends
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from api.errors import LimitExceededError
-from api.schemas import TransformRequest
+from api.contract.schemas import TransformRequest
+from api.pipeline.errors import LimitExceededError
 
 
 def _cpu_count() -> int:

@@ -1,6 +1,6 @@
 """``/jobs``: batch jobs in the service. The handlers only translate HTTP; the work is done by
-:class:`api.batch.JobManager` (a background thread per job feeding a process pool, results kept
-in SQLite by :class:`api.jobstore.JobStore`), so the event loop never plans anything.
+:class:`api.jobs.batch.JobManager` (a background thread per job feeding a process pool, results kept
+in SQLite by :class:`api.jobs.store.JobStore`), so the event loop never plans anything.
 
 Configuration (environment): ``FORMATION_JOBS_DIR`` (default ``./.formation-jobs``),
 ``FORMATION_JOBS_WORKERS`` (default: CPU count), ``FORMATION_JOBS_MAX_REQUESTS`` (default 10000).
@@ -21,7 +21,9 @@ from fastapi.responses import JSONResponse, StreamingResponse
 from pydantic import BaseModel
 from starlette.concurrency import run_in_threadpool
 
-from api.batch import (
+from api.contract.convert import parse_request
+from api.contract.schemas import PlannerSpec
+from api.jobs.batch import (
     MAX_JOB_REQUESTS_DEFAULT,
     NDJSON,
     BatchItem,
@@ -30,10 +32,8 @@ from api.batch import (
     MalformedBodyError,
     parse_job_body,
 )
-from api.convert import parse_request
-from api.errors import PROBLEM_RESPONSES, LimitExceededError, problem_response
-from api.schemas import PlannerSpec
-from api.settings import Settings, SettingsDep, enforce_limits
+from api.pipeline.errors import PROBLEM_RESPONSES, LimitExceededError, problem_response
+from api.service.settings import Settings, SettingsDep, enforce_limits
 from planner.errors import InvalidInputError
 
 log = logging.getLogger(__name__)

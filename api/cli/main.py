@@ -38,7 +38,7 @@ def dump(obj: Any) -> str:
 
 
 def cmd_goals(args: argparse.Namespace) -> int:
-    from api.runner import run_goals
+    from api.pipeline.run import run_goals
 
     out = run_goals(load_json(args.file))
     if args.json:
@@ -51,7 +51,7 @@ def cmd_goals(args: argparse.Namespace) -> int:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from api.runner import run_request
+    from api.pipeline.run import run_request
 
     out = run_request(load_json(args.file))
     text = dump(out)
@@ -114,7 +114,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     uvicorn.run(
-        "api.app:create_app", factory=True, host=args.host, port=args.port, workers=args.workers
+        "api.service.app:create_app",
+        factory=True,
+        host=args.host,
+        port=args.port,
+        workers=args.workers,
     )
     return 0
 
@@ -122,7 +126,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 Registrar = Callable[[Any], None]
 
 #: Modules that add their own subcommands through ``register(subparsers)``.
-SUBCOMMAND_MODULES: tuple[str, ...] = ("api.batch", "sim.cli")
+SUBCOMMAND_MODULES: tuple[str, ...] = ("api.jobs.batch", "api.cli.sim")
 
 
 def _registrars() -> list[Registrar]:

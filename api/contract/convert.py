@@ -1,4 +1,4 @@
-"""Conversion between the contract's schemas (api.schemas) and the planner's types: the one place
+"""Conversion between the contract's schemas (api.contract.schemas) and the planner's types: the one place
 that knows both. Also the error formatting shared by the CLI, the service and the batch jobs."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from api import schemas as s
+from api.contract import schemas as s
 from planner.errors import InvalidInputError
 from planner.formation import Formation
 from planner.mobius import MobiusMap

@@ -7,11 +7,11 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from api.app import PlanningPool, PoolDep
-from api.errors import PROBLEM_RESPONSES, plan_for_error
-from api.runner import run_request
-from api.schemas import PlanResponse, TransformRequest
-from api.settings import Settings, SettingsDep, enforce_limits
+from api.contract.schemas import PlanResponse, TransformRequest
+from api.pipeline.errors import PROBLEM_RESPONSES, plan_for_error
+from api.pipeline.run import run_request
+from api.service.app import PlanningPool, PoolDep
+from api.service.settings import Settings, SettingsDep, enforce_limits
 from planner.errors import TimeLimitError
 
 log = logging.getLogger(__name__)

@@ -6,10 +6,10 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from api.convert import formation_from_schema
-from api.errors import PROBLEM_RESPONSES
-from api.schemas import FormationResponse, PolygonParams
-from api.settings import Settings, SettingsDep, enforce_robot_limit
+from api.contract.convert import formation_from_schema
+from api.contract.schemas import FormationResponse, PolygonParams
+from api.pipeline.errors import PROBLEM_RESPONSES
+from api.service.settings import Settings, SettingsDep, enforce_robot_limit
 from planner.errors import InvalidInputError
 
 router = APIRouter(tags=["formations"])

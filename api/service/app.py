@@ -19,7 +19,8 @@ from typing import Annotated, Any
 from fastapi import Depends, FastAPI, Request
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from api.errors import (
+from api.contract.schemas import CONTRACT_VERSION
+from api.pipeline.errors import (
     PROBLEM_JSON,
     LimitExceededError,
     install_error_handlers,
@@ -27,8 +28,7 @@ from api.errors import (
     run_captured,
     unwrap,
 )
-from api.schemas import CONTRACT_VERSION
-from api.settings import Settings, get_settings
+from api.service.settings import Settings, get_settings
 from planner.errors import TimeLimitError
 
 log = logging.getLogger(__name__)
@@ -36,7 +36,7 @@ log = logging.getLogger(__name__)
 
 def _warm_worker() -> None:
     """Import the pipeline once per planning process so the first request does not pay for it."""
-    import api.runner  # noqa: F401
+    import api.pipeline.run  # noqa: F401
     import sim.integrator  # noqa: F401
     from planner.trajectory import load_planners
 
@@ -213,7 +213,7 @@ class BodyLimitMiddleware:
 def _problem_only_openapi(app: FastAPI) -> Callable[[], dict[str, Any]]:
     """``app.openapi`` with every error answer documented as the problem+json it really is:
     FastAPI lists application/json next to each ``responses=`` entry with a model, and documents
-    validation errors as its own HTTPValidationError, which the handlers in api.errors replace."""
+    validation errors as its own HTTPValidationError, which the handlers in api.pipeline.errors replace."""
     build = app.openapi
     problem_ref = {"$ref": "#/components/schemas/ProblemDetails"}
 
@@ -241,13 +241,11 @@ def _problem_only_openapi(app: FastAPI) -> Callable[[], dict[str, Any]]:
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service. ``settings`` (default :func:`get_settings`) also overrides the dependency."""
-    from api import (
-        routes_formations,
-        routes_jobs,
-        routes_meta,
-        routes_transform,
-        routes_validate,
-    )
+    from api.service.routes import formations as routes_formations
+    from api.service.routes import jobs as routes_jobs
+    from api.service.routes import meta as routes_meta
+    from api.service.routes import transform as routes_transform
+    from api.service.routes import validate as routes_validate
 
     settings = settings or get_settings()
 
