@@ -3,7 +3,7 @@
 Bad input raises :class:`InvalidInputError` (naming the offending field); an infeasible instance
 is normally an *answer* (a plan result with a status), but the pieces that cannot return a plan
 (goal construction, a solver that crashes) raise :class:`InfeasibleError` or :class:`SolverError`.
-The service maps these classes to HTTP codes in exactly one table (``api/errors.py``).
+The service maps these classes to HTTP codes in exactly one table (``api/pipeline/errors.py``).
 """
 
 from __future__ import annotations

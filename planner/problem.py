@@ -10,7 +10,7 @@ import math
 import sys
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,6 +18,12 @@ from planner._types import FloatArray
 from planner.bounds import makespan_lower_bound
 from planner.errors import InvalidInputError
 from planner.validation import as_points, check_separation, positive
+
+if TYPE_CHECKING:
+    from planner.macroscopic import MacroscopicPath
+
+#: How far (m) a pattern's path may end from the starts or goals it was built for (round-off).
+PATTERN_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -71,18 +77,28 @@ class Obstacle:
 
 @dataclass(frozen=True)
 class Problem:
-    """Move robot i from ``starts[i]`` to ``goals[i]`` (both (N, 2)) without collision."""
+    """Move robot i from ``starts[i]`` to ``goals[i]`` (both (N, 2)) without collision.
+
+    ``pattern`` is method 1's own path from the starts to the goals (robot i on slot i), when the
+    request gave one; the ``formation`` planner follows it, the others ignore it.
+    """
 
     starts: FloatArray
     goals: FloatArray
     robot: RobotLimits
     obstacles: tuple[Obstacle, ...] = ()
+    pattern: MacroscopicPath | None = None
 
     @staticmethod
     def build(
-        starts: Any, goals: Any, robot: RobotLimits, obstacles: tuple[Obstacle, ...] = ()
+        starts: Any,
+        goals: Any,
+        robot: RobotLimits,
+        obstacles: tuple[Obstacle, ...] = (),
+        pattern: MacroscopicPath | None = None,
     ) -> Problem:
-        """Validate and freeze: finite (N, 2) arrays, equal N, both sets at least 2R apart."""
+        """Validate and freeze: finite (N, 2) arrays, equal N, both sets at least 2R apart, and
+        ``pattern`` (if any) running from the starts to the goals."""
         s = as_points(starts, "start")
         g = as_points(goals, "target")
         if s.shape != g.shape:
@@ -97,13 +113,31 @@ class Problem:
                 "max_speed and max_accel are too small for these distances: the shortest "
                 "travel time overflows",
             )
+        if pattern is not None:
+            _check_pattern(pattern, s, g)
         s.setflags(write=False)
         g.setflags(write=False)
-        return Problem(starts=s, goals=g, robot=robot, obstacles=tuple(obstacles))
+        return Problem(s, g, robot, tuple(obstacles), pattern)
 
     @property
     def n(self) -> int:
         return int(self.starts.shape[0])
+
+
+def _check_pattern(pattern: MacroscopicPath, starts: FloatArray, goals: FloatArray) -> None:
+    if pattern.n != starts.shape[0]:
+        raise InvalidInputError(
+            "pattern", f"method 1's path has {pattern.n} slots for {starts.shape[0]} robots"
+        )
+    for name, points, state in (
+        ("starts", starts, pattern.keyframes[0]),
+        ("goals", goals, pattern.keyframes[-1]),
+    ):
+        error = float(np.linalg.norm(pattern.positions(state) - points, axis=1).max())
+        if error > PATTERN_TOL * max(1.0, float(np.abs(points).max())):
+            raise InvalidInputError(
+                "pattern", f"method 1's path misses the {name} by {error:.3g} m (robot i, slot i)"
+            )
 
 
 @dataclass(frozen=True)

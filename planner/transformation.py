@@ -7,10 +7,9 @@ the CLI, the client and the batch jobs all call :func:`resolve_goals` and
 
 from __future__ import annotations
 
-import logging
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -20,17 +19,14 @@ from planner._types import FloatArray
 from planner.assignment import assign_goals
 from planner.bounds import makespan_lower_bound, path_length_lower_bound
 from planner.cases import Case, classify
-from planner.certificate import certify
 from planner.errors import InvalidInputError
 from planner.formation import Formation
 from planner.macroscopic import Angle, MacroscopicPath, macroscopic_transform
 from planner.mobius import MapName, MobiusMap, mobius_goals
-from planner.problem import Obstacle, Plan, PlanResult, Problem, RobotLimits, SolverInfo, Status
+from planner.problem import Obstacle, PlanResult, Problem, RobotLimits
 from planner.trajectory import PlanOptions, plan_trajectory
 from planner.transforms import rotate, rotate_about_robot, translate
 from planner.validation import as_points, check_separation
-
-log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -204,53 +200,16 @@ def _metrics(problem: Problem, result: PlanResult) -> dict[str, float]:
     return m
 
 
-def _retimed(problem: Problem, result: PlanResult) -> PlanResult:
-    """Method 1's plan with its segments shortened (same waypoints), if that certifies."""
-    from planner.trajectory.retime import retime
-
-    assert result.plan is not None
-    plan = retime(result.plan, problem.robot)
-    cert = certify(problem, plan)
-    if not cert.ok or plan.makespan >= result.plan.makespan:
-        return result
-    solver = replace(result.solver, method=f"{result.solver.method}+retime")
-    return replace(result, plan=plan, certificate=cert, solver=solver)
-
-
 def plan_transformation(req: TransformationRequest) -> TransformationResult:
-    """Goals and a certified plan. Bad input raises; an infeasible plan is a status."""
-    from planner.trajectory.pattern import time_pattern_path
+    """Goals and a certified plan. Bad input raises; an infeasible plan is a status.
 
+    Method 1's path travels with the problem (``Problem.pattern``), so the registry's
+    ``formation`` planner can follow it and ``auto`` falls back to the others if it fails."""
     started = time.monotonic()
     goals = resolve_goals(req, started + req.time_limit_s)
-    problem = Problem.build(req.start, goals.goals, req.robot, req.obstacles)
-    if goals.case is Case.IDENTITY:
-        plan = Plan(np.array([0.0, 1e-3]), np.stack([problem.starts, problem.starts]))
-        done = PlanResult(
-            Status.OK, plan, SolverInfo("identity"), certificate=certify(problem, plan)
-        )
-        return TransformationResult(goals, done, _metrics(problem, done), problem)
+    problem = Problem.build(req.start, goals.goals, req.robot, req.obstacles, goals.pattern_path)
     options = PlanOptions(
         time_limit_s=req.time_limit_s, deadline=started + req.time_limit_s, refine=req.refine
     )
-    result: PlanResult | None = None
-    if goals.pattern_path is not None and req.method in ("auto", "formation") and not req.obstacles:
-        result = time_pattern_path(goals.pattern_path, problem)
-        if req.refine and result.status is Status.OK:
-            result = _retimed(problem, result)
-        if result.status is not Status.OK and req.method == "auto":
-            log.info(
-                "pattern path not certified (%s); trying the trajectory planners", result.reason
-            )
-            fallback = plan_trajectory(problem, "auto", options)
-            attempts = (("formation", result.status.value),) + fallback.solver.attempts
-            result = replace(fallback, solver=replace(fallback.solver, attempts=attempts))
-    elif req.method == "formation":
-        raise InvalidInputError(
-            "planner.method",
-            "'formation' follows method 1's own path: it needs a macroscopic target, "
-            "the keep assignment and no obstacles",
-        )
-    if result is None:
-        result = plan_trajectory(problem, req.method, options)
+    result = plan_trajectory(problem, req.method, options)
     return TransformationResult(goals, result, _metrics(problem, result), problem)

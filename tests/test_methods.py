@@ -92,6 +92,29 @@ def test_bad_shaping_radii():
         macroscopic_transform(Formation(4, radius=1.0), (-1.0, 0.0), robot_radius=R)
 
 
+def test_method_one_path_travels_with_the_problem_to_the_formation_planner():
+    from planner.problem import Problem, RobotLimits, Status
+    from planner.trajectory import plan_trajectory
+
+    robot = RobotLimits(R, 1.0, 2.0)
+    f = Formation(6, radius=1.0)
+    moving = macroscopic_transform(f, (1.5, 0.0), robot_radius=R)
+    problem = Problem.build(f.positions(), moving.goals, robot, pattern=moving.path)
+    result = plan_trajectory(problem, "auto")
+    assert result.status is Status.OK and result.solver.method == "formation"
+    assert result.plan is not None and result.plan.times.shape[0] > 2
+    # A path along which nothing moves is the identity's case; formation named still answers.
+    still = macroscopic_transform(
+        f, f.shaping_radii, robot_radius=R, rotation=0.0, corrective_rotation=None
+    )
+    problem = Problem.build(f.positions(), still.goals, robot, pattern=still.path)
+    assert classify(problem.starts, problem.goals) is Case.IDENTITY
+    assert plan_trajectory(problem, "auto").solver.method == "identity"
+    named = plan_trajectory(problem, "formation")
+    assert named.status is Status.OK and named.certificate.ok
+    assert named.solver.method == "formation" and named.plan.times.shape == (2,)
+
+
 def test_table_one_reproduces_at_least_15_of_16_cells():
     cells = table_one(robot_radius=0.075, radius=1.0)
     assert len(cells) == 16

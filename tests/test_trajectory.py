@@ -63,7 +63,98 @@ def check_ok(problem: Problem, method: str) -> Plan:
 def test_registry_order() -> None:
     load_planners()
     methods = available_methods()
-    assert methods[:5] == ["straight", "lanes", "timing", "scp", "nlp"]
+    assert methods == ["identity", "formation", "straight", "lanes", "timing", "scp", "nlp"]
+
+
+def still_problem() -> Problem:
+    """Four robots whose goals are their starts: only the identity's case."""
+    s = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]
+    return Problem.build(s, s, problems.ROBOT)
+
+
+def pattern_problem() -> Problem:
+    """A hexagon deflated onto a line by method 1, its own path attached (``formation``)."""
+    from planner.formation import Formation
+    from planner.macroscopic import macroscopic_transform
+
+    f = Formation(6, radius=1.0)
+    res = macroscopic_transform(f, (1.5, 0.0), robot_radius=problems.ROBOT.radius)
+    return Problem.build(f.positions(), res.goals, problems.ROBOT, pattern=res.path)
+
+
+#: A problem every planner applies to, by name (the identity and formation need their own).
+APPLIES = {"identity": still_problem, "formation": pattern_problem}
+
+
+def test_identity_plans_two_rows_that_certify() -> None:
+    problem = still_problem()
+    result = plan_trajectory(problem, "auto")
+    assert result.status is Status.OK and result.certificate.ok
+    assert result.solver.method == "identity"
+    assert result.solver.attempts == (("identity", "ok"),)
+    assert result.plan is not None and result.plan.times.shape == (2,)
+    independent_check(problem, result.plan)
+
+
+def test_auto_follows_the_pattern_path_first() -> None:
+    problem = pattern_problem()
+    result = plan_trajectory(problem, "auto")
+    assert result.status is Status.OK, result.reason
+    assert result.solver.method == "formation"
+    assert result.solver.attempts == (("formation", "ok"),)
+    assert result.plan is not None
+    independent_check(problem, result.plan)
+    refined = plan_trajectory(problem, "auto", PlanOptions(refine=True))
+    assert refined.solver.method == "formation+retime"
+    assert refined.certificate.ok
+    assert refined.plan.makespan < result.plan.makespan  # type: ignore[union-attr]
+
+
+def test_auto_skips_the_planners_that_do_not_apply() -> None:
+    result = plan_trajectory(problems.cross4(), "auto", PlanOptions(time_limit_s=30.0))
+    assert result.status is Status.OK, result.reason
+    tried = [name for name, _ in result.solver.attempts]
+    assert "identity" not in tried and "formation" not in tried
+    assert tried[0] == "straight"
+
+
+@pytest.mark.parametrize(
+    ("method", "problem", "words"),
+    [
+        ("identity", problems.cross4, "robot 0 moves"),
+        ("formation", problems.cross4, "macroscopic target"),
+    ],
+)
+def test_naming_a_planner_that_does_not_apply_is_bad_input(method, problem, words) -> None:
+    from planner.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError) as exc:
+        plan_trajectory(problem(), method)
+    assert exc.value.field == "planner.method"
+    assert words in exc.value.reason
+
+
+def test_formation_does_not_apply_with_obstacles() -> None:
+    from planner.errors import InvalidInputError
+
+    p = pattern_problem()
+    walled = Problem.build(
+        p.starts, p.goals, p.robot, (problems.rectangle(5.0, 5.0, 6.0, 6.0),), p.pattern
+    )
+    with pytest.raises(InvalidInputError, match="obstacles"):
+        plan_trajectory(walled, "formation")
+    result = plan_trajectory(walled, "auto", PlanOptions(time_limit_s=30.0))
+    assert result.status is Status.OK, result.reason
+    assert "formation" not in [name for name, _ in result.solver.attempts]
+
+
+def test_a_pattern_that_misses_the_goals_is_bad_input() -> None:
+    from planner.errors import InvalidInputError
+
+    p = pattern_problem()
+    with pytest.raises(InvalidInputError) as exc:
+        Problem.build(p.starts, p.goals + 0.5, p.robot, pattern=p.pattern)
+    assert exc.value.field == "pattern" and "goals" in exc.value.reason
 
 
 SMALL = {
@@ -113,12 +204,49 @@ def test_infeasible_instances_return_a_status(method: str, case: str) -> None:
     assert result.reason and ("obstacle" in result.reason or "passage" in result.reason)
 
 
-@pytest.mark.parametrize("method", ["scp", "nlp", "timing", "lanes"])
+@pytest.mark.parametrize(
+    "method", ["identity", "formation", "straight", "lanes", "timing", "scp", "nlp", "auto"]
+)
 def test_expired_deadline_is_time_limit(method: str) -> None:
+    """Every planner of test_registry_order, and auto, answers TIME_LIMIT past its deadline."""
+    problem = APPLIES.get(method, lambda: problems.antipodal(8))()
     options = PlanOptions(time_limit_s=1.0, deadline=time.monotonic() - 1.0)
-    result = plan_trajectory(problems.antipodal(8), method, options)
+    result = plan_trajectory(problem, method, options)
     assert result.status is Status.TIME_LIMIT
     assert result.reason and "time limit" in result.reason
+    assert result.plan is None
+
+
+@pytest.mark.parametrize(
+    ("raised", "status"),
+    [
+        ("time_limit", Status.TIME_LIMIT),
+        ("solver", Status.SOLVER_ERROR),
+        ("infeasible", Status.INFEASIBLE),
+    ],
+)
+def test_a_planner_that_raises_gets_a_status(monkeypatch, raised: str, status: Status) -> None:
+    from planner.errors import InfeasibleError, SolverError, TimeLimitError
+    from planner.trajectory import PLANNERS
+    from planner.trajectory.base import PlannerEntry
+
+    errors = {
+        "time_limit": TimeLimitError("ran out while thinking; raise planner.time_limit_s"),
+        "solver": SolverError("osqp", "primal infeasible"),
+        "infeasible": InfeasibleError("target", "no way through"),
+    }
+
+    def stuck(problem: Problem, options: PlanOptions):
+        raise errors[raised]
+
+    load_planners()
+    monkeypatch.setitem(PLANNERS, "stuck", PlannerEntry("stuck", stuck, 99, "raises"))
+    result = plan_trajectory(problems.head_on_swap(), "stuck")
+    assert result.status is status
+    assert result.solver.method == "stuck"
+    assert result.reason == str(errors[raised])
+    if raised == "solver":
+        assert result.solver.solver_status == "primal infeasible"
 
 
 def test_lanes_certifies_tunnel() -> None:

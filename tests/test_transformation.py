@@ -10,7 +10,7 @@ import pytest
 
 from api.contract.convert import parse_request, request_from_schema
 from planner.cases import Case
-from planner.problem import Status
+from planner.problem import PlanResult, SolverInfo, Status
 from planner.transformation import plan_transformation
 from tests import requests as rq
 
@@ -52,6 +52,8 @@ def test_every_target_kind_gets_a_certified_plan(req):
 def test_method_one_moves_the_pattern_as_a_whole():
     out = plan(rq.MACRO_DEFLATE)
     assert out.result.solver.method == "formation"
+    assert out.result.solver.attempts == (("formation", "ok"),)
+    assert out.problem.pattern is not None
     assert out.goals.case is Case.GEOMETRIC_ALL
     # Every waypoint is the model (s_x cos(phi + i theta), s_y sin(phi + i theta)) for some
     # (phi, s_x, s_y): x and y are exact combinations of cos(i theta), sin(i theta) with
@@ -86,6 +88,45 @@ def test_identity_is_case_zero_and_a_trivial_plan():
     out = plan(rq.request(rq.polygon(4), {"elementary": {"rotate_deg": 0.0}}))
     assert out.goals.case is Case.IDENTITY
     assert out.result.status is Status.OK
+    assert out.result.solver.method == "identity"
+    assert out.result.certificate.ok
+    assert out.result.plan.times.shape == (2,)
+    np.testing.assert_allclose(out.result.plan.positions[-1], out.goals.goals, atol=1e-9)
+
+
+def test_formation_named_for_a_points_target_is_bad_input():
+    from planner.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError) as exc:
+        plan({**rq.EXPLICIT, "planner": {"method": "formation"}})
+    assert exc.value.field == "planner.method"
+    assert "macroscopic target" in exc.value.reason
+
+
+def test_method_one_falls_back_to_the_trajectory_planners(monkeypatch):
+    from planner.trajectory import pattern
+
+    def unsafe(path, problem, options=None):
+        return PlanResult(Status.NOT_CERTIFIED, None, SolverInfo("formation"), reason="unsafe")
+
+    monkeypatch.setattr(pattern, "time_pattern_path", unsafe)
+    out = plan(rq.MACRO_DEFLATE)
+    assert out.result.status is Status.OK, out.result.reason
+    assert out.result.solver.method != "formation"
+    assert out.result.solver.attempts[0] == ("formation", "not_certified")
+    assert out.result.solver.attempts[-1] == (out.result.solver.method, "ok")
+    with_method = plan({**rq.MACRO_DEFLATE, "planner": {"method": "formation"}})
+    assert with_method.result.status is Status.NOT_CERTIFIED
+
+
+@pytest.mark.parametrize("method", ["auto", "formation", "straight"])
+def test_method_one_past_its_deadline_is_time_limit(method):
+    from dataclasses import replace
+
+    req = request_from_schema(parse_request({**rq.MACRO_DEFLATE, "planner": {"method": method}}))
+    out = plan_transformation(replace(req, time_limit_s=1e-9))
+    assert out.result.status is Status.TIME_LIMIT
+    assert "time limit" in (out.result.reason or "")
 
 
 def test_the_contract_accepts_every_registered_planner_by_name():
@@ -96,7 +137,8 @@ def test_the_contract_accepts_every_registered_planner_by_name():
 
     load_planners()
     allowed = set(get_args(PlannerSpec.model_fields["method"].annotation))
-    assert set(available_methods()) | {"auto", "formation"} == allowed
+    # Fails until api/contract/schemas.py lists "identity" in PlannerSpec.method.
+    assert set(available_methods()) | {"auto"} == allowed
 
 
 @pytest.mark.parametrize("method", ["straight", "lanes", "timing", "scp"])
@@ -145,9 +187,9 @@ def test_goal_making_honours_the_time_limit_with_a_status():
         )
     assert "planner.time_limit_s" in str(exc.value)
     # through the whole pipeline it is an answer, not an error
-    from api.pipeline.run import run_request
+    from api.pipeline.run import plan
 
     req = rq.request(rq.polygon(400, 15.0), {"macroscopic": {"shaping_radii": ["auto", 0.0]}})
     req["planner"] = {"time_limit_s": 0.001}
-    out = run_request(req)
-    assert out["status"] == "time_limit" and "s_x" in out["reason"]
+    out = plan(parse_request(req))
+    assert out.status == "time_limit" and out.reason is not None and "s_x" in out.reason

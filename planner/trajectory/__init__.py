@@ -14,6 +14,8 @@ from planner.trajectory.base import (
 
 #: Planner modules, imported on first use so that importing ``planner`` stays cheap.
 PLANNER_MODULES = (
+    "planner.trajectory.identity",
+    "planner.trajectory.pattern",
     "planner.trajectory.straight",
     "planner.trajectory.timing",
     "planner.trajectory.lanes",

@@ -1,5 +1,6 @@
-"""Small pieces shared by the lanes, timing, SCP and NLP planners: result builders, the
-infeasibility pre-check, straight-line pair pruning and exact pair checks on a common time grid."""
+"""Small pieces shared by the planners: result builders, the infeasibility pre-check, the
+one-segment plan of a swarm that (hardly) moves, straight-line pair pruning and exact pair checks
+on a common time grid."""
 
 from __future__ import annotations
 
@@ -44,6 +45,19 @@ def out_of_time(options: PlanOptions, method: str, started: float, what: str) ->
         "raise planner.time_limit_s or try another method",
         started,
     )
+
+
+def single_segment(problem: Problem) -> Plan:
+    """Starts to goals in one straight segment, no shorter than 1 ms and slow enough that speed
+    and acceleration (rest before and after) stay within the limits; times (2,), positions
+    (2, N, 2). Safe only when the robots hardly move (the identity); the certificate decides."""
+    longest = float(np.linalg.norm(problem.goals - problem.starts, axis=1).max())
+    lim = problem.robot
+    # One segment of length d over T: speed d / T, acceleration 2 d / T**2 at both ends.
+    duration = max(
+        1e-3, 1.01 * longest / lim.max_speed, 1.01 * np.sqrt(2.0 * longest / lim.max_accel)
+    )
+    return Plan(np.array([0.0, duration]), np.stack([problem.starts, problem.goals]))
 
 
 def finished(

@@ -1,7 +1,10 @@
 """The narrow interface every trajectory planner implements, and the registry behind ``auto``.
 
-A planner is a function ``(Problem, PlanOptions) -> PlanResult``. It may return a plan that is not
-safe; :func:`plan_trajectory` certifies every plan, so no planner can mark its own work ``ok``.
+A planner is a function ``(Problem, PlanOptions) -> PlanResult``, registered with a cost rank and,
+if it only suits some problems (the identity, method 1's own path), a ``why_not`` that says why
+it does not apply to a problem. It may return a plan that is not safe; :func:`plan_trajectory`
+certifies every plan, so no planner can mark its own work ``ok``. A planner watches
+``PlanOptions.remaining()`` and stops with a TIME_LIMIT result or :class:`TimeLimitError`.
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from planner.certificate import certify
-from planner.errors import PlannerError, SolverError
+from planner.errors import InvalidInputError, PlannerError, SolverError, TimeLimitError
 from planner.problem import PlanResult, Problem, SolverInfo, Status
 
 log = logging.getLogger(__name__)
@@ -40,6 +43,12 @@ class PlanOptions:
 
 
 PlannerFn = Callable[[Problem, PlanOptions], PlanResult]
+#: None if the planner applies to the problem, else why not, in words a user can act on.
+WhyNotFn = Callable[[Problem], str | None]
+
+
+def applies_always(problem: Problem) -> str | None:
+    return None
 
 
 @dataclass(frozen=True)
@@ -48,16 +57,20 @@ class PlannerEntry:
     fn: PlannerFn
     cost_rank: int  # auto tries lower ranks first
     description: str
+    why_not: WhyNotFn = applies_always
 
 
 PLANNERS: dict[str, PlannerEntry] = {}
 
 
-def register(name: str, cost_rank: int, description: str) -> Callable[[PlannerFn], PlannerFn]:
-    """Decorator adding a planner to the registry under ``name``."""
+def register(
+    name: str, cost_rank: int, description: str, why_not: WhyNotFn = applies_always
+) -> Callable[[PlannerFn], PlannerFn]:
+    """Decorator adding a planner to the registry under ``name``; ``auto`` skips it where
+    ``why_not(problem)`` gives a reason, and naming it there raises InvalidInputError."""
 
     def wrap(fn: PlannerFn) -> PlannerFn:
-        PLANNERS[name] = PlannerEntry(name, fn, cost_rank, description)
+        PLANNERS[name] = PlannerEntry(name, fn, cost_rank, description, why_not)
         return fn
 
     return wrap
@@ -67,6 +80,13 @@ def _run_one(entry: PlannerEntry, problem: Problem, options: PlanOptions) -> Pla
     start = time.perf_counter()
     try:
         result = entry.fn(problem, options)
+    except TimeLimitError as exc:
+        return PlanResult(
+            Status.TIME_LIMIT,
+            None,
+            SolverInfo(entry.name, solve_time_s=time.perf_counter() - start),
+            reason=str(exc) or f"time limit of {options.time_limit_s:g} s ran out",
+        )
     except SolverError as exc:
         return PlanResult(
             Status.SOLVER_ERROR,
@@ -99,7 +119,8 @@ def _run_one(entry: PlannerEntry, problem: Problem, options: PlanOptions) -> Pla
 
 
 def available_methods() -> list[str]:
-    """Planner names in the order ``auto`` tries them."""
+    """Every planner name, in the order ``auto`` tries them (skipping those whose ``why_not``
+    objects to the problem)."""
     return [e.name for e in sorted(PLANNERS.values(), key=lambda e: e.cost_rank)]
 
 
@@ -117,24 +138,28 @@ def plan_trajectory(
 
 
 def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> PlanResult:
-    """Plan and certify. ``method`` is a registered planner name or ``auto`` (cheapest first,
-    first certified plan wins). Never raises for an infeasible instance: the status says so."""
+    """Plan and certify. ``method`` is a registered planner name or ``auto`` (the planners that
+    apply, cheapest first; the first certified plan wins). Naming a planner that does not apply
+    raises InvalidInputError; an infeasible instance never raises: the status says so."""
     from planner.trajectory import load_planners
 
     load_planners()
     opts = (options or PlanOptions()).with_deadline()
     if method != "auto":
         if method not in PLANNERS:
-            from planner.errors import InvalidInputError
-
             raise InvalidInputError(
                 "planner.method",
                 f"unknown planner {method!r}; choose auto or one of {available_methods()}",
             )
+        why_not = PLANNERS[method].why_not(problem)
+        if why_not is not None:
+            raise InvalidInputError("planner.method", why_not)
         return _run_one(PLANNERS[method], problem, opts)
     attempts: list[tuple[str, str]] = []
     last: PlanResult | None = None
     for name in available_methods():
+        if PLANNERS[name].why_not(problem) is not None:
+            continue
         if opts.remaining() <= 0:
             break
         result = _run_one(PLANNERS[name], problem, opts)

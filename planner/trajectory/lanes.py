@@ -37,6 +37,7 @@ from scipy.spatial import cKDTree
 
 from planner._types import FloatArray
 from planner.bounds import makespan_lower_bound, rest_to_rest_time
+from planner.errors import TimeLimitError
 from planner.geometry import closest_approach, point_segment_distance, segment_polygon_distance
 from planner.problem import Plan, PlanResult, Problem, Status
 from planner.trajectory._checks import points_polygon_distance
@@ -367,14 +368,14 @@ def plan_lanes(
     options: PlanOptions,
 ) -> tuple[list[Lane | None], int | None]:
     """A lane per robot for ``order``; (lanes, None) or (partial lanes, robot without a lane).
-    Raises TimeoutError at the deadline."""
+    Raises TimeLimitError at the deadline."""
     n = problem.n
     s, g = problem.starts, problem.goals
     lanes: list[Lane | None] = [None] * n
     r = problem.robot.radius
     for rank, j in enumerate(order):
         if options.remaining() <= 0:
-            raise TimeoutError
+            raise TimeLimitError
         blocked = np.vstack([g[order[:rank]], s[order[rank + 1 :]]]).reshape(-1, 2)
         ends = np.stack([s[j], g[j]])
         if blocked.size and not _segments_clear(ends, ends, blocked, rho, problem, clearance).all():
@@ -510,7 +511,7 @@ def _rest_ok(others: FloatArray, point: FloatArray, sep: float) -> bool:
 
 
 @register(
-    METHOD, cost_rank=5, description="prioritised lanes around obstacles, robots wait in turn"
+    METHOD, cost_rank=30, description="prioritised lanes around obstacles, robots wait in turn"
 )
 def plan_lanes_method(problem: Problem, options: PlanOptions) -> PlanResult:
     """Plan by prioritised lanes; see the module docstring."""
@@ -552,7 +553,7 @@ def plan_lanes_method(problem: Problem, options: PlanOptions) -> PlanResult:
                 dt,
                 options,
             )
-        except TimeoutError as exc:
+        except TimeLimitError as exc:
             if best is not None:
                 break
             return out_of_time(options, METHOD, started, str(exc))
@@ -590,14 +591,14 @@ def _plan_order(
     options: PlanOptions,
 ) -> tuple[FloatArray, FloatArray, list[Lane]] | str:
     """Lanes and delays for ``order`` (moving a robot without a lane up to twice one place
-    earlier): (delays, positions, lanes), or the reason there are none. Raises TimeoutError."""
+    earlier): (delays, positions, lanes), or the reason there are none. Raises TimeLimitError."""
     stuck: int | None = None
     lanes: list[Lane | None] = []
     for _attempt in range(3):
         try:
             lanes, stuck = plan_lanes(problem, order, rho, clearance, v, a, dt, options)
-        except TimeoutError:
-            raise TimeoutError("finding lanes") from None
+        except TimeLimitError:
+            raise TimeLimitError("finding lanes") from None
         if stuck is None:
             break
         rank = order.index(stuck)
@@ -612,7 +613,7 @@ def _plan_order(
     full = [ln for ln in lanes if ln is not None]
     out = schedule(problem, order, full, dt, sep, v, a, options)
     if out is None:
-        raise TimeoutError("choosing waiting times")
+        raise TimeLimitError("choosing waiting times")
     if isinstance(out, str):
         return out
     return out[0], out[1], full

@@ -110,7 +110,7 @@ def _solve_ipopt(
         raise SolverError("ipopt", status, f"IPOPT stopped with status {status!r}") from None
 
 
-@register(METHOD, cost_rank=30, description="minimum-time NLP (CasADi/IPOPT), refined by SCP lines")
+@register(METHOD, cost_rank=60, description="minimum-time NLP (CasADi/IPOPT), refined by SCP lines")
 def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
     """See the module docstring."""
     started = time.perf_counter()

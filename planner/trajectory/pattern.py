@@ -1,9 +1,13 @@
-"""Timing of method 1's own path: the pattern moves as a whole through ``(phi, s_x, s_y)``.
+"""The ``formation`` planner: method 1's own path, the pattern moving as a whole through
+``(phi, s_x, s_y)``.
 
 Each phase of a :class:`~planner.macroscopic.MacroscopicPath` is run rest to rest under a
 trapezoidal law in its parameter ``u``, with the rate and acceleration of ``u`` chosen from the
 largest robot speed factor ``|dp/du|`` and curvature ``|d2p/du2|`` so that every robot keeps its
-limits; the certificate has the last word and the law is slowed if it objects.
+limits; the certificate has the last word and the law is slowed if it objects. The path comes
+with the problem (``Problem.pattern``, set for a macroscopic target with the keep assignment) and
+ignores obstacles, so the planner applies only to such problems without obstacles. Refinement
+retimes its waypoints (:func:`planner.trajectory.refine.retime_result`).
 """
 
 from __future__ import annotations
@@ -13,9 +17,14 @@ import time
 import numpy as np
 
 from planner.certificate import certify
+from planner.errors import InvalidInputError
 from planner.macroscopic import MacroscopicPath
 from planner.problem import Plan, PlanResult, Problem, SolverInfo, Status
+from planner.trajectory._common import finished, out_of_time, single_segment
+from planner.trajectory.base import PlanOptions, register
 from planner.trajectory.profile import trapezoid_samples
+
+METHOD = "formation"
 
 SAMPLES_PER_PHASE = 64
 SAFETY = 0.9
@@ -41,14 +50,22 @@ def _time_phase(
     return t, path.sample_phase(phase, s)
 
 
-def time_pattern_path(path: MacroscopicPath, problem: Problem, attempts: int = 6) -> PlanResult:
-    """A certified plan that follows ``path`` exactly at its waypoints, or why there is none."""
+def time_pattern_path(
+    path: MacroscopicPath,
+    problem: Problem,
+    options: PlanOptions | None = None,
+    attempts: int = 6,
+) -> PlanResult:
+    """A certified plan that follows ``path`` exactly at its waypoints, or why there is none;
+    TIME_LIMIT once ``options.remaining()`` runs out (no deadline without ``options``)."""
     start = time.perf_counter()
     lim = problem.robot
     slow = 1.0
     cert = None
     plan = None
     for attempt in range(1, attempts + 1):
+        if options is not None and options.remaining() <= 0:
+            return out_of_time(options, METHOD, start, "timing method 1's path")
         times_parts: list[np.ndarray] = []
         pos_parts: list[np.ndarray] = []
         t0 = 0.0
@@ -62,9 +79,8 @@ def time_pattern_path(path: MacroscopicPath, problem: Problem, attempts: int = 6
             pos_parts.append(p[skip:])
             t0 += float(t[-1])
         if not times_parts:
-            return PlanResult(
-                Status.INFEASIBLE, None, SolverInfo("formation"), reason="nothing moves"
-            )
+            # Nothing moves along the path: staying put follows it.
+            return finished(single_segment(problem), METHOD, start, attempt)
         positions = np.concatenate(pos_parts)
         positions[0] = problem.starts
         positions[-1] = problem.goals
@@ -74,7 +90,7 @@ def time_pattern_path(path: MacroscopicPath, problem: Problem, attempts: int = 6
             return PlanResult(
                 Status.OK,
                 plan,
-                SolverInfo("formation", attempt, time.perf_counter() - start),
+                SolverInfo(METHOD, attempt, time.perf_counter() - start),
                 certificate=cert,
             )
         if not any("speed" in v or "acceleration" in v for v in cert.violations):
@@ -84,7 +100,35 @@ def time_pattern_path(path: MacroscopicPath, problem: Problem, attempts: int = 6
     return PlanResult(
         Status.NOT_CERTIFIED,
         plan,
-        SolverInfo("formation", attempts, time.perf_counter() - start),
+        SolverInfo(METHOD, attempts, time.perf_counter() - start),
         reason="the pattern's own path is not safe: " + "; ".join(cert.violations),
         certificate=cert,
     )
+
+
+def why_not_formation(problem: Problem) -> str | None:
+    """None if the problem carries method 1's path and no obstacles, else why not."""
+    if problem.pattern is None:
+        return (
+            "'formation' follows method 1's own path: it needs a macroscopic target, "
+            "the keep assignment and no obstacles"
+        )
+    if problem.obstacles:
+        return (
+            "'formation' follows method 1's own path, which ignores obstacles: remove the "
+            "obstacles or choose auto or a planner that avoids them"
+        )
+    return None
+
+
+@register(
+    METHOD,
+    cost_rank=10,
+    description="method 1's own path: the pattern moves as a whole",
+    why_not=why_not_formation,
+)
+def plan_formation(problem: Problem, options: PlanOptions) -> PlanResult:
+    """Time ``problem.pattern``; see the module docstring."""
+    if problem.pattern is None:
+        raise InvalidInputError("planner.method", why_not_formation(problem) or "")
+    return time_pattern_path(problem.pattern, problem, options)

@@ -4,6 +4,9 @@ The cheap planners (lanes, timing) stop at corners and wait; SCP started from th
 on a uniform time grid, keeps the same homotopy (who passes whom, which side of each wall) and
 searches the horizon down to what the limits allow. The certificate judges the result and the
 shorter certified plan wins; the original is kept if refinement fails or runs out of time.
+
+Method 1's own path (``formation``) is the answer itself, so its waypoints stay: only its segment
+durations are shortened (:mod:`planner.trajectory.retime`), which keeps every separation.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ log = logging.getLogger(__name__)
 STEPS = 32
 #: Planners whose plans are already optimised over time; refining them adds nothing.
 OPTIMISED = frozenset({"scp", "nlp", "identity"})
+#: Planners whose waypoints are the answer: refining them only retimes them.
+RETIMED = frozenset({"formation"})
 
 
 def resample(plan: Plan, steps: int) -> FloatArray:
@@ -43,6 +48,8 @@ def refine_plan(problem: Problem, result: PlanResult, options: PlanOptions) -> P
         return result
     if result.solver.method in OPTIMISED or options.remaining() <= 0:
         return result
+    if result.solver.method in RETIMED:
+        return retime_result(problem, result, options)
     x0 = resample(result.plan, STEPS)
     refined = run_scp(problem, options, ScpSettings(descents=4), x0, METHOD)
     attempts = result.solver.attempts + (("refine", refined.status.value),)
@@ -70,3 +77,21 @@ def refine_plan(problem: Problem, result: PlanResult, options: PlanOptions) -> P
             attempts=attempts,
         ),
     )
+
+
+def retime_result(problem: Problem, result: PlanResult, options: PlanOptions) -> PlanResult:
+    """``result`` (an ok PlanResult) with its segments shortened, same waypoints, if that
+    certifies and is shorter; the method becomes ``<method>+retime``."""
+    from planner.trajectory.retime import retime
+
+    if result.plan is None:
+        return result
+    plan = retime(result.plan, problem.robot, deadline=options.deadline)
+    cert = certify(problem, plan)
+    better = cert.ok and plan.makespan < result.plan.makespan
+    attempts = result.solver.attempts + (("retime", "ok" if cert.ok else "not_certified"),)
+    log.debug("retime %s: certified %s", result.solver.method, cert.ok)
+    if not better:
+        return replace(result, solver=replace(result.solver, attempts=attempts))
+    solver = replace(result.solver, method=f"{result.solver.method}+retime", attempts=attempts)
+    return replace(result, plan=plan, certificate=cert, solver=solver)

@@ -4,10 +4,13 @@ Every robot keeps its waypoint sequence and all robots share the new times, so t
 on each segment is the same straight interpolation as before: every pair's closest approach and
 every obstacle clearance are exactly unchanged. Only the speeds and accelerations change, and
 each segment is shortened (by bisection, in forward and backward sweeps) as far as the limits of
-MODEL.md section 6 allow at its own and its neighbours' waypoints.
+MODEL.md section 6 allow at its own and its neighbours' waypoints. Every step keeps the plan
+within the limits, so stopping at a deadline leaves a valid (if less shortened) plan.
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
@@ -34,11 +37,18 @@ def _within_limits(dp: FloatArray, dt: FloatArray, k: int, lim: RobotLimits) -> 
     return True
 
 
-def retime(plan: Plan, limits: RobotLimits, sweeps: int = 20, bisections: int = 24) -> Plan:
+def retime(
+    plan: Plan,
+    limits: RobotLimits,
+    sweeps: int = 20,
+    bisections: int = 24,
+    deadline: float | None = None,
+) -> Plan:
     """``plan`` with each segment as short as the limits allow; waypoints (K+1, N, 2) unchanged.
 
     The input must already be within the limits (each step only shrinks a duration while every
-    constraint it touches still holds), so the result is too.
+    constraint it touches still holds), so the result is too. Past ``deadline`` (a
+    ``time.monotonic()`` instant) it stops shortening and returns what it has.
     """
     dp = np.diff(plan.positions, axis=0)
     dt = np.diff(plan.times).astype(float)
@@ -46,6 +56,8 @@ def retime(plan: Plan, limits: RobotLimits, sweeps: int = 20, bisections: int = 
     for _ in range(sweeps):
         changed = False
         for k in order:
+            if deadline is not None and time.monotonic() > deadline:
+                return _with_durations(plan, dt)
             current = dt[k]
             lo, hi = 0.0, current
             for _ in range(bisections):
@@ -59,4 +71,8 @@ def retime(plan: Plan, limits: RobotLimits, sweeps: int = 20, bisections: int = 
             changed |= hi < current * (1.0 - 1e-6)
         if not changed:
             break
+    return _with_durations(plan, dt)
+
+
+def _with_durations(plan: Plan, dt: FloatArray) -> Plan:
     return Plan(plan.times[0] + np.concatenate([[0.0], np.cumsum(dt)]), plan.positions)

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from planner.bounds import makespan_lower_bound, path_length_lower_bound, rest_to_rest_time
 from planner.certificate import certify
-from planner.errors import SolverError
+from planner.errors import SolverError, TimeLimitError
 from planner.problem import Plan, PlanResult, Problem, Status
 from planner.trajectory._common import (
     failed,
@@ -120,7 +120,7 @@ def _attempt(
 ) -> tuple[Plan | None, NDArray[Any]]:
     """SCP iterations at one horizon (s) from ``x``; (certified plan or None, last iterate).
 
-    Stops early when the largest slack stops shrinking. Raises TimeoutError at the deadline.
+    Stops early when the largest slack stops shrinking. Raises TimeLimitError at the deadline.
     """
     k_steps = x.shape[0] - 1
     best_slack = np.inf
@@ -128,7 +128,7 @@ def _attempt(
     for _ in range(settings.iterations_per_horizon):
         left = options.remaining()
         if left <= 0:
-            raise TimeoutError
+            raise TimeLimitError
         try:
             out = solve_subproblem(problem, x, horizon, settings.qp, left)
         except SolverError as exc:
@@ -222,7 +222,7 @@ def run_scp(
             if plan is None:
                 break
             best, x_best, factor = plan, plan.positions, lower
-    except TimeoutError:
+    except TimeLimitError:
         if best is None:
             return out_of_time(
                 options,
@@ -241,7 +241,7 @@ def run_scp(
     )
 
 
-@register(METHOD, cost_rank=20, description="sequential convex programming (OSQP), horizon search")
+@register(METHOD, cost_rank=50, description="sequential convex programming (OSQP), horizon search")
 def plan_scp(problem: Problem, options: PlanOptions) -> PlanResult:
     """SCP with the default settings; see the module docstring."""
     return run_scp(problem, options, ScpSettings(), None, METHOD)

@@ -8,15 +8,18 @@ import time
 import numpy as np
 
 from planner.problem import Plan, PlanResult, Problem, SolverInfo, Status
+from planner.trajectory._common import out_of_time
 from planner.trajectory.base import PlanOptions, register
 from planner.trajectory.profile import trapezoid_samples
 
 SAMPLES = 21
 
 
-@register("straight", cost_rank=0, description="straight synchronised lines (CAPT time scaling)")
+@register("straight", cost_rank=20, description="straight synchronised lines (CAPT time scaling)")
 def plan_straight(problem: Problem, options: PlanOptions) -> PlanResult:
     start = time.perf_counter()
+    if options.remaining() <= 0:
+        return out_of_time(options, "straight", start, "timing the straight lines")
     delta = problem.goals - problem.starts
     lengths = np.linalg.norm(delta, axis=1)
     longest = float(lengths.max())

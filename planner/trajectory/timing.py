@@ -83,7 +83,7 @@ def swapping_pair(problem: Problem) -> tuple[int, int] | None:
     return None
 
 
-@register(METHOD, cost_rank=10, description="straight lines, robots wait in priority order")
+@register(METHOD, cost_rank=40, description="straight lines, robots wait in priority order")
 def plan_timing(problem: Problem, options: PlanOptions) -> PlanResult:
     """Plan by delaying robots along their straight lines; see the module docstring."""
     started = time.perf_counter()
