@@ -21,7 +21,7 @@ serve: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/mypy planner
+	$(BIN)/mypy planner api sim bench formation_client
 
 test: lint
 	$(BIN)/pytest -q

@@ -1,5 +1,5 @@
 """The service's answers to invalid, oversized and infeasible requests, through FastAPI's
-TestClient with the lifespan running (so the planning pool is real). No answer is ever a 500."""
+TestClient with the lifespan running (so the planning pool is real). Only a server bug is a 500."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from api.service.app import create_app, get_pool
+from api.service.app import create_app
+from api.service.deps import get_pool
 from api.service.settings import Settings, get_settings
 from tests.requests import INVALID, POLYGON_TO_LINE, polygon, request
 
@@ -174,8 +175,9 @@ def test_time_limit_answers_a_status(client: TestClient) -> None:
         update={"request_grace_s": 0.0}
     )
     try:
-        req = {**POLYGON_TO_LINE, "planner": {"time_limit_s": 0.001}}
-        response = client.post("/transform", json=req)
+        # Large enough that goals, planning and checks cannot all fit in a millisecond.
+        big = request(polygon(200, 20.0), {"mobius": {"map": "circle_to_line"}})
+        response = client.post("/transform", json={**big, "planner": {"time_limit_s": 0.001}})
     finally:
         app.dependency_overrides[get_settings] = lambda: SETTINGS
     assert response.status_code == 200
@@ -185,7 +187,7 @@ def test_time_limit_answers_a_status(client: TestClient) -> None:
     assert plan["reason"]
 
 
-def test_unexpected_error_is_not_a_500() -> None:
+def test_a_server_bug_is_a_500_with_a_logged_error_id(caplog: pytest.LogCaptureFixture) -> None:
     class Exploding:
         size = 1
 
@@ -194,11 +196,17 @@ def test_unexpected_error_is_not_a_500() -> None:
 
     app = create_app(SETTINGS)
     app.dependency_overrides[get_pool] = lambda: Exploding()
-    plain = TestClient(app, raise_server_exceptions=False)  # no lifespan: no pool needed
-    response = plain.post("/transform", json=POLYGON_TO_LINE)
-    assert response.status_code != 500 and 400 <= response.status_code < 500
+    # raise_server_exceptions stays on: the bug must be answered, never re-raised to the server.
+    plain = TestClient(app)  # no lifespan: no pool needed
+    with caplog.at_level("ERROR"):
+        response = plain.post("/transform", json=POLYGON_TO_LINE)
+    assert response.status_code == 500
     assert response.headers["content-type"].startswith(PROBLEM)
-    assert "RuntimeError: boom" in response.json()["detail"]
+    body = response.json()
+    assert body["error_id"] in body["detail"]
+    assert "boom" not in body["detail"]  # the client is not shown the internals...
+    logged = [r for r in caplog.records if body["error_id"] in r.getMessage()]
+    assert logged and logged[0].exc_info is not None  # ...the log has them, under the same id
 
 
 def test_unknown_path_and_method_are_problems(client: TestClient) -> None:
@@ -384,10 +392,9 @@ def test_robot_limits_whose_travel_time_overflows(client: TestClient) -> None:
     assert_problem(response, 422, "request.robot.max_speed")
 
 
-def test_a_call_caught_in_a_replaced_pool_is_run_again() -> None:
+def test_a_call_queued_behind_a_stuck_one_is_answered() -> None:
     # Was a 503 "A planning process died" (or a cancelled call) for an innocent request queued
-    # behind calls stuck past their limit: the pool replaced for them took it down as well, and
-    # its BrokenProcessPool replaced the new pool in turn (a cascade).
+    # behind calls stuck past their limit, when the pool was replaced under it.
     import asyncio
     import time
 
@@ -395,19 +402,19 @@ def test_a_call_caught_in_a_replaced_pool_is_run_again() -> None:
 
     with TestClient(create_app(Settings(pool_size=1, max_time_limit_s=60))) as client:
         pool = client.app.state.pool  # type: ignore[attr-defined]
-        assert client.portal.call(pool.run, abs, -1, 60.0) == 1  # the worker is up
+        assert client.portal is not None
+        assert client.portal.call(pool.run, abs, -1, 60.0, 60.0) == 1  # the worker is up
 
         async def stuck_then_innocent() -> list[Any]:
-            stuck = asyncio.ensure_future(pool.run(time.sleep, 3.0, 0.5))
+            stuck = asyncio.ensure_future(pool.run(time.sleep, 3.0, 0.5, 60.0))
             await asyncio.sleep(0.05)
-            innocent = asyncio.ensure_future(pool.run(abs, -3, 30.0))
+            innocent = asyncio.ensure_future(pool.run(abs, -3, 30.0, 60.0))
             return await asyncio.gather(stuck, innocent, return_exceptions=True)
 
-        assert client.portal is not None
         stuck, innocent = client.portal.call(stuck_then_innocent)
         assert isinstance(stuck, TimeLimitError)
         assert innocent == 3, repr(innocent)
-        assert client.portal.call(pool.run, abs, -4, 30.0) == 4
+        assert client.portal.call(pool.run, abs, -4, 30.0, 60.0) == 4
 
 
 def test_robot_radius_whose_square_underflows(client: TestClient) -> None:
@@ -422,11 +429,17 @@ def test_robot_radius_whose_square_underflows(client: TestClient) -> None:
 def test_validate_past_its_time_limit_is_413_not_503() -> None:
     # Was a 503 "time-limit": a plan within every size limit (20 obstacles of 1000 vertices and
     # 20 000 rows, 1.6 MB) took longer than FORMATION_VALIDATE_TIME_LIMIT_S to check.
-    settings = Settings(pool_size=1, validate_time_limit_s=0.001)
+    # The time limit counts from when a worker starts the check: the check must take longer.
+    settings = Settings(pool_size=1, validate_time_limit_s=0.3)
+    starts = [[float(i % 10), float(i // 10)] for i in range(100)]
+    rows = 1000
+    waypoints = [[[x, y + 20.0 * k / rows] for x, y in starts] for k in range(rows + 1)]
+    times = [200.0 * k / rows for k in range(rows + 1)]
+    goals = waypoints[-1]
     with TestClient(create_app(settings)) as client:
         body = {
-            "request": request({"points": [[0, 0], [1, 0]]}, {"points": [[0, 2], [1, 2]]}),
-            "plan": {"times": [0, 3], "waypoints": [[[0, 0], [1, 0]], [[0, 2], [1, 2]]]},
+            "request": request({"points": starts}, {"points": goals}, assignment="keep"),
+            "plan": {"times": times, "waypoints": waypoints},
         }
         problem = assert_problem(client.post("/validate", json=body), 413, "body")
         assert "FORMATION_VALIDATE_TIME_LIMIT_S" in problem["errors"][0]["reason"]

@@ -1,26 +1,30 @@
-"""The planning pool and the error plumbing of api.pipeline.errors: planner exceptions survive the
-process boundary, time limits are answered, the error table is the single mapping."""
+"""The one planning pool and the one error table: exceptions cross the process boundary as
+themselves (fields and solver status kept), time limits stop the worker, a dead worker fails only
+its own call, and every exception has exactly one answer."""
 
 from __future__ import annotations
 
 import asyncio
 import math
+import os
 import time
-from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 import pytest
+from pebble import ProcessExpired
 
+from api.contract.convert import json_safe, parse_request
 from api.pipeline.errors import (
-    ERROR_TABLE,
+    TABLE,
     UNEXPECTED,
-    json_safe,
-    mapping_for,
-    run_captured,
-    unwrap,
+    InternalError,
+    LimitExceededError,
+    MalformedBodyError,
+    PoolUnavailableError,
+    answer_for,
 )
-from api.pipeline.run import run_request
-from api.service.app import PlanningPool
+from api.pipeline.pool import PlanningPool
+from api.pipeline.run import plan
 from planner.errors import (
     InfeasibleError,
     InvalidInputError,
@@ -38,24 +42,34 @@ def pool():
     p.shutdown()
 
 
-def test_invalid_input_crosses_the_process_boundary(pool: PlanningPool) -> None:
-    bad = request(polygon(6, -1.0), {"mobius": {}})
-    with pytest.raises(InvalidInputError) as info:
-        asyncio.run(pool.run(run_request, bad, 30.0))
-    assert info.value.field == "start.polygon.radius"
+def run(pool: PlanningPool, fn, payload, timeout_s: float = 30.0, queue_wait_s: float = 30.0):
+    return asyncio.run(pool.run(fn, payload, timeout_s, queue_wait_s))
 
 
 def test_a_plan_crosses_the_process_boundary(pool: PlanningPool) -> None:
-    plan = asyncio.run(pool.run(run_request, POLYGON_TO_LINE, 30.0))
-    assert plan["status"] == "ok"
-    assert np.asarray(plan["waypoints"]).shape[1:] == (6, 2)
+    out = run(pool, plan, parse_request(POLYGON_TO_LINE))
+    assert out.status == "ok"
+    assert np.asarray(out.waypoints).shape[1:] == (6, 2)
 
 
-def test_time_limit_raises_and_the_pool_recovers(pool: PlanningPool) -> None:
-    with pytest.raises(TimeLimitError):
-        asyncio.run(pool.run(time.sleep, 3.0, 0.2))
-    # The only worker was stuck, so the pool was replaced and answers at once.
-    assert asyncio.run(pool.run(abs, -2, 30.0)) == 2
+def test_invalid_input_crosses_the_process_boundary(pool: PlanningPool) -> None:
+    # Valid for the schema, invalid for the planner (the polygon's own robots are too close).
+    bad = parse_request(request(polygon(60, 0.5), {"mobius": {}}))
+    with pytest.raises(InvalidInputError) as info:
+        run(pool, plan_raising, bad)
+    assert info.value.field == "start"
+    assert "closer than 2R" in info.value.reason
+
+
+def plan_raising(req):  # a module-level function: it must pickle to reach the worker
+    from api.contract.convert import request_from_schema
+    from planner.transformation import resolve_goals
+
+    return resolve_goals(request_from_schema(req))
+
+
+def _raise(exc: BaseException) -> None:
+    raise exc
 
 
 @pytest.mark.parametrize(
@@ -65,27 +79,53 @@ def test_time_limit_raises_and_the_pool_recovers(pool: PlanningPool) -> None:
         InfeasibleError("target", "no room"),
         SolverError("osqp", "primal infeasible", "osqp failed"),
         TimeLimitError("out of time"),
+        LimitExceededError("planner.time_limit_s", "at most 60 s"),
     ],
 )
-def test_captured_errors_are_rebuilt(exc: PlannerError) -> None:
-    def boom(_: object) -> None:
-        raise exc
-
-    outcome = run_captured(boom, None)
-    assert outcome[0] == "error"
+def test_planner_exceptions_arrive_as_themselves(pool: PlanningPool, exc: Exception) -> None:
     with pytest.raises(type(exc)) as info:
-        unwrap(outcome)
-    assert str(exc) in str(info.value)
-    if hasattr(exc, "field"):
-        assert info.value.field == exc.field  # type: ignore[attr-defined]
+        run(pool, _raise, exc)
+    assert str(info.value) == str(exc)
+    for attribute in ("field", "reason", "solver", "solver_status"):
+        if hasattr(exc, attribute):
+            assert getattr(info.value, attribute) == getattr(exc, attribute)
 
 
-def test_unexpected_worker_errors_are_rebuilt() -> None:
-    def boom(_: object) -> None:
-        raise KeyError("x")
+def test_an_unexpected_exception_arrives_as_an_internal_error_with_an_id(
+    pool: PlanningPool,
+) -> None:
+    with pytest.raises(InternalError) as info:
+        run(pool, _raise, KeyError("x"))
+    assert len(info.value.error_id) == 12
+    assert info.value.summary == "KeyError"
+    assert answer_for(info.value).http_status == 500
 
-    with pytest.raises(Exception, match="KeyError"):
-        unwrap(run_captured(boom, None))
+
+def test_time_limit_stops_the_worker_and_the_pool_recovers(pool: PlanningPool) -> None:
+    started = time.monotonic()
+    with pytest.raises(TimeLimitError):
+        run(pool, time.sleep, 30.0, timeout_s=0.5)
+    assert time.monotonic() - started < 10  # the 30 s sleep was stopped, not waited for
+    assert run(pool, abs, -2) == 2
+
+
+def test_a_dead_worker_fails_only_its_own_call(pool: PlanningPool) -> None:
+    with pytest.raises(PoolUnavailableError):
+        run(pool, os._exit, 3)
+    assert run(pool, abs, -5) == 5
+
+
+def test_a_call_no_worker_starts_in_time_is_withdrawn(pool: PlanningPool) -> None:
+    async def scenario() -> list[object]:
+        busy = asyncio.ensure_future(pool.run(time.sleep, 2.0, 30.0, 30.0))
+        await asyncio.sleep(0.3)
+        queued = asyncio.ensure_future(pool.run(abs, -7, 30.0, 0.5))
+        return await asyncio.gather(busy, queued, return_exceptions=True)
+
+    busy, queued = asyncio.run(scenario())
+    assert busy is None
+    assert isinstance(queued, PoolUnavailableError)
+    assert answer_for(queued).retry_after_s is not None
 
 
 def test_json_safe() -> None:
@@ -93,12 +133,20 @@ def test_json_safe() -> None:
     assert out == {"a": None, "b": [1.5, None], "c": [0, 1]}
 
 
-def test_error_table() -> None:
-    assert mapping_for(InvalidInputError("f", "r")).http_status == 422
-    assert mapping_for(InfeasibleError("f", "r")).plan_status == "infeasible"
-    assert mapping_for(SolverError("s", "x")).plan_status == "solver_error"
-    assert mapping_for(TimeLimitError()).plan_status == "time_limit"
-    assert mapping_for(PlannerError()).http_status == 422
-    assert mapping_for(BrokenProcessPool()).http_status == 503
-    assert mapping_for(ValueError()) is UNEXPECTED
-    assert all(m.http_status != 500 for m in [*ERROR_TABLE.values(), UNEXPECTED])
+def test_the_error_table_answers_every_kind_once() -> None:
+    assert answer_for(InvalidInputError("f", "r")).http_status == 422
+    assert answer_for(MalformedBodyError("body", "r")).http_status == 400
+    assert answer_for(LimitExceededError("f", "r")).http_status == 413
+    assert answer_for(InfeasibleError("f", "r")).as_plan
+    assert answer_for(TimeLimitError("t")).status == "time_limit"
+    assert answer_for(SolverError("osqp", "x")).status == "solver_error"
+    assert answer_for(PlannerError("p")).http_status == 422
+    assert answer_for(ProcessExpired("died")).retry_after_s is not None
+    assert answer_for(KeyError("bug")) is UNEXPECTED
+    assert UNEXPECTED.http_status == 500
+    # A client error never answers 5xx, and a server failure never blames the client.
+    for cls, answer in TABLE.items():
+        client_fault = issubclass(cls, InvalidInputError | LimitExceededError)
+        assert (answer.http_status < 500) == (
+            client_fault or cls is PlannerError or cls is InfeasibleError
+        )

@@ -15,7 +15,8 @@ from typing import Any
 
 import pytest
 
-from api.jobs import batch
+from api.contract.convert import parse_request
+from api.jobs import batch, lines, runners
 from api.jobs.store import ResultStore
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -162,7 +163,7 @@ def run_cli(*args: str, env: dict[str, str] | None = None) -> subprocess.Complet
 
 def _clean_env() -> dict[str, str]:
     env = dict(os.environ)
-    env.pop(batch.SCHEDULER_ENV, None)
+    env.pop(runners.SCHEDULER_ENV, None)
     return env
 
 
@@ -281,7 +282,7 @@ def test_rerun_skips_done_lines_and_recomputes_a_changed_one(tmp_path: Path) -> 
     inp = tmp_path / "in.jsonl"
     out = tmp_path / "out.jsonl"
     inp.write_text("\n".join(json.dumps(r) for r in requests) + "\n")
-    first = batch.run_batch(inp, out, runner=batch.LocalRunner(1))
+    first = batch.run_batch(inp, out, runner=runners.PoolRunner.local(1))
     assert first.computed == 4 and first.skipped == 0
 
     requests[2]["target"] = {"elementary": {"rotate_deg": 77.0}}
@@ -307,27 +308,30 @@ def test_duplicate_id_is_an_error_naming_the_line(tmp_path: Path) -> None:
     assert not (tmp_path / "out.jsonl").exists()
 
 
-def test_solve_turns_exceptions_into_error_results(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_bug_in_one_line_is_an_error_result_with_a_logged_id(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
     import api.pipeline.run
 
-    def broken(request: dict[str, Any]) -> dict[str, Any]:
+    def broken(request: Any) -> Any:
         raise RuntimeError("solver exploded")
 
-    monkeypatch.setattr(api.pipeline.run, "run_request", broken)
-    result = batch.solve(small_requests(1)[0])
-    assert result["status"] == "error"
-    assert result["reason"] == "RuntimeError: solver exploded"
-
-    monkeypatch.setattr(api.pipeline.run, "run_request", lambda r: {"status": "ok", "x": float("nan")})
-    assert batch.solve({})["x"] is None  # NaN is stored as null, never as invalid JSON
+    monkeypatch.setattr(api.pipeline.run, "plan", broken)
+    request = {k: v for k, v in small_requests(1)[0].items() if k != "id"}
+    with caplog.at_level("ERROR"):
+        result = api.pipeline.run.plan_line(parse_request(request))
+    assert result.status == "error"
+    assert result.reason is not None and "error id" in result.reason
+    assert any("RuntimeError" in str(r.exc_info) for r in caplog.records)
 
 
 def test_parse_line_names_the_field() -> None:
-    item = batch.parse_line('{"start": {"polygon": {"n": 3, "radius": -1}}, "target": {}}', 9)
+    item = lines.parse_line('{"start": {"polygon": {"n": 3, "radius": -1}}, "target": {}}', 9)
     assert item.id == "9" and item.request is None
-    assert item.invalid is not None and item.invalid[0] == "start.polygon.radius"
-    ok = batch.parse_line(json.dumps(small_requests(1)[0]), 1)
-    assert ok.id == "r00" and ok.invalid is None and "id" not in (ok.request or {})
+    assert item.invalid is not None and item.invalid.field == "start.polygon.radius"
+    assert item.invalid.status == "invalid"
+    ok = lines.parse_line(json.dumps(small_requests(1)[0]), 1)
+    assert ok.id == "r00" and ok.invalid is None and ok.request is not None
 
 
 def test_progress_bar_with_rate_and_eta_on_a_terminal(tmp_path: Path) -> None:
@@ -357,10 +361,11 @@ def test_progress_bar_with_rate_and_eta_on_a_terminal(tmp_path: Path) -> None:
 
 
 def test_scheduler_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv(batch.SCHEDULER_ENV, "tcp://127.0.0.1:8786")
-    runner = batch.make_runner(workers=3)
-    assert isinstance(runner, batch.DaskRunner) and runner.address == "tcp://127.0.0.1:8786"
-    assert isinstance(batch.make_runner(2, scheduler=""), batch.DaskRunner)  # env still applies
-    monkeypatch.delenv(batch.SCHEDULER_ENV)
-    local = batch.make_runner(workers=3)
-    assert isinstance(local, batch.LocalRunner) and local.workers == 3
+    monkeypatch.setenv(runners.SCHEDULER_ENV, "tcp://127.0.0.1:8786")
+    runner = runners.make_runner(workers=3)
+    assert isinstance(runner, runners.DaskRunner) and runner.address == "tcp://127.0.0.1:8786"
+    assert isinstance(runners.make_runner(2, scheduler=""), runners.DaskRunner)  # env applies
+    monkeypatch.delenv(runners.SCHEDULER_ENV)
+    local = runners.make_runner(workers=3)
+    assert isinstance(local, runners.PoolRunner) and local.pool.size == 3
+    local.close()

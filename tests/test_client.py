@@ -15,15 +15,16 @@ import httpx
 import numpy as np
 import pytest
 
-from api.client import (
+from api.contract.schemas import TransformRequest
+from formation_client import (
     AsyncClient,
     Client,
     InvalidRequest,
     LimitExceeded,
     ServiceError,
     TransformPlan,
+    Unauthorized,
 )
-from api.schemas import TransformRequest
 from planner.formation import Formation
 from tests.requests import POLYGON_TO_LINE, request
 
@@ -50,7 +51,7 @@ def base_url() -> Iterator[str]:
     port = free_port()
     env = {**os.environ, "FORMATION_POOL_SIZE": "2", "FORMATION_MAX_TIME_LIMIT_S": "60"}
     cmd = [
-        sys.executable, "-m", "uvicorn", "api.app:create_app", "--factory",
+        sys.executable, "-m", "uvicorn", "api.service.app:create_app", "--factory",
         "--host", "127.0.0.1", "--port", str(port),
     ]  # fmt: skip
     server = subprocess.Popen(cmd, cwd=ROOT, env=env)
@@ -209,3 +210,42 @@ def test_async_retries_connection_errors() -> None:
 
     assert asyncio.run(go())["status"] == "ok"
     assert calls["n"] == 3
+
+
+# --- Bearer token ------------------------------------------------------------------------------
+
+
+def recording(status: int = 200) -> tuple[list[httpx.Request], httpx.MockTransport]:
+    seen: list[httpx.Request] = []
+
+    def handler(req: httpx.Request) -> httpx.Response:
+        seen.append(req)
+        return httpx.Response(status, json={"status": "ok", "title": "Unauthorized"})
+
+    return seen, httpx.MockTransport(handler)
+
+
+def test_token_is_sent_as_a_bearer_header() -> None:
+    seen, transport = recording()
+    with Client("http://service", token="s3cret", transport=transport) as c:
+        c.health()
+        c.formations(n=3, radius=1.0)
+    assert [r.headers["authorization"] for r in seen] == ["Bearer s3cret"] * 2
+
+    async def go() -> None:
+        async with AsyncClient("http://service", "s3cret", transport=transport) as ac:
+            await ac.version()
+
+    asyncio.run(go())
+    assert seen[-1].headers["authorization"] == "Bearer s3cret"
+
+
+def test_no_token_no_header_and_401_is_unauthorized() -> None:
+    seen, transport = recording(status=401)
+    with Client(transport=transport) as c, pytest.raises(Unauthorized) as info:
+        c.health()
+    assert "authorization" not in seen[0].headers
+    assert info.value.status_code == 401 and isinstance(info.value, ServiceError)
+    for bad in ("", "two words"):
+        with pytest.raises(ValueError, match="token"):
+            Client(token=bad)

@@ -13,8 +13,12 @@ import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
-from api.jobs.batch import JobManager
-from api.service.routes.jobs import get_job_manager, router
+from api.jobs.lines import parse_requests
+from api.jobs.manager import JobManager
+from api.jobs.runners import PoolRunner
+from api.service.deps import get_jobs
+from api.service.problems import install_problem_handlers
+from api.service.routes.jobs import router
 
 PROBLEM = "application/problem+json"
 
@@ -42,13 +46,18 @@ def requests_for_job(count: int) -> list[dict[str, Any]]:
 def make_app(manager: JobManager) -> FastAPI:
     app = FastAPI()
     app.include_router(router)
-    app.dependency_overrides[get_job_manager] = lambda: manager
+    install_problem_handlers(app)
+    app.dependency_overrides[get_jobs] = lambda: manager
     return app
+
+
+def new_manager(jobs_dir: Path, workers: int = 1, max_requests: int = 10_000) -> JobManager:
+    return JobManager(jobs_dir, PoolRunner.local(workers), max_requests=max_requests)
 
 
 @pytest.fixture
 def manager(tmp_path: Path) -> Iterator[JobManager]:
-    m = JobManager(tmp_path / "jobs", workers=2, max_requests=20)
+    m = new_manager(tmp_path / "jobs", workers=2, max_requests=20)
     yield m
     m.shutdown()
 
@@ -150,7 +159,7 @@ def test_unknown_job_is_a_404_problem(client: TestClient) -> None:
 
 def test_jobs_survive_a_restart_of_the_service(tmp_path: Path) -> None:
     jobs_dir = tmp_path / "jobs"
-    first = JobManager(jobs_dir, workers=1)
+    first = new_manager(jobs_dir)
     with TestClient(make_app(first)) as client:
         finished = client.post("/jobs", json={"requests": requests_for_job(2)}).json()["id"]
         wait_done(client, finished)
@@ -160,13 +169,14 @@ def test_jobs_survive_a_restart_of_the_service(tmp_path: Path) -> None:
     assert stopped is not None and stopped.status in ("queued", "running")
     assert stopped.done < stopped.total
 
-    second = JobManager(jobs_dir, workers=2)
+    second = new_manager(jobs_dir, 2)
+    second.resume()  # what the app's lifespan does at startup
     try:
         with TestClient(make_app(second)) as client:
             # the finished job and its results are still there
             assert client.get(f"/jobs/{finished}").json()["status"] == "done"
             assert len(result_lines(client, finished)) == 2
-            # the unfinished one resumed on the first request and completes exactly once
+            # the unfinished one resumed and completes exactly once
             info = wait_done(client, pending)
             assert info["status"] == "done" and info["done"] == 16
             ids = [r["id"] for r in result_lines(client, pending)]
@@ -176,15 +186,13 @@ def test_jobs_survive_a_restart_of_the_service(tmp_path: Path) -> None:
 
 
 def test_resume_restarts_unfinished_jobs_without_a_request(tmp_path: Path) -> None:
-    first = JobManager(tmp_path / "jobs", workers=1)
+    first = new_manager(tmp_path / "jobs")
     first.shutdown()  # nothing runs: the job below stays queued
-    from api.jobs.batch import parse_requests
-
     items = parse_requests(list(enumerate(requests_for_job(3), start=1)), lambda n: f"r[{n}]")
     job_id = first.submit(items)
     assert first.store.info(job_id).status == "queued"  # type: ignore[union-attr]
 
-    second = JobManager(tmp_path / "jobs", workers=1)
+    second = new_manager(tmp_path / "jobs")
     try:
         assert second.resume() == [job_id]
         assert second.wait(job_id, timeout_s=60)
@@ -206,28 +214,22 @@ def test_results_of_a_running_job_are_those_finished_so_far(client: TestClient) 
     ]
 
 
-def test_the_real_app_resumes_unfinished_jobs_at_startup(tmp_path: Path, monkeypatch) -> None:
-    from api.jobs.batch import parse_requests
+def test_the_real_app_resumes_unfinished_jobs_at_startup(tmp_path: Path) -> None:
     from api.service.app import create_app
-    from api.service.routes import jobs as routes_jobs
+    from api.service.settings import Settings
 
     jobs_dir = tmp_path / "jobs"
-    first = JobManager(jobs_dir, workers=1)
+    first = new_manager(jobs_dir)
     first.shutdown()  # a service that stopped with this job still queued
     items = parse_requests(list(enumerate(requests_for_job(2), start=1)), lambda n: f"r[{n}]")
     job_id = first.submit(items)
 
-    monkeypatch.setenv(routes_jobs.JOBS_DIR_ENV, str(jobs_dir))
-    routes_jobs.get_job_manager.cache_clear()
-    try:
-        with TestClient(create_app()):
-            manager = routes_jobs.get_job_manager()
-            # No request reached /jobs: the lifespan resumed the job on its own.
-            assert manager.wait(job_id, timeout_s=60)
-        info = JobManager(jobs_dir, workers=1).store.info(job_id)
-        assert info is not None and info.status == "done" and info.done == 2
-    finally:
-        routes_jobs.shutdown_jobs()
+    with TestClient(create_app(Settings(jobs_dir=str(jobs_dir), pool_size=1))) as client:
+        manager = client.app.state.jobs  # type: ignore[attr-defined]
+        # No request reached /jobs: the lifespan resumed the job on its own.
+        assert manager.wait(job_id, timeout_s=60)
+    info = JobManager(jobs_dir, PoolRunner.local(1)).store.info(job_id)
+    assert info is not None and info.status == "done" and info.done == 2
 
 
 def test_an_omitted_time_limit_is_clamped_like_transform_does(manager: JobManager) -> None:

@@ -1,3 +1,5 @@
+"""``python -m api.cli``: the same as the ``formation`` command."""
+
 import sys
 
 from api.cli.main import main

@@ -1,14 +1,16 @@
-"""Subcommands of the ``formation`` CLI for the simulator: ``simulate``, ``study`` and ``validate``.
+"""``formation simulate`` and ``formation study``: the paper's scenes and the Figure 5 study.
 
-The parent CLI (``api/cli.py``) calls :func:`register` with its argparse subparsers object. Each
-subcommand's ``func(args)`` returns the exit code: 0 ok, 1 a plan that fails validation,
-2 bad input (one line on stderr naming the field).
+:func:`register` adds them to the parent parser (api.cli.main); each ``func(args)`` returns the
+exit code: 0 ok, 1 the product found no certified plan for a scene, 2 bad input (one line on
+stderr naming the argument). Both show a progress bar on stderr when it is a terminal.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import shutil
 import sys
 from pathlib import Path
 from typing import Any
@@ -17,11 +19,13 @@ EXIT_OK = 0
 EXIT_NOT_OK = 1
 EXIT_BAD_INPUT = 2
 
+#: The scene names (sim.scenes.SCENES, repeated here so that building the parser imports no
+#: simulator; tests check the two agree).
 SCENES = ("tunnel", "funnel", "macroscopic", "mobius")
 
 
 def register(subparsers: Any) -> None:
-    """Add ``simulate``, ``study`` and ``validate`` to the parent CLI's ``subparsers``."""
+    """Add ``simulate`` and ``study`` to the parent CLI's ``subparsers``."""
     p = subparsers.add_parser("simulate", help="run one of the paper's simulation scenes")
     p.add_argument("scene", choices=SCENES)
     p.add_argument("--n", type=int, default=None, help="number of robots (scene default if unset)")
@@ -37,30 +41,48 @@ def register(subparsers: Any) -> None:
     p.add_argument("--n-max", type=int, default=25)
     p.add_argument("--robot-radius", type=float, default=0.05, help="robot radius R (m)")
     p.add_argument("--radius", type=float, default=1.0, help="formation radius r (m)")
-    p.add_argument("--slot-speed", type=float, default=0.25, help="slot speed (m/s)")
+    p.add_argument("--slot-speed", type=float, default=0.25, help="slot speed limit (m/s)")
+    p.add_argument("--slot-accel", type=float, default=0.5, help="slot acceleration limit (m/s^2)")
     p.set_defaults(func=cmd_study)
 
-    p = subparsers.add_parser(
-        "validate", help="simulate a plan (PLAN.json) for a request (REQUEST.json)"
+
+def _progress_bar(total: int | None, unit: str, desc: str) -> Any:
+    """A tqdm bar on stderr (``total`` None: a counter), shown only when stderr is a terminal."""
+    from tqdm import tqdm
+
+    screen = shutil.get_terminal_size()
+    return tqdm(
+        total=total,
+        unit=unit,
+        desc=desc,
+        file=sys.stderr,
+        disable=not sys.stderr.isatty(),
+        # tqdm hides its bar on a terminal that reports a 0x0 size (a bare pty); shutil falls back
+        ncols=screen.columns,
+        nrows=screen.lines,
+        leave=False,
     )
-    p.add_argument("request", help="request JSON (CONTRACT.md)")
-    p.add_argument("plan", help="plan response JSON with 'times', 'waypoints' and 'goals'")
-    p.set_defaults(func=cmd_validate)
-
-
-def _default_n(scene: str) -> int:
-    return {"tunnel": 5, "funnel": 5, "macroscopic": 6, "mobius": 17}[scene]
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from sim.plotting import animate_scene, plot_scene
-    from sim.scenes import run_scene
+    from sim.scenes import DEFAULT_N, UncertifiedPlanError, run_scene
 
-    n = args.n if args.n is not None else _default_n(args.scene)
+    n = args.n if args.n is not None else DEFAULT_N[args.scene]
     if n < 2 or n > 200:
         print(f"error: --n: must be between 2 and 200, got {n}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    result = run_scene(args.scene, n, max_steps=args.max_steps)
+    if args.max_steps is not None and args.max_steps < 1:
+        print(f"error: --max-steps: must be at least 1, got {args.max_steps}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    # The scripted scenes' length is known only once the product has planned them; the bar's
+    # total is the cap when one is given, else it grows as it goes.
+    with _progress_bar(args.max_steps, "step", args.scene) as bar:
+        try:
+            result = run_scene(args.scene, n, max_steps=args.max_steps, progress=bar.update)
+        except UncertifiedPlanError as exc:
+            print(f"error: {args.scene}: {exc}", file=sys.stderr)
+            return EXIT_NOT_OK
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "run.json").write_text(json.dumps(result.to_dict(), indent=1))
@@ -81,22 +103,23 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    import math
-
     from sim.fig5 import run_fig5, write_fig5
-    from sim.scenes import SwarmParams
+    from sim.scenes import SwarmParams, UncertifiedPlanError
 
     if not 3 <= args.n_min <= args.n_max <= 60:
         print("error: --n-min/--n-max: need 3 <= n-min <= n-max <= 60", file=sys.stderr)
         return EXIT_BAD_INPUT
-    for name in ("robot_radius", "radius", "slot_speed"):
+    for name in ("robot_radius", "radius", "slot_speed", "slot_accel"):
         value = getattr(args, name)
         if not (math.isfinite(value) and value > 0):
             print(f"error: --{name.replace('_', '-')}: must be > 0", file=sys.stderr)
             return EXIT_BAD_INPUT
     # The polygon itself must keep 2R(1 + margin) between neighbours at the largest n.
     params = SwarmParams(
-        radius=args.robot_radius, formation_radius=args.radius, slot_speed=args.slot_speed
+        radius=args.robot_radius,
+        formation_radius=args.radius,
+        slot_speed=args.slot_speed,
+        slot_accel=args.slot_accel,
     )
     chord = 2.0 * args.radius * math.sin(math.pi / args.n_max)
     if chord < params.need:
@@ -106,53 +129,20 @@ def cmd_study(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return EXIT_BAD_INPUT
-    result = run_fig5(range(args.n_min, args.n_max + 1), params)
+    ns = range(args.n_min, args.n_max + 1)
+    with _progress_bar(2 * len(ns), "run", "fig5") as bar:
+
+        def advance(label: str) -> None:
+            bar.set_postfix_str(label)
+            bar.update()
+
+        try:
+            result = run_fig5(ns, params, progress=advance)
+        except UncertifiedPlanError as exc:
+            print(f"error: fig5: {exc}", file=sys.stderr)
+            return EXIT_NOT_OK
     json_path, png_path = write_fig5(result, args.out)
     print(result.table())
     print(f"wrote {json_path}")
     print(f"wrote {png_path}")
     return EXIT_OK
-
-
-def validate_files(request_path: str, plan_path: str) -> tuple[int, dict[str, Any] | str]:
-    """(exit code, report dict or error line) for the ``validate`` subcommand: the same check as
-    ``POST /validate`` (the integrator's report plus the exact certificate); exit 0 only when
-    both accept the plan."""
-    from api.cli.main import load_json
-    from api.pipeline.run import run_validate
-    from planner.errors import InfeasibleError, InvalidInputError
-
-    try:
-        request = load_json(request_path, "request")
-        plan_doc = load_json(plan_path, "plan")
-        if not isinstance(plan_doc, dict):
-            raise InvalidInputError("plan", "must be a JSON object (a plan response)")
-        for key in ("times", "waypoints"):
-            if plan_doc.get(key) is None:
-                raise InvalidInputError(f"plan.{key}", "missing (a plan response carries it)")
-        report = run_validate({"request": request, "plan": plan_doc})
-    except (InvalidInputError, InfeasibleError) as exc:
-        return EXIT_BAD_INPUT, f"error: {exc.field}: {exc.reason}"
-    accepted = bool(report.get("ok")) and bool(report["certificate"].get("ok"))
-    return (EXIT_OK if accepted else EXIT_NOT_OK), report
-
-
-def cmd_validate(args: argparse.Namespace) -> int:
-    code, payload = validate_files(args.request, args.plan)
-    if isinstance(payload, str):
-        print(payload, file=sys.stderr)
-    else:
-        print(json.dumps(payload, indent=2))
-    return code
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry (``python -m api.cli.sim``) for when the parent CLI is not wired yet."""
-    parser = argparse.ArgumentParser(prog="formation-sim")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return int(args.func(args))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,13 +1,15 @@
-"""Conversion between the contract's schemas (api.contract.schemas) and the planner's types: the one place
-that knows both. Also the error formatting shared by the CLI, the service and the batch jobs."""
+"""The one conversion between the contract's schemas (:mod:`api.contract.schemas`) and the
+planner's types, both ways: requests to planner types (:func:`request_from_schema`), planner
+results to the typed :class:`~api.contract.schemas.PlanResponse` (:func:`plan_response`). Also
+the formatting of pydantic errors as ``field: reason``, shared by every way in."""
 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from api.contract import schemas as s
 from planner.errors import InvalidInputError
@@ -16,6 +18,7 @@ from planner.mobius import MobiusMap
 from planner.problem import Obstacle, Problem, RobotLimits
 from planner.transformation import (
     ElementaryTarget,
+    Goals,
     MacroscopicTarget,
     MobiusTarget,
     PointsTarget,
@@ -24,6 +27,8 @@ from planner.transformation import (
     TransformationResult,
     resolve_goals,
 )
+
+M = TypeVar("M", bound=BaseModel)
 
 TAGS = {"points", "polygon", "elementary", "macroscopic", "mobius"}
 
@@ -48,10 +53,8 @@ def validation_errors(exc: ValidationError) -> list[dict[str, str]]:
     return [{"field": format_loc(tuple(e["loc"])), "reason": e["msg"]} for e in exc.errors()]
 
 
-def parse_request(
-    data: Any, model: type[s.TransformRequest] = s.TransformRequest
-) -> s.TransformRequest:
-    """Validate a request dict; raise InvalidInputError naming the first bad field."""
+def parse_model(data: Any, model: type[M]) -> M:
+    """Validate ``data`` as ``model``; raise InvalidInputError naming the first bad field."""
     try:
         return model.model_validate(data)
     except ValidationError as exc:
@@ -59,6 +62,21 @@ def parse_request(
         first = errors[0]
         more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
         raise InvalidInputError(first["field"], first["reason"] + more) from None
+
+
+def parse_request(data: Any) -> s.TransformRequest:
+    """A request from decoded JSON; raises InvalidInputError naming the first bad field."""
+    return parse_model(data, s.TransformRequest)
+
+
+def parse_request_json(text: str | bytes) -> s.TransformRequest:
+    """A request from JSON text (a stored job line); raises InvalidInputError like
+    :func:`parse_request`."""
+    try:
+        return s.TransformRequest.model_validate_json(text)
+    except ValidationError as exc:
+        first = validation_errors(exc)[0]
+        raise InvalidInputError(first["field"], first["reason"]) from None
 
 
 def formation_from_schema(p: s.PolygonParams, field: str = "start.polygon") -> Formation:
@@ -140,51 +158,68 @@ def request_from_schema(req: s.TransformRequest) -> TransformationRequest:
     )
 
 
-def problem_from_request(data: dict[str, Any]) -> Problem:
-    """The Problem (starts, resolved goals, limits, obstacles) of a request dict."""
-    req = request_from_schema(parse_request(data))
-    goals = resolve_goals(req)
-    return Problem.build(req.start, goals.goals, req.robot, req.obstacles)
+def problem_from_request(req: s.TransformRequest) -> Problem:
+    """The Problem (starts, resolved goals, limits, obstacles) of a parsed request."""
+    planner_req = request_from_schema(req)
+    goals = resolve_goals(planner_req)
+    return Problem.build(planner_req.start, goals.goals, planner_req.robot, planner_req.obstacles)
 
 
-def _nan_to_none(x: float) -> float | None:
-    return None if x is None or not math.isfinite(x) else float(x)
+def json_safe(value: Any) -> Any:
+    """``value`` with numpy arrays and scalars as lists and numbers, NaN and infinity as None."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, np.generic):
+        return json_safe(value.item())
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    return value
 
 
-def goals_response(
-    result: TransformationResult | Any, *, include_plan: bool = True
-) -> dict[str, Any]:
-    """The plan response of CONTRACT.md for a TransformationResult (or a Goals with no plan)."""
-    if isinstance(result, TransformationResult):
-        goals = result.goals
-        res = result.result
-        metrics = {k: _nan_to_none(v) for k, v in result.metrics.items()}
-    else:
-        goals, res, metrics = result, None, {}
-    out: dict[str, Any] = {
-        "status": res.status.value if res is not None else "ok",
-        "reason": res.reason if res is not None else None,
+def _goals_fields(goals: Goals) -> dict[str, Any]:
+    return {
         "case": int(goals.case),
         "goals": goals.goals.tolist(),
         "assignment": [int(i) for i in goals.assignment],
         "assignment_method": goals.assignment_method,
-        "metrics": metrics,
-        "details": goals.details,
+        "details": json_safe(goals.details),
     }
-    if res is not None:
-        if include_plan and res.plan is not None:
-            out["times"] = res.plan.times.tolist()
-            out["waypoints"] = res.plan.positions.tolist()
-        if res.certificate is not None:
-            cert = res.certificate.to_dict()
-            out["certificate"] = {
-                k: (_nan_to_none(v) if isinstance(v, float) else v) for k, v in cert.items()
-            }
-        out["solver"] = {
-            "method": res.solver.method,
-            "iterations": res.solver.iterations,
-            "solve_time_s": res.solver.solve_time_s,
-            "solver_status": res.solver.solver_status,
-            "attempts": [list(a) for a in res.solver.attempts],
-        }
-    return out
+
+
+def goals_response(goals: Goals) -> s.PlanResponse:
+    """The response of ``formation goals``: a plan without ``times`` and ``waypoints``."""
+    return s.PlanResponse(status="ok", **_goals_fields(goals))
+
+
+def plan_response(
+    result: TransformationResult, validation: dict[str, Any] | None = None
+) -> s.PlanResponse:
+    """The plan response of a planned request; ``validation`` is the integrator's report."""
+    res = result.result
+    plan = res.plan
+    return s.PlanResponse(
+        status=res.status.value,
+        reason=res.reason,
+        **_goals_fields(result.goals),
+        times=None if plan is None else plan.times.tolist(),
+        waypoints=None if plan is None else plan.positions.tolist(),
+        metrics=json_safe(result.metrics),
+        validation=None if validation is None else json_safe(validation),
+        certificate=None if res.certificate is None else json_safe(res.certificate.to_dict()),
+        solver=s.SolverReport(
+            method=res.solver.method,
+            iterations=res.solver.iterations,
+            solve_time_s=res.solver.solve_time_s,
+            solver_status=res.solver.solver_status,
+            attempts=[list(a) for a in res.solver.attempts],
+        ),
+    )
+
+
+def failure_response(status: str, reason: str, field: str | None) -> s.PlanResponse:
+    """The plan response of a request that has no plan: its status, why, and the field blamed."""
+    return s.PlanResponse(status=status, reason=reason, field=field)

@@ -147,7 +147,9 @@ class ObstacleSpec(Model):
 
 class PlannerSpec(Model):
     assignment: Literal["keep", "min_sum", "bottleneck"] | None = None
-    method: Literal["auto", "straight", "lanes", "timing", "scp", "nlp", "formation"] = "auto"
+    method: Literal[
+        "auto", "identity", "formation", "straight", "lanes", "timing", "scp", "nlp"
+    ] = "auto"
     time_limit_s: Annotated[float, Field(gt=0, le=3600, allow_inf_nan=False)] = 10.0
     refine: bool = Field(
         default=False,

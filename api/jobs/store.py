@@ -14,7 +14,6 @@ Connections are opened per operation: cheap for SQLite, and safe across the serv
 
 from __future__ import annotations
 
-import json
 import logging
 import sqlite3
 import time
@@ -25,15 +24,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from api.contract.encode import encode
+from api.contract.schemas import PlanResponse
+
 log = logging.getLogger(__name__)
 
 #: Job states, in the order a job passes through them.
 JOB_STATES = ("queued", "running", "done", "failed")
-
-
-def encode_result(result: dict[str, Any]) -> str:
-    """The stored form of a result: canonical JSON (sorted keys, no NaN or infinity)."""
-    return json.dumps(result, sort_keys=True, allow_nan=False)
 
 
 @contextmanager
@@ -93,14 +90,14 @@ class ResultStore:
         with connect(self.path) as conn:
             return dict(conn.execute("SELECT id, input_hash FROM results").fetchall())
 
-    def record(self, item_id: str, input_hash: str, line_no: int, result: dict[str, Any]) -> bool:
-        """Store one result in its own transaction; False if the id was already stored."""
-        text = encode_result(result)
+    def record(self, item_id: str, input_hash: str, line_no: int, result: PlanResponse) -> bool:
+        """Store one result line in its own transaction; False if the id was already stored."""
+        text = encode(result)
         with connect(self.path) as conn:
             cur = conn.execute(
                 "INSERT OR IGNORE INTO results (id, input_hash, line_no, result, status) "
                 "VALUES (?, ?, ?, ?, ?)",
-                (item_id, input_hash, line_no, text, str(result.get("status"))),
+                (item_id, input_hash, line_no, text, result.status),
             )
             return cur.rowcount == 1
 
@@ -236,14 +233,14 @@ class JobStore:
             rows = conn.execute("SELECT id FROM job_results WHERE job_id = ?", (job_id,))
             return {r[0] for r in rows.fetchall()}
 
-    def record(self, job_id: str, item: JobItem, result: dict[str, Any]) -> bool:
-        """Store one result in its own transaction; False if it was already stored."""
-        text = encode_result(result)
+    def record(self, job_id: str, item: JobItem, result: PlanResponse) -> bool:
+        """Store one result line in its own transaction; False if it was already stored."""
+        text = encode(result)
         with connect(self.path) as conn:
             cur = conn.execute(
                 "INSERT OR IGNORE INTO job_results "
                 "(job_id, id, input_hash, line_no, result, status) VALUES (?, ?, ?, ?, ?, ?)",
-                (job_id, item.id, item.input_hash, item.line_no, text, str(result.get("status"))),
+                (job_id, item.id, item.input_hash, item.line_no, text, result.status),
             )
             return cur.rowcount == 1
 

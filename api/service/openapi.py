@@ -14,6 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from api.contract.schemas import CONTRACT_VERSION
+from api.service.app import create_app
+from api.service.settings import Settings
 
 log = logging.getLogger(__name__)
 
@@ -22,9 +24,6 @@ DEFAULT_PATH = Path(__file__).resolve().parents[2] / "openapi" / "openapi.json"
 
 def openapi_document() -> dict[str, Any]:
     """The app's OpenAPI schema with ``info.version`` = the contract version."""
-    from api.service.app import create_app
-    from api.service.settings import Settings
-
     # Fixed settings so the document does not depend on the environment of whoever exports it.
     document = create_app(Settings(pool_size=1)).openapi()
     document["info"]["version"] = CONTRACT_VERSION

@@ -41,6 +41,11 @@ class Settings(BaseSettings):
     validate_time_limit_s: float = Field(
         default=60.0, gt=0, description="wall-clock limit of POST /validate and /formations (s)"
     )
+    queue_wait_s: float = Field(
+        default=30.0, gt=0, description="longest wait for a free planning process (s), then 503"
+    )
+    jobs_dir: str = Field(default=".formation-jobs", description="where batch jobs are stored")
+    jobs_max_requests: int = Field(default=10_000, ge=1, description="requests per job")
 
 
 @lru_cache

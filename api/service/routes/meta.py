@@ -9,7 +9,7 @@ from typing import Any
 from fastapi import APIRouter
 
 from api.contract.schemas import CONTRACT_VERSION, HealthResponse, VersionResponse
-from api.service.app import PoolDep
+from api.service.deps import PoolDep
 
 router = APIRouter(tags=["service"])
 

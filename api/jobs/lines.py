@@ -1,0 +1,198 @@
+"""Batch input, parsed once: JSON lines (``formation batch``) or a ``POST /jobs`` body, each
+request an item carrying its parsed :class:`~api.contract.schemas.TransformRequest`.
+
+A line that is not a valid request is not an error of the whole batch: its item carries the
+``invalid`` outcome instead of a request (the CLI writes it as that line's result). The service is
+strict (:func:`parse_job_body`): any invalid request refuses the job, naming the line and field.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from api.contract import schemas as s
+from api.contract.convert import parse_request
+from api.pipeline.errors import LimitExceededError, MalformedBodyError
+from api.pipeline.outcome import outcome_for
+from planner.errors import InvalidInputError
+
+NDJSON = "application/x-ndjson"
+
+
+@dataclass(frozen=True)
+class BatchItem:
+    """One input line: its 1-based number, id, the hash of its request (to notice a changed line
+    on resume), and the parsed request, or the outcome of a line that is not a valid request."""
+
+    line_no: int
+    id: str
+    input_hash: str
+    request: s.TransformRequest | None
+    invalid: s.PlanResponse | None = None
+
+
+def _hash(obj: Any) -> str:
+    text = obj if isinstance(obj, str) else json.dumps(obj, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _invalid(line_no: int, item_id: str, digest: str, exc: InvalidInputError) -> BatchItem:
+    return BatchItem(line_no, item_id, digest, None, outcome_for(exc))
+
+
+def parse_item(data: Any, line_no: int) -> BatchItem:
+    """The item of one decoded line (any JSON value). Never raises."""
+    default_id = str(line_no)
+    if not isinstance(data, dict):
+        error = InvalidInputError("line", "a batch line must be a JSON object")
+        return _invalid(line_no, default_id, _hash(data), error)
+    raw_id = data.get("id")
+    if raw_id is not None and not isinstance(raw_id, str):
+        return _invalid(
+            line_no, default_id, _hash(data), InvalidInputError("id", "must be a string")
+        )
+    item_id = default_id if raw_id is None else raw_id
+    fields = {k: v for k, v in data.items() if k != "id"}
+    digest = _hash(fields)
+    try:
+        request = parse_request(fields)
+    except InvalidInputError as exc:
+        return _invalid(line_no, item_id, digest, exc)
+    return BatchItem(line_no, item_id, digest, request)
+
+
+def parse_line(text: str, line_no: int) -> BatchItem:
+    """The item of one line of JSON text (see :func:`parse_item`)."""
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        error = InvalidInputError("line", f"not valid JSON ({exc.msg} at column {exc.colno})")
+        return _invalid(line_no, str(line_no), _hash(text.strip()), error)
+    return parse_item(data, line_no)
+
+
+def check_unique_ids(
+    items: Sequence[BatchItem],
+    label: Callable[[int], str] = lambda n: f"line {n}",
+    suffix: str = "",
+) -> None:
+    """Raise InvalidInputError naming ``label(line) + suffix`` of the item whose id an earlier
+    item already used."""
+    first: dict[str, int] = {}
+    for item in items:
+        if item.id in first:
+            raise InvalidInputError(
+                f"{label(item.line_no)}{suffix}",
+                f"duplicate id {item.id!r} (already used by {label(first[item.id])})",
+            )
+        first[item.id] = item.line_no
+
+
+def parse_lines(lines: Iterable[str]) -> list[BatchItem]:
+    """Items of JSON lines (1-based line numbers; blank lines skipped, still counted).
+    Raises InvalidInputError for a duplicate id."""
+    items = [parse_line(text, n) for n, text in enumerate(lines, start=1) if text.strip()]
+    check_unique_ids(items)
+    return items
+
+
+def read_batch(path: str | Path) -> list[BatchItem]:
+    """The items of a JSONL file; raises InvalidInputError if it cannot be read."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return parse_lines(fh)
+    except OSError as exc:
+        raise InvalidInputError("input", f"cannot read {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise InvalidInputError("input", f"{path} is not UTF-8 text ({exc.reason})") from None
+
+
+Check = Callable[[s.TransformRequest, str], None]
+
+
+def parse_requests(
+    values: Sequence[tuple[int, Any]], label: Callable[[int], str], check: Check | None = None
+) -> list[BatchItem]:
+    """Strict parsing for the service: ``(line_no, decoded value)`` pairs, each of which must be
+    a valid request (ids default to ``line_no``). Raises InvalidInputError naming
+    ``label(line_no)`` and the field otherwise; ``check(request, prefix)`` may raise too (limits).
+    """
+    items = [parse_item(data, n) for n, data in values]
+    for item in items:
+        prefix = label(item.line_no)
+        if item.invalid is not None:
+            field = item.invalid.field or "line"
+            reason = (item.invalid.reason or "").removeprefix(f"{field}: ")
+            raise InvalidInputError(prefix if field == "line" else f"{prefix}.{field}", reason)
+        if check is not None and item.request is not None:
+            check(item.request, prefix + ".")
+    check_unique_ids(items, label, ".id")
+    return items
+
+
+def parse_job_body(
+    body: bytes, content_type: str, limit: int, check: Check | None = None
+) -> list[BatchItem]:
+    """The items of a ``POST /jobs`` body: ``{"requests": [...]}`` (JSON; ids default to the
+    1-based position) or JSON lines (``application/x-ndjson``; ids default to the line number).
+
+    Raises MalformedBodyError for a body that is not JSON, LimitExceededError past ``limit``
+    requests, InvalidInputError naming the field for anything else invalid.
+    """
+    try:
+        text = body.decode("utf-8")
+    except UnicodeDecodeError:
+        raise MalformedBodyError("body", "is not UTF-8 text") from None
+    if content_type.split(";")[0].strip().lower() in (NDJSON, "application/jsonl"):
+        values: list[tuple[int, Any]] = []
+        for n, line in enumerate(text.splitlines(), start=1):
+            if not line.strip():
+                continue
+            try:
+                values.append((n, json.loads(line)))
+            except (json.JSONDecodeError, RecursionError) as exc:
+                why = exc.msg if isinstance(exc, json.JSONDecodeError) else "nested too deeply"
+                raise MalformedBodyError("body", f"line {n} is not valid JSON ({why})") from None
+        if not values:
+            raise InvalidInputError("body", "no requests (every line is blank)")
+        _check_count(len(values), limit)
+        return parse_requests(values, lambda n: f"line {n}", check)
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise MalformedBodyError(
+            "body", f"not valid JSON ({exc.msg} at line {exc.lineno})"
+        ) from None
+    except RecursionError:
+        raise MalformedBodyError("body", "not valid JSON (nested too deeply)") from None
+    if not isinstance(data, dict) or set(data) != {"requests"}:
+        raise InvalidInputError("body", 'must be an object {"requests": [...]} and nothing else')
+    requests = data["requests"]
+    if not isinstance(requests, list) or not requests:
+        raise InvalidInputError("requests", "must be a non-empty list of requests")
+    _check_count(len(requests), limit)
+    values = list(enumerate(requests, start=1))
+    return parse_requests(values, lambda n: f"requests[{n - 1}]", check)
+
+
+def _check_count(count: int, limit: int) -> None:
+    if count > limit:
+        raise LimitExceededError("requests", f"{count} requests; the limit is {limit} per job")
+
+
+__all__ = [
+    "NDJSON",
+    "BatchItem",
+    "check_unique_ids",
+    "parse_item",
+    "parse_job_body",
+    "parse_line",
+    "parse_lines",
+    "parse_requests",
+    "read_batch",
+]

@@ -1,0 +1,175 @@
+"""Where batch requests run: the one planning pool (:class:`PoolRunner`), or an existing Dask
+cluster (:class:`DaskRunner`) when one machine is not enough. Both run
+:func:`api.pipeline.run.plan_line` (which never raises) and yield ``(key, PlanResponse)`` as each
+request finishes, in any order.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import logging
+import os
+import threading
+import uuid
+from collections.abc import Iterator, Sequence
+from typing import Protocol, TypeVar
+
+from pebble import ProcessExpired
+
+from api.contract import schemas as s
+from api.pipeline.errors import PoolUnavailableError
+from api.pipeline.outcome import outcome_for
+from api.pipeline.pool import PlanningPool
+from api.pipeline.run import plan_line
+from planner.errors import TimeLimitError
+
+log = logging.getLogger(__name__)
+
+#: Environment variable naming a Dask scheduler (``tcp://host:port``) for ``formation batch``.
+SCHEDULER_ENV = "FORMATION_DASK_SCHEDULER"
+#: How often a request whose worker died is tried again before it is given up as an error (a
+#: request that crashes its worker every time must not stall the batch).
+MAX_RETRIES = 2
+#: Wall-clock allowance past a request's own time limit before its worker is stopped.
+GRACE_S = 5.0
+
+K = TypeVar("K")
+Job = tuple[K, s.TransformRequest]
+
+
+class Runner(Protocol):
+    def run(
+        self, jobs: Sequence[Job[K]], stop: threading.Event | None = None
+    ) -> Iterator[tuple[K, s.PlanResponse]]:
+        """Run ``(key, request)`` pairs; yield ``(key, response)`` as each finishes."""
+        ...
+
+    def close(self) -> None: ...
+
+
+def result_line(item_id: str, result: s.PlanResponse) -> s.PlanResponse:
+    """A result line: the plan (or failure) with the input line's id."""
+    return result.model_copy(update={"id": item_id})
+
+
+class PoolRunner:
+    """Runs requests on a :class:`PlanningPool`: the service's own, or one of its own for the
+    CLI (``owns`` the pool then, and closes it)."""
+
+    def __init__(self, pool: PlanningPool, *, owns: bool = False) -> None:
+        self.pool = pool
+        self.owns = owns
+        self.window = 2 * pool.size
+
+    @classmethod
+    def local(cls, workers: int | None = None) -> PoolRunner:
+        return cls(PlanningPool(max(1, workers or os.cpu_count() or 1)), owns=True)
+
+    def _submit(self, request: s.TransformRequest) -> cf.Future[s.PlanResponse]:
+        timeout_s = request.planner.time_limit_s + GRACE_S
+        return self.pool.submit(plan_line, request, timeout_s)
+
+    def run(
+        self, jobs: Sequence[Job[K]], stop: threading.Event | None = None
+    ) -> Iterator[tuple[K, s.PlanResponse]]:
+        tries = dict.fromkeys(range(len(jobs)), 0)
+        waiting = iter(range(len(jobs)))
+        futures: dict[cf.Future[s.PlanResponse], int] = {}
+
+        def top_up() -> None:
+            # A window of a few calls per worker, not the whole batch: other callers of the
+            # pool (the service's requests, other jobs) get a worker between this job's calls.
+            while len(futures) < self.window:
+                n = next(waiting, None)
+                if n is None:
+                    return
+                futures[self._submit(jobs[n][1])] = n
+
+        top_up()
+        try:
+            while futures:
+                done, _ = cf.wait(futures, timeout=0.5, return_when=cf.FIRST_COMPLETED)
+                if stop is not None and stop.is_set():
+                    return
+                for future in done:
+                    n = futures.pop(future)
+                    key, request = jobs[n]
+                    if future.cancelled():
+                        continue
+                    try:
+                        result = future.result()
+                    except ProcessExpired:
+                        tries[n] += 1
+                        if tries[n] <= MAX_RETRIES:
+                            log.warning("a worker died; retrying %r (try %d)", key, tries[n] + 1)
+                            futures[self._submit(request)] = n
+                            continue
+                        result = outcome_for(
+                            PoolUnavailableError("a worker process died while planning this line")
+                        )
+                    except TimeoutError:
+                        limit = request.planner.time_limit_s
+                        result = outcome_for(
+                            TimeLimitError(f"no answer within planner.time_limit_s = {limit:g} s")
+                        )
+                    except Exception as exc:  # noqa: BLE001 - one line never stops the batch
+                        result = outcome_for(exc)
+                    yield key, result
+                top_up()
+        finally:
+            for future in futures:
+                future.cancel()
+
+    def close(self) -> None:
+        if self.owns:
+            self.pool.shutdown()
+
+
+class DaskRunner:
+    """Runs requests on an existing Dask distributed cluster (``Client(address)``)."""
+
+    def __init__(self, address: str, timeout_s: float = 30.0) -> None:
+        self.address = address
+        self.timeout_s = timeout_s
+
+    def run(
+        self, jobs: Sequence[Job[K]], stop: threading.Event | None = None
+    ) -> Iterator[tuple[K, s.PlanResponse]]:
+        from dask.distributed import Client, as_completed
+
+        if not jobs:
+            return
+        run_id = uuid.uuid4().hex[:12]
+        with Client(self.address, timeout=self.timeout_s) as client:
+            keys: dict[str, K] = {}
+            futures = []
+            for n, (key, request) in enumerate(jobs):
+                # pure=False and a fresh key per run: a result is computed for this run, never
+                # served from another client's cache.
+                fut = client.submit(plan_line, request, key=f"formation-{run_id}-{n}", pure=False)
+                keys[fut.key] = key
+                futures.append(fut)
+            for fut in as_completed(futures):
+                try:
+                    result = fut.result()
+                except Exception as exc:  # noqa: BLE001 - KilledWorker, a lost scheduler, ...
+                    result = outcome_for(PoolUnavailableError(f"{type(exc).__name__}: {exc}"))
+                yield keys[fut.key], result
+                fut.release()
+                if stop is not None and stop.is_set():
+                    client.cancel(futures)
+                    return
+
+    def close(self) -> None:
+        pass
+
+
+def make_runner(workers: int | None = None, scheduler: str | None = None) -> Runner:
+    """Dask when a scheduler address is given (or in FORMATION_DASK_SCHEDULER), else local."""
+    address = scheduler or os.environ.get(SCHEDULER_ENV) or None
+    if address:
+        return DaskRunner(address)
+    return PoolRunner.local(workers)
+
+
+__all__ = ["SCHEDULER_ENV", "DaskRunner", "PoolRunner", "Runner", "make_runner", "result_line"]

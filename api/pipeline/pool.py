@@ -1,0 +1,135 @@
+"""The one process pool that plans: the service's requests and the batch jobs share it.
+
+Planning is CPU-bound, so it runs in worker processes (pebble's ``ProcessPool``, started with
+``spawn``: forking a process that runs an event loop and threads is unsafe). Pebble was chosen
+over hand-written replacement logic and over loky because it does the two things this pool needs
+per call: a time limit that *terminates* the worker running past it (a stuck plan never holds a
+worker), and a worker that dies (a crash, the OOM killer) failing only its own call with
+``ProcessExpired`` while the pool starts a replacement and keeps serving.
+
+A call's time limit counts from when a worker starts it; the wait before that is bounded
+separately (``queue_wait_s``), so a busy pool answers "retry" rather than eating the request's
+planning time. Exceptions raised by a call cross the process boundary as themselves (the
+planner's and the edge's exceptions pickle with their fields); an unexpected one is logged in the
+worker with an error id and arrives as :class:`~api.pipeline.errors.InternalError`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import multiprocessing
+import os
+import threading
+from collections.abc import Callable
+from concurrent.futures import Future
+from typing import Any, TypeVar
+
+from pebble import ProcessExpired, ProcessPool
+
+from api.pipeline.errors import InternalError, PoolUnavailableError, internal_error
+from planner.errors import FieldError, PlannerError, TimeLimitError
+
+log = logging.getLogger(__name__)
+
+T = TypeVar("T")
+P = TypeVar("P")
+
+#: One BLAS thread per worker: the workers are the parallelism (Dask's nanny sets the same), and
+#: the same arithmetic everywhere keeps plans identical.
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+#: Exceptions that are answers, not bugs: they cross the boundary unchanged.
+EXPECTED = (PlannerError, FieldError, PoolUnavailableError, InternalError)
+
+
+def _init_worker() -> None:
+    # A worker must not outlive the server (SIGKILL leaves no one to stop it): exit with it.
+    parent = multiprocessing.parent_process()
+    if parent is not None:
+        threading.Thread(target=_exit_with, args=(parent,), daemon=True, name="parent").start()
+    # Import the pipeline once per worker, so no request pays for it.
+    import api.pipeline.run  # noqa: F401
+    import sim.integrator  # noqa: F401
+    from planner.trajectory import load_planners
+
+    load_planners()
+
+
+def _exit_with(parent: Any) -> None:
+    parent.join()  # returns when the parent process has ended
+    os._exit(1)
+
+
+def _call(fn: Callable[[P], T], payload: P) -> T:
+    """``fn(payload)`` in a worker; an unexpected exception is logged here, with its traceback,
+    and raised as the InternalError that names its error id."""
+    try:
+        return fn(payload)
+    except EXPECTED:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a bug: log it where the traceback is
+        raise internal_error(exc, "planning in a worker process") from None
+
+
+def _noop() -> None:
+    return None
+
+
+class PlanningPool:
+    """``size`` planning processes; :meth:`submit` for threads, :meth:`run` for the event loop."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        for key, value in WORKER_ENV.items():
+            os.environ.setdefault(key, value)
+        self._pool = ProcessPool(
+            max_workers=size, initializer=_init_worker, context=multiprocessing.get_context("spawn")
+        )
+
+    def warm_up(self, wait_s: float | None = None) -> None:
+        """Start every worker now; with ``wait_s``, wait (at most that long) until they answer."""
+        futures = [self._pool.schedule(_noop) for _ in range(self.size)]
+        if wait_s is not None:
+            for future in futures:
+                try:
+                    future.result(timeout=wait_s)
+                except Exception:  # noqa: BLE001 - warming is best effort
+                    log.warning("a planning process did not start within %g s", wait_s)
+
+    def submit(self, fn: Callable[[P], T], payload: P, timeout_s: float) -> Future[T]:
+        """``fn(payload)`` on a worker, terminated ``timeout_s`` after it starts (the future then
+        raises TimeoutError); a worker that dies fails the future with ProcessExpired."""
+        return self._pool.schedule(_call, args=(fn, payload), timeout=timeout_s)
+
+    async def run(
+        self, fn: Callable[[P], T], payload: P, timeout_s: float, queue_wait_s: float
+    ) -> T:
+        """``fn(payload)`` from the event loop. Raises what ``fn`` raised; TimeLimitError when it
+        ran ``timeout_s`` seconds; PoolUnavailableError when its worker died, or when no worker
+        started it within ``queue_wait_s`` seconds (it is then withdrawn, never run)."""
+        future = self.submit(fn, payload, timeout_s)
+        waiting = asyncio.wrap_future(future)
+        try:
+            done, _ = await asyncio.wait({waiting}, timeout=queue_wait_s)
+            if not done and not future.running() and future.cancel():
+                raise PoolUnavailableError(
+                    f"every planning process was busy for {queue_wait_s:g} s; retry later",
+                    retry_after_s=max(1, round(queue_wait_s)),
+                )
+            return await waiting
+        except TimeoutError:
+            raise TimeLimitError(f"no answer within {timeout_s:g} s of planning") from None
+        except ProcessExpired as exc:
+            log.warning("a planning process died: %s", exc)
+            raise PoolUnavailableError("a planning process died; retry") from None
+        except asyncio.CancelledError:
+            future.cancel()  # the client went away: do not plan for nobody
+            raise
+
+    def shutdown(self) -> None:
+        """Drop queued calls, stop the workers (even one still planning) and wait for them."""
+        self._pool.stop()
+        self._pool.join(timeout=10)
+
+
+__all__ = ["WORKER_ENV", "PlanningPool"]
