@@ -1,4 +1,6 @@
-"""Benchmark cases, built with numpy only (goals are computed here, not by the methods' modules).
+"""Benchmark cases: named problems whose method goals come from the product's own methods
+(:func:`planner.mobius.mobius_goals`, :func:`planner.macroscopic.macroscopic_transform`); the
+other goals (antipodes, random boxes, tunnels, grids) are built here with numpy.
 
 Every case is a :class:`planner.problem.Problem` with robots of radius 0.1 m, speed 1 m/s and
 acceleration 2 m/s^2 unless stated.
@@ -8,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,7 +20,7 @@ from planner.formation import Formation
 from planner.macroscopic import MacroscopicResult, macroscopic_transform
 from planner.mobius import mobius_goals
 from planner.problem import Obstacle, PlanResult, Problem, RobotLimits
-from planner.trajectory.pattern import time_pattern_path
+from planner.trajectory import PlanOptions, plan_trajectory
 
 ROBOT = RobotLimits(radius=0.1, max_speed=1.0, max_accel=2.0)
 R = ROBOT.radius
@@ -64,9 +67,11 @@ def polygon_to_line_macro(n: int) -> Problem:
     return Problem.build(Formation(n, polygon_radius(n)).positions(), _macro(n).goals, ROBOT)
 
 
-def plan_macro(n: int, problem: Problem) -> PlanResult:
-    """Method 1's own path (transform included), timed by the pattern timing."""
-    return time_pattern_path(_macro(n).path, problem)
+def plan_macro(n: int, problem: Problem, time_limit_s: float = 20.0) -> PlanResult:
+    """Method 1's own path (transform included), planned by the registry's ``formation`` planner
+    (which follows the pattern's path) and certified like every plan."""
+    with_path = Problem.build(problem.starts, problem.goals, problem.robot, (), _macro(n).path)
+    return plan_trajectory(with_path, "formation", PlanOptions(time_limit_s=time_limit_s))
 
 
 def antipodal(n: int) -> Problem:
@@ -129,19 +134,20 @@ def polygon_to_grid(n: int) -> Problem:
 
 
 def all_cases() -> list[Case]:
-    cases = [Case("polygon_to_line", n, lambda n=n: polygon_to_line(n)) for n in (6, 17, 25, 100)]
+    # functools.partial binds n now (a lambda in a loop would see the last n) and keeps the types.
+    cases = [Case("polygon_to_line", n, partial(polygon_to_line, n)) for n in (6, 17, 25, 100)]
     cases += [
         Case(
             "polygon_to_line_macro",
             n,
-            lambda n=n: polygon_to_line_macro(n),
-            plan=lambda problem, n=n: plan_macro(n, problem),
+            partial(polygon_to_line_macro, n),
+            plan=partial(plan_macro, n),
         )
         for n in (6, 17, 25, 100)
     ]
-    cases += [Case("antipodal_keep", n, lambda n=n: antipodal(n)) for n in (8, 20, 50, 100)]
-    cases += [Case("random_box_min_sum", n, lambda n=n: random_box(n)) for n in (20, 100)]
-    cases += [Case("tunnel", n, lambda n=n: tunnel(n)) for n in (5, 6, 10, 20)]
-    cases += [Case("tunnel_refined", n, lambda n=n: tunnel(n), refine=True) for n in (5, 6, 10, 20)]
-    cases += [Case("polygon_to_grid_min_sum", 1000, lambda: polygon_to_grid(1000), 10.0)]
+    cases += [Case("antipodal_keep", n, partial(antipodal, n)) for n in (8, 20, 50, 100)]
+    cases += [Case("random_box_min_sum", n, partial(random_box, n)) for n in (20, 100)]
+    cases += [Case("tunnel", n, partial(tunnel, n)) for n in (5, 6, 10, 20)]
+    cases += [Case("tunnel_refined", n, partial(tunnel, n), refine=True) for n in (5, 6, 10, 20)]
+    cases += [Case("polygon_to_grid_min_sum", 1000, partial(polygon_to_grid, 1000), 10.0)]
     return cases

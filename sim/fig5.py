@@ -1,15 +1,19 @@
 """The paper's Figure 5 study: time to transform a polygon into a line vs n, for both methods.
 
-Both methods run in the same simulator (:mod:`sim.particles` via :func:`sim.scenes.run_scripted`)
-with the same robots, the same formation radius and the same slot speed, so their times are
-comparable with each other (not with the paper's Processing/Traer seconds). The time of a run is
-the simulated time from the start of the script until every robot is within ``settle_tol * R``
-of its final slot.
+For every n the product plans the transformation with its own methods, exactly as for a request
+(:func:`planner.transformation.plan_transformation`): method 1 with a
+:class:`~planner.transformation.MacroscopicTarget` (shaping radii ``("auto", 0)``, rotation and
+corrective rotation "auto", timed by the ``formation`` planner) and method 2 with a
+:class:`~planner.transformation.MobiusTarget` (circle to line, exact, magnification "auto",
+timed by the cheapest certified planner). Two times are reported per n and method:
 
-* Method 1 (:func:`sim.scenes.macroscopic_plan`): rotate by an offset, deflate ``s_y`` to 0
-  (inflating ``s_x`` when the line would be too crowded), corrective rotation.
-* Method 2 (:func:`sim.scenes.mobius_plan`): circle to line with ``w = i(1-z)/(1+z)``, magnified
-  so every gap keeps ``2R(1 + margin)``, straight lines with alternate robots slowed or delayed.
+* the **plan makespan**: the certified plan's duration (s), the product's own answer;
+* the **simulated time**: the particle simulator (:func:`sim.scenes.scripted.run_legs`) runs the
+  slots along that plan and the robots follow on springs; the time until every robot is within
+  ``settle_tol * R`` of its final slot (s of simulated time).
+
+Both methods use the same robots, formation radius and slot limits, so their times are comparable
+with each other (not with the paper's Processing/Traer seconds).
 """
 
 from __future__ import annotations
@@ -17,12 +21,17 @@ from __future__ import annotations
 import json
 import logging
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from sim.scenes import SwarmParams, macroscopic_plan, mobius_plan, run_scripted
+from sim.scenes.macroscopic import macroscopic_to_line
+from sim.scenes.mobius import mobius_to_line
+from sim.scenes.scripted import Leg, run_legs
+from sim.scenes.swarm import SwarmParams
 
 logger = logging.getLogger(__name__)
 
@@ -30,18 +39,42 @@ logger = logging.getLogger(__name__)
 PAPER_MEAN_METHOD1 = 20.35
 PAPER_MEAN_METHOD2 = 21.40
 
+#: Called after each (n, method) run with a short label, e.g. "n=7 method 2" (progress bars).
+StudyProgress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class MethodRun:
+    """One method at one n: the product's plan and its simulation (times in s, distances in m)."""
+
+    planner: str
+    plan_makespan: float
+    sim_time: float
+    completed: bool
+    min_separation: float
+    details: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        def clean(x: float) -> float | None:
+            return x if math.isfinite(x) else None
+
+        return {
+            "planner": self.planner,
+            "plan_makespan": self.plan_makespan,
+            "sim_time": self.sim_time,
+            "completed": self.completed,
+            "min_separation": clean(self.min_separation),
+            **self.details,
+        }
+
 
 @dataclass(frozen=True)
 class Fig5Row:
-    """One n: times (s, simulated) and what each method did."""
+    """One n: both methods."""
 
     n: int
-    method1_time: float
-    method2_time: float
-    method1_min_separation: float
-    method2_min_separation: float
-    method1_info: dict
-    method2_info: dict
+    method1: MethodRun
+    method2: MethodRun
 
 
 @dataclass(frozen=True)
@@ -55,101 +88,130 @@ class Fig5Result:
     def ns(self) -> list[int]:
         return [r.n for r in self.rows]
 
-    @property
-    def method1(self) -> list[float]:
-        return [r.method1_time for r in self.rows]
+    def sim_times(self, method: int) -> list[float]:
+        """Simulated times (s) of method 1 or 2, one per n."""
+        return [self._run(r, method).sim_time for r in self.rows]
 
-    @property
-    def method2(self) -> list[float]:
-        return [r.method2_time for r in self.rows]
+    def makespans(self, method: int) -> list[float]:
+        """Plan makespans (s) of method 1 or 2, one per n."""
+        return [self._run(r, method).plan_makespan for r in self.rows]
 
-    @property
-    def mean_method1(self) -> float:
-        return float(np.mean(self.method1))
+    @staticmethod
+    def _run(row: Fig5Row, method: int) -> MethodRun:
+        if method not in (1, 2):
+            raise ValueError(f"method must be 1 or 2, got {method!r}")
+        return row.method1 if method == 1 else row.method2
 
-    @property
-    def mean_method2(self) -> float:
-        return float(np.mean(self.method2))
+    def mean_sim_time(self, method: int) -> float:
+        return float(np.mean(self.sim_times(method)))
+
+    def mean_makespan(self, method: int) -> float:
+        return float(np.mean(self.makespans(method)))
 
     def to_dict(self) -> dict[str, object]:
-        def clean(x):
-            return x if not isinstance(x, float) or math.isfinite(x) else None
-
+        p = self.params
         return {
-            "units": "seconds of simulated time; metres",
+            "units": "seconds (plan makespan: the product's plan; sim time: simulated); metres",
             "params": {
-                "robot_radius": self.params.radius,
-                "formation_radius": self.params.formation_radius,
-                "slot_speed": self.params.slot_speed,
-                "margin": self.params.margin,
-                "dt": self.params.dt,
-                "settle_tol_in_R": self.params.settle_tol,
+                "robot_radius": p.radius,
+                "planning_radius": p.planning_radius,
+                "formation_radius": p.formation_radius,
+                "slot_speed": p.slot_speed,
+                "slot_accel": p.slot_accel,
+                "margin": p.margin,
+                "dt": p.dt,
+                "settle_tol_in_R": p.settle_tol,
             },
             "n": self.ns,
-            "method1_time": self.method1,
-            "method2_time": self.method2,
-            "mean_method1": self.mean_method1,
-            "mean_method2": self.mean_method2,
+            "method1_sim_time": self.sim_times(1),
+            "method1_plan_makespan": self.makespans(1),
+            "method2_sim_time": self.sim_times(2),
+            "method2_plan_makespan": self.makespans(2),
+            "mean_method1_sim_time": self.mean_sim_time(1),
+            "mean_method1_plan_makespan": self.mean_makespan(1),
+            "mean_method2_sim_time": self.mean_sim_time(2),
+            "mean_method2_plan_makespan": self.mean_makespan(2),
             "paper_mean_method1": PAPER_MEAN_METHOD1,
             "paper_mean_method2": PAPER_MEAN_METHOD2,
             "rows": [
-                {
-                    "n": r.n,
-                    "method1_time": r.method1_time,
-                    "method2_time": r.method2_time,
-                    "method1_min_separation": clean(r.method1_min_separation),
-                    "method2_min_separation": clean(r.method2_min_separation),
-                    "method1": r.method1_info,
-                    "method2": r.method2_info,
-                }
+                {"n": r.n, "method1": r.method1.to_dict(), "method2": r.method2.to_dict()}
                 for r in self.rows
             ],
         }
 
     def table(self) -> str:
-        """A plain-text table: n, method-1 time, method-2 time (s)."""
-        lines = [f"{'n':>3}  {'method 1 [s]':>12}  {'method 2 [s]':>12}  notes"]
+        """A plain-text table: n, then plan makespan and simulated time (s) of each method."""
+        head = (
+            f"{'n':>3}  {'m1 plan [s]':>11}  {'m1 sim [s]':>10}  "
+            f"{'m2 plan [s]':>11}  {'m2 sim [s]':>10}  notes"
+        )
+        lines = [head]
         for r in self.rows:
             notes = []
-            if r.method1_info.get("inflated"):
-                notes.append(f"m1 inflates s_x to {r.method1_info['s_x_line']:.2f} m")
-            notes.append(f"m2 line half-length {r.method2_info['line_half_length']:.2f} m")
+            if r.method1.details.get("inflated"):
+                notes.append(f"m1 inflates s_x to {r.method1.details['s_x_line']:.2f} m")
+            notes.append(f"m2 line half-length {r.method2.details['line_half_length']:.2f} m")
+            notes.append(f"m2 {r.method2.planner}")
             lines.append(
-                f"{r.n:>3}  {r.method1_time:>12.2f}  {r.method2_time:>12.2f}  {'; '.join(notes)}"
+                f"{r.n:>3}  {r.method1.plan_makespan:>11.2f}  {r.method1.sim_time:>10.2f}  "
+                f"{r.method2.plan_makespan:>11.2f}  {r.method2.sim_time:>10.2f}  "
+                + "; ".join(notes)
             )
-        lines.append(f"avg  {self.mean_method1:>12.2f}  {self.mean_method2:>12.2f}")
-        lines.append(f"paper {PAPER_MEAN_METHOD1:>11.2f}  {PAPER_MEAN_METHOD2:>12.2f}")
+        lines.append(
+            f"avg  {self.mean_makespan(1):>11.2f}  {self.mean_sim_time(1):>10.2f}  "
+            f"{self.mean_makespan(2):>11.2f}  {self.mean_sim_time(2):>10.2f}"
+        )
+        lines.append(
+            f"paper {'':>11}  {PAPER_MEAN_METHOD1:>9.2f}  {'':>11}  {PAPER_MEAN_METHOD2:>10.2f}"
+        )
         return "\n".join(lines)
 
 
+def _simulate(scene: str, leg: Leg, p: SwarmParams, max_steps: int | None) -> MethodRun:
+    run = run_legs(scene, [leg], (), p, max_steps=max_steps)
+    if not run.completed:
+        logger.warning("%s: the simulation hit the step cap", scene)
+    return MethodRun(
+        planner=leg.planner,
+        plan_makespan=leg.makespan,
+        sim_time=run.time_taken,
+        completed=run.completed,
+        min_separation=run.min_separation,
+        details=leg.details,
+    )
+
+
 def run_fig5(
-    ns: range | list[int] = range(3, 26),
+    ns: Iterable[int] = range(3, 26),
     params: SwarmParams | None = None,
     *,
-    max_steps: int = 40_000,
+    max_steps: int | None = None,
+    progress: StudyProgress | None = None,
 ) -> Fig5Result:
-    """Time both methods' polygon-to-line transformation for every n in ``ns``."""
+    """Plan and simulate both methods' polygon-to-line transformation for every n in ``ns``.
+
+    Raises :class:`sim.scenes.scripted.UncertifiedPlanError` when the product finds no certified
+    plan (robots too large for the polygon, say)."""
     p = params or SwarmParams(radius=0.05)
     rows = []
     for n in ns:
-        phases1, info1 = macroscopic_plan(int(n), p)
-        run1 = run_scripted("macroscopic", phases1, (), p, max_steps=max_steps, extra=info1)
-        plan2 = mobius_plan(int(n), p)
-        run2 = run_scripted("mobius", plan2.phases, (), p, max_steps=max_steps, extra=plan2.info)
-        if not (run1.completed and run2.completed):
-            logger.warning("n = %d: a run hit the step cap", n)
-        rows.append(
-            Fig5Row(
-                n=int(n),
-                method1_time=run1.time_taken,
-                method2_time=run2.time_taken,
-                method1_min_separation=run1.min_separation,
-                method2_min_separation=run2.min_separation,
-                method1_info=run1.extra,
-                method2_info=run2.extra,
-            )
+        leg1, _ = macroscopic_to_line(int(n), p)
+        run1 = _simulate(f"method 1, n = {n}", leg1, p, max_steps)
+        if progress is not None:
+            progress(f"n={n} method 1")
+        leg2, _ = mobius_to_line(int(n), p)
+        run2 = _simulate(f"method 2, n = {n}", leg2, p, max_steps)
+        if progress is not None:
+            progress(f"n={n} method 2")
+        rows.append(Fig5Row(int(n), run1, run2))
+        logger.info(
+            "n = %d: method 1 plan %.2f s, sim %.2f s; method 2 plan %.2f s, sim %.2f s",
+            n,
+            run1.plan_makespan,
+            run1.sim_time,
+            run2.plan_makespan,
+            run2.sim_time,
         )
-        logger.info("n = %d: method 1 %.2f s, method 2 %.2f s", n, run1.time_taken, run2.time_taken)
     return Fig5Result(tuple(rows), p)
 
 
@@ -163,8 +225,8 @@ def write_fig5(result: Fig5Result, out_dir: str | Path) -> tuple[Path, Path]:
     json_path.write_text(json.dumps(result.to_dict(), indent=2))
     png_path = plot_fig5(
         result.ns,
-        result.method1,
-        result.method2,
+        (result.sim_times(1), result.sim_times(2)),
+        (result.makespans(1), result.makespans(2)),
         out / "fig5.png",
         paper=(PAPER_MEAN_METHOD1, PAPER_MEAN_METHOD2),
     )

@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from planner._types import FloatArray
 from planner.geometry import (
     closest_approach,
     point_segment_distance,
@@ -90,8 +91,9 @@ class ValidationReport:
         return d
 
 
-def _reference(plan: Plan, t: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
-    """Reference positions (M, N, 2) and segment velocities (M, N, 2) at times ``t`` (M,)."""
+def plan_reference(plan: Plan, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """A plan's own motion (linear between waypoints, at rest before and after it): positions
+    (M, N, 2) m and segment velocities (M, N, 2) m/s at times ``t`` (M,) s."""
     times = plan.times
     pos = plan.positions
     seg = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
@@ -109,7 +111,7 @@ def _reference(plan: Plan, t: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
     return ref, vel
 
 
-def _candidate_pairs(x: NDArray[np.float64]) -> NDArray[np.intp]:
+def _candidate_pairs(x: FloatArray) -> NDArray[np.intp]:
     """Pairs (P, 2) that can realise the smallest distance over samples ``x`` (L, N, 2).
 
     The minimum over the chunk is at most the smallest distance at its first sample, d0; a pair
@@ -130,7 +132,7 @@ def _candidate_pairs(x: NDArray[np.float64]) -> NDArray[np.intp]:
     return tree.query_pairs(d0 + 2.0 * excursion + 1e-12, output_type="ndarray")
 
 
-def min_pair_distance(x: NDArray[np.float64]) -> tuple[float, tuple[int, int, int] | None]:
+def min_pair_distance(x: FloatArray) -> tuple[float, tuple[int, int, int] | None]:
     """Smallest pair distance over samples ``x`` (L, N, 2), motion linear between samples.
 
     Returns (distance m, (sample index, i, j)) or (inf, None) for fewer than two robots.
@@ -153,14 +155,14 @@ def min_pair_distance(x: NDArray[np.float64]) -> tuple[float, tuple[int, int, in
     return float(d[k, p]), (k, int(i[p]), int(j[p]))
 
 
-def _point_polygon_distance(p: NDArray[np.float64], vertices: NDArray[np.float64]) -> NDArray:
+def _point_polygon_distance(p: FloatArray, vertices: FloatArray) -> FloatArray:
     """Distance from points (M, 2) to a convex polygon (V, 2); zero inside."""
     v1 = np.roll(vertices, -1, axis=0)
     d = point_segment_distance(p[:, None, :], vertices[None], v1[None]).min(axis=1)
     return np.where(points_in_convex(p, vertices), 0.0, d)
 
 
-def min_obstacle_clearance(x: NDArray[np.float64], obstacles: tuple[Obstacle, ...]) -> float:
+def min_obstacle_clearance(x: FloatArray, obstacles: tuple[Obstacle, ...]) -> float:
     """Smallest robot-centre-to-obstacle distance over samples ``x`` (L, N, 2), linear between.
 
     Robots whose first-sample distance minus their excursion cannot beat the best bound are
@@ -184,7 +186,7 @@ def min_obstacle_clearance(x: NDArray[np.float64], obstacles: tuple[Obstacle, ..
     return best
 
 
-def _smooth_feedforward(plan: Plan, t: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+def _smooth_feedforward(plan: Plan, t: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Velocity (M, N, 2) and acceleration (M, N, 2) feedforward at times ``t`` (M,).
 
     The velocity is interpolated linearly between segment velocities placed at segment
@@ -206,7 +208,7 @@ def _smooth_feedforward(plan: Plan, t: NDArray[np.float64]) -> tuple[NDArray, ND
     return vel, slope
 
 
-def _sample_times(plan: Plan, dt: float, t_end: float) -> NDArray[np.float64]:
+def _sample_times(plan: Plan, dt: float, t_end: float) -> FloatArray:
     """The fine grid plus every waypoint time, so motion is linear between samples."""
     t0 = float(plan.times[0])
     steps = int(math.ceil((t_end - t0) / dt))
@@ -288,9 +290,9 @@ def simulate_plan(
     )
     plan_vmax = float(seg_speed.max())
     if plan_vmax > problem.robot.max_speed * (1.0 + REF_TOL):
-        k, i = np.unravel_index(int(np.argmax(seg_speed)), seg_speed.shape)
+        seg, robot = (int(x) for x in np.unravel_index(int(np.argmax(seg_speed)), seg_speed.shape))
         violations.append(
-            f"plan speed {plan_vmax:.4g} m/s (robot {i}, segment {k}) exceeds max_speed "
+            f"plan speed {plan_vmax:.4g} m/s (robot {robot}, segment {seg}) exceeds max_speed "
             f"{problem.robot.max_speed:.4g}"
         )
 
@@ -311,7 +313,7 @@ def simulate_plan(
         chunk = int(np.clip(r / max(plan_vmax * dt, 1e-12), 4, CHUNK))
     for c0 in range(0, steps, chunk):
         c1 = min(c0 + chunk, steps)
-        ref, vel = _reference(plan, times[c0 + 1 : c1 + 1])
+        ref, vel = plan_reference(plan, times[c0 + 1 : c1 + 1])
         if feedforward == "smooth":
             vel, acc_ff = _smooth_feedforward(plan, times[c0 + 1 : c1 + 1])
         else:

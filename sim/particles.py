@@ -23,7 +23,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-ExternalForce = Callable[[NDArray[np.float64], NDArray[np.float64], float], NDArray[np.float64]]
+from planner._types import FloatArray, IndexArray
+
+ExternalForce = Callable[[FloatArray, FloatArray, float], FloatArray]
 
 
 @dataclass
@@ -40,24 +42,24 @@ class ParticleSystem:
     gravity: tuple[float, float] = (0.0, 0.0)
     integrator: str = "euler"
     time: float = 0.0
-    x: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
-    v: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
-    mass: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    x: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    v: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    mass: FloatArray = field(default_factory=lambda: np.zeros(0))
     fixed: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
-    age: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    spring_ij: NDArray[np.intp] = field(default_factory=lambda: np.zeros((0, 2), dtype=np.intp))
-    spring_rest: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    spring_strength: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    spring_damping: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    attr_ij: NDArray[np.intp] = field(default_factory=lambda: np.zeros((0, 2), dtype=np.intp))
-    attr_strength: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    attr_min: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    attr_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    age: FloatArray = field(default_factory=lambda: np.zeros(0))
+    spring_ij: IndexArray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.intp))
+    spring_rest: FloatArray = field(default_factory=lambda: np.zeros(0))
+    spring_strength: FloatArray = field(default_factory=lambda: np.zeros(0))
+    spring_damping: FloatArray = field(default_factory=lambda: np.zeros(0))
+    attr_ij: IndexArray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.intp))
+    attr_strength: FloatArray = field(default_factory=lambda: np.zeros(0))
+    attr_min: FloatArray = field(default_factory=lambda: np.zeros(0))
+    attr_max: FloatArray = field(default_factory=lambda: np.zeros(0))
     external: list[ExternalForce] = field(default_factory=list)
 
     def make_particles(
-        self, positions: NDArray[np.float64], mass: float = 1.0, fixed: bool = False
-    ) -> NDArray[np.intp]:
+        self, positions: FloatArray, mass: float = 1.0, fixed: bool = False
+    ) -> IndexArray:
         """Add particles at ``positions`` (M, 2), at rest; returns their indices (M,)."""
         p = np.atleast_2d(np.asarray(positions, dtype=float))
         start = len(self.mass)
@@ -70,11 +72,11 @@ class ParticleSystem:
 
     def make_springs(
         self,
-        a: NDArray[np.intp],
-        b: NDArray[np.intp],
+        a: IndexArray,
+        b: IndexArray,
         strength: float,
         damping: float,
-        rest: float | NDArray[np.float64] = 0.0,
+        rest: float | FloatArray = 0.0,
     ) -> None:
         """Springs between particles ``a[k]`` and ``b[k]`` (index arrays of equal length)."""
         a, b = np.atleast_1d(a), np.atleast_1d(b)
@@ -85,8 +87,8 @@ class ParticleSystem:
 
     def make_attractions(
         self,
-        a: NDArray[np.intp],
-        b: NDArray[np.intp],
+        a: IndexArray,
+        b: IndexArray,
         strength: float,
         min_distance: float,
         max_distance: float = np.inf,
@@ -98,9 +100,7 @@ class ParticleSystem:
         self.attr_min = np.concatenate([self.attr_min, np.full(len(a), min_distance)])
         self.attr_max = np.concatenate([self.attr_max, np.full(len(a), max_distance)])
 
-    def forces(
-        self, x: NDArray[np.float64], v: NDArray[np.float64], t: float
-    ) -> NDArray[np.float64]:
+    def forces(self, x: FloatArray, v: FloatArray, t: float) -> FloatArray:
         """Total force on every particle (P, 2) for state (``x``, ``v``) at time ``t``."""
         f = -self.drag * v + self.mass[:, None] * np.asarray(self.gravity)[None]
         if len(self.spring_ij):
@@ -137,7 +137,7 @@ class ParticleSystem:
         f[self.fixed] = 0.0
         return f
 
-    def _accel(self, x: NDArray, v: NDArray, t: float) -> NDArray:
+    def _accel(self, x: FloatArray, v: FloatArray, t: float) -> FloatArray:
         return self.forces(x, v, t) / self.mass[:, None]
 
     def step(self, dt: float) -> None:

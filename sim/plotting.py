@@ -8,7 +8,9 @@ equal aspect ratio.
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -17,28 +19,34 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
+from matplotlib.artist import Artist  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
-from numpy.typing import NDArray  # noqa: E402
 
+from planner._types import FloatArray  # noqa: E402
 from planner.problem import Obstacle, Plan, Problem  # noqa: E402
+
+if TYPE_CHECKING:
+    from sim.scenes.swarm import SceneResult
 
 logger = logging.getLogger(__name__)
 
 WALL_STYLE = {"facecolor": "0.55", "edgecolor": "0.25", "alpha": 0.9}
 
 
-def _draw_walls(ax, walls) -> None:
+def _draw_walls(ax: Axes, walls: Sequence[Obstacle]) -> None:
     for w in walls:
         ax.add_patch(Polygon(np.asarray(w.vertices), closed=True, **WALL_STYLE))
 
 
-def _draw_discs(ax, points: NDArray[np.float64], radius: float, **style) -> None:
+def _draw_discs(ax: Axes, points: FloatArray, radius: float, **style: Any) -> None:
     for x, y in points:
         ax.add_patch(Circle((x, y), radius, **style))
 
 
-def _frame(ax, points: NDArray[np.float64], walls, pad: float) -> None:
-    """Equal-aspect limits around the trajectory (and the walls only where they are near)."""
+def _frame(ax: Axes, points: FloatArray, pad: float) -> None:
+    """Equal-aspect limits around the trajectory ``points`` (..., 2), ``pad`` m beyond it
+    (walls are drawn only where they come into this window)."""
     lo = points.reshape(-1, 2).min(axis=0) - pad
     hi = points.reshape(-1, 2).max(axis=0) + pad
     ax.set_xlim(lo[0], hi[0])
@@ -50,7 +58,7 @@ def _frame(ax, points: NDArray[np.float64], walls, pad: float) -> None:
 
 
 def plot_paths(
-    positions: NDArray[np.float64],
+    positions: FloatArray,
     radius: float,
     path: str | Path,
     *,
@@ -70,7 +78,7 @@ def plot_paths(
     ax.plot([], [], "o", mfc="none", mec="tab:blue", label="start")
     ax.plot([], [], "o", color="tab:red", label="end")
     ax.legend(loc="upper right", fontsize=8)
-    _frame(ax, positions, walls, pad=3 * radius + 0.3)
+    _frame(ax, positions, pad=3 * radius + 0.3)
     ax.set_title(title)
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
@@ -79,7 +87,7 @@ def plot_paths(
     return path
 
 
-def plot_scene(result, path: str | Path) -> Path:
+def plot_scene(result: SceneResult, path: str | Path) -> Path:
     """PNG of a :class:`sim.scenes.SceneResult`: paths, walls, title with scene, n and time."""
     title = (
         f"{result.scene}, n = {result.n}, t = {result.time_taken:.2f} s"
@@ -88,7 +96,9 @@ def plot_scene(result, path: str | Path) -> Path:
     return plot_paths(result.positions, result.radius, path, walls=result.walls, title=title)
 
 
-def animate_scene(result, path: str | Path, *, frames: int = 60, dpi: int = 80) -> Path:
+def animate_scene(
+    result: SceneResult, path: str | Path, *, frames: int = 60, dpi: int = 80
+) -> Path:
     """Animated GIF (at most ``frames`` <= 80 frames) of a scene run."""
     path = Path(path)
     frames = int(min(max(frames, 2), 80))
@@ -96,14 +106,18 @@ def animate_scene(result, path: str | Path, *, frames: int = 60, dpi: int = 80) 
     pos = result.positions
     fig, ax = plt.subplots(figsize=(7, 4))
     _draw_walls(ax, result.walls)
-    _frame(ax, pos, result.walls, pad=3 * result.radius + 0.3)
+    _frame(ax, pos, pad=3 * result.radius + 0.3)
     discs = [
-        ax.add_patch(Circle(tuple(p), result.radius, facecolor="tab:red", edgecolor="k", lw=0.4))
+        Circle(
+            (float(p[0]), float(p[1])), result.radius, facecolor="tab:red", edgecolor="k", lw=0.4
+        )
         for p in pos[0]
     ]
+    for disc in discs:
+        ax.add_patch(disc)
     title = ax.set_title("")
 
-    def update(k: int):
+    def update(k: int) -> list[Artist]:
         f = idx[k]
         for disc, p in zip(discs, pos[f], strict=True):
             disc.center = (float(p[0]), float(p[1]))
@@ -125,23 +139,32 @@ def plot_plan(problem: Problem, plan: Plan, path: str | Path, *, title: str | No
     return plot_paths(plan.positions, problem.robot.radius, path, walls=problem.obstacles, title=t)
 
 
-def plot_fig5(ns, method1, method2, path: str | Path, *, paper=(20.35, 21.40)) -> Path:
-    """Figure 5: time to transform vs n for both methods (two labelled panels)."""
+def plot_fig5(
+    ns: Sequence[int],
+    sim_times: tuple[Sequence[float], Sequence[float]],
+    makespans: tuple[Sequence[float], Sequence[float]],
+    path: str | Path,
+    *,
+    paper: tuple[float, float] = (20.35, 21.40),
+) -> Path:
+    """Figure 5: time to transform vs n for both methods (two labelled panels), each with the
+    simulated time and the product's plan makespan (s), and the paper's mean."""
     path = Path(path)
-    ns = np.asarray(ns)
+    x = np.asarray(ns)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
-    for ax, times, name, ref in (
-        (axes[0], method1, "method 1 (macroscopic)", paper[0]),
-        (axes[1], method2, "method 2 (Mobius)", paper[1]),
+    for k, (ax, name) in enumerate(
+        ((axes[0], "method 1 (macroscopic)"), (axes[1], "method 2 (Möbius)"))
     ):
-        times = np.asarray(times, dtype=float)
-        ax.plot(ns, times, "o-", label=f"this simulator (mean {np.nanmean(times):.2f} s)")
-        ax.axhline(ref, color="tab:red", ls="--", lw=1, label=f"paper's mean {ref:.2f} s")
+        sim = np.asarray(sim_times[k], dtype=float)
+        plan = np.asarray(makespans[k], dtype=float)
+        ax.plot(x, sim, "o-", label=f"simulated (mean {np.nanmean(sim):.2f} s)")
+        ax.plot(x, plan, "s--", ms=4, label=f"plan makespan (mean {np.nanmean(plan):.2f} s)")
+        ax.axhline(paper[k], color="tab:red", ls=":", lw=1, label=f"paper's mean {paper[k]:.2f} s")
         ax.set_xlabel("number of robots n")
         ax.set_title(name)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-    axes[0].set_ylabel("time to transform polygon to line [s] (simulated)")
+    axes[0].set_ylabel("time to transform polygon to line [s]")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -118,6 +118,25 @@ def test_headless_sim_modules_do_not_import_matplotlib():
     assert out.stdout.strip() == "False"
 
 
+def test_sim_imports_planner_only():
+    # sim/ sits on the core: importing every sim module must bring in no part of the service.
+    import subprocess
+    import sys
+
+    code = (
+        "import importlib, pkgutil, sys, sim\n"
+        "names = [m.name for m in pkgutil.walk_packages(sim.__path__, 'sim.')]\n"
+        "for name in names:\n"
+        "    importlib.import_module(name)\n"
+        "print(len(names))\n"
+        "print(sorted(m for m in sys.modules if m == 'api' or m.startswith('api.')))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    count, api_modules = out.stdout.strip().splitlines()
+    assert int(count) >= 10  # every module, the scenes package's included
+    assert api_modules == "[]"
+
+
 def test_smooth_feedforward_tracks_better_than_segment_velocity():
     starts = np.array([[0.0, 0.0], [0.0, 1.0]])
     goals = starts + [3.0, 0.0]
