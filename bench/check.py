@@ -1,6 +1,6 @@
 """An independent check of a plan, separate from :mod:`planner.certificate`: dense sampling of
 the linear interpolation (a necessary condition: sampled distances can only over-estimate the
-continuous minimum), speeds and accelerations recomputed from MODEL.md section 6."""
+continuous minimum), speeds and accelerations recomputed from docs/model.md section 6."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Simulation for the formation planner (MODEL.md section 7). It imports the planner core only.
+"""Simulation for the formation planner (docs/model.md section 7). It imports the planner core only.
 
 * :mod:`sim.integrator`: closed-loop validation of a plan (double integrators tracking the
   waypoints, dense continuous-time checks of the reference and the tracked trajectory);

@@ -1,8 +1,9 @@
 """Closed-loop validation of a plan: every robot a double integrator tracking the waypoints.
 
-This is the simulation check of MODEL.md section 7, independent of the certificate: it integrates
-``x'' = sat(a_ff + kp*(r - x) + kd*(v_ref - v))`` for each robot at a step much finer than the
-waypoints and measures what a real (acceleration-limited) robot would do. It checks two things:
+This is the simulation check of docs/model.md section 7, independent of the certificate: it
+integrates ``x'' = sat(a_ff + kp*(r - x) + kd*(v_ref - v))`` for each robot at a step much finer
+than the waypoints and measures what a real (acceleration-limited) robot would do. It checks two
+things:
 
 * the **reference** itself (the plan's piecewise-linear motion), sampled at the fine step *and* at
   every waypoint time, so that between two consecutive samples motion is exactly linear and the
@@ -191,7 +192,7 @@ def _smooth_feedforward(plan: Plan, t: FloatArray) -> tuple[FloatArray, FloatArr
 
     The velocity is interpolated linearly between segment velocities placed at segment
     midpoints (rest at the first and last waypoint), so its slope at waypoint k is exactly the
-    plan's discrete acceleration of MODEL.md section 6, ``(v_k - v_{k-1}) / mean duration``.
+    plan's discrete acceleration of docs/model.md section 6, ``(v_k - v_{k-1}) / mean duration``.
     """
     times = plan.times
     vseg = np.diff(plan.positions, axis=0) / np.diff(times)[:, None, None]  # (K, N, 2)

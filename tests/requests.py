@@ -1,4 +1,4 @@
-"""Named requests shared by the CLI, service and batch tests (CONTRACT.md shapes)."""
+"""Named requests shared by the CLI, service and batch tests (docs/contract.md shapes)."""
 
 from __future__ import annotations
 

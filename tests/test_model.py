@@ -28,7 +28,7 @@ def test_shaping_radii_and_axis_ratio_follow_the_formulas_not_the_prose():
     f = Formation(5, radius=2.0, elongation=1.5)
     s_x, s_y = f.shaping_radii
     assert s_x == pytest.approx(3.0) and s_y == pytest.approx(2.0 / 1.5)
-    # s_x / s_y = e**2, not e (MODEL.md section 1).
+    # s_x / s_y = e**2, not e (docs/model.md section 1).
     assert f.axis_ratio == pytest.approx(1.5**2)
     assert not f.is_regular
     p = f.positions()

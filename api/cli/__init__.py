@@ -1,5 +1,2 @@
-"""The ``formation`` command line (:mod:`api.cli.main`); each module adds its commands."""
-
-from api.cli.main import main
-
-__all__ = ["main"]
+"""The ``formation`` command line: :mod:`api.cli.main` builds the parser; each module adds its
+commands (plan, sim, batch, serve)."""

@@ -1,4 +1,4 @@
-"""The public contract (shared/CONTRACT.md) as pydantic models: the only place pydantic is used.
+"""The public contract (docs/contract.md) as pydantic models: the only place pydantic is used.
 
 Every model forbids unknown fields and bounds every number; the union types are discriminated by
 their single key (``points``, ``polygon``, ``elementary``, ``macroscopic``, ``mobius``) so an
@@ -227,7 +227,8 @@ PLAN_EXAMPLE: dict[str, Any] = {
 
 
 class PlanResponse(BaseModel):
-    """A plan (CONTRACT.md). ``times`` and ``waypoints`` are absent from ``formation goals``."""
+    """A plan (docs/contract.md); ``formation goals`` prints it without ``times`` and
+    ``waypoints``."""
 
     model_config = ConfigDict(json_schema_extra={"examples": [PLAN_EXAMPLE]})
 
@@ -252,7 +253,7 @@ class PlanResponse(BaseModel):
 
 
 class FormationSecondary(BaseModel):
-    """Secondary primitives of a polygonal formation (MODEL.md section 1)."""
+    """Secondary primitives of a polygonal formation (docs/model.md section 1)."""
 
     shaping_radii: list[float] = Field(description="(s_x, s_y) = (r*e, r/e) in m")
     axis_ratio: float = Field(description="s_x / s_y (= e**2)")
@@ -340,6 +341,31 @@ class VersionResponse(BaseModel):
     version: str = Field(description="package version of formation-planner")
     contract_version: str = Field(description="version of this contract (openapi/openapi.json)")
     planners: list[str] = Field(description="trajectory planners, in the order 'auto' tries them")
+
+
+# --- /jobs ---------------------------------------------------------------------------------
+
+
+class JobCreated(BaseModel):
+    """A queued job: poll ``GET /jobs/{id}``."""
+
+    id: str
+    status: str
+    total: int
+
+
+class JobStatus(BaseModel):
+    """Progress of a job: ``status`` queued, running, done or failed; ``counts`` per result
+    status so far."""
+
+    id: str
+    status: str
+    total: int
+    done: int
+    counts: dict[str, int]
+    created: float
+    updated: float
+    error: str | None = None
 
 
 class FieldError(BaseModel):

@@ -1,13 +1,13 @@
 """The driven scenes of the paper's section VI-B: a pattern pushed through a tunnel or a funnel.
 
 The centroid is a free particle pushed toward a goal against drag and repelled by the walls; the
-slots sit on the pattern around it (:func:`planner.formation.ellipse_positions`, MODEL.md section
-1). The "net repulsive force on the centroid" is the wall repulsion felt at the current slots,
-transferred to the (rigid) virtual structure; we sum magnitudes, because in a symmetric tunnel the
-vector sum cancels. Above ``force_high`` the pattern deflates (``s_y`` shrinks, propulsion is
-reduced); below ``force_low`` it inflates back; in between it holds (hysteresis).
+slots sit on the pattern around it (:func:`planner.formation.ellipse_positions`, docs/model.md
+section 1). The "net repulsive force on the centroid" is the wall repulsion felt at the current
+slots, transferred to the (rigid) virtual structure; we sum magnitudes, because in a symmetric
+tunnel the vector sum cancels. Above ``force_high`` the pattern deflates (``s_y`` shrinks,
+propulsion is reduced); below ``force_low`` it inflates back; in between it holds (hysteresis).
 
-The deflation is method 1's macroscopic parameter operation stopped early (MODEL.md section 3):
+The deflation is method 1's macroscopic parameter operation stopped early (docs/model.md section 3):
 with ``phi`` and ``s_x`` fixed every slot moves on a vertical line, and how far it may go is what
 :func:`planner.macroscopic.macroscopic_transform` certifies for that straight deflation.
 ``tunnel`` uses a regular pattern, ``funnel`` an irregular one (``e != 1``) and converging walls.

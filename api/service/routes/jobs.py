@@ -10,7 +10,6 @@ from typing import Any
 
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse, StreamingResponse
-from pydantic import BaseModel
 from starlette.concurrency import run_in_threadpool
 
 from api.contract import schemas as s
@@ -23,23 +22,6 @@ from api.service.settings import Settings, enforce_limits
 log = logging.getLogger(__name__)
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
-
-
-class JobCreated(BaseModel):
-    id: str
-    status: str
-    total: int
-
-
-class JobStatus(BaseModel):
-    id: str
-    status: str
-    total: int
-    done: int
-    counts: dict[str, int]
-    created: float
-    updated: float
-    error: str | None = None
 
 
 def create_job(manager: JobManager, body: bytes, content_type: str, settings: Settings) -> str:
@@ -73,7 +55,7 @@ _BODY_DOC: dict[str, Any] = {
                         "requests": {
                             "type": "array",
                             "items": {"$ref": "#/components/schemas/TransformRequest"},
-                            "description": "requests (CONTRACT.md), each with an optional 'id'",
+                            "description": "requests, each with an optional 'id'",
                         }
                     },
                 }
@@ -87,7 +69,7 @@ _BODY_DOC: dict[str, Any] = {
 @router.post(
     "",
     status_code=202,
-    response_model=JobCreated,
+    response_model=s.JobCreated,
     responses={**PROBLEM_RESPONSES, 202: {"description": "Queued"}},
     openapi_extra=_BODY_DOC,
     summary="Queue a batch of requests",
@@ -109,7 +91,7 @@ async def post_job(request: Request, manager: JobsDep, settings: SettingsDep) ->
 
 @router.get(
     "/{job_id}",
-    response_model=JobStatus,
+    response_model=s.JobStatus,
     responses={404: PROBLEM_RESPONSES[422] | {"description": "No such job"}},
     summary="Progress and status of a job",
 )
