@@ -3,13 +3,7 @@
 from __future__ import annotations
 
 import asyncio
-import os
-import socket
-import subprocess
-import sys
-import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import httpx
 import numpy as np
@@ -27,8 +21,7 @@ from formation_client import (
 )
 from planner.formation import Formation
 from tests.requests import POLYGON_TO_LINE, request
-
-ROOT = Path(__file__).resolve().parent.parent
+from tests.servers import running_server
 
 #: A corridor of 0.15 m between two walls for robots of 2R = 0.2 m: a few seconds of trying.
 SLOW = request(
@@ -40,41 +33,10 @@ SLOW["obstacles"] = [
 ]
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.fixture(scope="module")
 def base_url() -> Iterator[str]:
-    port = free_port()
-    env = {**os.environ, "FORMATION_POOL_SIZE": "2", "FORMATION_MAX_TIME_LIMIT_S": "60"}
-    cmd = [
-        sys.executable, "-m", "uvicorn", "api.service.app:create_app", "--factory",
-        "--host", "127.0.0.1", "--port", str(port),
-    ]  # fmt: skip
-    server = subprocess.Popen(cmd, cwd=ROOT, env=env)
-    url = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if httpx.get(url + "/healthz", timeout=1.0).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if server.poll() is not None or time.monotonic() > deadline:
-                pytest.fail(f"the server did not start (exit code {server.poll()})")
-            time.sleep(0.1)
+    with running_server(pool_size="2", max_time_limit_s="60") as url:
         yield url
-    finally:
-        server.terminate()
-        try:
-            server.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.wait()
 
 
 @pytest.fixture(scope="module")

@@ -5,28 +5,20 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import textwrap
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
-import httpx
 import pytest
 
 from tests.requests import POLYGON_TO_LINE
+from tests.servers import running_server
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Top-level modules the client must not import (the service's packages and its web stack).
 FORBIDDEN = ["api", "planner", "sim", "pydantic", "pydantic_core", "fastapi", "starlette"]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def user_env() -> dict[str, str]:
@@ -36,34 +28,8 @@ def user_env() -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def base_url() -> Iterator[str]:
-    """The service as tests/test_client.py starts it: uvicorn in a subprocess on a free port."""
-    port = free_port()
-    env = {**os.environ, "FORMATION_POOL_SIZE": "1", "FORMATION_MAX_TIME_LIMIT_S": "60"}
-    cmd = [
-        sys.executable, "-m", "uvicorn", "api.service.app:create_app", "--factory",
-        "--host", "127.0.0.1", "--port", str(port),
-    ]  # fmt: skip
-    server = subprocess.Popen(cmd, cwd=ROOT, env=env)
-    url = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if httpx.get(url + "/healthz", timeout=1.0).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if server.poll() is not None or time.monotonic() > deadline:
-                pytest.fail(f"the server did not start (exit code {server.poll()})")
-            time.sleep(0.1)
+    with running_server(pool_size="1", max_time_limit_s="60") as url:
         yield url
-    finally:
-        server.terminate()
-        try:
-            server.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.wait()
 
 
 def run_python(args: list[str], cwd: Path) -> dict:
