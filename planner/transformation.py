@@ -1,6 +1,6 @@
 """From a transformation request to goals, an assignment, a case and a certified plan.
 
-This is the one place that knows every kind of target (MODEL.md sections 2 to 5); the service,
+This is the one place that knows every kind of target (docs/model.md sections 2 to 5); the service,
 the CLI, the client and the batch jobs all call :func:`resolve_goals` and
 :func:`plan_transformation`. Everything here is plain dataclasses and numpy arrays.
 """
@@ -22,7 +22,7 @@ from planner.cases import Case, classify
 from planner.errors import InvalidInputError
 from planner.formation import Formation
 from planner.macroscopic import Angle, MacroscopicPath, macroscopic_transform
-from planner.mobius import MapName, MobiusMap, mobius_goals
+from planner.mobius import MapName, MobiusMap, MobiusResult, mobius_goals
 from planner.problem import Obstacle, PlanResult, Problem, RobotLimits
 from planner.trajectory import PlanOptions, plan_trajectory
 from planner.transforms import rotate, rotate_about_robot, translate
@@ -57,7 +57,7 @@ class MacroscopicTarget:
 
 @dataclass(frozen=True)
 class MobiusTarget:
-    """Method 2 (MODEL.md section 4)."""
+    """Method 2 (docs/model.md section 4)."""
 
     map: MapName = "circle_to_line"
     variant: Literal["exact", "paper"] = "exact"
@@ -97,16 +97,24 @@ class Goals:
     assignment_method: str
     details: dict[str, Any] = field(default_factory=dict)
     pattern_path: MacroscopicPath | None = None
+    #: Method 2's map, frame and magnification: what undoes the goals exactly (``invert``).
+    mobius: MobiusResult | None = None
 
 
-def _target_points(
-    req: TransformationRequest, deadline: float | None
-) -> tuple[FloatArray, dict[str, Any], MacroscopicPath | None]:
-    """Target points in the method's own order, details, and method 1's path if any."""
+@dataclass(frozen=True)
+class _TargetPoints:
+    points: FloatArray  # (N, 2) m, in the method's own order
+    details: dict[str, Any] = field(default_factory=dict)
+    path: MacroscopicPath | None = None
+    mobius: MobiusResult | None = None
+
+
+def _target_points(req: TransformationRequest, deadline: float | None) -> _TargetPoints:
+    """Target points in the method's own order, details, and what the method made them from."""
     p = req.start
     t = req.target
     if isinstance(t, PointsTarget):
-        return as_points(t.points, "target.points"), {}, None
+        return _TargetPoints(as_points(t.points, "target.points"))
     if isinstance(t, ElementaryTarget):
         if t.about == "centroid":
             q = rotate(p, t.rotate)
@@ -116,7 +124,7 @@ def _target_points(
             raise InvalidInputError(
                 "target.elementary.translate", "a pivot robot stays fixed, so it cannot translate"
             )
-        return translate(q, np.asarray(t.translate)), {}, None
+        return _TargetPoints(translate(q, np.asarray(t.translate)))
     if isinstance(t, MacroscopicTarget):
         if req.start_formation is None:
             raise InvalidInputError(
@@ -135,7 +143,7 @@ def _target_points(
             "corrective_rotation_deg": math.degrees(res.corrective_rotation),
             "deflation_min_separation": res.min_separation,
         }
-        return res.goals, details, res.path
+        return _TargetPoints(res.goals, details, path=res.path)
     if isinstance(t, MobiusTarget):
         m = mobius_goals(
             p,
@@ -153,7 +161,7 @@ def _target_points(
             "pole_rotation_deg": math.degrees(m.pre_rotation),
             "local_scale": m.frame.scale,
         }
-        return m.goals, details, None
+        return _TargetPoints(m.goals, details, mobius=m)
     raise InvalidInputError("target", f"unknown target kind {type(t).__name__}")
 
 
@@ -161,7 +169,8 @@ def resolve_goals(req: TransformationRequest, deadline: float | None = None) -> 
     """Goals, assignment and case for ``req``; raises InvalidInputError / InfeasibleError, and
     TimeLimitError past ``deadline`` (``time.monotonic()``) where making goals can take long."""
     check_separation(req.start, req.robot.radius, "start")
-    points, details, path = _target_points(req, deadline)
+    target = _target_points(req, deadline)
+    points, path = target.points, target.path
     if points.shape != req.start.shape:
         raise InvalidInputError(
             "target", f"{points.shape[0]} goals for {req.start.shape[0]} robots"
@@ -173,7 +182,8 @@ def resolve_goals(req: TransformationRequest, deadline: float | None = None) -> 
     goals = points[assignment]
     if path is not None and method != "keep":
         path = None  # the pattern's own path takes robot i to its own slot only
-    return Goals(goals, assignment, classify(req.start, goals, req.case_tol), method, details, path)
+    case = classify(req.start, goals, req.case_tol)
+    return Goals(goals, assignment, case, method, target.details, path, target.mobius)
 
 
 @dataclass(frozen=True)

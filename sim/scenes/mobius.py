@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 
 from planner.formation import Formation
-from planner.mobius import MobiusResult, mobius_goals
 from planner.transformation import (
     MobiusTarget,
     PointsTarget,
@@ -38,9 +37,6 @@ from sim.scenes.scripted import (
 )
 from sim.scenes.swarm import Progress, SceneResult, SwarmParams
 from sim.scenes.walls import tunnel_walls
-
-#: Goals of the pipeline and of mobius_goals called alike may differ by round-off only (m).
-SAME_GOALS_TOL = 1e-9
 
 
 def mobius_request(n: int, p: SwarmParams) -> TransformationRequest:
@@ -71,26 +67,6 @@ def mobius_to_line(n: int, p: SwarmParams) -> tuple[Leg, TransformationResult]:
     return leg, result
 
 
-def mobius_map(request: TransformationRequest) -> MobiusResult:
-    """What the pipeline's goals came from, with everything needed to undo them exactly: the
-    pipeline reports only the goals, so ask :func:`planner.mobius.mobius_goals` (the function
-    it calls) the same question."""
-    target = request.target
-    if not isinstance(target, MobiusTarget):
-        raise TypeError("mobius_map needs a request with a MobiusTarget")
-    return mobius_goals(
-        request.start,
-        target.map,
-        robot_radius=request.robot.radius,
-        variant=target.variant,
-        magnification=target.magnification,
-        margin=target.margin,
-        custom=target.coefficients,
-        line_offset=target.line_offset,
-        line_angle=target.line_angle,
-    )
-
-
 def run_mobius(
     n: int = 17,
     *,
@@ -102,10 +78,10 @@ def run_mobius(
     p = params or SwarmParams(radius=0.05)
     request = mobius_request(n, p)
     to_line, result = mobius_to_line(n, p)
-    mapped = mobius_map(request)
+    mapped = result.goals.mobius
+    if mapped is None:
+        raise RuntimeError("method 2's goals came without their map")
     line = to_line.plan.positions[-1]
-    if np.abs(mapped.goals - line).max() > SAME_GOALS_TOL:
-        raise RuntimeError("mobius_goals and the pipeline disagree on method 2's goals")
     half = float(to_line.details["line_half_length"])
     shift = np.array([2.0 * half + 4.0, 0.0])
     walls = tunnel_walls(half + 0.5, half + 3.5, 3 * p.radius + 0.05)
