@@ -1,6 +1,6 @@
-"""Which robot takes which goal (MODEL.md section 5): ``keep``, ``min_sum`` (Hungarian on squared
-distances; with synchronised straight lines this is CAPT) and ``bottleneck`` (minimise the longest
-distance, then the sum of squares among those)."""
+"""Which robot takes which goal (docs/model.md section 5): ``keep``, ``min_sum`` (Hungarian on
+squared distances; with synchronised straight lines this is CAPT) and ``bottleneck`` (minimise the
+longest distance, then the sum of squares among those)."""
 
 from __future__ import annotations
 

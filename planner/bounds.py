@@ -1,4 +1,4 @@
-"""Lower bounds for measuring plans (MODEL.md section 6)."""
+"""Lower bounds for measuring plans (docs/model.md section 6)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Classification of a transformation P -> Q into the four cases of MODEL.md section 2.
+"""Classification of a transformation P -> Q into the four cases of docs/model.md section 2.
 
 Same geometry means Q is P moved rigidly (a proper rotation and a translation, no reflection, no
 scaling), found by the Kabsch fit. A robot is repositioned when it moves more than ``tol``.

@@ -1,7 +1,8 @@
 """The certificate: an independent, continuous-time check of a plan against its problem.
 
 A plan is accepted only if, on every segment (linear motion), every pair keeps at least 2R, every
-robot keeps at least R from every obstacle, speeds and accelerations (MODEL.md section 6, with rest
+robot keeps at least R from every obstacle (any simple polygon, measured exactly: never the
+convex pieces the planners use), speeds and accelerations (docs/model.md section 6, with rest
 before the first and after the last segment) stay within the limits, and the plan starts at the
 starts and ends at the goals. Pairs are pruned with a k-d tree per segment, so n = 1000 is cheap.
 """

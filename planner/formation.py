@@ -1,4 +1,4 @@
-"""The pattern formation model (MODEL.md section 1): primary primitives, placement and the
+"""The pattern formation model (docs/model.md section 1): primary primitives, placement and the
 secondary primitives derived from them.
 
 Robot i sits at angle ``a_i = phi + i*theta`` on the ellipse of shaping radii ``s_x = r*e``,

@@ -1,7 +1,8 @@
 """Closed-form geometry of linear motion: pair closest approach and segment-to-polygon distance.
 
 These are the primitives of the certificate; they are exact for motion that is linear in time
-between waypoints.
+between waypoints, and for any simple polygon (convex or not): a point inside the polygon, or a
+segment that touches or enters it, is at distance 0.
 """
 
 from __future__ import annotations
@@ -54,10 +55,51 @@ def points_in_convex(p: FloatArray, vertices: FloatArray) -> NDArray[np.bool_]:
     return np.all(_cross(e[None, :, :], rel) >= 0, axis=1)
 
 
-def segment_polygon_distance(a: FloatArray, b: FloatArray, vertices: FloatArray) -> FloatArray:
-    """Distance from each moving-point segment a-b ((M, 2) each) to a convex polygon (V, 2).
+#: Point-edge pairs evaluated at once by :func:`points_in_polygon` (bounds temporary memory).
+CHUNK_PAIRS = 2_000_000
 
-    Zero when the segment touches or enters the polygon.
+
+def points_in_polygon(p: FloatArray, vertices: FloatArray) -> NDArray[np.bool_]:
+    """Whether points ``p`` (M, 2) lie inside the simple polygon ``vertices`` (V, 2), any
+    orientation, convex or not (even-odd rule). Points on the boundary may go either way: every
+    caller also measures the distance to the boundary, which is 0 there."""
+    x0, y0 = vertices[:, 0], vertices[:, 1]
+    v1 = np.roll(vertices, -1, axis=0)
+    x1, y1 = v1[:, 0], v1[:, 1]
+    out = np.empty(p.shape[0], dtype=bool)
+    step = max(1, CHUNK_PAIRS // max(1, vertices.shape[0]))
+    for k in range(0, p.shape[0], step):
+        px = p[k : k + step, 0:1]
+        py = p[k : k + step, 1:2]
+        straddle = (y0[None] > py) != (y1[None] > py)  # (m, V); then y1 != y0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_cross = x0[None] + (py - y0[None]) * (x1 - x0)[None] / (y1 - y0)[None]
+        crossings = np.count_nonzero(straddle & (px < x_cross), axis=1)
+        out[k : k + step] = (crossings % 2) == 1
+    return out
+
+
+def points_polygon_distance(p: FloatArray, vertices: FloatArray) -> FloatArray:
+    """Distance from points ``p`` (M, 2) to the simple polygon ``vertices`` (V, 2); 0 inside.
+    Returns (M,). Works in chunks of points so that large polygons stay within bounded memory."""
+    v0 = vertices[None, :, :]
+    v1 = np.roll(vertices, -1, axis=0)[None, :, :]
+    out = np.empty(p.shape[0])
+    step = max(1, CHUNK_PAIRS // max(1, vertices.shape[0]))
+    for k in range(0, p.shape[0], step):
+        q = p[k : k + step]
+        d = point_segment_distance(q[:, None, :], v0, v1).min(axis=1)
+        out[k : k + step] = np.where(points_in_polygon(q, vertices), 0.0, d)
+    return out
+
+
+def segment_polygon_distance(a: FloatArray, b: FloatArray, vertices: FloatArray) -> FloatArray:
+    """Distance from each moving-point segment a-b ((M, 2) each) to a simple polygon (V, 2),
+    convex or not.
+
+    Zero when the segment touches or enters the polygon. Exact: a segment that meets no edge
+    lies wholly inside or wholly outside, so its endpoints decide; one that meets an edge is at
+    distance 0, which the edge tests or the endpoint-edge and vertex-segment distances give.
     """
     v0 = vertices
     v1 = np.roll(vertices, -1, axis=0)
@@ -71,5 +113,5 @@ def segment_polygon_distance(a: FloatArray, b: FloatArray, vertices: FloatArray)
         ]
     ).min(axis=1)
     hit = segments_intersect(A, B, v0[None], v1[None]).any(axis=1)
-    inside = points_in_convex(a, vertices) | points_in_convex(b, vertices)
+    inside = points_in_polygon(a, vertices) | points_in_polygon(b, vertices)
     return np.where(hit | inside, 0.0, d)

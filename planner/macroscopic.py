@@ -1,4 +1,4 @@
-"""Method 1, the macroscopic transformation (MODEL.md section 3).
+"""Method 1, the macroscopic transformation (docs/model.md section 3).
 
 The whole pattern moves through its primitives ``(phi, s_x, s_y)``; no robot is planned alone.
 Robot i is always at ``(h + s_x*cos(phi + i*theta), k + s_y*sin(phi + i*theta))``. Three phases:

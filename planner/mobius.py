@@ -1,4 +1,4 @@
-"""Method 2, the Möbius transformation (MODEL.md section 4).
+"""Method 2, the Möbius transformation (docs/model.md section 4).
 
 Global -> local frame (centroid to the origin, scale 1/r), a Möbius map ``(a z + b)/(c z + d)``,
 then local -> global with a magnification. Points are complex numbers inside this module.
@@ -101,7 +101,7 @@ def circle_to_line_paper(z: ComplexArray) -> ComplexArray:
 
 
 def circle_to_line_euclidean(x: FloatArray, y: FloatArray) -> FloatArray:
-    """MODEL.md's Euclidean form of CIRCLE_TO_LINE, shape (M, 2), for cross-checking."""
+    """docs/model.md's Euclidean form of CIRCLE_TO_LINE, shape (M, 2), for cross-checking."""
     den = (1.0 + x) ** 2 + y**2
     return np.column_stack([2.0 * y / den, (1.0 - x**2 - y**2) / den])
 

@@ -17,6 +17,8 @@ import numpy as np
 from planner._types import FloatArray
 from planner.bounds import makespan_lower_bound
 from planner.errors import InvalidInputError
+from planner.geometry import points_polygon_distance
+from planner.polygon import convex_pieces, simple_polygon
 from planner.validation import as_points, check_separation, positive
 
 if TYPE_CHECKING:
@@ -49,30 +51,30 @@ class RobotLimits:
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A convex polygon, ``vertices`` of shape (M, 2), M >= 3, stored counter-clockwise."""
+    """A simple polygon, convex or not: ``vertices`` of shape (M, 2), M >= 3, counter-clockwise.
+
+    ``pieces`` are convex CCW polygons (each (Mi, 2)) whose union is the polygon, for the
+    planners that need convex sets; the certificate measures ``vertices`` itself.
+    """
 
     vertices: FloatArray
+    pieces: tuple[FloatArray, ...] = ()
 
     @staticmethod
     def from_points(points: Any, field_name: str = "obstacles") -> Obstacle:
-        v = as_points(points, field_name, min_count=3)
-        # Convexity and orientation: every cross product of consecutive edges has one sign.
-        e = np.roll(v, -1, axis=0) - v
-        cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
-        area2 = float(
-            np.sum(v[:, 0] * np.roll(v, -1, axis=0)[:, 1] - np.roll(v, -1, axis=0)[:, 0] * v[:, 1])
-        )
-        if abs(area2) < 1e-12:
-            raise InvalidInputError(field_name, "polygon has zero area")
-        if area2 < 0:
-            v = v[::-1].copy()
-            cross = -cross[::-1]
-        if np.any(cross < -1e-9 * max(1.0, float(np.abs(cross).max()))):
-            raise InvalidInputError(
-                field_name, "polygon must be convex (split it into convex parts)"
-            )
+        """Validate (see :func:`planner.polygon.simple_polygon`; errors name ``field_name``)
+        and split into convex pieces."""
+        v = simple_polygon(points, field_name)
         v.setflags(write=False)
-        return Obstacle(vertices=v)
+        pieces = convex_pieces(v)
+        for p in pieces:
+            p.setflags(write=False)
+        return Obstacle(vertices=v, pieces=pieces)
+
+    @property
+    def convex_parts(self) -> tuple[FloatArray, ...]:
+        """The convex pieces, or the polygon itself if none were given (it is then convex)."""
+        return self.pieces or (self.vertices,)
 
 
 @dataclass(frozen=True)
@@ -97,14 +99,17 @@ class Problem:
         obstacles: tuple[Obstacle, ...] = (),
         pattern: MacroscopicPath | None = None,
     ) -> Problem:
-        """Validate and freeze: finite (N, 2) arrays, equal N, both sets at least 2R apart, and
-        ``pattern`` (if any) running from the starts to the goals."""
+        """Validate and freeze: finite (N, 2) arrays, equal N, both sets at least 2R apart, every
+        start at least R from every obstacle, and ``pattern`` (if any) running from the starts
+        to the goals."""
         s = as_points(starts, "start")
         g = as_points(goals, "target")
         if s.shape != g.shape:
             raise InvalidInputError("target", f"{g.shape[0]} goals for {s.shape[0]} robots")
         check_separation(s, robot.radius, "start")
         check_separation(g, robot.radius, "target")
+        obstacles = tuple(obstacles)
+        _check_starts_clear(s, robot.radius, obstacles)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
             bound = makespan_lower_bound(s, g, robot.max_speed, robot.max_accel)
         if not math.isfinite(bound):
@@ -117,11 +122,30 @@ class Problem:
             _check_pattern(pattern, s, g)
         s.setflags(write=False)
         g.setflags(write=False)
-        return Problem(s, g, robot, tuple(obstacles), pattern)
+        return Problem(s, g, robot, obstacles, pattern)
 
     @property
     def n(self) -> int:
         return int(self.starts.shape[0])
+
+
+def _check_starts_clear(starts: FloatArray, radius: float, obstacles: tuple[Obstacle, ...]) -> None:
+    """Raise unless every start keeps ``radius`` from every obstacle: no plan, not even standing
+    still, is safe otherwise. (Goals near an obstacle are an infeasible *answer*, since goals may
+    come from a formation the planner resolved; the planners report it as a status.)"""
+    for k, o in enumerate(obstacles):
+        # Only starts within R of the bounding box can be within R of the polygon.
+        lo, hi = o.vertices.min(axis=0) - radius, o.vertices.max(axis=0) + radius
+        near = np.flatnonzero(np.all((starts >= lo) & (starts <= hi), axis=1))
+        d = points_polygon_distance(starts[near], o.vertices)
+        bad = np.flatnonzero(d < radius * (1.0 - 1e-9))
+        if bad.size:
+            i, dist = int(near[bad[0]]), float(d[bad[0]])
+            where = "inside" if dist == 0.0 else f"{dist:.4g} m from"
+            raise InvalidInputError(
+                "start",
+                f"robot {i}'s start is {where} obstacles[{k}] (closer than R = {radius:.4g} m)",
+            )
 
 
 def _check_pattern(pattern: MacroscopicPath, starts: FloatArray, goals: FloatArray) -> None:

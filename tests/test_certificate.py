@@ -92,17 +92,18 @@ def test_min_separation_is_reported_even_when_nobody_comes_near():
 def test_chunked_obstacle_distances_equal_the_whole_computation(monkeypatch):
     import numpy as np
 
-    from planner import certificate
+    from planner import certificate, geometry
     from planner.problem import Obstacle, Plan, Problem, RobotLimits
-    from planner.trajectory import _checks
 
     a = np.linspace(0, 2 * np.pi, 200, endpoint=False)
     circle = Obstacle.from_points(np.column_stack([5 + np.cos(a), np.sin(a)]))
     rng = np.random.default_rng(3)
     pts = rng.uniform(-1, 8, size=(500, 2))
-    whole = _checks.points_polygon_distance(pts, circle.vertices)
-    monkeypatch.setattr(_checks, "CHUNK_PAIRS", 1000)
-    np.testing.assert_allclose(_checks.points_polygon_distance(pts, circle.vertices), whole)
+    whole = geometry.points_polygon_distance(pts, circle.vertices)
+    inside = geometry.points_in_polygon(pts, circle.vertices)
+    monkeypatch.setattr(geometry, "CHUNK_PAIRS", 1000)
+    np.testing.assert_allclose(geometry.points_polygon_distance(pts, circle.vertices), whole)
+    np.testing.assert_array_equal(geometry.points_in_polygon(pts, circle.vertices), inside)
 
     s = np.array([[0.0, -2.0], [0.0, 2.0]])
     g = np.array([[9.0, -2.0], [9.0, 2.0]])

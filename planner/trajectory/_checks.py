@@ -18,32 +18,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from planner.geometry import point_segment_distance, points_in_convex
+from planner.geometry import points_polygon_distance
 from planner.problem import Problem
 
 log = logging.getLogger(__name__)
 
 #: Largest grid (cells per side) used by the reachability test.
 MAX_CELLS_PER_SIDE = 400
-
-
-#: Point-edge pairs evaluated at once, to bound memory (about 100 MB of temporaries).
-CHUNK_PAIRS = 2_000_000
-
-
-def points_polygon_distance(p: NDArray[Any], vertices: NDArray[Any]) -> NDArray[Any]:
-    """Distance from points ``p`` (M, 2) to a convex CCW polygon (V, 2); 0 inside. Returns (M,).
-
-    Works in chunks of points so that large polygons and grids stay within bounded memory."""
-    v0 = vertices[None, :, :]
-    v1 = np.roll(vertices, -1, axis=0)[None, :, :]
-    out = np.empty(len(p))
-    step = max(1, CHUNK_PAIRS // max(1, len(vertices)))
-    for a in range(0, len(p), step):
-        q = p[a : a + step]
-        d = point_segment_distance(q[:, None, :], v0, v1).min(axis=1)
-        out[a : a + step] = np.where(points_in_convex(q, vertices), 0.0, d)
-    return out
 
 
 def _near_box(points: NDArray[Any], vertices: NDArray[Any], margin: float) -> NDArray[Any]:
@@ -58,12 +39,14 @@ def endpoint_obstacle_reason(problem: Problem) -> str | None:
     r = problem.robot.radius
     for o_idx, obstacle in enumerate(problem.obstacles):
         for label, pts in (("start", problem.starts), ("goal", problem.goals)):
-            d = points_polygon_distance(pts, obstacle.vertices)
+            near = np.flatnonzero(_near_box(pts, obstacle.vertices, r))
+            d = np.full(pts.shape[0], np.inf)
+            d[near] = points_polygon_distance(pts[near], obstacle.vertices)
             bad = np.flatnonzero(d < r * (1.0 - 1e-9))
             if bad.size:
                 i = int(bad[0])
                 return (
-                    f"the {label} of robot {i} is {d[i]:.4g} m from obstacle {o_idx} "
+                    f"the {label} of robot {i} is {d[i]:.4g} m from obstacles[{o_idx}] "
                     f"(< R = {r:.4g} m); move that {label} or the obstacle"
                 )
     return None

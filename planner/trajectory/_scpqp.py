@@ -3,7 +3,7 @@
 Decision variables are the waypoints ``x`` of shape (K+1, N, 2), flattened as
 ``(k * N + i) * 2 + d``, followed by one non-negative slack per separation constraint group.
 Waypoints are uniformly spaced in time (``dt = T / K``) and emitted as the plan, so the limits are
-imposed on exactly the quantities the certificate measures (MODEL.md section 6):
+imposed on exactly the quantities the certificate measures (docs/model.md section 6):
 
 - speed ``|p[k+1] - p[k]| / dt`` and acceleration ``|p[k+1] - 2 p[k] + p[k-1]| / dt^2`` (with rest
   before the first and after the last segment, ``2 |p[1] - p[0]| / dt^2``) lie inside regular
@@ -14,7 +14,9 @@ imposed on exactly the quantities the certificate measures (MODEL.md section 6):
   pair on its sides of the line for the whole segment, so a slack-free QP solution is collision-free
   in continuous time;
 - likewise every robot segment near an obstacle gets one line separating it from the polygon,
-  offset by R, at both ends.
+  offset by R, at both ends; a concave obstacle is given as convex pieces (``Obstacle.pieces``),
+  one line per piece, since a line that keeps a segment off a concave polygon's convex hull would
+  shut the robot out of every bay of it.
 
 Slacks (L1-penalised) keep every subproblem feasible; a solution is accepted only when the
 certificate accepts it.
@@ -200,8 +202,10 @@ def pair_normals(
 def obstacle_halfplanes(
     a: NDArray[Any], b: NDArray[Any], vertices: NDArray[Any]
 ) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any]]:
-    """A line ``n . p = c`` with the polygon (V, 2) on the side ``n . p <= c`` for each segment
-    a-b ((M, 2) each): normals (M, 2), offsets (M,), and the segment-polygon distances (M,).
+    """A line ``n . p = c`` with the convex polygon (V, 2) on the side ``n . p <= c`` for each
+    segment a-b ((M, 2) each): normals (M, 2), offsets (M,), and the segment-polygon distances
+    (M,). The line is sound for any polygon (``c`` is a maximum over its vertices) but tight
+    only for a convex one.
 
     Separated segments get the direction of their closest points; segments touching the polygon
     get the edge normal they are least deep behind.
@@ -322,9 +326,11 @@ def solve_subproblem(
             add(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), -rhs[free])
             pair_rows += m
 
-    # Obstacles: one slack per (robot, segment, obstacle), two rows.
+    # Obstacles: one slack per (robot, segment, convex piece of an obstacle), two rows. The
+    # separating line is sound for any polygon but tight only for a convex one, so a concave
+    # obstacle is kept out piece by piece (their union is the polygon).
     obstacle_rows = 0
-    for obstacle in problem.obstacles:
+    for piece in (p for o in problem.obstacles for p in o.convex_parts):
         a = x_prev[:-1].copy()
         b = x_prev[1:].copy()
         # First and last segment: the line must hold at the fixed start or goal, so take it
@@ -332,7 +338,7 @@ def solve_subproblem(
         b[0] = a[0]
         a[-1] = b[-1]
         a, b = a.reshape(-1, 2), b.reshape(-1, 2)
-        nrm, c, dist = obstacle_halfplanes(a, b, obstacle.vertices)
+        nrm, c, dist = obstacle_halfplanes(a, b, piece)
         near = np.flatnonzero(dist < settings.obstacle_reach * r)
         if near.size == 0:
             continue

@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 from planner.certificate import certify
 from planner.errors import InvalidInputError, PlannerError, SolverError, TimeLimitError
 from planner.problem import PlanResult, Problem, SolverInfo, Status
+from planner.trajectory._checks import endpoint_obstacle_reason
 
 log = logging.getLogger(__name__)
 
@@ -154,6 +155,11 @@ def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> Pla
         why_not = PLANNERS[method].why_not(problem)
         if why_not is not None:
             raise InvalidInputError("planner.method", why_not)
+    # Every path, the identity included, refuses a start or goal within R of an obstacle.
+    blocked = endpoint_obstacle_reason(problem)
+    if blocked is not None:
+        return PlanResult(Status.INFEASIBLE, None, SolverInfo(method), reason=blocked)
+    if method != "auto":
         return _run_one(PLANNERS[method], problem, opts)
     attempts: list[tuple[str, str]] = []
     last: PlanResult | None = None

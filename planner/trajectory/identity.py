@@ -1,4 +1,4 @@
-"""The identity (case 0 of MODEL.md section 2): nobody moves, so the plan is one still segment.
+"""The identity (case 0 of docs/model.md section 2): nobody moves, so the plan is one still segment.
 
 It applies only when every robot's goal is its start (to the certificate's position tolerance);
 ``auto`` tries it first, and the certificate still checks its plan like any other.

@@ -38,9 +38,13 @@ from scipy.spatial import cKDTree
 from planner._types import FloatArray
 from planner.bounds import makespan_lower_bound, rest_to_rest_time
 from planner.errors import TimeLimitError
-from planner.geometry import closest_approach, point_segment_distance, segment_polygon_distance
+from planner.geometry import (
+    closest_approach,
+    point_segment_distance,
+    points_polygon_distance,
+    segment_polygon_distance,
+)
 from planner.problem import Plan, PlanResult, Problem, Status
-from planner.trajectory._checks import points_polygon_distance
 from planner.trajectory._common import (
     failed,
     finished,

@@ -3,7 +3,7 @@
 
 Waypoints (K+1, N, 2) at K uniform steps of ``T / K``, T free: minimise T plus a small smoothness
 term, subject to rest at the starts and goals, ``|v| <= v_max`` and ``|a| <= a_max`` exactly as
-the certificate measures them (MODEL.md section 6), and ``|p_i - p_j|^2 >= (2R)^2`` at every
+the certificate measures them (docs/model.md section 6), and ``|p_i - p_j|^2 >= (2R)^2`` at every
 waypoint for pairs that come close in the initial guess (straight lines or the SCP vortex).
 Obstacles enter as the separating lines of the initial guess (linear, both segment ends).
 
@@ -81,10 +81,10 @@ def _solve_ipopt(
         for k in range(1, k_steps):
             d = X[k][i, :] - X[k][j, :]
             opti.subject_to(ca.sumsqr(d) >= (2.0 * r * SEP_MARGIN) ** 2)
-    for obstacle in problem.obstacles:
+    for piece in (p for o in problem.obstacles for p in o.convex_parts):  # convex pieces
         a_pts = x0[:-1].reshape(-1, 2)
         b_pts = x0[1:].reshape(-1, 2)
-        nrm, c, dist = obstacle_halfplanes(a_pts, b_pts, obstacle.vertices)
+        nrm, c, dist = obstacle_halfplanes(a_pts, b_pts, piece)
         for idx in np.flatnonzero(dist < 4.0 * r):
             k, i = divmod(int(idx), n)
             for kk in (k, k + 1):

@@ -41,8 +41,8 @@ def trapezoid_samples(
 ) -> tuple[FloatArray, FloatArray]:
     """Times (count,) and arc lengths (count,) of the fastest rest-to-rest profile over ``length``.
 
-    Samples are uniform in time, which keeps the discrete acceleration (MODEL.md section 6) at or
-    below ``a_max`` for the sampled piecewise-linear path.
+    Samples are uniform in time, which keeps the discrete acceleration (docs/model.md section 6)
+    at or below ``a_max`` for the sampled piecewise-linear path.
     """
     if length <= 0:
         return np.linspace(0.0, 1e-3, count), np.zeros(count)

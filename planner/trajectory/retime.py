@@ -4,7 +4,7 @@ Every robot keeps its waypoint sequence and all robots share the new times, so t
 on each segment is the same straight interpolation as before: every pair's closest approach and
 every obstacle clearance are exactly unchanged. Only the speeds and accelerations change, and
 each segment is shortened (by bisection, in forward and backward sweeps) as far as the limits of
-MODEL.md section 6 allow at its own and its neighbours' waypoints. Every step keeps the plan
+docs/model.md section 6 allow at its own and its neighbours' waypoints. Every step keeps the plan
 within the limits, so stopping at a deadline leaves a valid (if less shortened) plan.
 """
 

@@ -8,7 +8,7 @@ least 2R (closest approach under linear motion between grid points, so in contin
 every robot already planned, including robots still waiting at their starts or resting at their
 goals. A robot whose start lies in the path of an earlier robot is moved ahead of it and the pass
 restarts. Profiles are sampled on a uniform grid, so the sampled speed and the discrete
-acceleration (MODEL.md section 6) never exceed the limits of the continuous profile.
+acceleration (docs/model.md section 6) never exceed the limits of the continuous profile.
 """
 
 from __future__ import annotations
