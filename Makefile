@@ -27,7 +27,7 @@ test: lint
 	$(BIN)/pytest -q
 
 bench: $(STAMP)
-	$(BIN)/python -m bench.run
+	$(BIN)/python -m bench.run --update-committed
 
 openapi: $(STAMP)
 	$(BIN)/python -m api.service.openapi

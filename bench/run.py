@@ -1,8 +1,11 @@
-"""Run the trajectory benchmark: ``python -m bench.run [--quick] [--out bench/results.json]``.
+"""The trajectory benchmark: ``python -m bench.run [--quick] [--out FILE | --update-committed]``.
 
-Prints a table and writes JSON with the machine description. Plan time is the median over runs
-(3, or 1 with ``--quick``) of ``plan_trajectory(problem, "auto")``, certification included
-(``polygon_to_line_macro`` rows: method 1's transform and the pattern timing, certified).
+Prints a table (on stderr when the JSON goes to stdout) and writes JSON with the machine
+description to ``--out`` (``-`` for stdout); the committed :data:`COMMITTED` is rewritten only
+when asked (``--update-committed``), so a quick run never overwrites the published numbers. Plan
+time is the median over runs (3, or 1 with ``--quick``) of ``plan_trajectory(problem, "auto")``,
+certification included (``polygon_to_line_macro`` rows: method 1's transform and the pattern
+timing, certified).
 """
 
 from __future__ import annotations
@@ -15,15 +18,20 @@ import statistics
 import sys
 import time
 import warnings
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from api.outfile import write_text
 from bench.cases import all_cases
 from bench.check import independent_violations
 from planner.bounds import makespan_lower_bound, path_length_lower_bound
 from planner.problem import Status
 from planner.trajectory import PlanOptions, load_planners, plan_trajectory
+
+#: The results committed with the code (README, Benchmarks).
+COMMITTED = Path(__file__).resolve().parent / "results.json"
 
 
 def machine() -> dict[str, Any]:
@@ -95,20 +103,30 @@ def fmt(row: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="one run per case instead of three")
-    parser.add_argument("--out", default="bench/results.json")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--out", default=None, help="write the JSON here (- for stdout)")
+    where.add_argument(
+        "--update-committed",
+        action="store_true",
+        help=f"rewrite the committed {COMMITTED.parent.name}/{COMMITTED.name}",
+    )
     parser.add_argument("--only", default=None, help="run only cases whose name contains this")
     args = parser.parse_args(argv)
+    out = str(COMMITTED) if args.update_committed else args.out
+    table = sys.stderr if out == "-" else sys.stdout
     warnings.simplefilter("ignore")  # qpsolvers reports OSQP statuses as warnings
     info = machine()
     runs = 1 if args.quick else 3
     load_planners()  # one-off imports (CasADi, OSQP) are not charged to the first case
     print(
         f"# {info['platform']}, {info['cpu_count']} CPUs, Python {info['python']}, "
-        f"numpy {info['numpy']}; plan time is the median of {runs} run(s)"
+        f"numpy {info['numpy']}; plan time is the median of {runs} run(s)",
+        file=table,
     )
     print(
         f"{'case':<24} {'n':>5} {'planner':<9} {'time ms':>9} {'T/LB':>8} {'L/LB':>8} "
-        f"{'sep/2R':>8} {'certified':>10} {'indep':>6}"
+        f"{'sep/2R':>8} {'certified':>10} {'indep':>6}",
+        file=table,
     )
     rows = []
     for case in all_cases():
@@ -116,12 +134,13 @@ def main(argv: list[str] | None = None) -> int:
             continue
         row = run_case(case, runs)
         rows.append(row)
-        print(fmt(row), flush=True)
-    with open(args.out, "w") as fh:
-        json.dump(
-            {"machine": info, "quick": args.quick, "runs": runs, "results": rows}, fh, indent=2
-        )
-    print(f"# wrote {args.out}")
+        print(fmt(row), file=table, flush=True)
+    if out is None:
+        print("# no JSON written (--out FILE, or --update-committed for bench/results.json)")
+        return 0
+    doc = {"machine": info, "quick": args.quick, "runs": runs, "results": rows}
+    write_text(out, json.dumps(doc, indent=2) + "\n")
+    print(f"# wrote {'stdout' if out == '-' else out}", file=table)
     return 0
 
 

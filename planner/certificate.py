@@ -5,16 +5,22 @@ robot keeps at least R from every obstacle (any simple polygon, measured exactly
 convex pieces the planners use), speeds and accelerations (docs/model.md section 6, with rest
 before the first and after the last segment) stay within the limits, and the plan starts at the
 starts and ends at the goals. Pairs are pruned with a k-d tree per segment, so n = 1000 is cheap.
+
+Given a deadline, :func:`certify` watches it between segments and obstacle chunks and raises
+:class:`~planner.errors.TimeLimitError` once it has passed: a check that did not finish never
+says ``ok``.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from planner._types import FloatArray
+from planner.errors import TimeLimitError
 from planner.geometry import closest_approach, segment_polygon_distance
 from planner.problem import Plan, Problem
 from planner.validation import closest_pair
@@ -53,6 +59,12 @@ class Certificate:
         }
 
 
+def check_deadline(deadline: float | None, what: str) -> None:
+    """Raise TimeLimitError if ``deadline`` (a ``time.monotonic()`` instant) has passed."""
+    if deadline is not None and time.monotonic() > deadline:
+        raise TimeLimitError(f"the time limit ran out while certifying the plan ({what})")
+
+
 def segment_velocities(plan: Plan) -> FloatArray:
     """Velocity of each robot on each segment, shape (K, N, 2)."""
     dt = np.diff(plan.times)
@@ -70,9 +82,12 @@ def accelerations(plan: Plan) -> FloatArray:
     return np.linalg.norm(np.diff(vpad, axis=0), axis=2) / mean_dt[:, None]
 
 
-def pair_min_distances(plan: Plan, reach: float) -> tuple[float, tuple[int, int, int] | None]:
+def pair_min_distances(
+    plan: Plan, reach: float, deadline: float | None = None
+) -> tuple[float, tuple[int, int, int] | None]:
     """Smallest continuous-time pair distance over the plan, considering only pairs that can
-    come within ``reach`` on a segment; returns (distance, (segment, i, j)) or (inf, None)."""
+    come within ``reach`` on a segment; returns (distance, (segment, i, j)) or (inf, None).
+    Raises TimeLimitError past ``deadline`` (``time.monotonic()``)."""
     pos = plan.positions
     n = pos.shape[1]
     best = np.inf
@@ -80,6 +95,7 @@ def pair_min_distances(plan: Plan, reach: float) -> tuple[float, tuple[int, int,
     if n < 2:
         return best, where
     for k in range(pos.shape[0] - 1):
+        check_deadline(deadline, "separation")
         a, b = pos[k], pos[k + 1]
         mid = 0.5 * (a + b)
         half = 0.5 * np.linalg.norm(b - a, axis=1)
@@ -101,8 +117,9 @@ def pair_min_distances(plan: Plan, reach: float) -> tuple[float, tuple[int, int,
     return best, where
 
 
-def obstacle_clearance(plan: Plan, problem: Problem) -> float:
-    """Smallest distance from any robot centre to any obstacle over the plan (inf if none)."""
+def obstacle_clearance(plan: Plan, problem: Problem, deadline: float | None = None) -> float:
+    """Smallest distance from any robot centre to any obstacle over the plan (inf if none).
+    Raises TimeLimitError past ``deadline`` (``time.monotonic()``)."""
     if not problem.obstacles:
         return float("inf")
     a = plan.positions[:-1].reshape(-1, 2)
@@ -112,13 +129,18 @@ def obstacle_clearance(plan: Plan, problem: Problem) -> float:
         # Bounded memory: segment-edge pairs in chunks of about CHUNK_PAIRS.
         step = max(1, CHUNK_PAIRS // len(o.vertices))
         for k in range(0, len(a), step):
+            check_deadline(deadline, "obstacle clearance")
             d = segment_polygon_distance(a[k : k + step], b[k : k + step], o.vertices)
             best = min(best, float(d.min()))
     return best
 
 
-def certify(problem: Problem, plan: Plan) -> Certificate:
-    """Check ``plan`` against ``problem`` in continuous time; see the module docstring."""
+def certify(problem: Problem, plan: Plan, deadline: float | None = None) -> Certificate:
+    """Check ``plan`` against ``problem`` in continuous time; see the module docstring.
+
+    Raises TimeLimitError once ``deadline`` (a ``time.monotonic()`` instant) has passed.
+    """
+    check_deadline(deadline, "starting")
     r = problem.robot.radius
     violations: list[str] = []
     if plan.positions.shape[1:] != problem.starts.shape:
@@ -138,18 +160,21 @@ def certify(problem: Problem, plan: Plan) -> Certificate:
         violations.append(f"first waypoint is {start_err:.3g} m from the starts")
     if goal_err > POS_TOL:
         violations.append(f"last waypoint is {goal_err:.3g} m from the goals")
-    sep, worst = pair_min_distances(plan, 2.0 * r)
+    sep, worst = pair_min_distances(plan, 2.0 * r, deadline)
     if not np.isfinite(sep) and problem.n > 1:
         # Nobody came near 2R: measure the true smallest separation for the report. It is no
         # larger than the closest pair at any waypoint, so that distance bounds the search.
-        reach = min(closest_pair(p)[0] for p in plan.positions)
-        sep, worst = pair_min_distances(plan, reach * (1.0 + 1e-9))
+        reach = np.inf
+        for row in plan.positions:
+            check_deadline(deadline, "separation")
+            reach = min(reach, closest_pair(row)[0])
+        sep, worst = pair_min_distances(plan, reach * (1.0 + 1e-9), deadline)
     if sep < 2.0 * r * (1.0 - REL_TOL):
         k, i, j = worst if worst else (-1, -1, -1)
         violations.append(
             f"robots {i} and {j} come {sep:.4g} m apart (< 2R = {2 * r:.4g} m) on segment {k}"
         )
-    clearance = obstacle_clearance(plan, problem)
+    clearance = obstacle_clearance(plan, problem, deadline)
     if clearance < r * (1.0 - REL_TOL):
         violations.append(f"a robot comes {clearance:.4g} m from an obstacle (< R = {r:.4g} m)")
     speeds = np.linalg.norm(segment_velocities(plan), axis=2)

@@ -109,7 +109,7 @@ class Problem:
         check_separation(s, robot.radius, "start")
         check_separation(g, robot.radius, "target")
         obstacles = tuple(obstacles)
-        _check_starts_clear(s, robot.radius, obstacles)
+        check_starts_clear(s, robot.radius, obstacles)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
             bound = makespan_lower_bound(s, g, robot.max_speed, robot.max_accel)
         if not math.isfinite(bound):
@@ -129,7 +129,7 @@ class Problem:
         return int(self.starts.shape[0])
 
 
-def _check_starts_clear(starts: FloatArray, radius: float, obstacles: tuple[Obstacle, ...]) -> None:
+def check_starts_clear(starts: FloatArray, radius: float, obstacles: tuple[Obstacle, ...]) -> None:
     """Raise unless every start keeps ``radius`` from every obstacle: no plan, not even standing
     still, is safe otherwise. (Goals near an obstacle are an infeasible *answer*, since goals may
     come from a formation the planner resolved; the planners report it as a status.)"""
@@ -199,6 +199,8 @@ class Status(StrEnum):
     TIME_LIMIT = "time_limit"
     SOLVER_ERROR = "solver_error"
     NOT_CERTIFIED = "not_certified"
+    #: Certified, but the caller's acceptance check (``PlanOptions.accept``) rejected it.
+    NOT_VALIDATED = "not_validated"
     INVALID = "invalid"
 
 
@@ -220,4 +222,5 @@ class PlanResult:
     solver: SolverInfo
     reason: str | None = None
     certificate: Any = None  # planner.certificate.Certificate
+    verdict: Any = None  # planner.trajectory.base.Verdict of the caller's acceptance check
     extra: dict[str, Any] = field(default_factory=dict)

@@ -25,6 +25,7 @@ from planner.macroscopic import Angle, MacroscopicPath, macroscopic_transform
 from planner.mobius import MapName, MobiusMap, MobiusResult, mobius_goals
 from planner.problem import Obstacle, PlanResult, Problem, RobotLimits
 from planner.trajectory import PlanOptions, plan_trajectory
+from planner.trajectory.base import AcceptFn
 from planner.transforms import rotate, rotate_about_robot, translate
 from planner.validation import as_points, check_separation
 
@@ -210,8 +211,11 @@ def _metrics(problem: Problem, result: PlanResult) -> dict[str, float]:
     return m
 
 
-def plan_transformation(req: TransformationRequest) -> TransformationResult:
-    """Goals and a certified plan. Bad input raises; an infeasible plan is a status.
+def plan_transformation(
+    req: TransformationRequest, accept: AcceptFn | None = None
+) -> TransformationResult:
+    """Goals and a certified plan (accepted by ``accept``, if given: ``PlanOptions.accept``).
+    Bad input raises; an infeasible plan is a status.
 
     Method 1's path travels with the problem (``Problem.pattern``), so the registry's
     ``formation`` planner can follow it and ``auto`` falls back to the others if it fails."""
@@ -219,7 +223,10 @@ def plan_transformation(req: TransformationRequest) -> TransformationResult:
     goals = resolve_goals(req, started + req.time_limit_s)
     problem = Problem.build(req.start, goals.goals, req.robot, req.obstacles, goals.pattern_path)
     options = PlanOptions(
-        time_limit_s=req.time_limit_s, deadline=started + req.time_limit_s, refine=req.refine
+        time_limit_s=req.time_limit_s,
+        deadline=started + req.time_limit_s,
+        refine=req.refine,
+        accept=accept,
     )
     result = plan_trajectory(problem, req.method, options)
     return TransformationResult(goals, result, _metrics(problem, result), problem)

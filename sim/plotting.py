@@ -139,6 +139,85 @@ def plot_plan(problem: Problem, plan: Plan, path: str | Path, *, title: str | No
     return plot_paths(plan.positions, problem.robot.radius, path, walls=problem.obstacles, title=t)
 
 
+def positions_at(plan: Plan, t: float) -> FloatArray:
+    """Positions (N, 2) m of ``plan`` at time ``t`` s (clamped to the plan), linear between
+    waypoints as the contract says."""
+    times = plan.times
+    t = float(np.clip(t, times[0], times[-1]))
+    k = int(np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2))
+    a = (t - times[k]) / (times[k + 1] - times[k])
+    return plan.positions[k] + a * (plan.positions[k + 1] - plan.positions[k])
+
+
+def plot_plan_paths(
+    plan: Plan,
+    radius: float,
+    path: str | Path,
+    *,
+    walls: tuple[Obstacle, ...] = (),
+    title: str = "",
+) -> Path:
+    """PNG of a plan without its Problem (``formation plot``): waypoints (K+1, N, 2) m as paths,
+    starts and goals as discs of the true ``radius`` m, ``walls`` filled."""
+    return plot_paths(plan.positions, radius, path, walls=walls, title=title)
+
+
+def draw_plan_frame(
+    ax: Axes, plan: Plan, radius: float, *, walls: tuple[Obstacle, ...] = ()
+) -> list[Circle]:
+    """Draw the still parts of a plan on ``ax`` (walls, faint paths, start rings, goal crosses,
+    equal-aspect metres) and return one disc per robot, of the true ``radius`` in data units,
+    at the start; move them with ``disc.center``."""
+    pos = plan.positions
+    _draw_walls(ax, walls)
+    colours = plt.cm.viridis(np.linspace(0, 1, pos.shape[1]))
+    for i in range(pos.shape[1]):
+        ax.plot(pos[:, i, 0], pos[:, i, 1], lw=0.6, color=colours[i], alpha=0.5)
+    _draw_discs(ax, pos[0], radius, facecolor="none", edgecolor="tab:blue", lw=0.6, alpha=0.6)
+    ax.plot(pos[-1, :, 0], pos[-1, :, 1], "x", color="0.2", ms=4, mew=0.8)
+    _frame(ax, pos, pad=3 * radius + 0.3)
+    discs = [
+        Circle((float(x), float(y)), radius, facecolor=colours[i], edgecolor="k", lw=0.4)
+        for i, (x, y) in enumerate(pos[0])
+    ]
+    for disc in discs:
+        ax.add_patch(disc)
+    return discs
+
+
+def animate_plan(
+    plan: Plan,
+    radius: float,
+    path: str | Path,
+    *,
+    walls: tuple[Obstacle, ...] = (),
+    title: str = "",
+    frames: int = 60,
+    dpi: int = 80,
+) -> Path:
+    """Animated GIF of a plan (``formation plot --gif``): ``frames`` (2 to 200) moments evenly
+    spaced in time over the makespan, robots as discs of the true ``radius`` m."""
+    path = Path(path)
+    frames = int(min(max(frames, 2), 200))
+    moments = np.linspace(plan.times[0], plan.times[-1], frames)
+    fig, ax = plt.subplots(figsize=(7, 5))
+    discs = draw_plan_frame(ax, plan, radius, walls=walls)
+    label = ax.set_title("")
+
+    def update(f: int) -> list[Artist]:
+        for disc, p in zip(discs, positions_at(plan, float(moments[f])), strict=True):
+            disc.center = (float(p[0]), float(p[1]))
+        label.set_text(f"{title}\nt = {moments[f]:.2f} s" if title else f"t = {moments[f]:.2f} s")
+        return [*discs, label]
+
+    anim = FuncAnimation(fig, update, frames=frames, blit=False)
+    fps = max(1, min(25, round(frames / max(plan.makespan, 1e-9))))
+    anim.save(str(path), writer=PillowWriter(fps=fps), dpi=dpi)
+    plt.close(fig)
+    logger.info("wrote %s (%d frames)", path, frames)
+    return path
+
+
 def plot_fig5(
     ns: Sequence[int],
     sim_times: tuple[Sequence[float], Sequence[float]],

@@ -403,7 +403,7 @@ def test_a_call_queued_behind_a_stuck_one_is_answered() -> None:
     with TestClient(create_app(Settings(pool_size=1, max_time_limit_s=60))) as client:
         pool = client.app.state.pool  # type: ignore[attr-defined]
         assert client.portal is not None
-        assert client.portal.call(pool.run, abs, -1, 60.0, 60.0) == 1  # the worker is up
+        assert client.portal.call(pool.run, abs, -1, 60.0, 60.0)[0] == 1  # the worker is up
 
         async def stuck_then_innocent() -> list[Any]:
             stuck = asyncio.ensure_future(pool.run(time.sleep, 3.0, 0.5, 60.0))
@@ -413,8 +413,8 @@ def test_a_call_queued_behind_a_stuck_one_is_answered() -> None:
 
         stuck, innocent = client.portal.call(stuck_then_innocent)
         assert isinstance(stuck, TimeLimitError)
-        assert innocent == 3, repr(innocent)
-        assert client.portal.call(pool.run, abs, -4, 30.0, 60.0) == 4
+        assert innocent[0] == 3, repr(innocent)
+        assert client.portal.call(pool.run, abs, -4, 30.0, 60.0)[0] == 4
 
 
 def test_robot_radius_whose_square_underflows(client: TestClient) -> None:
@@ -461,3 +461,36 @@ def test_an_omitted_time_limit_is_clamped_to_the_configured_maximum(client: Test
     assert ok.status_code == 200 and ok.json()["status"] == "ok"
     assert too_long.status_code == 413
     assert "planner.time_limit_s" in too_long.text
+
+
+def test_strings_for_numbers_and_booleans_are_422_naming_the_field(client: TestClient) -> None:
+    req = request({"points": [[0, 0], [1, 0]]}, {"points": [[0, 2], [1, 2]]})
+    for section, key, value in (("robot", "radius", "0.1"), ("planner", "refine", "yes")):
+        bad = copy.deepcopy(req)
+        bad[section][key] = value
+        assert_problem(client.post("/transform", json=bad), 422, f"{section}.{key}")
+
+
+@pytest.mark.parametrize(
+    "body",
+    [b"[" * 100_000 + b"]" * 100_000, b"\xff", b'{"start": "\xc3\x28"}'],
+    ids=["nested-100000-deep", "byte-ff", "bad-utf8-in-a-string"],
+)
+def test_undecodable_transform_body_is_400_naming_body_and_why(
+    client: TestClient, body: bytes
+) -> None:
+    problem = assert_problem(post_raw(client, body), 400, "body")
+    assert any(w in problem["detail"] for w in ("nested deeper than", "not UTF-8")), problem
+
+
+STAR = [[0, 3], [-1.7634, -2.4271], [2.8532, 0.9271], [-2.8532, 0.9271], [1.7634, -2.4271]]
+
+
+def test_a_self_intersecting_obstacle_is_refused_naming_it(client: TestClient) -> None:
+    # Was an ok plan with robot 0 0.185 m inside the star (the convexity test passed it).
+    req = request({"points": [[0, 2.4], [10, 0]]}, {"points": [[0, 2.4], [10, 2]]})
+    req["robot"]["radius"] = 0.05
+    req["planner"] = {"assignment": "keep"}
+    req["obstacles"] = [{"polygon": STAR}]
+    body = assert_problem(client.post("/transform", json=req), 422, "obstacles[0].polygon")
+    assert "self-intersect" in body["errors"][0]["reason"]

@@ -43,7 +43,9 @@ def pool():
 
 
 def run(pool: PlanningPool, fn, payload, timeout_s: float = 30.0, queue_wait_s: float = 30.0):
-    return asyncio.run(pool.run(fn, payload, timeout_s, queue_wait_s))
+    value, waited = asyncio.run(pool.run(fn, payload, timeout_s, queue_wait_s))
+    assert waited >= 0.0
+    return value
 
 
 def test_a_plan_crosses_the_process_boundary(pool: PlanningPool) -> None:
@@ -123,7 +125,7 @@ def test_a_call_no_worker_starts_in_time_is_withdrawn(pool: PlanningPool) -> Non
         return await asyncio.gather(busy, queued, return_exceptions=True)
 
     busy, queued = asyncio.run(scenario())
-    assert busy is None
+    assert isinstance(busy, tuple) and busy[0] is None
     assert isinstance(queued, PoolUnavailableError)
     assert answer_for(queued).retry_after_s is not None
 
@@ -145,8 +147,6 @@ def test_the_error_table_answers_every_kind_once() -> None:
     assert answer_for(KeyError("bug")) is UNEXPECTED
     assert UNEXPECTED.http_status == 500
     # A client error never answers 5xx, and a server failure never blames the client.
+    server_side = (SolverError, TimeLimitError, PoolUnavailableError, ProcessExpired, InternalError)
     for cls, answer in TABLE.items():
-        client_fault = issubclass(cls, InvalidInputError | LimitExceededError)
-        assert (answer.http_status < 500) == (
-            client_fault or cls is PlannerError or cls is InfeasibleError
-        )
+        assert (answer.http_status >= 500) == issubclass(cls, server_side), cls

@@ -150,6 +150,7 @@ def test_validate_checks_a_hand_edited_plan_with_the_certificate_too(tmp_path):
     # Stretch the time scale by 1.2: slower everywhere (speed fine), but then squeeze the last
     # segment so the robots brake harder than max_accel allows. Only the certificate sees that.
     plan = json.loads(plan_file.read_text())
+    plan.pop("trajectory", None)  # a hand-edited waypoint plan, judged as linear motion
     t = [1.2 * x for x in plan["times"]]
     t[-1] = t[-2] + 0.3 * (t[-1] - t[-2])
     plan["times"] = t
@@ -164,3 +165,27 @@ def test_validate_checks_a_hand_edited_plan_with_the_certificate_too(tmp_path):
     missing.write_text(json.dumps({"times": plan["times"]}))
     out = formation("validate", str(req), str(missing))
     assert out.returncode == 2 and out.stderr.startswith("error: plan.waypoints")
+
+
+def test_a_self_intersecting_obstacle_exits_2_naming_it(tmp_path) -> None:
+    import json as _json
+    import subprocess as _sp
+    import sys as _sys
+
+    star = [[0, 3], [-1.7634, -2.4271], [2.8532, 0.9271], [-2.8532, 0.9271], [1.7634, -2.4271]]
+    req = {
+        "start": {"points": [[0, 2.4], [10, 0]]},
+        "target": {"points": [[0, 2.4], [10, 2]]},
+        "robot": {"radius": 0.05, "max_speed": 1.0, "max_accel": 2.0},
+        "obstacles": [{"polygon": star}],
+        "planner": {"assignment": "keep"},
+    }
+    path = tmp_path / "star.json"
+    path.write_text(_json.dumps(req))
+    run = _sp.run(
+        [_sys.executable, "-m", "api.cli", "plan", str(path)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert run.returncode == 2
+    assert "obstacles[0].polygon" in run.stderr and "self-intersect" in run.stderr
+    assert "Traceback" not in run.stderr

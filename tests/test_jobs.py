@@ -164,7 +164,7 @@ def test_jobs_survive_a_restart_of_the_service(tmp_path: Path) -> None:
         finished = client.post("/jobs", json={"requests": requests_for_job(2)}).json()["id"]
         wait_done(client, finished)
         pending = client.post("/jobs", json={"requests": requests_for_job(16)}).json()["id"]
-    first.shutdown()  # the service stops: requests running finish, the rest is left queued
+    first.shutdown()  # the service stops: calls in flight are given back, the rest stays queued
     stopped = first.store.info(pending)
     assert stopped is not None and stopped.status in ("queued", "running")
     assert stopped.done < stopped.total

@@ -165,3 +165,72 @@ def test_a_plan_too_long_to_simulate_stably_is_not_ok():
     report = simulate_plan(problem, Plan(np.array([0.0, 1e300]), np.stack([s, g])))
     assert not report.ok
     assert any("too long to simulate" in v for v in report.violations)
+
+
+def _two_robots_far(v: float, a: float, length: float) -> dict[str, object]:
+    """Two robots 2 m apart moving ``length`` m in y under slow limits (issue 10, item 4)."""
+    return {
+        "start": {"points": [[0, 0], [2, 0]]},
+        "target": {"points": [[0, length], [2, length]]},
+        "robot": {"radius": 0.1, "max_speed": v, "max_accel": a},
+    }
+
+
+@pytest.mark.parametrize(
+    ("v", "a", "length"), [(0.5, 0.1, 30.0), (1.0, 0.1, 10.0), (5.0, 0.1, 50.0)]
+)
+def test_slow_accelerations_settle_in_a_window_that_scales_with_the_limits(v, a, length):
+    from api.contract.convert import parse_request
+    from api.pipeline.run import plan
+
+    out = plan(parse_request(_two_robots_far(v, a, length)))
+    assert out.status == "ok", out.reason
+    assert out.validation is not None and out.validation["ok"] is True
+    # The window is the time to stop from the plan's fastest motion, plus the loop's settling.
+    plan_speed = out.validation["plan_max_speed"]
+    assert out.validation["settle_time"] == pytest.approx(plan_speed / a + 8.0 / math.sqrt(25.0))
+
+
+def test_the_pipeline_runs_the_integrator_once_for_the_winning_plan(monkeypatch):
+    import sim.integrator
+    from api.contract.convert import parse_request
+    from api.pipeline.run import plan
+
+    calls = []
+    real = sim.integrator.simulate_trajectory  # plans are smooth by default
+
+    def counted(*args, **kwargs):
+        calls.append(args[1])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sim.integrator, "simulate_trajectory", counted)
+    out = plan(parse_request(_two_robots_far(1.0, 2.0, 3.0)))
+    assert out.status == "ok" and out.validation["ok"] is True
+    assert len(calls) == 1
+
+
+def test_position_correction_is_the_pd_term_until_it_saturates():
+    from sim.integrator import position_correction
+
+    kp, kd, a = 25.0, 10.0, 0.1
+    switch = a / (kp / kd) ** 2
+    small = np.array([[0.5 * switch, 0.0], [0.0, -switch]])
+    np.testing.assert_allclose(position_correction(small, kp, kd, a), kp * small)
+    # Continuous at the switch, and beyond it the braking speed sqrt(2 a (e - switch / 2)).
+    eps = 1e-9
+    at = position_correction(np.array([[switch + eps, 0.0]]), kp, kd, a)[0, 0]
+    assert at == pytest.approx(kp * switch, rel=1e-6)
+    far = position_correction(np.array([[0.0, 2.0]]), kp, kd, a)[0]
+    assert far[0] == 0.0
+    assert far[1] == pytest.approx(kd * math.sqrt(2 * a * (2.0 - 0.5 * switch)))
+
+
+def test_the_settle_window_follows_the_plan_speed_and_the_acceleration_limit():
+    starts = np.array([[0.0, 0.0], [0.0, 1.0]])
+    goals = starts + [3.0, 0.0]
+    plan = trapezoid_plan(starts, goals)
+    report = simulate_plan(Problem.build(starts, goals, ROBOT), plan)
+    assert report.settle_time == pytest.approx(report.plan_max_speed / ROBOT.max_accel + 1.6)
+    assert (
+        simulate_plan(Problem.build(starts, goals, ROBOT), plan, settle_time=0.5).settle_time == 0.5
+    )

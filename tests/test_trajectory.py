@@ -350,3 +350,91 @@ def test_auto_runs_the_infeasibility_grid_once_for_all_its_planners(monkeypatch)
     assert result.status is Status.INFEASIBLE
     assert len(result.solver.attempts) >= 3
     assert len(calls) == 1
+
+
+def parallel_problem() -> Problem:
+    """Two robots side by side translating: straight, lanes and timing all certify it."""
+    return Problem.build([[0.0, 0.0], [0.0, 1.0]], [[2.0, 0.0], [2.0, 1.0]], problems.ROBOT)
+
+
+def test_auto_tries_the_next_planner_when_the_acceptance_check_rejects_a_plan() -> None:
+    from planner.trajectory.base import Verdict
+
+    seen: list[tuple[Plan, float | None]] = []
+
+    def reject_first(problem: Problem, plan: Plan, deadline: float | None) -> Verdict:
+        seen.append((plan, deadline))
+        if len(seen) == 1:
+            return Verdict("the fake check rejects the first plan", report={"call": 1})
+        return Verdict(report={"call": len(seen)})
+
+    options = PlanOptions(time_limit_s=10.0, accept=reject_first).with_deadline()
+    result = plan_trajectory(parallel_problem(), "auto", options)
+    assert result.status is Status.OK
+    attempts = result.solver.attempts
+    assert attempts[0] == ("straight", "not_validated")
+    assert attempts[1] == (result.solver.method, "ok") and result.solver.method != "straight"
+    assert len(seen) == 2  # every certified candidate checked once, the winner included
+    assert seen[-1][0] is result.plan and seen[-1][1] == options.deadline
+    assert result.verdict is not None and result.verdict.accepted
+    assert result.verdict.report == {"call": 2}
+    independent_check(parallel_problem(), result.plan)
+
+
+def test_a_named_planner_whose_plan_the_check_rejects_is_not_validated() -> None:
+    from planner.trajectory.base import Verdict
+
+    def reject(problem: Problem, plan: Plan, deadline: float | None) -> Verdict:
+        return Verdict("robots would wobble", report="details")
+
+    result = plan_trajectory(parallel_problem(), "straight", PlanOptions(accept=reject))
+    assert result.status is Status.NOT_VALIDATED
+    assert result.reason == "robots would wobble"
+    assert result.certificate is not None and result.certificate.ok  # certified, not accepted
+    assert result.plan is not None and result.verdict.report == "details"
+
+
+def test_auto_keeps_the_certified_plan_when_every_plan_is_rejected() -> None:
+    from planner.trajectory.base import Verdict
+
+    def reject(problem: Problem, plan: Plan, deadline: float | None) -> Verdict:
+        return Verdict("never good enough")
+
+    result = plan_trajectory(parallel_problem(), "auto", PlanOptions(accept=reject))
+    assert result.status is Status.NOT_VALIDATED
+    assert result.solver.method == "straight" and result.plan is not None
+    assert all(outcome != "ok" for _, outcome in result.solver.attempts)
+    assert result.reason and "never good enough" in result.reason
+
+
+def test_an_acceptance_check_out_of_time_is_time_limit() -> None:
+    from planner.errors import TimeLimitError
+    from planner.trajectory.base import Verdict
+
+    def slow(problem: Problem, plan: Plan, deadline: float | None) -> Verdict:
+        return Verdict("ran out", status=Status.TIME_LIMIT)
+
+    def raises(problem: Problem, plan: Plan, deadline: float | None) -> Verdict:
+        raise TimeLimitError("the check ran out")
+
+    for check in (slow, raises):
+        result = plan_trajectory(parallel_problem(), "straight", PlanOptions(accept=check))
+        assert result.status is Status.TIME_LIMIT, check.__name__
+
+
+def test_a_refined_plan_the_check_rejects_leaves_the_first_plan() -> None:
+    from planner.trajectory.base import Verdict
+
+    first: list[Plan] = []
+
+    def only_the_first(problem: Problem, plan: Plan, deadline: float | None) -> Verdict | None:
+        if not first:
+            first.append(plan)
+        return None if plan is first[0] else Verdict("refined plans are not welcome")
+
+    problem = pattern_problem()
+    options = PlanOptions(time_limit_s=10.0, refine=True, accept=only_the_first)
+    result = plan_trajectory(problem, "formation", options)
+    assert result.status is Status.OK
+    assert result.plan is first[0] and result.solver.method == "formation"
+    assert result.solver.attempts[-1] == ("retime", "not_validated")

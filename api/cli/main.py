@@ -2,6 +2,9 @@
 what a command raised to its exit code and message (the error table of :mod:`api.pipeline.errors`).
 
 Bad input exits with status 2 and one line on stderr naming the field; it never prints a traceback.
+``-v`` and ``-q`` work before or after the command. Without ``-v`` the solvers' own chatter (OSQP
+statuses that qpsolvers reports as warnings, here and in the planning processes) is silenced: a
+plan's status and reason already say what happened.
 """
 
 from __future__ import annotations
@@ -10,28 +13,84 @@ import argparse
 import logging
 import os
 import sys
+import warnings
+from importlib.metadata import PackageNotFoundError, version
 
-from api.cli import batch, plan, serve, sim
+from api.cli import batch, export, plan, serve, sim, view
 from api.pipeline.errors import answer_for, field_of, internal_error, reason_of
 
-COMMAND_MODULES = (plan, sim, batch, serve)
+COMMAND_MODULES = (plan, sim, batch, serve, view, export)
+
+#: Modules whose ``warnings.warn`` calls -v lets through: qpsolvers reports every OSQP status
+#: but "solved" as a UserWarning, and warns when it converts a matrix to sparse.
+SOLVER_WARNING_MODULES = (
+    "qpsolvers.solvers.osqp_",
+    "qpsolvers.conversions.ensure_sparse_matrices",
+    "osqp.interface",
+)
+
+
+def package_version() -> str:
+    try:
+        return version("formation-planner")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _add_verbosity(parser: argparse.ArgumentParser, default: object) -> None:
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        default=default,
+        help="log progress and the solvers' own messages to stderr",
+    )
+    group.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        default=default,
+        help="only errors on stderr, no summary lines",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="formation", description="Certified swarm formation planner"
     )
-    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    parser.add_argument("--version", action="version", version=f"formation {package_version()}")
+    _add_verbosity(parser, False)
     sub = parser.add_subparsers(dest="command", required=True)
     for module in COMMAND_MODULES:
         module.register(sub)
+    for command in sub.choices.values():
+        # SUPPRESS: a command's own -v/-q only sets the flag when given, so it never resets
+        # one given before the command.
+        _add_verbosity(command, argparse.SUPPRESS)
     return parser
+
+
+def silence_solvers() -> None:
+    """Ignore the solvers' warnings here and, through PYTHONWARNINGS, in the planning processes
+    this command starts (they are spawned, so they inherit the environment, not the filters).
+    IPOPT's banner and iteration log are already off (``print_level`` 0, ``sb``) in
+    planner.trajectory.nlp."""
+    warnings.filterwarnings("ignore", module=r"(qpsolvers|osqp)(\.|$)")
+    filters = [f"ignore::Warning:{module}" for module in SOLVER_WARNING_MODULES]
+    inherited = os.environ.get("PYTHONWARNINGS")
+    os.environ["PYTHONWARNINGS"] = ",".join([*filters, *([inherited] if inherited else [])])
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, stream=sys.stderr)
+    if args.verbose and args.quiet:
+        parser.error("-v and -q cannot be used together")
+    level = logging.INFO if args.verbose else logging.ERROR if args.quiet else logging.WARNING
+    logging.basicConfig(level=level, stream=sys.stderr)
+    if not args.verbose:
+        silence_solvers()
     try:
         return int(args.func(args))
     except KeyboardInterrupt:

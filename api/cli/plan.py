@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
-from api.cli.io import dump, load_json, show
+from api.cli.io import dump, load_json, message_stream, show, write_text
 from api.contract import schemas as s
 from api.contract.convert import parse_model, parse_request
 from api.pipeline import run
@@ -33,8 +32,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
     out = run.plan(parse_request(load_json(args.file)))
     text = show(out)
     if args.out:
-        Path(args.out).write_text(text + "\n")
-        print(f"{out.status}: makespan {out.metrics.get('makespan')} s, wrote {args.out}")
+        write_text(args.out, text + "\n")
+        if not getattr(args, "quiet", False):
+            where = "stdout" if args.out == "-" else args.out
+            print(
+                f"{out.status}: makespan {out.metrics.get('makespan')} s, wrote {where}",
+                file=message_stream(args.out),
+            )
         if out.reason:
             print(out.reason, file=sys.stderr)
     else:
@@ -45,6 +49,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def cmd_validate(args: argparse.Namespace) -> int:
     """The same check as ``POST /validate`` (the integrator's report plus the exact
     certificate); exit 0 only when both accept the plan."""
+    if args.request == "-" and args.plan == "-":
+        raise InvalidInputError("plan", "only one of REQUEST and PLAN can be - (stdin)")
     request = load_json(args.request, "request")
     plan_doc = load_json(args.plan, "plan")
     if not isinstance(plan_doc, dict):
@@ -52,7 +58,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     for key in ("times", "waypoints"):
         if plan_doc.get(key) is None:
             raise InvalidInputError(f"plan.{key}", "missing (a plan response carries it)")
-    fields = {k: plan_doc.get(k) for k in ("times", "waypoints", "goals")}
+    fields = {k: plan_doc.get(k) for k in ("times", "waypoints", "goals", "trajectory")}
     body = parse_model({"request": request, "plan": fields}, s.ValidateRequest)
     report = run.validate(body)
     print(show(report))
@@ -69,14 +75,16 @@ def register(subparsers: Any) -> None:
 
     p = subparsers.add_parser("plan", help="a certified plan for a request")
     p.add_argument("file", help="request JSON (docs/contract.md), - for stdin")
-    p.add_argument("--out", help="write the plan JSON here instead of stdout")
+    p.add_argument("--out", help="write the plan JSON here (- for stdout) and print a summary line")
     p.set_defaults(func=cmd_plan)
 
     p = subparsers.add_parser(
         "validate", help="simulate and certify a plan (PLAN.json) for a request (REQUEST.json)"
     )
-    p.add_argument("request", help="request JSON (docs/contract.md)")
-    p.add_argument("plan", help="plan response JSON with 'times', 'waypoints' and 'goals'")
+    p.add_argument("request", help="request JSON (docs/contract.md), - for stdin")
+    p.add_argument(
+        "plan", help="plan response JSON with 'times', 'waypoints' and 'goals', - for stdin"
+    )
     p.set_defaults(func=cmd_validate)
 
     p = subparsers.add_parser("table1", help="the paper's Table I reproduced from the code")

@@ -1,10 +1,12 @@
 """The one conversion between the contract's schemas (:mod:`api.contract.schemas`) and the
 planner's types, both ways: requests to planner types (:func:`request_from_schema`), planner
 results to the typed :class:`~api.contract.schemas.PlanResponse` (:func:`plan_response`). Also
-the formatting of pydantic errors as ``field: reason``, shared by every way in."""
+what every way in shares before that: decoding JSON text (UTF-8, at most :data:`MAX_JSON_DEPTH`
+levels deep) and the formatting of pydantic errors as ``field: reason``."""
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any, TypeVar
 
@@ -12,10 +14,12 @@ import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from api.contract import schemas as s
+from api.pipeline.errors import MalformedBodyError
 from planner.errors import InvalidInputError
 from planner.formation import Formation
 from planner.mobius import MobiusMap
 from planner.problem import Obstacle, Problem, RobotLimits
+from planner.smooth import Trajectory
 from planner.transformation import (
     ElementaryTarget,
     Goals,
@@ -31,6 +35,63 @@ from planner.transformation import (
 M = TypeVar("M", bound=BaseModel)
 
 TAGS = {"points", "polygon", "elementary", "macroscopic", "mobius"}
+
+
+#: No request of the contract nests deeper than 7 levels (a job's Möbius coefficients); a body
+#: deeper than this is refused before it is validated, and never reaches a recursive parser.
+MAX_JSON_DEPTH = 32
+NOT_UTF8 = "not UTF-8 text"
+TOO_DEEP = f"nested deeper than {MAX_JSON_DEPTH} levels"
+
+
+def json_depth(value: Any, limit: int = MAX_JSON_DEPTH) -> int:
+    """How many arrays and objects deep decoded JSON ``value`` is (0 for a number or string),
+    counted without recursion; stops at ``limit + 1`` (anything deeper is too deep anyway)."""
+    deepest = 0
+    stack: list[tuple[Any, int]] = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, dict):
+            item = list(item.values())
+        elif not isinstance(item, list):
+            continue
+        depth += 1
+        if depth > limit:
+            return depth
+        deepest = max(deepest, depth)
+        stack.extend((v, depth) for v in item if isinstance(v, dict | list))
+    return deepest
+
+
+def check_depth(value: Any, field: str = "body") -> Any:
+    """``value`` itself; raise MalformedBodyError naming ``field`` if it nests deeper than
+    :data:`MAX_JSON_DEPTH` levels."""
+    if json_depth(value) > MAX_JSON_DEPTH:
+        raise MalformedBodyError(field, TOO_DEEP)
+    return value
+
+
+def decode_json(data: str | bytes, field: str = "body", where: str = "") -> Any:
+    """Decoded JSON text (bytes must be UTF-8), at most :data:`MAX_JSON_DEPTH` levels deep.
+
+    Raises MalformedBodyError naming ``field``, its reason prefixed by ``where`` (e.g.
+    ``"line 3 is "``): ``not UTF-8 text``, ``not valid JSON (...)`` or ``nested deeper than N
+    levels``.
+    """
+    try:
+        text = data.decode("utf-8") if isinstance(data, bytes) else data
+    except UnicodeDecodeError:
+        raise MalformedBodyError(field, where + NOT_UTF8) from None
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        at = f"line {exc.lineno} column {exc.colno}" if exc.lineno > 1 else f"column {exc.colno}"
+        raise MalformedBodyError(field, f"{where}not valid JSON ({exc.msg} at {at})") from None
+    except RecursionError:
+        raise MalformedBodyError(field, where + TOO_DEEP) from None
+    if json_depth(value) > MAX_JSON_DEPTH:
+        raise MalformedBodyError(field, where + TOO_DEEP)
+    return value
 
 
 def format_loc(loc: tuple[Any, ...]) -> str:
@@ -71,12 +132,8 @@ def parse_request(data: Any) -> s.TransformRequest:
 
 def parse_request_json(text: str | bytes) -> s.TransformRequest:
     """A request from JSON text (a stored job line); raises InvalidInputError like
-    :func:`parse_request`."""
-    try:
-        return s.TransformRequest.model_validate_json(text)
-    except ValidationError as exc:
-        first = validation_errors(exc)[0]
-        raise InvalidInputError(first["field"], first["reason"]) from None
+    :func:`parse_request` (MalformedBodyError if it is not JSON)."""
+    return parse_request(decode_json(text))
 
 
 def formation_from_schema(p: s.PolygonParams, field: str = "start.polygon") -> Formation:
@@ -218,6 +275,52 @@ def plan_response(
             attempts=[list(a) for a in res.solver.attempts],
         ),
     )
+
+
+def trajectory_schema(trajectory: Trajectory) -> s.TrajectorySpec:
+    """The contract's trajectory object: monomial basis, ``degree`` d, ``time_origin`` s,
+    ``durations`` (P,) s, ``coefficients`` (P, N, 2, d+1) ascending in local time."""
+    return s.TrajectorySpec(
+        basis="monomial",
+        degree=trajectory.degree,
+        time_origin=trajectory.start_time,
+        durations=trajectory.durations.tolist(),
+        coefficients=trajectory.coefficients.tolist(),
+    )
+
+
+def trajectory_from_schema(
+    spec: s.TrajectorySpec, n: int | None = None, field: str = "plan.trajectory"
+) -> Trajectory:
+    """The planner's Trajectory of a parsed trajectory object, for ``n`` robots when given.
+    Raises InvalidInputError naming ``field`` (and the sub-field) when its shape is wrong."""
+    p = len(spec.durations)
+    if len(spec.coefficients) != p:
+        raise InvalidInputError(
+            f"{field}.coefficients", f"{len(spec.coefficients)} pieces, durations has {p}"
+        )
+    robots = {len(piece) for piece in spec.coefficients}
+    if len(robots) != 1:
+        raise InvalidInputError(f"{field}.coefficients", "pieces with different robot counts")
+    (count,) = robots
+    if n is not None and count != n:
+        raise InvalidInputError(
+            f"{field}.coefficients", f"{count} robots per piece, the request has {n}"
+        )
+    lengths = {len(axis) for piece in spec.coefficients for robot in piece for axis in robot}
+    if lengths != {spec.degree + 1}:
+        raise InvalidInputError(
+            f"{field}.coefficients",
+            f"every axis needs degree + 1 = {spec.degree + 1} coefficients, got {sorted(lengths)}",
+        )
+    try:
+        return Trajectory(
+            np.asarray(spec.durations, dtype=float),
+            np.asarray(spec.coefficients, dtype=float),
+            spec.time_origin,
+        )
+    except InvalidInputError as exc:
+        raise InvalidInputError(exc.field.replace("trajectory", field, 1), exc.reason) from None
 
 
 def failure_response(status: str, reason: str, field: str | None) -> s.PlanResponse:

@@ -21,8 +21,20 @@ Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 AngleDeg = Annotated[float, Field(allow_inf_nan=False, ge=-36000, le=36000)]
 
 
+#: Batch line and job request ids: at most this many characters from :data:`ID_CHARACTERS`
+#: (they name result lines and rows in SQLite, and appear in logs).
+ID_MAX_LENGTH = 128
+ID_CHARACTERS = "letters, digits and . _ - :"
+ID_CHARACTER_SET = r"[A-Za-z0-9._:-]"
+ID_PATTERN = f"^{ID_CHARACTER_SET}+$"
+
+
 class Model(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """A request model: unknown fields refused, and strict types: a number is a JSON number (an
+    integer is fine where a float is expected), a boolean is ``true`` or ``false``, never a
+    string such as ``"0.1"`` or ``"yes"``."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
 
 
 class PointsSpec(Model):
@@ -158,6 +170,27 @@ class PlannerSpec(Model):
             "SCP warm-started from it, or for method 1's own path by retiming its waypoints"
         ),
     )
+    smoothness: Literal["smooth", "linear"] = Field(
+        default="smooth",
+        description=(
+            "'smooth': every ok plan carries a `trajectory` (piecewise polynomials, C1 at least, "
+            "degree <= 7) certified on the curve itself and validated by tracking it; "
+            "'linear': the waypoint plan only, linear between waypoints, no trajectory"
+        ),
+    )
+
+
+class OutputSpec(Model):
+    """How the plan is written out."""
+
+    sample_dt: Annotated[float, Field(ge=1e-3, le=60, allow_inf_nan=False)] | None = Field(
+        default=None,
+        description=(
+            "smooth plans: resample `waypoints` from the curves every sample_dt s at most (plus "
+            "every breakpoint), finer where needed for them to certify as a linear plan (the "
+            "step used is `details.smoothing.sample_dt`); default 0.05 s, refined the same way"
+        ),
+    )
 
 
 REQUEST_EXAMPLE: dict[str, Any] = {
@@ -178,19 +211,33 @@ REQUEST_EXAMPLE: dict[str, Any] = {
 
 
 class TransformRequest(Model):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [REQUEST_EXAMPLE]})
+    model_config = ConfigDict(
+        extra="forbid", strict=True, json_schema_extra={"examples": [REQUEST_EXAMPLE]}
+    )
 
     start: Start
     target: Target
     robot: RobotSpec = RobotSpec()
     obstacles: Annotated[list[ObstacleSpec], Field(max_length=1000)] = []
     planner: PlannerSpec = PlannerSpec()
+    output: OutputSpec = OutputSpec()
 
 
 class BatchLine(TransformRequest):
     """A batch input line: a request with an ``id``."""
 
-    id: str | None = None
+    id: (
+        Annotated[
+            str,
+            Field(
+                min_length=1,
+                max_length=ID_MAX_LENGTH,
+                pattern=ID_PATTERN,
+                description=f"at most {ID_MAX_LENGTH} {ID_CHARACTERS}",
+            ),
+        ]
+        | None
+    ) = None
 
 
 class SolverReport(BaseModel):
@@ -226,6 +273,54 @@ PLAN_EXAMPLE: dict[str, Any] = {
 }
 
 
+#: Largest coefficient magnitude accepted in a trajectory (short septic pieces have large
+#: high-order coefficients; anything finite this side of overflow in Horner's rule).
+COEFFICIENT_BOUND = 1e30
+Coefficient = Annotated[
+    float, Field(allow_inf_nan=False, ge=-COEFFICIENT_BOUND, le=COEFFICIENT_BOUND)
+]
+TRAJECTORY_MAX_PIECES = 100_000
+
+
+class TrajectorySpec(Model):
+    """A smooth plan: N robots on shared pieces. Piece p lasts ``durations[p]`` s and starts at
+    ``time_origin + sum(durations[:p])``; on it robot i is at
+    ``x = sum_k coefficients[p][i][0][k] * tau**k``, ``y = sum_k coefficients[p][i][1][k] *
+    tau**k`` for the local time tau in [0, durations[p]] (monomial basis, ascending, degree
+    ``degree`` <= 7, so d+1 coefficients per axis). Before the first and after the last piece
+    every robot rests. Shape: durations (P,), coefficients (P, N, 2, d+1)."""
+
+    basis: Literal["monomial"] = Field(
+        default="monomial", description="monomials in each piece's local time, ascending"
+    )
+    degree: Annotated[int, Field(ge=0, le=7, description="d: every axis has d+1 coefficients")]
+    time_origin: Annotated[float, Field(allow_inf_nan=False, ge=-1e6, le=1e6)] = Field(
+        default=0.0, description="when piece 0 starts (s); the plan's times[0]"
+    )
+    durations: Annotated[
+        list[Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)]],
+        Field(min_length=1, max_length=TRAJECTORY_MAX_PIECES, description="(P,) s"),
+    ]
+    coefficients: Annotated[
+        list[
+            Annotated[
+                list[
+                    Annotated[
+                        list[Annotated[list[Coefficient], Field(min_length=1, max_length=8)]],
+                        Field(min_length=2, max_length=2),
+                    ]
+                ],
+                Field(min_length=1, max_length=MAX_ROBOTS),
+            ]
+        ],
+        Field(
+            min_length=1,
+            max_length=TRAJECTORY_MAX_PIECES,
+            description="(P, N, 2, d+1): piece, robot, axis (x, y), ascending coefficient",
+        ),
+    ]
+
+
 class PlanResponse(BaseModel):
     """A plan (docs/contract.md); ``formation goals`` prints it without ``times`` and
     ``waypoints``."""
@@ -242,11 +337,21 @@ class PlanResponse(BaseModel):
     assignment_method: str | None = None
     times: list[float] | None = None
     waypoints: list[list[list[float]]] | None = None
+    trajectory: TrajectorySpec | None = Field(
+        default=None,
+        description=(
+            "smooth plans (planner.smoothness 'smooth', status ok): the curves themselves, from "
+            "which `waypoints` are sampled at `times`; `certificate` and `validation` judge them"
+        ),
+    )
     metrics: dict[str, float | None] = {}
     validation: dict[str, Any] | None = None
     certificate: dict[str, Any] | None = None
     solver: SolverReport | None = None
     details: dict[str, Any] = {}
+    queue_wait_s: float | None = Field(
+        default=None, description="how long the request waited for a planning process (s)"
+    )
 
 
 # --- Service-only models (POST /formations, POST /validate, GET /healthz, GET /version, errors) ---
@@ -287,11 +392,13 @@ class FormationResponse(BaseModel):
 
 class PlanInput(Model):
     """A plan to check: ``times`` (K+1,) s, ``waypoints`` (K+1, N, 2) m, ``goals`` (N, 2) m
-    (the last waypoint row when absent)."""
+    (the last waypoint row when absent), and optionally the smooth ``trajectory`` they were
+    sampled from: then the trajectory itself is certified and tracked."""
 
     times: Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=2)]
     waypoints: Annotated[list[Annotated[list[Point], Field(min_length=2)]], Field(min_length=2)]
     goals: Annotated[list[Point], Field(min_length=2)] | None = None
+    trajectory: TrajectorySpec | None = None
 
 
 VALIDATE_EXAMPLE: dict[str, Any] = {
@@ -316,7 +423,9 @@ VALIDATE_EXAMPLE: dict[str, Any] = {
 class ValidateRequest(Model):
     """A request and a plan for it; the service simulates and certifies the plan."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [VALIDATE_EXAMPLE]})
+    model_config = ConfigDict(
+        extra="forbid", strict=True, json_schema_extra={"examples": [VALIDATE_EXAMPLE]}
+    )
 
     request: TransformRequest
     plan: PlanInput
@@ -330,6 +439,50 @@ class ValidationResponse(BaseModel):
     ok: bool
     violations: list[str] = []
     certificate: dict[str, Any]
+
+
+class ExportRequest(Model):
+    """A smooth plan (a plan response's ``times``, ``waypoints``, ``goals`` and ``trajectory``)
+    to export."""
+
+    plan: PlanInput
+    format: Literal["crazyswarm", "csv", "json"] = Field(
+        default="crazyswarm",
+        description=(
+            "'crazyswarm': one uav_trajectory CSV per robot (robot_000.csv, ...); 'csv': "
+            "samples.csv (t, robot, x, y, vx, vy, ax, ay every dt); 'json': trajectory.json"
+        ),
+    )
+    altitude: Annotated[float, Field(ge=-1e3, le=1e3, allow_inf_nan=False)] = Field(
+        default=1.0, description="crazyswarm: the constant z (m)"
+    )
+    dt: Annotated[float, Field(ge=1e-3, le=60, allow_inf_nan=False)] = Field(
+        default=0.1, description="csv: the sampling step (s)"
+    )
+    max_pieces: Annotated[int, Field(ge=1, le=TRAJECTORY_MAX_PIECES)] | None = Field(
+        default=None,
+        description=(
+            "refit to at most this many pieces (a Crazyflie holds 31) and certify again; "
+            "needs `request`"
+        ),
+    )
+    request: TransformRequest | None = Field(
+        default=None, description="the plan's request (robot limits, obstacles): for max_pieces"
+    )
+
+
+class ExportResponse(BaseModel):
+    """The exported files, by name, as text."""
+
+    format: str
+    files: dict[str, str] = Field(description="file name -> its text")
+    pieces: int = Field(description="pieces per robot in the files")
+    makespan: float = Field(description="s")
+    refit: bool = Field(description="whether the trajectory was refitted to max_pieces")
+    certificate: dict[str, Any] | None = Field(
+        default=None, description="the refitted trajectory's certificate (when refit)"
+    )
+    warnings: list[str] = []
 
 
 class HealthResponse(BaseModel):
@@ -366,6 +519,17 @@ class JobStatus(BaseModel):
     created: float
     updated: float
     error: str | None = None
+    finished: float | None = Field(default=None, description="when it finished (Unix time, s)")
+    expires: float | None = Field(
+        default=None, description="when it and its results are deleted (FORMATION_JOBS_TTL_S)"
+    )
+
+
+class JobList(BaseModel):
+    """A page of jobs, newest first; pass ``next_cursor`` as ``cursor`` for the next page."""
+
+    jobs: list[JobStatus]
+    next_cursor: str | None = Field(default=None, description="null on the last page")
 
 
 class FieldError(BaseModel):

@@ -2,7 +2,11 @@
 
 Each result is recorded in SQLite (:class:`api.jobs.store.ResultStore`) as it finishes, a rerun
 skips what a previous run already did (and recomputes a line whose request changed), and OUT.jsonl
-is rewritten atomically from the database at the end, in input order.
+is rewritten from the database at the end, in input order, by the rule of :mod:`api.outfile`
+(atomically for a regular file; written through for ``-``, a symlink, a device or a FIFO).
+
+The database is ``OUT.sqlite`` beside a regular OUT; for any other OUT it is ``IN.sqlite`` beside
+a regular input, and for stdin to stdout a temporary file (nothing to resume from then anyway).
 """
 
 from __future__ import annotations
@@ -10,10 +14,13 @@ from __future__ import annotations
 import logging
 import os
 import shutil
+import stat
 import sys
+import tempfile
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,6 +28,7 @@ from api.contract import schemas as s
 from api.jobs.lines import BatchItem, read_batch
 from api.jobs.runners import PoolRunner, Runner, result_line
 from api.jobs.store import ResultStore
+from api.outfile import is_replaceable, is_stdio, open_output
 
 log = logging.getLogger(__name__)
 
@@ -46,26 +54,46 @@ class BatchSummary:
         )
 
 
-def write_output(items: Sequence[BatchItem], store: ResultStore, out_path: Path) -> Counter[str]:
-    """Rewrite OUT.jsonl from the store, in input order, atomically (temp file, fsync, replace).
-    Returns the counts per status."""
+def write_output(
+    items: Sequence[BatchItem], store: ResultStore, out_path: str | Path
+) -> Counter[str]:
+    """Rewrite OUT.jsonl from the store, in input order, by :func:`api.outfile.open_output`
+    (atomic for a regular file; ``-`` is stdout). Returns the counts per status."""
     rows = store.results()
     counts: Counter[str] = Counter()
-    tmp = out_path.with_name(f".{out_path.name}.{os.getpid()}.tmp")
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            for item in items:
-                row = rows[item.id]
-                fh.write(row.result + "\n")
-                counts[row.status] += 1
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, out_path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with open_output(out_path) as fh:
+        for item in items:
+            row = rows[item.id]
+            fh.write(row.result + "\n")
+            counts[row.status] += 1
     return counts
+
+
+def _is_regular_file(path: str | Path) -> bool:
+    try:
+        return not is_stdio(path) and stat.S_ISREG(os.stat(path).st_mode)
+    except OSError:
+        return False
+
+
+def default_db_path(input_path: str | Path, out_path: str | Path) -> Path | None:
+    """``OUT.sqlite`` for a regular (or new) OUT, else ``IN.sqlite`` for a regular input, else
+    None (no place to keep it: a temporary database)."""
+    if is_replaceable(out_path):
+        return Path(f"{out_path}.sqlite")
+    if _is_regular_file(input_path):
+        return Path(f"{input_path}.sqlite")
+    return None
+
+
+@contextmanager
+def _results_store(db_path: Path | None) -> Iterator[ResultStore]:
+    if db_path is not None:
+        yield ResultStore(db_path)
+        return
+    with tempfile.TemporaryDirectory(prefix="formation-batch-") as tmp:
+        log.info("stdin to a non-file output: results kept in a temporary database")
+        yield ResultStore(Path(tmp) / "results.sqlite")
 
 
 def run_batch(
@@ -78,15 +106,27 @@ def run_batch(
 ) -> BatchSummary:
     """Run every line of ``input_path`` not already in the database; write ``out_path``.
 
-    Raises InvalidInputError if the input cannot be read or repeats an id; every line's own
-    failure is a result line instead.
+    ``-`` is stdin for ``input_path`` and stdout for ``out_path``; ``db_path`` defaults to
+    :func:`default_db_path`. Raises InvalidInputError if the input cannot be read or repeats an
+    id; every line's own failure is a result line instead.
     """
+    t0 = time.perf_counter()
+    items = read_batch(input_path)
+    db = Path(db_path) if db_path is not None else default_db_path(input_path, out_path)
+    with _results_store(db) as store:
+        return _run(items, store, out_path, runner, progress, t0)
+
+
+def _run(
+    items: list[BatchItem],
+    store: ResultStore,
+    out_path: str | Path,
+    runner: Runner | None,
+    progress: bool,
+    t0: float,
+) -> BatchSummary:
     from tqdm import tqdm
 
-    t0 = time.perf_counter()
-    out = Path(out_path)
-    items = read_batch(input_path)
-    store = ResultStore(db_path or str(out) + ".sqlite")
     done = store.done_hashes()
     changed = [it for it in items if it.id in done and done[it.id] != it.input_hash]
     for it in changed[:MAX_CHANGED_LOGGED]:
@@ -135,13 +175,13 @@ def run_batch(
     finally:
         bar.close()
         runner.close()
-    counts = write_output(items, store, out)
+    counts = write_output(items, store, out_path)
     return BatchSummary(
         total=len(items),
         computed=len(todo),
         skipped=skipped,
         counts=dict(counts),
         elapsed_s=time.perf_counter() - t0,
-        out=str(out),
+        out="stdout" if is_stdio(out_path) else str(out_path),
         changed=sorted(changed_ids),
     )

@@ -10,18 +10,30 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
+import sys
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from api.contract import schemas as s
-from api.contract.convert import parse_request
+from api.contract.convert import (
+    MAX_JSON_DEPTH,
+    NOT_UTF8,
+    TOO_DEEP,
+    decode_json,
+    json_depth,
+    parse_request,
+)
+from api.outfile import is_stdio
 from api.pipeline.errors import LimitExceededError, MalformedBodyError
 from api.pipeline.outcome import outcome_for
 from planner.errors import InvalidInputError
 
 NDJSON = "application/x-ndjson"
+
+_ID = re.compile(f"{s.ID_CHARACTER_SET}+")
 
 
 @dataclass(frozen=True)
@@ -45,17 +57,29 @@ def _invalid(line_no: int, item_id: str, digest: str, exc: InvalidInputError) ->
     return BatchItem(line_no, item_id, digest, None, outcome_for(exc))
 
 
+def id_problem(value: Any) -> str | None:
+    """Why ``value`` cannot be a line's id (None if it can): a string of 1 to
+    :data:`~api.contract.schemas.ID_MAX_LENGTH` characters from the safe set."""
+    if not isinstance(value, str):
+        return "must be a string"
+    if not 1 <= len(value) <= s.ID_MAX_LENGTH:
+        return f"must be 1 to {s.ID_MAX_LENGTH} characters long, not {len(value)}"
+    if _ID.fullmatch(value) is None:
+        return f"may contain only {s.ID_CHARACTERS}"
+    return None
+
+
 def parse_item(data: Any, line_no: int) -> BatchItem:
-    """The item of one decoded line (any JSON value). Never raises."""
+    """The item of one decoded line (any JSON value). Never raises. A line whose id is not
+    valid is answered under its line number (a bad id is never echoed back)."""
     default_id = str(line_no)
     if not isinstance(data, dict):
         error = InvalidInputError("line", "a batch line must be a JSON object")
         return _invalid(line_no, default_id, _hash(data), error)
     raw_id = data.get("id")
-    if raw_id is not None and not isinstance(raw_id, str):
-        return _invalid(
-            line_no, default_id, _hash(data), InvalidInputError("id", "must be a string")
-        )
+    problem = None if raw_id is None else id_problem(raw_id)
+    if problem is not None:
+        return _invalid(line_no, default_id, _hash(data), InvalidInputError("id", problem))
     item_id = default_id if raw_id is None else raw_id
     fields = {k: v for k, v in data.items() if k != "id"}
     digest = _hash(fields)
@@ -67,11 +91,12 @@ def parse_item(data: Any, line_no: int) -> BatchItem:
 
 
 def parse_line(text: str, line_no: int) -> BatchItem:
-    """The item of one line of JSON text (see :func:`parse_item`)."""
+    """The item of one line of JSON text (see :func:`parse_item`); a line that is not JSON, or
+    nests too deeply, is an invalid item naming ``line``."""
     try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        error = InvalidInputError("line", f"not valid JSON ({exc.msg} at column {exc.colno})")
+        data = decode_json(text, "line")
+    except MalformedBodyError as exc:
+        error = InvalidInputError("line", exc.reason)
         return _invalid(line_no, str(line_no), _hash(text.strip()), error)
     return parse_item(data, line_no)
 
@@ -102,14 +127,18 @@ def parse_lines(lines: Iterable[str]) -> list[BatchItem]:
 
 
 def read_batch(path: str | Path) -> list[BatchItem]:
-    """The items of a JSONL file; raises InvalidInputError if it cannot be read."""
+    """The items of a JSONL file (``-``: stdin); raises InvalidInputError if it cannot be
+    read."""
+    name = "stdin" if is_stdio(path) else str(path)
     try:
+        if is_stdio(path):
+            return parse_lines(sys.stdin.buffer.read().decode("utf-8").splitlines())
         with open(path, encoding="utf-8") as fh:
             return parse_lines(fh)
     except OSError as exc:
-        raise InvalidInputError("input", f"cannot read {path}: {exc.strerror}") from None
+        raise InvalidInputError("input", f"cannot read {name}: {exc.strerror}") from None
     except UnicodeDecodeError as exc:
-        raise InvalidInputError("input", f"{path} is not UTF-8 text ({exc.reason})") from None
+        raise InvalidInputError("input", f"{name} is not UTF-8 text ({exc.reason})") from None
 
 
 Check = Callable[[s.TransformRequest, str], None]
@@ -122,6 +151,10 @@ def parse_requests(
     a valid request (ids default to ``line_no``). Raises InvalidInputError naming
     ``label(line_no)`` and the field otherwise; ``check(request, prefix)`` may raise too (limits).
     """
+    for n, data in values:
+        # Whatever decoded the body, no request that nests this deep reaches the validators.
+        if json_depth(data) > MAX_JSON_DEPTH:
+            raise MalformedBodyError("body", f"{label(n)} is {TOO_DEEP}")
     items = [parse_item(data, n) for n, data in values]
     for item in items:
         prefix = label(item.line_no)
@@ -147,29 +180,18 @@ def parse_job_body(
     try:
         text = body.decode("utf-8")
     except UnicodeDecodeError:
-        raise MalformedBodyError("body", "is not UTF-8 text") from None
+        raise MalformedBodyError("body", NOT_UTF8) from None
     if content_type.split(";")[0].strip().lower() in (NDJSON, "application/jsonl"):
-        values: list[tuple[int, Any]] = []
-        for n, line in enumerate(text.splitlines(), start=1):
-            if not line.strip():
-                continue
-            try:
-                values.append((n, json.loads(line)))
-            except (json.JSONDecodeError, RecursionError) as exc:
-                why = exc.msg if isinstance(exc, json.JSONDecodeError) else "nested too deeply"
-                raise MalformedBodyError("body", f"line {n} is not valid JSON ({why})") from None
+        values = [
+            (n, decode_json(line, "body", f"line {n} is "))
+            for n, line in enumerate(text.splitlines(), start=1)
+            if line.strip()
+        ]
         if not values:
             raise InvalidInputError("body", "no requests (every line is blank)")
         _check_count(len(values), limit)
         return parse_requests(values, lambda n: f"line {n}", check)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise MalformedBodyError(
-            "body", f"not valid JSON ({exc.msg} at line {exc.lineno})"
-        ) from None
-    except RecursionError:
-        raise MalformedBodyError("body", "not valid JSON (nested too deeply)") from None
+    data = decode_json(text)
     if not isinstance(data, dict) or set(data) != {"requests"}:
         raise InvalidInputError("body", 'must be an object {"requests": [...]} and nothing else')
     requests = data["requests"]
@@ -189,6 +211,7 @@ __all__ = [
     "NDJSON",
     "BatchItem",
     "check_unique_ids",
+    "id_problem",
     "parse_item",
     "parse_job_body",
     "parse_line",

@@ -11,7 +11,7 @@ import logging
 import os
 import threading
 import uuid
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Protocol, TypeVar
 
 from pebble import ProcessExpired
@@ -52,6 +52,41 @@ def result_line(item_id: str, result: s.PlanResponse) -> s.PlanResponse:
     return result.model_copy(update={"id": item_id})
 
 
+class Pool(Protocol):
+    """What a runner needs of :class:`~api.pipeline.pool.PlanningPool`."""
+
+    size: int
+
+    def submit(
+        self, fn: Callable[[s.TransformRequest], s.PlanResponse], payload: s.TransformRequest,
+        timeout_s: float,
+    ) -> cf.Future[s.PlanResponse]: ...  # fmt: skip
+
+
+def submit_line(pool: Pool, request: s.TransformRequest) -> cf.Future[s.PlanResponse]:
+    """Plan one batch request on ``pool``: its worker is stopped ``GRACE_S`` past its time limit."""
+    return pool.submit(plan_line, request, request.planner.time_limit_s + GRACE_S)
+
+
+def result_of(
+    future: cf.Future[s.PlanResponse], request: s.TransformRequest, *, last_try: bool = True
+) -> s.PlanResponse | None:
+    """The result line of a finished :func:`submit_line` future: a worker that ran out of time
+    is a ``time_limit`` line, any other failure the line of its exception. A worker that died is
+    ``None`` (retry it) unless ``last_try``; then an ``error`` line."""
+    try:
+        return future.result()
+    except ProcessExpired:
+        if not last_try:
+            return None
+        return outcome_for(PoolUnavailableError("a worker process died while planning this line"))
+    except TimeoutError:
+        limit = request.planner.time_limit_s
+        return outcome_for(TimeLimitError(f"no answer within planner.time_limit_s = {limit:g} s"))
+    except Exception as exc:  # noqa: BLE001 - one line never stops the batch
+        return outcome_for(exc)
+
+
 class PoolRunner:
     """Runs requests on a :class:`PlanningPool`: the service's own, or one of its own for the
     CLI (``owns`` the pool then, and closes it)."""
@@ -66,8 +101,7 @@ class PoolRunner:
         return cls(PlanningPool(max(1, workers or os.cpu_count() or 1)), owns=True)
 
     def _submit(self, request: s.TransformRequest) -> cf.Future[s.PlanResponse]:
-        timeout_s = request.planner.time_limit_s + GRACE_S
-        return self.pool.submit(plan_line, request, timeout_s)
+        return submit_line(self.pool, request)
 
     def run(
         self, jobs: Sequence[Job[K]], stop: threading.Event | None = None
@@ -96,24 +130,12 @@ class PoolRunner:
                     key, request = jobs[n]
                     if future.cancelled():
                         continue
-                    try:
-                        result = future.result()
-                    except ProcessExpired:
+                    result = result_of(future, request, last_try=tries[n] >= MAX_RETRIES)
+                    if result is None:
                         tries[n] += 1
-                        if tries[n] <= MAX_RETRIES:
-                            log.warning("a worker died; retrying %r (try %d)", key, tries[n] + 1)
-                            futures[self._submit(request)] = n
-                            continue
-                        result = outcome_for(
-                            PoolUnavailableError("a worker process died while planning this line")
-                        )
-                    except TimeoutError:
-                        limit = request.planner.time_limit_s
-                        result = outcome_for(
-                            TimeLimitError(f"no answer within planner.time_limit_s = {limit:g} s")
-                        )
-                    except Exception as exc:  # noqa: BLE001 - one line never stops the batch
-                        result = outcome_for(exc)
+                        log.warning("a worker died; retrying %r (try %d)", key, tries[n] + 1)
+                        futures[self._submit(request)] = n
+                        continue
                     yield key, result
                 top_up()
         finally:
@@ -172,4 +194,15 @@ def make_runner(workers: int | None = None, scheduler: str | None = None) -> Run
     return PoolRunner.local(workers)
 
 
-__all__ = ["SCHEDULER_ENV", "DaskRunner", "PoolRunner", "Runner", "make_runner", "result_line"]
+__all__ = [
+    "MAX_RETRIES",
+    "SCHEDULER_ENV",
+    "DaskRunner",
+    "Pool",
+    "PoolRunner",
+    "Runner",
+    "make_runner",
+    "result_line",
+    "result_of",
+    "submit_line",
+]

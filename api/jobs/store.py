@@ -7,7 +7,9 @@ The database runs in WAL mode so readers (progress, streaming results) never blo
 
 - :class:`ResultStore` is the CLI's file (``OUT.jsonl.sqlite`` by default), table ``results``.
 - :class:`JobStore` is the service's file (``$FORMATION_JOBS_DIR/jobs.sqlite``): tables ``jobs``,
-  ``job_items`` (each job's inputs, stored with the job in one transaction) and ``job_results``.
+  ``job_items`` (each job's inputs, stored in batches as the body is parsed, and each input's
+  claim: owner and lease) and ``job_results``. A result and its input's ``done`` flag are one
+  transaction, so every input is recorded exactly once whichever server ran it.
 
 Connections are opened per operation: cheap for SQLite, and safe across the service's threads.
 """
@@ -26,11 +28,13 @@ from typing import Any
 
 from api.contract.encode import encode
 from api.contract.schemas import PlanResponse
+from api.pipeline.errors import LimitExceededError, QueueFullError
 
 log = logging.getLogger(__name__)
 
-#: Job states, in the order a job passes through them.
-JOB_STATES = ("queued", "running", "done", "failed")
+#: Job states, in the order a job passes through them (``receiving``: its items are being
+#: stored; no one sees or runs it yet).
+JOB_STATES = ("receiving", "queued", "running", "done", "failed")
 
 
 @contextmanager
@@ -120,14 +124,16 @@ class ResultStore:
             return int(conn.execute("SELECT COUNT(*) FROM results").fetchone()[0])
 
 
-_JOBS_SCHEMA = """
+_JOBS_TABLES = """
 CREATE TABLE IF NOT EXISTS jobs (
     id TEXT PRIMARY KEY,
     status TEXT NOT NULL,
     total INT NOT NULL,
     created REAL NOT NULL,
     updated REAL NOT NULL,
-    error TEXT
+    error TEXT,
+    done INT NOT NULL DEFAULT 0,
+    finished REAL
 );
 CREATE TABLE IF NOT EXISTS job_items (
     job_id TEXT NOT NULL REFERENCES jobs(id),
@@ -135,6 +141,9 @@ CREATE TABLE IF NOT EXISTS job_items (
     id TEXT NOT NULL,
     input_hash TEXT NOT NULL,
     request TEXT NOT NULL,
+    done INT NOT NULL DEFAULT 0,
+    owner TEXT,
+    lease_until REAL,
     PRIMARY KEY (job_id, line_no),
     UNIQUE (job_id, id)
 );
@@ -145,9 +154,31 @@ CREATE TABLE IF NOT EXISTS job_results (
     line_no INT NOT NULL,
     result TEXT NOT NULL,
     status TEXT NOT NULL,
+    owner TEXT,
     PRIMARY KEY (job_id, id)
 );
 """
+#: Columns added since the first version of the file: (table, column, declaration).
+_ADDED_COLUMNS = (
+    ("jobs", "done", "INT NOT NULL DEFAULT 0"),
+    ("jobs", "finished", "REAL"),
+    ("job_items", "done", "INT NOT NULL DEFAULT 0"),
+    ("job_items", "owner", "TEXT"),
+    ("job_items", "lease_until", "REAL"),
+    ("job_results", "owner", "TEXT"),
+)
+_JOBS_INDEXES = """
+CREATE INDEX IF NOT EXISTS job_items_pending ON job_items (job_id, done, line_no);
+CREATE INDEX IF NOT EXISTS job_items_owner ON job_items (owner) WHERE owner IS NOT NULL;
+CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status, created);
+CREATE INDEX IF NOT EXISTS jobs_created ON jobs (created, id);
+"""
+
+#: A job still ``receiving`` after this long was left by a server killed while storing its body.
+STALE_RECEIVING_S = 600.0
+#: Jobs the scheduler plans from; ``receiving`` ones are being stored and count against limits.
+_RUNNABLE = "('queued', 'running')"
+_UNFINISHED = "('receiving', 'queued', 'running')"
 
 
 @dataclass(frozen=True)
@@ -161,6 +192,14 @@ class JobItem:
 
 
 @dataclass(frozen=True)
+class ClaimedItem:
+    """An input claimed by one scheduler (its ``owner``) until its lease runs out."""
+
+    job_id: str
+    item: JobItem
+
+
+@dataclass(frozen=True)
 class JobInfo:
     id: str
     status: str
@@ -170,6 +209,7 @@ class JobInfo:
     created: float
     updated: float
     error: str | None
+    finished: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -181,43 +221,329 @@ class JobInfo:
             "created": self.created,
             "updated": self.updated,
             "error": self.error,
+            "finished": self.finished,
         }
 
 
+def _migrate(conn: sqlite3.Connection) -> None:
+    """Add the columns a file made by an earlier version lacks (the older items' ``done`` flags
+    are then set from their results)."""
+    for table, column, decl in _ADDED_COLUMNS:
+        have = {row[1] for row in conn.execute(f"PRAGMA table_info({table})")}
+        if column not in have:
+            conn.execute(f"ALTER TABLE {table} ADD COLUMN {column} {decl}")
+            if (table, column) == ("job_items", "done"):
+                conn.execute(
+                    "UPDATE job_items SET done = 1 WHERE EXISTS (SELECT 1 FROM job_results r "
+                    "WHERE r.job_id = job_items.job_id AND r.id = job_items.id)"
+                )
+            if (table, column) == ("jobs", "done"):
+                conn.execute(
+                    "UPDATE jobs SET done = (SELECT COUNT(*) FROM job_results r "
+                    "WHERE r.job_id = jobs.id)"
+                )
+            if (table, column) == ("jobs", "finished"):
+                conn.execute(
+                    "UPDATE jobs SET finished = updated WHERE status IN ('done', 'failed')"
+                )
+
+
 class JobStore:
-    """Jobs of the service, their inputs and their results, in ``<jobs_dir>/jobs.sqlite``."""
+    """Jobs of the service, their inputs and their results, in ``<jobs_dir>/jobs.sqlite``.
+
+    Several server processes may share one file. Each input is claimed by one scheduler at a time
+    (:meth:`claim`, under SQLite's write lock) with a lease its owner renews (:meth:`renew`); a
+    lease that runs out (its server was killed) makes the input claimable again. A result is
+    recorded at most once (:meth:`record` marks the input done in the same transaction).
+    """
 
     def __init__(self, jobs_dir: str | Path) -> None:
         self.dir = Path(jobs_dir)
         self.path = self.dir / "jobs.sqlite"
-        _init(self.path, _JOBS_SCHEMA)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        with connect(self.path) as conn:
+            # Pages of deleted jobs go back to the file system (:meth:`delete`); this takes
+            # effect only in a new file (an older one keeps its mode until a VACUUM).
+            conn.execute("PRAGMA auto_vacuum=INCREMENTAL")
+            mode = conn.execute("PRAGMA journal_mode=WAL").fetchone()[0]
+            if str(mode).lower() != "wal":
+                log.warning("%s: SQLite refused WAL mode (got %s)", self.path, mode)
+            conn.execute("BEGIN IMMEDIATE")
+            for statement in _JOBS_TABLES.split(";"):
+                if statement.strip():
+                    conn.execute(statement)
+            _migrate(conn)
+            for statement in _JOBS_INDEXES.split(";"):
+                if statement.strip():
+                    conn.execute(statement)
+            conn.execute("COMMIT")
+        # One connection held open for the store's life: when the last connection to a WAL file
+        # closes, SQLite checkpoints and removes the WAL, which made every short-lived
+        # operation's connection pay a checkpoint (10x slower claims and records).
+        self._keeper: sqlite3.Connection | None = sqlite3.connect(
+            self.path, check_same_thread=False
+        )
+        self._keeper.execute("SELECT COUNT(*) FROM jobs").fetchone()
 
-    def create(self, items: list[JobItem]) -> str:
-        """Store a new queued job with all its inputs in one transaction; return its id."""
+    def close(self) -> None:
+        """Close the connection held open (the store keeps working, only slower)."""
+        if self._keeper is not None:
+            self._keeper.close()
+            self._keeper = None
+
+    # --- a job's life: reserve, add its items, open; or create all at once ----------------------
+
+    def reserve(
+        self, total: int, *, max_jobs: int | None = None, max_requests: int | None = None
+    ) -> str:
+        """A new job, ``receiving`` its ``total`` items (not yet run), counted against the limits
+        at once so concurrent submissions (any process) cannot overshoot them; return its id.
+
+        Raises QueueFullError (429) when ``max_jobs`` unfinished jobs exist or the requests not
+        yet planned would go past ``max_requests``; LimitExceededError when ``total`` alone does.
+        """
+        if max_requests is not None and total > max_requests:
+            raise LimitExceededError(
+                "requests",
+                f"{total} requests; at most {max_requests} may wait at once "
+                "(FORMATION_MAX_QUEUED_REQUESTS)",
+            )
         job_id = uuid.uuid4().hex
         now = time.time()
         with connect(self.path) as conn:
             conn.execute("BEGIN IMMEDIATE")
-            conn.execute(
-                "INSERT INTO jobs (id, status, total, created, updated) VALUES (?, ?, ?, ?, ?)",
-                (job_id, "queued", len(items), now, now),
-            )
+            try:
+                jobs, pending = conn.execute(
+                    f"SELECT COUNT(*), COALESCE(SUM(total - done), 0) FROM jobs "
+                    f"WHERE status IN {_UNFINISHED}"
+                ).fetchone()
+                if max_jobs is not None and jobs >= max_jobs:
+                    raise QueueFullError(
+                        "jobs",
+                        f"{jobs} unfinished jobs; at most {max_jobs} (FORMATION_MAX_QUEUED_JOBS)",
+                    )
+                if max_requests is not None and pending + total > max_requests:
+                    raise QueueFullError(
+                        "requests",
+                        f"{pending} requests wait already and this job adds {total}; at most "
+                        f"{max_requests} (FORMATION_MAX_QUEUED_REQUESTS)",
+                    )
+                conn.execute(
+                    "INSERT INTO jobs (id, status, total, created, updated) VALUES (?, ?, ?, ?, ?)",
+                    (job_id, "receiving", total, now, now),
+                )
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+            conn.execute("COMMIT")
+        return job_id
+
+    def add_items(self, job_id: str, items: Iterable[JobItem]) -> None:
+        """Store a batch of a receiving job's inputs, in one transaction."""
+        with connect(self.path) as conn:
+            conn.execute("BEGIN IMMEDIATE")
             conn.executemany(
                 "INSERT INTO job_items (job_id, line_no, id, input_hash, request) "
                 "VALUES (?, ?, ?, ?, ?)",
                 [(job_id, it.line_no, it.id, it.input_hash, it.request) for it in items],
             )
             conn.execute("COMMIT")
+
+    def open(self, job_id: str) -> int:
+        """A received job becomes ``queued`` (schedulers see it now); return its item count."""
+        with connect(self.path) as conn:
+            conn.execute("BEGIN IMMEDIATE")
+            (total,) = conn.execute(
+                "SELECT COUNT(*) FROM job_items WHERE job_id = ?", (job_id,)
+            ).fetchone()
+            conn.execute(
+                "UPDATE jobs SET status = 'queued', total = ?, updated = ? WHERE id = ?",
+                (total, time.time(), job_id),
+            )
+            conn.execute("COMMIT")
+        return int(total)
+
+    def create(self, items: list[JobItem]) -> str:
+        """Store a new queued job with all its inputs (no limits); return its id."""
+        job_id = self.reserve(len(items))
+        self.add_items(job_id, items)
+        self.open(job_id)
         return job_id
+
+    def delete(self, job_id: str) -> bool:
+        """Delete a job, its inputs and its results in one transaction; False if there was none."""
+        with connect(self.path) as conn:
+            conn.execute("BEGIN IMMEDIATE")
+            conn.execute("DELETE FROM job_results WHERE job_id = ?", (job_id,))
+            conn.execute("DELETE FROM job_items WHERE job_id = ?", (job_id,))
+            cur = conn.execute("DELETE FROM jobs WHERE id = ?", (job_id,))
+            conn.execute("COMMIT")
+            # Give the freed pages back (executescript steps the pragma to its end).
+            conn.executescript("PRAGMA incremental_vacuum;")
+            return cur.rowcount == 1
+
+    def expired(self, ttl_s: float, now: float | None = None) -> list[str]:
+        """Ids of jobs finished more than ``ttl_s`` ago, and of receiving jobs left behind."""
+        now = time.time() if now is None else now
+        with connect(self.path) as conn:
+            rows = conn.execute(
+                "SELECT id FROM jobs WHERE (status IN ('done', 'failed') AND finished < ?) "
+                "OR (status = 'receiving' AND updated < ?)",
+                (now - ttl_s, now - STALE_RECEIVING_S),
+            ).fetchall()
+        return [r[0] for r in rows]
 
     def set_status(self, job_id: str, status: str, error: str | None = None) -> None:
         if status not in JOB_STATES:
             raise ValueError(f"unknown job status {status!r}")
+        now = time.time()
+        finished = now if status in ("done", "failed") else None
         with connect(self.path) as conn:
             conn.execute(
-                "UPDATE jobs SET status = ?, error = ?, updated = ? WHERE id = ?",
-                (status, error, time.time(), job_id),
+                "UPDATE jobs SET status = ?, error = ?, updated = ?, finished = ? WHERE id = ?",
+                (status, error, now, finished, job_id),
             )
+
+    # --- scheduling: claims with leases ---------------------------------------------------------
+
+    def claim(
+        self, owner: str, count: int, lease_s: float, after: tuple[float, str] | None = None
+    ) -> tuple[list[ClaimedItem], tuple[float, str] | None]:
+        """Claim up to ``count`` unclaimed inputs for ``owner`` until ``lease_s`` from now,
+        round-robin over the runnable jobs (oldest first, starting after the job keyed
+        ``after`` = (created, id)): one input of each job in turn, so no job waits behind a
+        long one. Returns the claims (in order) and the key of the last job served.
+
+        One write transaction: two schedulers (in any processes) never claim the same input.
+        """
+        if count <= 0:
+            return [], after
+        now = time.time()
+        with connect(self.path) as conn:
+            # An idle server asks often: a read first, so it takes the write lock only for work.
+            if not conn.execute(
+                f"SELECT 1 FROM jobs WHERE status IN {_RUNNABLE} LIMIT 1"
+            ).fetchone():
+                return [], after
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                jobs = conn.execute(
+                    f"SELECT created, id FROM jobs WHERE status IN {_RUNNABLE} ORDER BY created, id"
+                ).fetchall()
+                if after is not None:
+                    later = [j for j in jobs if tuple(j) > after]
+                    jobs = later + [j for j in jobs if tuple(j) <= after]
+                candidates: list[tuple[tuple[float, str], list[int]]] = []
+                for created, job_id in jobs:
+                    lines = conn.execute(
+                        "SELECT line_no FROM job_items WHERE job_id = ? AND done = 0 "
+                        "AND (owner IS NULL OR lease_until < ?) ORDER BY line_no LIMIT ?",
+                        (job_id, now, count),
+                    ).fetchall()
+                    if lines:
+                        candidates.append(((created, job_id), [r[0] for r in lines]))
+                chosen: list[tuple[str, int]] = []
+                last = after
+                depth = 0
+                while len(chosen) < count and any(depth < len(c[1]) for c in candidates):
+                    for key, lines_of in candidates:
+                        if depth < len(lines_of) and len(chosen) < count:
+                            chosen.append((key[1], lines_of[depth]))
+                            last = key
+                    depth += 1
+                claims = []
+                for job_id, line_no in chosen:
+                    conn.execute(
+                        "UPDATE job_items SET owner = ?, lease_until = ? "
+                        "WHERE job_id = ? AND line_no = ?",
+                        (owner, now + lease_s, job_id, line_no),
+                    )
+                    row = conn.execute(
+                        "SELECT line_no, id, input_hash, request FROM job_items "
+                        "WHERE job_id = ? AND line_no = ?",
+                        (job_id, line_no),
+                    ).fetchone()
+                    claims.append(ClaimedItem(job_id, JobItem(*row)))
+                for job_id in {job_id for job_id, _ in chosen}:
+                    conn.execute(
+                        "UPDATE jobs SET status = 'running', updated = ? "
+                        "WHERE id = ? AND status = 'queued'",
+                        (now, job_id),
+                    )
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+            conn.execute("COMMIT")
+        return claims, last
+
+    def renew(self, owner: str, lease_s: float) -> set[tuple[str, int]]:
+        """Extend every lease ``owner`` holds; return the (job_id, line_no) it still holds (an
+        input of a deleted job, or one another owner took over, is no longer among them)."""
+        with connect(self.path) as conn:
+            conn.execute("BEGIN IMMEDIATE")
+            conn.execute(
+                "UPDATE job_items SET lease_until = ? WHERE owner = ? AND done = 0",
+                (time.time() + lease_s, owner),
+            )
+            rows = conn.execute(
+                "SELECT job_id, line_no FROM job_items WHERE owner = ? AND done = 0", (owner,)
+            ).fetchall()
+            conn.execute("COMMIT")
+        return {(r[0], r[1]) for r in rows}
+
+    def release(self, owner: str, keys: Iterable[tuple[str, int]] | None = None) -> int:
+        """Give up the unfinished claims of ``owner`` (all of them, a scheduler stopping, or those
+        of ``keys`` = (job_id, line_no)); return how many."""
+        free = "UPDATE job_items SET owner = NULL, lease_until = NULL WHERE owner = ? AND done = 0"
+        with connect(self.path) as conn:
+            if keys is None:
+                return conn.execute(free, (owner,)).rowcount
+            conn.execute("BEGIN IMMEDIATE")
+            n = sum(
+                conn.execute(free + " AND job_id = ? AND line_no = ?", (owner, *key)).rowcount
+                for key in keys
+            )
+            conn.execute("COMMIT")
+            return n
+
+    def record(
+        self, job_id: str, item: JobItem, result: PlanResponse, owner: str | None = None
+    ) -> bool:
+        """Store one result line and mark its input done, in one transaction (the job is done
+        with its last one). False, and nothing stored, if the input is already done or gone (its
+        job was deleted)."""
+        text = encode(result)
+        now = time.time()
+        with connect(self.path) as conn:
+            conn.execute("BEGIN IMMEDIATE")
+            cur = conn.execute(
+                "UPDATE job_items SET done = 1, owner = NULL, lease_until = NULL "
+                "WHERE job_id = ? AND line_no = ? AND done = 0",
+                (job_id, item.line_no),
+            )
+            if cur.rowcount != 1:
+                conn.execute("ROLLBACK")
+                return False
+            conn.execute(
+                "INSERT OR IGNORE INTO job_results "
+                "(job_id, id, input_hash, line_no, result, status, owner) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (job_id, item.id, item.input_hash, item.line_no, text, result.status, owner),
+            )
+            conn.execute("UPDATE jobs SET done = done + 1, updated = ? WHERE id = ?", (now, job_id))
+            left = conn.execute(
+                "SELECT 1 FROM job_items WHERE job_id = ? AND done = 0 LIMIT 1", (job_id,)
+            ).fetchone()
+            if left is None:
+                conn.execute(
+                    f"UPDATE jobs SET status = 'done', finished = ? "
+                    f"WHERE id = ? AND status IN {_RUNNABLE}",
+                    (now, job_id),
+                )
+            conn.execute("COMMIT")
+        return True
+
+    # --- reading ----------------------------------------------------------------------------------
 
     def items(self, job_id: str) -> list[JobItem]:
         with connect(self.path) as conn:
@@ -233,47 +559,62 @@ class JobStore:
             rows = conn.execute("SELECT id FROM job_results WHERE job_id = ?", (job_id,))
             return {r[0] for r in rows.fetchall()}
 
-    def record(self, job_id: str, item: JobItem, result: PlanResponse) -> bool:
-        """Store one result line in its own transaction; False if it was already stored."""
-        text = encode(result)
-        with connect(self.path) as conn:
-            cur = conn.execute(
-                "INSERT OR IGNORE INTO job_results "
-                "(job_id, id, input_hash, line_no, result, status) VALUES (?, ?, ?, ?, ?, ?)",
-                (job_id, item.id, item.input_hash, item.line_no, text, result.status),
+    def _infos(self, conn: sqlite3.Connection, rows: list[Any]) -> list[JobInfo]:
+        counts: dict[str, dict[str, int]] = {r[0]: {} for r in rows}
+        if rows:
+            marks = ",".join("?" * len(rows))
+            for job_id, status, n in conn.execute(
+                f"SELECT job_id, status, COUNT(*) FROM job_results WHERE job_id IN ({marks}) "
+                "GROUP BY job_id, status",
+                [r[0] for r in rows],
+            ):
+                counts[job_id][status] = n
+        return [
+            JobInfo(
+                id=r[0],
+                status=r[1],
+                total=r[2],
+                done=sum(counts[r[0]].values()),
+                counts=dict(sorted(counts[r[0]].items())),
+                created=r[3],
+                updated=r[4],
+                error=r[5],
+                finished=r[6],
             )
-            return cur.rowcount == 1
+            for r in rows
+        ]
+
+    _COLUMNS = "id, status, total, created, updated, error, finished"
 
     def info(self, job_id: str) -> JobInfo | None:
+        """A job's progress; None if there is no such job (or it is still being received)."""
         with connect(self.path) as conn:
             row = conn.execute(
-                "SELECT id, status, total, created, updated, error FROM jobs WHERE id = ?",
+                f"SELECT {self._COLUMNS} FROM jobs WHERE id = ? AND status != 'receiving'",
                 (job_id,),
             ).fetchone()
-            if row is None:
-                return None
-            counts = dict(
-                conn.execute(
-                    "SELECT status, COUNT(*) FROM job_results WHERE job_id = ? GROUP BY status",
-                    (job_id,),
-                ).fetchall()
-            )
-        return JobInfo(
-            id=row[0],
-            status=row[1],
-            total=row[2],
-            done=sum(counts.values()),
-            counts=dict(sorted(counts.items())),
-            created=row[3],
-            updated=row[4],
-            error=row[5],
-        )
+            return None if row is None else self._infos(conn, [row])[0]
+
+    def page(self, limit: int, before: tuple[float, str] | None = None) -> list[JobInfo]:
+        """Up to ``limit`` jobs, newest first, those older than the job keyed ``before``
+        = (created, id) when given (keyset pagination: stable while jobs come and go)."""
+        where, args = "status != 'receiving'", []
+        if before is not None:
+            where += " AND (created, id) < (?, ?)"
+            args = [before[0], before[1]]
+        with connect(self.path) as conn:
+            rows = conn.execute(
+                f"SELECT {self._COLUMNS} FROM jobs WHERE {where} "
+                "ORDER BY created DESC, id DESC LIMIT ?",
+                [*args, limit],
+            ).fetchall()
+            return self._infos(conn, rows)
 
     def unfinished(self) -> list[str]:
         """Ids of queued or running jobs, oldest first (the ones to resume after a restart)."""
         with connect(self.path) as conn:
             rows = conn.execute(
-                "SELECT id FROM jobs WHERE status IN ('queued', 'running') ORDER BY created"
+                f"SELECT id FROM jobs WHERE status IN {_RUNNABLE} ORDER BY created"
             ).fetchall()
         return [r[0] for r in rows]
 

@@ -56,6 +56,23 @@ class PoolUnavailableError(Exception):
         return (type(self), (self.reason, self.retry_after_s))
 
 
+class QueueFullError(LimitExceededError):
+    """The service's job queue is full (queued jobs or queued requests past their configured
+    limit): the job is refused, not stored, and retrying later is safe."""
+
+    def __init__(self, field: str, reason: str, retry_after_s: int = 10) -> None:
+        super().__init__(field, reason)
+        self.retry_after_s = retry_after_s
+
+
+class UnauthorizedError(FieldError):
+    """No valid bearer token where the service requires one (``FORMATION_API_TOKENS``)."""
+
+
+class UnsupportedMediaTypeError(FieldError):
+    """A body of a media type the route does not read (it must be JSON)."""
+
+
 class InternalError(Exception):
     """An unexpected exception (a bug), logged with ``error_id`` where it happened."""
 
@@ -84,7 +101,8 @@ class Answer:
     ``http_status``/``slug``/``title``: the problem+json answer. ``status``: the status of the plan
     (or batch line) that reports it. ``as_plan``: ``POST /transform`` answers it as a 200 plan with
     that status (a well-formed request with no safe plan) instead of a problem. ``exit_code``: the
-    CLI's. ``retry_after_s``: the Retry-After header, where retrying may succeed.
+    CLI's. ``retry_after_s``: the Retry-After header, where retrying may succeed. ``headers``:
+    headers every such answer carries (the challenge of a 401).
     """
 
     http_status: int
@@ -94,6 +112,7 @@ class Answer:
     as_plan: bool = False
     exit_code: int = EXIT_BAD_INPUT
     retry_after_s: int | None = None
+    headers: tuple[tuple[str, str], ...] = ()
 
 
 #: THE table. Looked up along the exception's MRO, so a subclass may have its own row.
@@ -120,6 +139,17 @@ TABLE: dict[type[BaseException], Answer] = {
     ProcessExpired: Answer(
         503, "unavailable", "A planning process died; retry", "error", exit_code=EXIT_NOT_OK,
         retry_after_s=1,
+    ),
+    QueueFullError: Answer(
+        429, "queue-full", "Too many queued jobs; retry later", "error", exit_code=EXIT_NOT_OK,
+        retry_after_s=10,
+    ),
+    UnauthorizedError: Answer(
+        401, "unauthorized", "A valid bearer token is required", "invalid",
+        headers=(("WWW-Authenticate", 'Bearer realm="formation-planner"'),),
+    ),
+    UnsupportedMediaTypeError: Answer(
+        415, "unsupported-media-type", "Unsupported media type", "invalid"
     ),
     InternalError: Answer(
         500, "internal-error", "Internal server error", "error", exit_code=EXIT_NOT_OK
@@ -159,6 +189,9 @@ __all__ = [
     "LimitExceededError",
     "MalformedBodyError",
     "PoolUnavailableError",
+    "QueueFullError",
+    "UnauthorizedError",
+    "UnsupportedMediaTypeError",
     "answer_for",
     "field_of",
     "internal_error",

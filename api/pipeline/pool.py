@@ -21,6 +21,7 @@ import logging
 import multiprocessing
 import os
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any, TypeVar
@@ -71,6 +72,12 @@ def _call(fn: Callable[[P], T], payload: P) -> T:
         raise internal_error(exc, "planning in a worker process") from None
 
 
+def _timed_call(fn: Callable[[P], T], payload: P, submitted: float) -> tuple[T, float]:
+    """:func:`_call`, and how long the call waited for this worker (s, wall clock)."""
+    waited = max(0.0, time.time() - submitted)
+    return _call(fn, payload), waited
+
+
 def _noop() -> None:
     return None
 
@@ -103,11 +110,14 @@ class PlanningPool:
 
     async def run(
         self, fn: Callable[[P], T], payload: P, timeout_s: float, queue_wait_s: float
-    ) -> T:
-        """``fn(payload)`` from the event loop. Raises what ``fn`` raised; TimeLimitError when it
-        ran ``timeout_s`` seconds; PoolUnavailableError when its worker died, or when no worker
-        started it within ``queue_wait_s`` seconds (it is then withdrawn, never run)."""
-        future = self.submit(fn, payload, timeout_s)
+    ) -> tuple[T, float]:
+        """``fn(payload)`` from the event loop, and how long it waited for a worker (s). Raises
+        what ``fn`` raised; TimeLimitError when it ran ``timeout_s`` seconds; PoolUnavailableError
+        when its worker died, or when no worker started it within ``queue_wait_s`` seconds (it
+        is then withdrawn, never run)."""
+        future: Future[tuple[T, float]] = self._pool.schedule(
+            _timed_call, args=(fn, payload, time.time()), timeout=timeout_s
+        )
         waiting = asyncio.wrap_future(future)
         try:
             done, _ = await asyncio.wait({waiting}, timeout=queue_wait_s)

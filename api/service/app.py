@@ -9,23 +9,33 @@ table by :mod:`api.service.problems`.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi_offline import FastAPIOffline
 
 from api.contract.schemas import CONTRACT_VERSION
-from api.jobs.manager import JobManager
-from api.jobs.runners import PoolRunner
+from api.jobs.manager import JobLimits, JobManager
 from api.pipeline.pool import PlanningPool
-from api.service.middleware import BodyLimitMiddleware
+from api.service.middleware import (
+    AccessMiddleware,
+    BodyLimitMiddleware,
+    InFlightMiddleware,
+    MediaTypeMiddleware,
+)
 from api.service.openapi_doc import problem_only_openapi
 from api.service.problems import install_problem_handlers
-from api.service.routes import formations, jobs, meta, transform, validate
+from api.service.routes import export, formations, jobs, meta, transform, validate, viewer
 from api.service.settings import Settings, get_settings
 
 log = logging.getLogger(__name__)
+
+#: How long startup waits for the planning processes to be ready (s).
+WARM_UP_S = 120.0
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -35,10 +45,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         pool = PlanningPool(settings.pool_size)
-        pool.warm_up()
-        manager = JobManager(
-            settings.jobs_dir, PoolRunner(pool), max_requests=settings.jobs_max_requests
+        # Workers import the planner before the service says it is up: no first request pays.
+        await asyncio.get_running_loop().run_in_executor(None, pool.warm_up, WARM_UP_S)
+        limits = JobLimits(
+            max_requests=settings.jobs_max_requests,
+            max_queued_jobs=settings.max_queued_jobs,
+            max_queued_requests=settings.max_queued_requests,
+            ttl_s=settings.jobs_ttl_s,
+            lease_s=settings.jobs_lease_s,
         )
+        manager = JobManager(settings.jobs_dir, pool, limits)
         app.state.pool = pool
         app.state.jobs = manager
         log.info("planning pool of %d processes started", settings.pool_size)
@@ -47,10 +63,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
-            manager.shutdown()
+            # Bounded: running requests get the grace period, then the workers are stopped;
+            # unfinished jobs are durable and resume at the next start.
+            manager.shutdown(timeout_s=settings.shutdown_grace_s)
             pool.shutdown()
 
-    app = FastAPI(
+    # Docs served from the package's own copies of Swagger UI and ReDoc: no CDN, work offline.
+    app = FastAPIOffline(
         title="Formation planner",
         version=CONTRACT_VERSION,
         summary="Collision-free, certified transformations of robot swarm formations.",
@@ -63,11 +82,22 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.dependency_overrides[get_settings] = lambda: settings
+    # Added innermost first: a request meets access, then the in-flight bound, media type, size.
     app.add_middleware(BodyLimitMiddleware, settings=settings)
+    app.add_middleware(MediaTypeMiddleware)
+    app.add_middleware(InFlightMiddleware, limit=settings.max_in_flight)
+    app.add_middleware(AccessMiddleware, tokens=settings.tokens())
+    if settings.origins():
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.origins(),
+            allow_methods=["GET", "POST", "DELETE"],
+            allow_headers=["authorization", "content-type"],
+        )
     install_problem_handlers(app)  # adds the outermost middleware: keep it last
-    for module in (transform, formations, validate, meta, jobs):
+    for module in (transform, formations, validate, export, meta, jobs, viewer):
         app.include_router(module.router)
-    app.openapi = problem_only_openapi(app)  # type: ignore[method-assign]
+    app.openapi = problem_only_openapi(app, settings)  # type: ignore[method-assign]
     return app
 
 

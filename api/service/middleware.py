@@ -1,10 +1,18 @@
-"""ASGI middleware of the service: the body-size limit, read before anything parses the body."""
+"""ASGI middleware of the service, each one rule at the door: access (bearer tokens), requests
+in flight, the body's media type and its size. Each answers through the one error table."""
 
 from __future__ import annotations
 
+import hmac
+
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from api.pipeline.errors import LimitExceededError
+from api.pipeline.errors import (
+    LimitExceededError,
+    PoolUnavailableError,
+    UnauthorizedError,
+    UnsupportedMediaTypeError,
+)
 from api.service.problems import problem_for
 from api.service.settings import Settings
 
@@ -58,3 +66,97 @@ class BodyLimitMiddleware:
         got = f"at least {size}" if at_least else str(size)
         reason = f"at most {self.limit} bytes (FORMATION_MAX_BODY_BYTES), got {got}"
         await problem_for(LimitExceededError("body", reason))(scope, receive, send)
+
+
+#: Paths anyone may reach: liveness for orchestrators, the documentation, the viewer page and
+#: their assets (static pages; what they ask of the service needs a token like any request).
+OPEN_PATHS = (
+    "/healthz", "/docs", "/redoc", "/openapi.json", "/static-offline-docs", "/viewer",
+)  # fmt: skip
+
+
+def _is_open(path: str) -> bool:
+    return any(path == p or path.startswith(p + "/") for p in OPEN_PATHS)
+
+
+class AccessMiddleware:
+    """With tokens configured, every request but the open paths needs
+    ``Authorization: Bearer <token>`` (401 problem with ``WWW-Authenticate`` otherwise)."""
+
+    def __init__(self, app: ASGIApp, tokens: tuple[str, ...]) -> None:
+        self.app = app
+        self.tokens = tuple(t.encode() for t in tokens)
+
+    def _allowed(self, scope: Scope) -> bool:
+        header = dict(scope.get("headers") or []).get(b"authorization", b"")
+        scheme, _, token = header.partition(b" ")
+        if scheme.lower() != b"bearer" or not token:
+            return False
+        # Compare with every token, in constant time per token: no timing hint of a prefix.
+        return any([hmac.compare_digest(token.strip(), t) for t in self.tokens])
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or not self.tokens or _is_open(scope["path"]):
+            await self.app(scope, receive, send)
+            return
+        if self._allowed(scope):
+            await self.app(scope, receive, send)
+            return
+        error = UnauthorizedError("authorization", "send 'Authorization: Bearer <token>'")
+        await problem_for(error)(scope, receive, send)
+
+
+#: Media types a POST body may have, per path prefix (anything else is 415).
+BODY_TYPES: dict[str, tuple[str, ...]] = {
+    "/jobs": ("application/json", "application/x-ndjson", "application/jsonl"),
+    "": ("application/json",),
+}
+
+
+class MediaTypeMiddleware:
+    """A POST body must say it is JSON (``application/json``, or JSON lines on ``/jobs``):
+    anything else is 415. This is also what keeps other sites' pages from posting here, since a
+    cross-site JSON request needs a CORS preflight that is refused unless origins are allowed."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or scope["method"] not in ("POST", "PUT", "PATCH"):
+            await self.app(scope, receive, send)
+            return
+        raw = dict(scope.get("headers") or []).get(b"content-type", b"").decode("latin-1")
+        media = raw.split(";")[0].strip().lower()
+        path = scope["path"]
+        allowed = next(types for prefix, types in BODY_TYPES.items() if path.startswith(prefix))
+        if media in allowed:
+            await self.app(scope, receive, send)
+            return
+        error = UnsupportedMediaTypeError(
+            "content-type", f"got {media or 'none'!r}; send {' or '.join(allowed)}"
+        )
+        await problem_for(error)(scope, receive, send)
+
+
+class InFlightMiddleware:
+    """At most ``limit`` requests answered at once (the open paths aside), so memory stays
+    bounded under load: past it, 503 with Retry-After at once, before the body is read."""
+
+    def __init__(self, app: ASGIApp, limit: int) -> None:
+        self.app = app
+        self.limit = limit
+        self.active = 0
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or _is_open(scope["path"]):
+            await self.app(scope, receive, send)
+            return
+        if self.active >= self.limit:
+            reason = f"{self.active} requests in flight (FORMATION_MAX_IN_FLIGHT = {self.limit})"
+            await problem_for(PoolUnavailableError(reason))(scope, receive, send)
+            return
+        self.active += 1
+        try:
+            await self.app(scope, receive, send)
+        finally:
+            self.active -= 1

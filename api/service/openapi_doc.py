@@ -10,18 +10,62 @@ from typing import Any
 from fastapi import FastAPI
 
 from api.service.problems import PROBLEM_JSON
+from api.service.settings import Settings
 
 
-def problem_only_openapi(app: FastAPI) -> Callable[[], dict[str, Any]]:
-    """``app.openapi`` with every error answer documented as problem+json only."""
+def _enforced_limits(document: dict[str, Any], settings: Settings) -> None:
+    """Write the limits this service enforces into the schema (the models allow the largest any
+    service may be configured with): robots, time limit, requests per job."""
+    schemas = document.get("components", {}).get("schemas", {})
+
+    def prop(model: str, name: str) -> dict[str, Any]:
+        return schemas.get(model, {}).get("properties", {}).get(name, {})
+
+    prop("PointsSpec", "points")["maxItems"] = settings.max_robots
+    prop("PolygonParams", "n")["maximum"] = settings.max_robots
+    prop("PlannerSpec", "time_limit_s")["maximum"] = settings.max_time_limit_s
+    jobs = document.get("paths", {}).get("/jobs", {}).get("post", {})
+    body = jobs.get("requestBody", {}).get("content", {}).get("application/json", {})
+    requests = body.get("schema", {}).get("properties", {}).get("requests")
+    if requests is not None:
+        requests.update({"minItems": 1, "maxItems": settings.jobs_max_requests})
+        body["schema"]["additionalProperties"] = False
+
+
+def _problem(description: str) -> dict[str, Any]:
+    return {
+        "description": description,
+        "content": {PROBLEM_JSON: {"schema": {"$ref": "#/components/schemas/ProblemDetails"}}},
+    }
+
+
+#: Answers any route can give at the door (middleware), documented on every operation.
+DOOR_ANSWERS = {
+    "401": _problem("A valid bearer token is required (FORMATION_API_TOKENS is set)"),
+    "500": _problem("A server bug: `error_id` names the logged error"),
+    "503": _problem("Too many requests in flight, or no planning process free; see Retry-After"),
+}
+BODY_ANSWERS = {"415": _problem("The body is not JSON (application/json)")}
+
+
+def problem_only_openapi(app: FastAPI, settings: Settings) -> Callable[[], dict[str, Any]]:
+    """``app.openapi`` with every error answer documented as problem+json only, the answers of
+    the middleware on every operation, and the limits of ``settings``."""
     build = app.openapi
     problem_ref = {"$ref": "#/components/schemas/ProblemDetails"}
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
             document = build()
-            for path in document.get("paths", {}).values():
-                for operation in path.values():
+            for route, path in document.get("paths", {}).items():
+                for method, operation in path.items():
+                    answers = operation.setdefault("responses", {})
+                    if route != "/healthz":
+                        for code, doc in DOOR_ANSWERS.items():
+                            answers.setdefault(code, doc)
+                    if method == "post":
+                        for code, doc in BODY_ANSWERS.items():
+                            answers.setdefault(code, doc)
                     for code, answer in operation.get("responses", {}).items():
                         content = answer.get("content", {})
                         if code.startswith("4") and PROBLEM_JSON in content:
@@ -33,6 +77,7 @@ def problem_only_openapi(app: FastAPI) -> Callable[[], dict[str, Any]]:
             schemas = document.get("components", {}).get("schemas", {})
             for name in ("HTTPValidationError", "ValidationError"):
                 schemas.pop(name, None)
+            _enforced_limits(document, settings)
             app.openapi_schema = document
         return app.openapi_schema
 

@@ -17,7 +17,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.responses import JSONResponse
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from api.contract.convert import format_loc
+from api.contract.convert import MAX_JSON_DEPTH, NOT_UTF8, TOO_DEEP, format_loc, json_depth
 from api.contract.schemas import ProblemDetails
 from api.pipeline.errors import (
     TABLE,
@@ -68,15 +68,16 @@ def problem_for(exc: BaseException, errors: list[dict[str, str]] | None = None) 
     more = f" (and {len(items) - 1} more)" if len(items) > 1 else ""
     detail = f"{items[0]['field']}: {items[0]['reason']}{more}"
     retry = getattr(exc, "retry_after_s", None) or answer.retry_after_s
-    headers = (
-        {"Retry-After": str(retry)} if retry is not None and answer.http_status >= 500 else None
-    )
+    headers = dict(answer.headers)
+    if retry is not None:
+        headers["Retry-After"] = str(retry)
     return problem_response(
-        answer.http_status, answer.slug, answer.title, detail, items, headers, **extra
+        answer.http_status, answer.slug, answer.title, detail, items, headers or None, **extra
     )
 
 
-def _problem_doc(description: str) -> dict[str, Any]:
+def problem_doc(description: str) -> dict[str, Any]:
+    """An OpenAPI ``responses=`` entry: a problem+json answer described by ``description``."""
     return {
         "model": ProblemDetails,
         "description": description,
@@ -86,11 +87,13 @@ def _problem_doc(description: str) -> dict[str, Any]:
 
 #: OpenAPI ``responses=`` of every POST route: the problem answers it can give.
 PROBLEM_RESPONSES: dict[int | str, dict[str, Any]] = {
-    400: _problem_doc("Malformed JSON"),
-    413: _problem_doc("A configured limit (body size, robots, time limit) is exceeded"),
-    422: _problem_doc("Invalid request: `errors` names each field and why"),
-    500: _problem_doc("A server bug: `error_id` names the logged error"),
-    503: _problem_doc("No planning process could take the request; retry after Retry-After"),
+    400: problem_doc(
+        f"Malformed body: not JSON, not UTF-8 text, or nested deeper than {MAX_JSON_DEPTH} levels"
+    ),
+    413: problem_doc("A configured limit (body size, robots, time limit) is exceeded"),
+    422: problem_doc("Invalid request: `errors` names each field and why"),
+    500: problem_doc("A server bug: `error_id` names the logged error"),
+    503: problem_doc("No planning process could take the request; retry after Retry-After"),
 }
 
 
@@ -113,11 +116,26 @@ async def _on_request_validation(request: Request, exc: RequestValidationError) 
         pos = f" at character {where[1]}" if len(where) > 1 else ""
         reason = f"malformed JSON{pos}: {ctx.get('error', bad_json.get('msg', 'invalid'))}"
         return problem_for(MalformedBodyError("body", reason))
+    if json_depth(exc.body) > MAX_JSON_DEPTH:
+        # No valid request nests this deep: say so, rather than list what failed inside it.
+        return problem_for(MalformedBodyError("body", TOO_DEEP))
     items = _validation_errors(exc) or [{"field": "body", "reason": "invalid"}]
     return problem_for(InvalidInputError(items[0]["field"], items[0]["reason"]), items)
 
 
+#: FastAPI answers a body its JSON decoder fails on with anything but a JSONDecodeError as a bare
+#: 400 "There was an error parsing the body", raised from that error: name what it was.
+_UNDECODABLE: tuple[tuple[type[BaseException], str], ...] = (
+    (UnicodeDecodeError, NOT_UTF8),
+    (RecursionError, TOO_DEEP),
+)
+
+
 async def _on_http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    if exc.status_code == 400:
+        for cause, reason in _UNDECODABLE:
+            if isinstance(exc.__cause__, cause):
+                return problem_for(MalformedBodyError("body", reason))
     detail = exc.detail if isinstance(exc.detail, str) else json.dumps(exc.detail)
     slug = {404: "not-found", 405: "method-not-allowed"}.get(exc.status_code, "http-error")
     return problem_response(
@@ -174,6 +192,7 @@ __all__ = [
     "PROBLEM_JSON",
     "PROBLEM_RESPONSES",
     "install_problem_handlers",
+    "problem_doc",
     "problem_for",
     "problem_response",
 ]

@@ -44,8 +44,45 @@ class Settings(BaseSettings):
     queue_wait_s: float = Field(
         default=30.0, gt=0, description="longest wait for a free planning process (s), then 503"
     )
+    # The service under load, at the door and at the end (issue: a bounded service).
+    max_in_flight: int = Field(
+        default=64, ge=1, description="requests being answered at once; past it 503 Retry-After"
+    )
+    shutdown_grace_s: float = Field(
+        default=10.0, ge=0, description="on SIGTERM, how long work in flight may take to finish"
+    )
+    api_tokens: str = Field(
+        default="",
+        description="comma-separated bearer tokens; when set, every route but "
+        "/healthz and the docs requires one",
+    )
+    cors_origins: str = Field(
+        default="", description="comma-separated origins allowed cross-site (none by default)"
+    )
+
+    def tokens(self) -> tuple[str, ...]:
+        """The accepted bearer tokens (empty: no authentication)."""
+        return tuple(t.strip() for t in self.api_tokens.split(",") if t.strip())
+
+    def origins(self) -> list[str]:
+        """Origins CORS allows (empty: CORS off)."""
+        return [o.strip() for o in self.cors_origins.split(",") if o.strip()]
+
     jobs_dir: str = Field(default=".formation-jobs", description="where batch jobs are stored")
     jobs_max_requests: int = Field(default=10_000, ge=1, description="requests per job")
+    # Bounds of the job queue (shared by every server process on one jobs_dir).
+    max_queued_jobs: int = Field(
+        default=100, ge=1, description="unfinished jobs at once; past it POST /jobs answers 429"
+    )
+    max_queued_requests: int = Field(
+        default=50_000, ge=1, description="requests not yet planned, over all jobs; then 429"
+    )
+    jobs_ttl_s: float = Field(
+        default=86_400.0, gt=0, description="a finished job and its results are deleted after (s)"
+    )
+    jobs_lease_s: float = Field(
+        default=30.0, gt=0, description="a dead server's claimed requests are run again after (s)"
+    )
 
 
 @lru_cache

@@ -4,7 +4,13 @@ A planner is a function ``(Problem, PlanOptions) -> PlanResult``, registered wit
 if it only suits some problems (the identity, method 1's own path), a ``why_not`` that says why
 it does not apply to a problem. It may return a plan that is not safe; :func:`plan_trajectory`
 certifies every plan, so no planner can mark its own work ``ok``. A planner watches
-``PlanOptions.remaining()`` and stops with a TIME_LIMIT result or :class:`TimeLimitError`.
+``PlanOptions.remaining()`` and stops with a TIME_LIMIT result or :class:`TimeLimitError`; the
+certificate watches the same deadline.
+
+A caller may add its own test of a certified plan (``PlanOptions.accept``; the service passes the
+closed-loop integrator, which ``planner`` must not import). A plan it rejects is NOT_VALIDATED
+and ``auto`` goes on to the next planner, so the first plan that is both certified and accepted
+wins; the check's report travels with the result as ``PlanResult.verdict``.
 """
 
 from __future__ import annotations
@@ -13,13 +19,38 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 from planner.certificate import certify
 from planner.errors import InvalidInputError, PlannerError, SolverError, TimeLimitError
-from planner.problem import PlanResult, Problem, SolverInfo, Status
+from planner.problem import Plan, PlanResult, Problem, SolverInfo, Status
 from planner.trajectory._checks import endpoint_obstacle_reason
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What an acceptance check says of a certified plan.
+
+    ``reason`` is None if the plan is accepted, else why not, in words a user can act on;
+    ``report`` is whatever the caller wants back with the plan (the integrator's report, say);
+    ``status`` is what a rejected plan becomes: NOT_VALIDATED, or TIME_LIMIT when the check ran
+    out of time before it could judge.
+    """
+
+    reason: str | None = None
+    report: Any = None
+    status: Status = Status.NOT_VALIDATED
+
+    @property
+    def accepted(self) -> bool:
+        return self.reason is None
+
+
+#: ``accept(problem, plan, deadline)``: the caller's test of a certified plan; ``deadline`` is the
+#: ``time.monotonic()`` instant it should respect. None means accepted, with nothing to report.
+AcceptFn = Callable[[Problem, Plan, float | None], Verdict | None]
 
 
 @dataclass(frozen=True)
@@ -30,6 +61,8 @@ class PlanOptions:
     deadline: float | None = None
     #: After the first certified plan, spend the remaining time shortening it (refine.py).
     refine: bool = False
+    #: The caller's acceptance test of every certified plan (see the module docstring).
+    accept: AcceptFn | None = None
 
     def with_deadline(self) -> PlanOptions:
         if self.deadline is not None:
@@ -77,17 +110,23 @@ def register(
     return wrap
 
 
+def _time_limit_result(
+    method: str, options: PlanOptions, start: float, exc: TimeLimitError
+) -> PlanResult:
+    return PlanResult(
+        Status.TIME_LIMIT,
+        None,
+        SolverInfo(method, solve_time_s=time.perf_counter() - start),
+        reason=str(exc) or f"time limit of {options.time_limit_s:g} s ran out",
+    )
+
+
 def _run_one(entry: PlannerEntry, problem: Problem, options: PlanOptions) -> PlanResult:
     start = time.perf_counter()
     try:
         result = entry.fn(problem, options)
     except TimeLimitError as exc:
-        return PlanResult(
-            Status.TIME_LIMIT,
-            None,
-            SolverInfo(entry.name, solve_time_s=time.perf_counter() - start),
-            reason=str(exc) or f"time limit of {options.time_limit_s:g} s ran out",
-        )
+        return _time_limit_result(entry.name, options, start, exc)
     except SolverError as exc:
         return PlanResult(
             Status.SOLVER_ERROR,
@@ -108,7 +147,11 @@ def _run_one(entry: PlannerEntry, problem: Problem, options: PlanOptions) -> Pla
         )
     if result.plan is None:
         return result
-    cert = certify(problem, result.plan)
+    try:
+        cert = certify(problem, result.plan, options.deadline)
+    except TimeLimitError as exc:
+        # A plan whose check did not finish is never ok, and an unchecked plan is not returned.
+        return _time_limit_result(entry.name, options, start, exc)
     if result.status is Status.OK and not cert.ok:
         return replace(
             result,
@@ -116,7 +159,26 @@ def _run_one(entry: PlannerEntry, problem: Problem, options: PlanOptions) -> Pla
             reason="; ".join(cert.violations),
             certificate=cert,
         )
-    return replace(result, certificate=cert)
+    result = replace(result, certificate=cert)
+    if result.status is Status.OK:
+        result = _accepted(problem, result, options)
+    return result
+
+
+def _accepted(problem: Problem, result: PlanResult, options: PlanOptions) -> PlanResult:
+    """``result`` (ok, with a certified plan) judged by ``options.accept``: its verdict attached,
+    and NOT_VALIDATED (or TIME_LIMIT) with the check's reason if the check rejects it."""
+    if options.accept is None or result.plan is None:
+        return result
+    try:
+        verdict = options.accept(problem, result.plan, options.deadline) or Verdict()
+    except TimeLimitError as exc:
+        verdict = Verdict(
+            str(exc) or "the time limit ran out while checking the plan", None, Status.TIME_LIMIT
+        )
+    if verdict.accepted:
+        return replace(result, verdict=verdict)
+    return replace(result, status=verdict.status, reason=verdict.reason, verdict=verdict)
 
 
 def available_methods() -> list[str]:
@@ -128,20 +190,31 @@ def available_methods() -> list[str]:
 def plan_trajectory(
     problem: Problem, method: str = "auto", options: PlanOptions | None = None
 ) -> PlanResult:
-    """Plan and certify; with ``options.refine``, then shorten the plan in the time left."""
+    """Plan, certify and (with ``options.accept``) accept; with ``options.refine``, then shorten
+    the plan in the time left. A refined plan must pass the same check, else the first stays."""
     opts = (options or PlanOptions()).with_deadline()
     result = _plan_trajectory(problem, method, opts)
     if opts.refine and result.status is Status.OK:
         from planner.trajectory.refine import refine_plan
 
-        result = refine_plan(problem, result, opts)
+        refined = refine_plan(problem, result, opts)
+        if refined.plan is not result.plan:
+            refined = _accepted(problem, replace(refined, verdict=None), opts)
+            if refined.status is not Status.OK:
+                log.debug("refined plan rejected: %s", refined.reason)
+                attempts = refined.solver.attempts
+                if attempts:  # refine's own entry: certified, but not accepted
+                    attempts = attempts[:-1] + ((attempts[-1][0], refined.status.value),)
+                refined = replace(result, solver=replace(result.solver, attempts=attempts))
+        result = refined
     return result
 
 
 def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> PlanResult:
     """Plan and certify. ``method`` is a registered planner name or ``auto`` (the planners that
-    apply, cheapest first; the first certified plan wins). Naming a planner that does not apply
-    raises InvalidInputError; an infeasible instance never raises: the status says so."""
+    apply, cheapest first; the first certified and accepted plan wins). Naming a planner that
+    does not apply raises InvalidInputError; an infeasible instance never raises: the status
+    says so."""
     from planner.trajectory import load_planners
 
     load_planners()
@@ -163,6 +236,7 @@ def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> Pla
         return _run_one(PLANNERS[method], problem, opts)
     attempts: list[tuple[str, str]] = []
     last: PlanResult | None = None
+    rejected: PlanResult | None = None  # the first certified plan the caller's check rejected
     for name in available_methods():
         if PLANNERS[name].why_not(problem) is not None:
             continue
@@ -173,7 +247,10 @@ def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> Pla
         log.debug("auto: %s -> %s (%s)", name, result.status.value, result.reason)
         if result.status is Status.OK:
             return replace(result, solver=replace(result.solver, attempts=tuple(attempts)))
+        if result.status is Status.NOT_VALIDATED and rejected is None:
+            rejected = result
         last = result
+    wanted = "certified and accepted" if opts.accept is not None else "certified"
     if last is None:
         return PlanResult(
             Status.TIME_LIMIT,
@@ -184,15 +261,19 @@ def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> Pla
     if opts.remaining() <= 0 and last.status is not Status.INFEASIBLE:
         status = Status.TIME_LIMIT
         reason = (
-            f"no certified plan within the time limit of {opts.time_limit_s:g} s; "
+            f"no {wanted} plan within the time limit of {opts.time_limit_s:g} s; "
             f"last attempt ({last.solver.method}): {last.reason}"
         )
     else:
+        # A certified plan that only the caller's check rejected says more than a later failure.
+        if rejected is not None:
+            last = rejected
         status = last.status
         reason = (
-            "no planner produced a certified plan: "
+            f"no planner produced a {wanted} plan: "
             + "; ".join(f"{m}: {o}" for m, o in attempts)
-            + f". Last reason: {last.reason}"
+            + f". {'First rejection' if rejected is not None else 'Last reason'}"
+            + f" ({last.solver.method}): {last.reason}"
         )
     return replace(
         last, status=status, reason=reason, solver=replace(last.solver, attempts=tuple(attempts))

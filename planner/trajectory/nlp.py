@@ -10,6 +10,11 @@ Obstacles enter as the separating lines of the initial guess (linear, both segme
 Sampled pair constraints are not continuous-time safe, so IPOPT's answer is then refined by the
 SCP subproblem (:mod:`planner.trajectory._scpqp`), which imposes one separating line per pair and
 segment at both segment ends; the certificate decides.
+
+The deadline is wall-clock time: IPOPT gets ``max_wall_time`` (and ``max_cpu_time``, the same) from
+the time left once the problem is built, plus an iteration callback that stops it at the deadline,
+since CasADi builds its derivatives before IPOPT's own clock starts. The NLP is not started when
+less time is left than building it took (CasADi's part takes about as long again).
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from numpy.typing import NDArray
 
 from planner.bounds import makespan_lower_bound, rest_to_rest_time
 from planner.certificate import certify
-from planner.errors import SolverError
+from planner.errors import SolverError, TimeLimitError
 from planner.problem import Plan, PlanResult, Problem, Status
 from planner.trajectory._common import failed, finished, out_of_time, precheck
 from planner.trajectory._scpqp import QpSettings, close_pairs, obstacle_halfplanes, solve_subproblem
@@ -40,15 +45,50 @@ MAX_ROBOTS = 30
 LIMIT_MARGIN = 0.99
 SEP_MARGIN = 1.02
 POLISH_STEPS = 4
+#: IPOPT's return statuses that mean it ran out of time (``User_Requested_Stop``: our callback).
+OUT_OF_TIME = ("Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded", "User_Requested_Stop")
+
+
+class _StopAtDeadline(ca.Callback):
+    """IPOPT iteration callback: asks IPOPT to stop once ``deadline`` (monotonic) has passed."""
+
+    def __init__(self, deadline: float, nx: int, ng: int, np_: int) -> None:
+        ca.Callback.__init__(self)
+        self.deadline = deadline
+        self.sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "p": np_, "lam_p": np_}
+        self.construct("stop_at_deadline", {})
+
+    def get_n_in(self) -> int:
+        return int(ca.nlpsol_n_out())
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return str(ca.nlpsol_out(i))
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> Any:
+        name = str(ca.nlpsol_out(i))
+        if name == "f":
+            return ca.Sparsity.scalar()
+        return ca.Sparsity.dense(self.sizes[name], 1)
+
+    def eval(self, arg: Any) -> list[int]:
+        return [1 if time.monotonic() > self.deadline else 0]
 
 
 def _solve_ipopt(
-    problem: Problem, x0: NDArray[Any], t0: float, time_limit: float
+    problem: Problem, x0: NDArray[Any], t0: float, deadline: float
 ) -> tuple[NDArray[Any], float, str]:
-    """Minimum-time NLP from guess ``x0`` (K+1, N, 2) and horizon ``t0`` (s).
+    """Minimum-time NLP from guess ``x0`` (K+1, N, 2) and horizon ``t0`` (s), stopped at
+    ``deadline`` (a ``time.monotonic()`` instant) with TimeLimitError.
 
     Returns (waypoints (K+1, N, 2), makespan (s), IPOPT return status).
     """
+    building = time.monotonic()
     k_steps, n = x0.shape[0] - 1, x0.shape[1]
     r = problem.robot.radius
     v = problem.robot.max_speed * LIMIT_MARGIN
@@ -73,32 +113,52 @@ def _solve_ipopt(
             acc = X[k + 1] - 2 * X[k] + X[k - 1]
         opti.subject_to(ca.sum2(acc**2) <= (a * dt * dt) ** 2)
         smooth = smooth + ca.sumsqr(acc)
-    kp, ip, jp, _ = close_pairs(x0, 4.0 * 2.0 * r)
-    seen: set[tuple[int, int]] = set()
-    for i, j in zip(ip.tolist(), jp.tolist(), strict=True):
-        seen.add((i, j))
-    for i, j in sorted(seen):
+    _, ip, jp, _ = close_pairs(x0, 4.0 * 2.0 * r)
+    pairs = sorted(set(zip(ip.tolist(), jp.tolist(), strict=True)))
+    if pairs:
+        # One constraint block per waypoint: Opti's cost is per call, not per row.
+        first = [i for i, _ in pairs]
+        second = [j for _, j in pairs]
         for k in range(1, k_steps):
-            d = X[k][i, :] - X[k][j, :]
-            opti.subject_to(ca.sumsqr(d) >= (2.0 * r * SEP_MARGIN) ** 2)
+            if time.monotonic() > deadline:
+                raise TimeLimitError("building the NLP")
+            d = X[k][first, :] - X[k][second, :]
+            opti.subject_to(ca.sum2(d**2) >= (2.0 * r * SEP_MARGIN) ** 2)
     for piece in (p for o in problem.obstacles for p in o.convex_parts):  # convex pieces
+        if time.monotonic() > deadline:
+            raise TimeLimitError("building the NLP")
         a_pts = x0[:-1].reshape(-1, 2)
         b_pts = x0[1:].reshape(-1, 2)
         nrm, c, dist = obstacle_halfplanes(a_pts, b_pts, piece)
+        lhs, rhs = [], []
         for idx in np.flatnonzero(dist < 4.0 * r):
             k, i = divmod(int(idx), n)
             for kk in (k, k + 1):
                 if 0 < kk < k_steps:
-                    lhs = ca.mtimes(X[kk][i, :], ca.DM(nrm[idx]))
-                    opti.subject_to(lhs >= float(c[idx]) + r * SEP_MARGIN)
+                    lhs.append(ca.mtimes(X[kk][i, :], ca.DM(nrm[idx])))
+                    rhs.append(float(c[idx]) + r * SEP_MARGIN)
+        if lhs:
+            opti.subject_to(ca.vertcat(*lhs) >= ca.DM(rhs))
     opti.minimize(T + 1e-3 * smooth / (r * r))
     for k in range(k_steps + 1):
         opti.set_initial(X[k], x0[k])
     opti.set_initial(T, t0)
+    now = time.monotonic()
+    left = deadline - now
+    if left <= now - building:
+        raise TimeLimitError("building the NLP")
+    stop = _StopAtDeadline(deadline, int(opti.nx), int(opti.ng), int(opti.np))
+    cap = max(left, 1e-3)
     opti.solver(
         "ipopt",
-        {"print_time": False},
-        {"print_level": 0, "sb": "yes", "max_cpu_time": max(time_limit, 0.1), "max_iter": 500},
+        {"print_time": False, "iteration_callback": stop},
+        {
+            "print_level": 0,
+            "sb": "yes",
+            "max_wall_time": cap,
+            "max_cpu_time": cap,
+            "max_iter": 500,
+        },
     )
     try:
         sol = opti.solve()
@@ -107,6 +167,8 @@ def _solve_ipopt(
         return x, float(sol.value(T)), status
     except RuntimeError:
         status = str(opti.stats().get("return_status", "unknown"))
+        if status in OUT_OF_TIME:
+            raise TimeLimitError("IPOPT was solving") from None
         raise SolverError("ipopt", status, f"IPOPT stopped with status {status!r}") from None
 
 
@@ -132,11 +194,12 @@ def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
     left = options.remaining()
     if left <= 0:
         return out_of_time(options, METHOD, started, "setting up the NLP")
+    # IPOPT gets 70% of what is left, the SCP refinement the rest.
     try:
-        x, horizon, status = _solve_ipopt(problem, x0, t0, 0.7 * left)
+        x, horizon, status = _solve_ipopt(problem, x0, t0, time.monotonic() + 0.7 * left)
+    except TimeLimitError as exc:
+        return out_of_time(options, METHOD, started, str(exc))
     except SolverError as exc:
-        if "CpuTime" in exc.solver_status:
-            return out_of_time(options, METHOD, started, "IPOPT was solving")
         return failed(
             Status.SOLVER_ERROR, METHOD, str(exc), started, solver_status=exc.solver_status
         )
@@ -158,7 +221,7 @@ def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
             iterations += 1
             xi = out.x
             plan = Plan(times=np.linspace(0.0, horizon * scale, STEPS + 1), positions=xi)
-            cert = certify(problem, plan)
+            cert = certify(problem, plan, options.deadline)
             if cert.ok:
                 return finished(
                     plan,

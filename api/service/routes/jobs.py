@@ -1,23 +1,25 @@
 """``/jobs``: batch jobs in the service. The handlers only translate HTTP; the work is done by
-:class:`api.jobs.manager.JobManager` (made in the app's lifespan: a background thread per job
-feeding the one planning pool, results kept in SQLite), so the event loop never plans anything.
+:class:`api.jobs.manager.JobManager` (made in the app's lifespan: one scheduler thread feeding the
+one planning pool, requests and results kept in SQLite), so the event loop never plans anything.
 """
 
 from __future__ import annotations
 
 import logging
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import JSONResponse, StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from api.contract import schemas as s
-from api.jobs.lines import NDJSON, parse_job_body
+from api.jobs.intake import job_items
+from api.jobs.lines import NDJSON
 from api.jobs.manager import JobManager
 from api.service.deps import JobsDep, SettingsDep
 from api.service.problems import PROBLEM_RESPONSES, problem_response
 from api.service.settings import Settings, enforce_limits
+from planner.errors import InvalidInputError
 
 log = logging.getLogger(__name__)
 
@@ -32,8 +34,8 @@ def create_job(manager: JobManager, body: bytes, content_type: str, settings: Se
     def check(request: s.TransformRequest, prefix: str) -> None:
         enforce_limits(request, settings, prefix=prefix)
 
-    items = parse_job_body(body, content_type, manager.max_requests, check)
-    return manager.submit(items)
+    total, items = job_items(body, content_type, manager.max_requests, check)
+    return manager.submit(items, total=total)
 
 
 def _not_found(job_id: str) -> JSONResponse:
@@ -66,17 +68,30 @@ _BODY_DOC: dict[str, Any] = {
 }
 
 
+_NOT_FOUND: dict[int | str, dict[str, Any]] = {
+    404: PROBLEM_RESPONSES[422] | {"description": "No such job"}
+}
+_QUEUE_FULL: dict[int | str, dict[str, Any]] = {
+    429: PROBLEM_RESPONSES[503]
+    | {
+        "description": "The queue is full (FORMATION_MAX_QUEUED_JOBS or "
+        "FORMATION_MAX_QUEUED_REQUESTS); retry after Retry-After"
+    }
+}
+
+
 @router.post(
     "",
     status_code=202,
     response_model=s.JobCreated,
-    responses={**PROBLEM_RESPONSES, 202: {"description": "Queued"}},
+    responses={**PROBLEM_RESPONSES, **_QUEUE_FULL, 202: {"description": "Queued"}},
     openapi_extra=_BODY_DOC,
     summary="Queue a batch of requests",
 )
 async def post_job(request: Request, manager: JobsDep, settings: SettingsDep) -> JSONResponse:
     """Queue a job: ``{"requests": [...]}`` or JSON lines (``application/x-ndjson``). Answers at
-    once; poll ``GET /jobs/{id}`` and read ``GET /jobs/{id}/results``."""
+    once; poll ``GET /jobs/{id}`` and read ``GET /jobs/{id}/results``. A full queue answers 429
+    with Retry-After, and nothing is stored."""
     body = await request.body()
     content_type = request.headers.get("content-type", "application/json")
     job_id = await run_in_threadpool(create_job, manager, body, content_type, settings)
@@ -90,22 +105,58 @@ async def post_job(request: Request, manager: JobsDep, settings: SettingsDep) ->
 
 
 @router.get(
+    "",
+    response_model=s.JobList,
+    responses={422: PROBLEM_RESPONSES[422]},
+    summary="The jobs, newest first, a page at a time",
+)
+def list_jobs(
+    manager: JobsDep,
+    limit: Annotated[int, Query(ge=1, le=1000, description="jobs per page")] = 100,
+    cursor: Annotated[
+        str | None, Query(max_length=200, description="next_cursor of the previous page")
+    ] = None,
+) -> Any:
+    """Every job of the jobs folder (whichever server queued it), newest first."""
+    try:
+        jobs, next_cursor = manager.list(limit, cursor)
+    except ValueError:
+        raise InvalidInputError("cursor", "not a cursor this service gave") from None
+    return {"jobs": jobs, "next_cursor": next_cursor}
+
+
+@router.get(
     "/{job_id}",
     response_model=s.JobStatus,
-    responses={404: PROBLEM_RESPONSES[422] | {"description": "No such job"}},
+    responses=_NOT_FOUND,
     summary="Progress and status of a job",
 )
 def get_job(job_id: str, manager: JobsDep) -> Any:
-    """``status`` is queued, running, done or failed; ``counts`` per result status so far."""
+    """``status`` is queued, running, done or failed; ``counts`` per result status so far;
+    ``expires`` when a finished job will be deleted."""
     info = manager.info(job_id)
     return _not_found(job_id) if info is None else info
+
+
+@router.delete(
+    "/{job_id}",
+    status_code=204,
+    responses={**_NOT_FOUND, 204: {"description": "Cancelled and deleted"}},
+    summary="Cancel a job and delete it with its results",
+)
+def delete_job(job_id: str, manager: JobsDep) -> Response:
+    """Its requests not yet planned never run (one being planned is stopped); its inputs and
+    results are deleted, and the job answers 404 from then on."""
+    if not manager.delete(job_id):
+        return _not_found(job_id)
+    return Response(status_code=204)
 
 
 @router.get(
     "/{job_id}/results",
     responses={
         200: {"content": {NDJSON: {}}, "description": "One result line per finished request"},
-        404: PROBLEM_RESPONSES[422] | {"description": "No such job"},
+        **_NOT_FOUND,
     },
     summary="The finished results of a job, as JSON lines",
 )

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Response
+from starlette.concurrency import run_in_threadpool
 
 from api.contract.encode import encode
 from api.contract.schemas import PlanResponse, TransformRequest
 from api.pipeline.errors import answer_for
 from api.pipeline.outcome import outcome_for
+from api.pipeline.precheck import precheck
 from api.pipeline.run import plan
 from api.service.deps import PoolDep, SettingsDep
 from api.service.problems import PROBLEM_RESPONSES
@@ -27,11 +29,14 @@ async def transform(body: TransformRequest, settings: SettingsDep, pool: PoolDep
     """A collision-free, certified plan (status ``ok``) or a plan with a non-ok status and a
     reason (infeasible, time_limit, ...). Invalid input is a 4xx problem naming the field."""
     enforce_limits(body, settings)
+    # Cheap checks here, not behind a queue: invalid input is a 422 at once whatever the load.
+    await run_in_threadpool(precheck, body)
     limit = body.planner.time_limit_s
     try:
-        outcome = await pool.run(
+        outcome, waited = await pool.run(
             plan, body, limit + settings.request_grace_s, settings.queue_wait_s
         )
+        outcome.queue_wait_s = waited
     except TimeLimitError:
         outcome = outcome_for(
             TimeLimitError(

@@ -28,7 +28,7 @@ async def validate(body: ValidateRequest, settings: SettingsDep, pool: PoolDep) 
     enforce_limits(body.request, settings, prefix="request.")
     limit = settings.validate_time_limit_s
     try:
-        report = await pool.run(validate_plan, body, limit, settings.queue_wait_s)
+        report, _ = await pool.run(validate_plan, body, limit, settings.queue_wait_s)
     except TimeLimitError:
         # A configured limit the request's size exceeded (413), not a server failure.
         raise LimitExceededError(

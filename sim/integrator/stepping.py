@@ -2,8 +2,13 @@
 
 This is the simulation check of docs/model.md section 7, independent of the certificate: it
 integrates ``x'' = sat(a_ff + kp*(r - x) + kd*(v_ref - v))`` for each robot at a step much finer
-than the waypoints and measures what a real (acceleration-limited) robot would do. It checks two
-things:
+than the waypoints and measures what a real (acceleration-limited) robot would do. Written as a
+cascade, ``kp*(r - x) = kd * (kp/kd)*(r - x)`` is a velocity correction; once the position error
+is so large that the command saturates (beyond ``a / (kp/kd)^2``), that correction is capped at
+the speed from which ``a`` can still brake over the error, ``sqrt(2 a |r - x|)`` (continuous and
+smooth at the switch). Below the switch this is exactly the PD law; above it, a plain saturated
+PD loop would overshoot by metres and ring for minutes when ``a`` is small, which says more about
+the controller than about the plan. It checks two things:
 
 * the **reference** itself (the plan's piecewise-linear motion), sampled at the fine step *and* at
   every waypoint time, so that between two consecutive samples motion is exactly linear and the
@@ -18,14 +23,20 @@ trajectory must keep ``2R * (1 - 1e-3)`` and ``R * (1 - 1e-3)``. Speed is judged
 (``max_speed * (1 + 1e-6)``); the tracked speed and the commanded acceleration are reported, and the
 fraction of steps where the acceleration command was saturated is reported rather than hidden.
 The plan must start at the starts and end at the goals, and every robot must be within
-``arrive_tol`` of its goal after a short settle time.
+``arrive_tol`` of its goal after the settle window: the time to stop from the plan's largest speed
+at the acceleration limit, ``v / a``, plus the loop's own settling time ``8 / sqrt(kp)``, so it
+scales with the plan's limits (a plan that reaches ``v`` from rest lasts at least ``2 v / a``,
+so the window adds at most half the plan's duration and the step budget stays bounded).
+
+Given a ``deadline`` (a ``time.monotonic()`` instant) the run stops once it has passed: the report
+says so (``timed_out``) and is not ok, since a check that did not finish judges nothing.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import asdict, dataclass
+import time
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,17 +46,14 @@ from planner._types import FloatArray
 from planner.geometry import (
     closest_approach,
     point_segment_distance,
-    points_in_convex,
+    points_in_polygon,
     segment_polygon_distance,
 )
 from planner.problem import Obstacle, Plan, Problem
+from sim.integrator.report import REF_TOL, TRACK_TOL, ValidationReport
 
 logger = logging.getLogger(__name__)
 
-#: Relative round-off slack on the plan (reference) checks.
-REF_TOL = 1e-6
-#: Relative slack on the tracked trajectory's separation and clearance.
-TRACK_TOL = 1e-3
 #: Largest number of integration steps; ``dt`` is enlarged to respect it.
 MAX_STEPS = 20_000
 #: Largest number of robot-steps (robots times steps) of one run, and the fewest steps allowed.
@@ -57,39 +65,6 @@ STABLE_STEP = 0.5
 CHUNK = 64
 #: Swarms up to this size check every pair; larger ones prune with a k-d tree per chunk.
 ALL_PAIRS_MAX_N = 60
-
-
-@dataclass(frozen=True)
-class ValidationReport:
-    """Outcome of :func:`simulate_plan`. Distances in m, speeds in m/s, accelerations in m/s^2."""
-
-    ok: bool
-    tracking_error: float
-    min_separation: float
-    reference_min_separation: float
-    min_clearance: float
-    reference_min_clearance: float
-    max_speed: float
-    plan_max_speed: float
-    max_accel: float
-    saturated_fraction: float
-    arrived: bool
-    final_goal_error: float
-    goal_error: float
-    start_error: float
-    dt: float
-    steps: int
-    settle_time: float
-    violations: tuple[str, ...]
-
-    def to_dict(self) -> dict[str, object]:
-        """A JSON-ready dict (``inf`` clearance becomes ``None``)."""
-        d = asdict(self)
-        d["violations"] = list(self.violations)
-        for key, value in d.items():
-            if isinstance(value, float) and not math.isfinite(value):
-                d[key] = None
-        return d
 
 
 def plan_reference(plan: Plan, t: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -157,10 +132,10 @@ def min_pair_distance(x: FloatArray) -> tuple[float, tuple[int, int, int] | None
 
 
 def _point_polygon_distance(p: FloatArray, vertices: FloatArray) -> FloatArray:
-    """Distance from points (M, 2) to a convex polygon (V, 2); zero inside."""
+    """Distance from points (M, 2) to a simple polygon (V, 2), convex or not; zero inside."""
     v1 = np.roll(vertices, -1, axis=0)
     d = point_segment_distance(p[:, None, :], vertices[None], v1[None]).min(axis=1)
-    return np.where(points_in_convex(p, vertices), 0.0, d)
+    return np.where(points_in_polygon(p, vertices), 0.0, d)
 
 
 def min_obstacle_clearance(x: FloatArray, obstacles: tuple[Obstacle, ...]) -> float:
@@ -209,6 +184,26 @@ def _smooth_feedforward(plan: Plan, t: FloatArray) -> tuple[FloatArray, FloatArr
     return vel, slope
 
 
+def position_correction(error: FloatArray, kp: float, kd: float, a_lim: float) -> FloatArray:
+    """The position term of the command, (N, 2) m/s^2, for position errors ``error`` (N, 2) m.
+
+    ``kp * error`` while ``|error| <= a_lim / g^2`` with ``g = kp / kd``; beyond that ``kd`` times
+    the braking-limited velocity correction ``sqrt(2 a_lim (|error| - a_lim / (2 g^2)))`` along
+    the error, which meets ``g |error|`` with the same value and slope at the switch.
+    """
+    if kd <= 0.0 or a_lim <= 0.0:
+        return kp * error
+    gain = kp / kd
+    switch = a_lim / gain**2
+    norm = np.linalg.norm(error, axis=1)
+    far = norm > switch
+    out = kp * error
+    if far.any():
+        speed = np.sqrt(2.0 * a_lim * (norm[far] - 0.5 * switch))
+        out[far] = (kd * speed / norm[far])[:, None] * error[far]
+    return out
+
+
 def _sample_times(plan: Plan, dt: float, t_end: float) -> FloatArray:
     """The fine grid plus every waypoint time, so motion is linear between samples."""
     t0 = float(plan.times[0])
@@ -217,7 +212,7 @@ def _sample_times(plan: Plan, dt: float, t_end: float) -> FloatArray:
     return np.unique(np.concatenate([grid, plan.times]))
 
 
-def simulate_plan(
+def _simulate_stepping(
     problem: Problem,
     plan: Plan,
     *,
@@ -228,6 +223,7 @@ def simulate_plan(
     settle_time: float | None = None,
     arrive_tol: float | None = None,
     feedforward: str = "smooth",
+    deadline: float | None = None,
 ) -> ValidationReport:
     """Track ``plan`` with one PD-controlled double integrator per robot and check the result.
 
@@ -243,23 +239,38 @@ def simulate_plan(
             velocities and acceleration feedforward equal to the plan's finite-difference
             acceleration (see :func:`_smooth_feedforward`); ``"segment"``: the segment's own
             velocity and zero acceleration feedforward (velocity steps at every waypoint).
+            The position term is :func:`position_correction` either way.
         accel_factor: the command is saturated at ``accel_factor * max_accel`` (norm).
-        settle_time: extra simulated time after the plan ends (default ``8 / sqrt(kp)`` s).
+        settle_time: extra simulated time after the plan ends (default: the time to stop from
+            the plan's largest speed at that saturation, plus ``8 / sqrt(kp)`` s).
         arrive_tol: arrival tolerance in m (default ``0.05 * R``).
+        deadline: a ``time.monotonic()`` instant; past it the run stops and the report says so
+            (``timed_out``, not ok).
 
     Returns:
         A :class:`ValidationReport`; ``ok`` follows the tolerance policy of the module docstring.
     """
     if feedforward not in ("smooth", "segment"):
         raise ValueError(f"feedforward must be 'smooth' or 'segment', got {feedforward!r}")
+    if not accel_factor > 0.0:
+        raise ValueError(f"accel_factor must be positive, got {accel_factor!r}")
     r = problem.robot.radius
     n = problem.n
     violations: list[str] = []
     if plan.positions.shape[1:] != problem.starts.shape:
         raise ValueError(f"plan has {plan.positions.shape[1]} robots, problem has {problem.n}")
-    settle = 8.0 / math.sqrt(kp) if settle_time is None else float(settle_time)
     tol = 0.05 * r if arrive_tol is None else float(arrive_tol)
     t0, t_plan = float(plan.times[0]), float(plan.times[-1])
+    a_lim = accel_factor * problem.robot.max_accel
+    seg_speed = (
+        np.linalg.norm(np.diff(plan.positions, axis=0), axis=2) / np.diff(plan.times)[:, None]
+    )
+    plan_vmax = float(seg_speed.max())
+    if settle_time is None:
+        # Stop from the plan's fastest motion at the limit, then let the PD loop settle.
+        settle = min(plan_vmax, problem.robot.max_speed) / a_lim + 8.0 / math.sqrt(kp)
+    else:
+        settle = float(settle_time)
     t_end = t_plan + settle
     if dt is None:
         dt = float(np.diff(plan.times).min()) / 20.0
@@ -278,7 +289,6 @@ def simulate_plan(
         t_end = min(t_end, t0 + dt * max_steps)
     times = _sample_times(plan, dt, t_end)
     times = times[times <= t_end]
-    a_lim = accel_factor * problem.robot.max_accel
 
     start_err = float(np.linalg.norm(plan.positions[0] - problem.starts, axis=1).max())
     goal_err = float(np.linalg.norm(plan.positions[-1] - problem.goals, axis=1).max())
@@ -286,10 +296,6 @@ def simulate_plan(
         violations.append(f"first waypoint is {start_err:.3g} m from the starts")
     if goal_err > 1e-6:
         violations.append(f"last waypoint is {goal_err:.3g} m from the goals")
-    seg_speed = (
-        np.linalg.norm(np.diff(plan.positions, axis=0), axis=2) / np.diff(plan.times)[:, None]
-    )
-    plan_vmax = float(seg_speed.max())
     if plan_vmax > problem.robot.max_speed * (1.0 + REF_TOL):
         seg, robot = (int(x) for x in np.unravel_index(int(np.argmax(seg_speed)), seg_speed.shape))
         violations.append(
@@ -312,7 +318,15 @@ def simulate_plan(
     if n > ALL_PAIRS_MAX_N:
         # Keep each chunk's excursion near R so the k-d tree pruning stays tight.
         chunk = int(np.clip(r / max(plan_vmax * dt, 1e-12), 4, CHUNK))
+    timed_out = False
     for c0 in range(0, steps, chunk):
+        if deadline is not None and time.monotonic() > deadline:
+            timed_out = True
+            violations.append(
+                f"the time limit ran out after simulating {times[c0] - t0:.4g} of "
+                f"{t_end - t0:.4g} s: the plan was not validated"
+            )
+            break
         c1 = min(c0 + chunk, steps)
         ref, vel = plan_reference(plan, times[c0 + 1 : c1 + 1])
         if feedforward == "smooth":
@@ -322,7 +336,7 @@ def simulate_plan(
         xs = np.empty_like(ref)
         for s in range(c1 - c0):
             h = times[c0 + s + 1] - times[c0 + s]
-            a = acc_ff[s] + kp * (ref[s] - x) + kd * (vel[s] - v)
+            a = acc_ff[s] + position_correction(ref[s] - x, kp, kd, a_lim) + kd * (vel[s] - v)
             norm = np.linalg.norm(a, axis=1)
             over = norm > a_lim
             if over.any():
@@ -365,8 +379,8 @@ def simulate_plan(
     if not (np.isfinite(x).all() and math.isfinite(track_err)):
         violations.append("the simulation diverged (non-finite state)")
     final_err = float(np.linalg.norm(x - problem.goals, axis=1).max())
-    arrived = final_err <= tol and goal_err <= 1e-6
-    if final_err > tol:
+    arrived = final_err <= tol and goal_err <= 1e-6 and not timed_out
+    if final_err > tol and not timed_out:
         late = int(np.sum(np.linalg.norm(x - problem.goals, axis=1) > tol))
         violations.append(
             f"{late} of {n} robots are more than {tol:.3g} m from their goals after a "
@@ -391,6 +405,7 @@ def simulate_plan(
         steps=steps,
         settle_time=settle,
         violations=tuple(violations),
+        timed_out=timed_out,
     )
-    logger.debug("simulate_plan: %d robots, %d steps, ok=%s", n, steps, report.ok)
+    logger.debug("_simulate_stepping: %d robots, %d steps, ok=%s", n, steps, report.ok)
     return report

@@ -1,0 +1,51 @@
+"""A smooth plan sampled on a uniform grid: one CSV row per time and robot,
+``t, robot, x, y, vx, vy, ax, ay`` (s, index, m, m/s, m/s^2), evaluated from the polynomials
+themselves (not finite differences)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner._types import FloatArray
+from planner.errors import InvalidInputError
+from planner.smooth import Trajectory
+
+COLUMNS = ("t", "robot", "x", "y", "vx", "vy", "ax", "ay")
+FILE_NAME = "samples.csv"
+
+
+def grid(trajectory: Trajectory, dt: float) -> FloatArray:
+    """Times (M,) s: ``start + k dt`` up to the end, and the end itself."""
+    if not dt > 0:
+        raise InvalidInputError("dt", f"must be > 0, got {dt}")
+    t0, t1 = float(trajectory.times[0]), float(trajectory.times[-1])
+    steps = int(np.floor((t1 - t0) / dt * (1.0 + 1e-12)))
+    t = t0 + dt * np.arange(steps + 1)
+    if t1 - t[-1] > 1e-9 * max(1.0, t1):
+        t = np.append(t, t1)
+    return t
+
+
+def sample_rows(trajectory: Trajectory, dt: float) -> FloatArray:
+    """Rows (M*N, 8) in time order, robots in start order within each time."""
+    t = grid(trajectory, dt)
+    n = trajectory.n
+    p, v, a = trajectory.evaluate(t), trajectory.velocity(t), trajectory.acceleration(t)
+    robot = np.broadcast_to(np.arange(n, dtype=float), (t.size, n))
+    times = np.broadcast_to(t[:, None], (t.size, n))
+    cols = [times, robot, p[..., 0], p[..., 1], v[..., 0], v[..., 1], a[..., 0], a[..., 1]]
+    return np.stack([c.reshape(-1) for c in cols], axis=1)
+
+
+def samples_csv(trajectory: Trajectory, dt: float) -> str:
+    """The sampled CSV text (header ``t,robot,x,y,vx,vy,ax,ay``)."""
+    lines = [",".join(COLUMNS)]
+    for row in sample_rows(trajectory, dt):
+        lines.append(
+            ",".join([repr(float(row[0])), str(int(row[1]))] + [repr(float(v)) for v in row[2:]])
+        )
+    return "\n".join(lines) + "\n"
+
+
+def samples_files(trajectory: Trajectory, dt: float) -> dict[str, str]:
+    return {FILE_NAME: samples_csv(trajectory, dt)}

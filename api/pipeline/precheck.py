@@ -1,0 +1,21 @@
+"""The checks of a request that need no planning: done where the request arrives, before it
+waits for a planning process, so invalid input is a 422 at once whatever the load.
+
+They are the same checks the planner runs again (it trusts nothing it is given): the request
+converts to planner types (formations, obstacles as simple polygons, limits) and its starts keep
+2R apart and R from every obstacle.
+"""
+
+from __future__ import annotations
+
+from api.contract import schemas as s
+from api.contract.convert import request_from_schema
+from planner.problem import check_starts_clear
+from planner.validation import check_separation
+
+
+def precheck(request: s.TransformRequest) -> None:
+    """Raise InvalidInputError naming the field if ``request`` cannot be planned as given."""
+    req = request_from_schema(request)
+    check_separation(req.start, req.robot.radius, "start")
+    check_starts_clear(req.start, req.robot.radius, req.obstacles)

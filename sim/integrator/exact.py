@@ -1,0 +1,382 @@
+"""Closed-loop validation, exact per segment: :func:`simulate_plan` (a waypoint plan) and
+:func:`simulate_trajectory` (a smooth :class:`planner.smooth.Trajectory`).
+
+Both write the reference and its feedforward as polynomials on consecutive intervals
+(:class:`sim.integrator.tracking.PolyReference`), let :func:`sim.integrator.tracking.track` carry
+every robot's tracking error exactly from interval to interval (stepping finely only where the
+command may saturate), and judge the result with the tolerance policy of docs/model.md section
+7.1 (:mod:`sim.integrator.report`). The work is a fixed amount per interval and robot, so it does
+not grow with the plan's duration: a certified plan of any length can be validated.
+
+A waypoint plan with the ``"smooth"`` feedforward has two intervals per segment, split at its
+midpoint (where the interpolated velocity feedforward has its knots), and one more for the
+settle window at the goals. A trajectory has one interval per piece, with the curve's own
+velocity and acceleration as feedforward, so a robot that starts on the curve tracks it with
+zero error up to round-off.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+
+from planner._types import FloatArray
+from planner.errors import TimeLimitError
+from planner.problem import Plan, Problem
+from planner.smooth.certify import piece_clearances, piece_separations
+from planner.smooth.trajectory import Trajectory
+from sim.integrator.checks import clearances, separations
+from sim.integrator.report import REF_TOL, TRACK_TOL, ValidationReport
+from sim.integrator.tracking import FALLBACK_STEP, PolyReference, Tracking, derivative, track
+
+logger = logging.getLogger(__name__)
+
+#: Chords per trajectory piece for its sampled speed, separation and clearance.
+PIECE_SAMPLES = 32
+
+
+def _check_knobs(feedforward: str, accel_factor: float) -> None:
+    if feedforward not in ("smooth", "segment"):
+        raise ValueError(f"feedforward must be 'smooth' or 'segment', got {feedforward!r}")
+    if not accel_factor > 0.0:
+        raise ValueError(f"accel_factor must be positive, got {accel_factor!r}")
+
+
+def _settle(plan_vmax: float, problem: Problem, a_lim: float, kp: float, given: float | None):
+    if given is not None:
+        return float(given)
+    # Stop from the plan's fastest motion at the limit, then let the PD loop settle.
+    return min(plan_vmax, problem.robot.max_speed) / a_lim + 8.0 / math.sqrt(kp)
+
+
+def plan_intervals(plan: Plan, feedforward: str, settle: float) -> PolyReference:
+    """The plan's reference and feedforward as polynomial intervals (degree 1), the settle
+    window at the goals last; segment k of the plan is segment k, the settle window segment K."""
+    p = plan.positions
+    dt = np.diff(plan.times)
+    k_seg = dt.shape[0]
+    v = np.diff(p, axis=0) / dt[:, None, None]  # (K, N, 2)
+    zero = np.zeros_like(p[0])
+    pos, vel, acc, seg, dur = [], [], [], [], []
+
+    def add(d: float, s: int, r0, r1, v0, v1, a0) -> None:
+        dur.append(d)
+        seg.append(s)
+        pos.append(np.stack([r0, r1], axis=2))
+        vel.append(np.stack([v0, v1], axis=2))
+        acc.append(np.stack([a0, zero], axis=2))
+
+    if feedforward == "smooth":
+        vpad = np.concatenate([zero[None], v, zero[None]])  # velocity knots at the midpoints
+        span = np.concatenate([[dt[0] / 2], (dt[:-1] + dt[1:]) / 2, [dt[-1] / 2]])
+        slope = np.diff(vpad, axis=0) / span[:, None, None]  # (K+1, N, 2): a_ff around t_k
+        for k in range(k_seg):
+            half = dt[k] / 2
+            v_at = vpad[k] + slope[k] * (dt[k - 1] / 2 if k else 0.0)
+            add(half, k, p[k], v[k], v_at, slope[k], slope[k])
+            add(half, k, p[k] + v[k] * half, v[k], v[k], slope[k + 1], slope[k + 1])
+    else:
+        for k in range(k_seg):
+            add(float(dt[k]), k, p[k], v[k], v[k], zero, zero)
+    add(max(settle, 1e-9), k_seg, p[-1], zero, zero, zero, zero)
+    return PolyReference(
+        np.asarray(dur), np.stack(pos), np.stack(vel), np.stack(acc), np.asarray(seg), k_seg + 1
+    )
+
+
+def trajectory_intervals(trajectory: Trajectory, settle: float) -> PolyReference:
+    """The curve as its own reference, with its velocity and acceleration as feedforward, one
+    interval per piece, then the settle window at rest at its end (segment P)."""
+    c = trajectory.coefficients
+    if c.shape[-1] < 3:
+        c = np.pad(c, ((0, 0), (0, 0), (0, 0), (0, 3 - c.shape[-1])))
+    vel = derivative(c)
+    acc = derivative(vel)
+    end = trajectory.evaluate(np.array([trajectory.times[-1]]))[0]
+    rest = np.zeros((1,) + c.shape[1:])
+    rest[0, :, :, 0] = end
+    zero = np.zeros_like(rest)
+    pieces = trajectory.pieces
+    return PolyReference(
+        np.concatenate([trajectory.durations, [max(settle, 1e-9)]]),
+        np.concatenate([c, rest]),
+        np.concatenate([vel, zero]),
+        np.concatenate([acc, zero]),
+        np.arange(pieces + 1),
+        pieces + 1,
+    )
+
+
+def _finish(
+    problem: Problem,
+    tracked: Tracking,
+    *,
+    violations: list[str],
+    sep: tuple[float, float, tuple[int, int, int] | None, str],
+    clear: tuple[float, float],
+    plan_vmax: float,
+    start_err: float,
+    goal_err: float,
+    total_time: float,
+    settle: float,
+    tol: float,
+    dt: float,
+    judge_reference: bool = True,
+) -> ValidationReport:
+    r = problem.robot.radius
+    n = problem.n
+    sep_ref, sep_track, worst, where = sep
+    clear_ref, clear_track = clear
+    if tracked.timed_out:
+        violations.append(
+            f"the time limit ran out after simulating {tracked.simulated:.4g} of "
+            f"{total_time:.4g} s: the plan was not validated"
+        )
+    if judge_reference and sep_ref < 2.0 * r * (1.0 - REF_TOL) and worst is not None:
+        violations.append(
+            f"plan brings robots {worst[1]} and {worst[2]} to {sep_ref:.4g} m "
+            f"(< 2R = {2 * r:.4g} m) {where}"
+        )
+    if sep_track < 2.0 * r * (1.0 - TRACK_TOL):
+        violations.append(f"tracked robots come {sep_track:.4g} m apart (< 2R = {2 * r:.4g} m)")
+    if judge_reference and clear_ref < r * (1.0 - REF_TOL):
+        violations.append(f"plan brings a robot {clear_ref:.4g} m from an obstacle (< R = {r:.4g})")
+    if clear_track < r * (1.0 - TRACK_TOL):
+        violations.append(f"tracked robot comes {clear_track:.4g} m from an obstacle (< R)")
+    if tracked.exhausted:
+        violations.append("the command stayed saturated too long to simulate: not validated")
+    x = tracked.x
+    if not (np.isfinite(x).all() and math.isfinite(tracked.tracking_error)):
+        violations.append("the simulation diverged (non-finite state)")
+    final = np.linalg.norm(x - problem.goals, axis=1)
+    final_err = float(final.max())
+    timed_out = tracked.timed_out
+    arrived = final_err <= tol and goal_err <= 1e-6 and not timed_out
+    if final_err > tol and not timed_out:
+        violations.append(
+            f"{int(np.sum(final > tol))} of {n} robots are more than {tol:.3g} m from their "
+            f"goals after a {settle:.3g} s settle (worst {final_err:.3g} m)"
+        )
+    return ValidationReport(
+        ok=not violations,
+        tracking_error=tracked.tracking_error,
+        min_separation=sep_track,
+        reference_min_separation=sep_ref,
+        min_clearance=clear_track,
+        reference_min_clearance=clear_ref,
+        max_speed=tracked.max_speed,
+        plan_max_speed=plan_vmax,
+        max_accel=tracked.max_accel,
+        saturated_fraction=tracked.saturated_time / max(total_time * n, 1e-300),
+        arrived=arrived,
+        final_goal_error=final_err,
+        goal_error=goal_err,
+        start_error=start_err,
+        dt=dt,
+        steps=tracked.intervals + tracked.fallback_steps,
+        settle_time=settle,
+        violations=tuple(violations),
+        timed_out=timed_out,
+    )
+
+
+def _ends(problem: Problem, first: FloatArray, last: FloatArray, violations: list[str]):
+    start_err = float(np.linalg.norm(first - problem.starts, axis=1).max())
+    goal_err = float(np.linalg.norm(last - problem.goals, axis=1).max())
+    if start_err > 1e-6:
+        violations.append(f"first waypoint is {start_err:.3g} m from the starts")
+    if goal_err > 1e-6:
+        violations.append(f"last waypoint is {goal_err:.3g} m from the goals")
+    return start_err, goal_err
+
+
+def simulate_plan(
+    problem: Problem,
+    plan: Plan,
+    *,
+    dt: float | None = None,
+    kp: float = 25.0,
+    kd: float = 10.0,
+    accel_factor: float = 1.0,
+    settle_time: float | None = None,
+    arrive_tol: float | None = None,
+    feedforward: str = "smooth",
+    deadline: float | None = None,
+) -> ValidationReport:
+    """Track ``plan`` with one PD-controlled double integrator per robot and check the result.
+
+    Args:
+        problem: starts/goals (N, 2) m, robot radius and limits, obstacles (simple polygons).
+        plan: ``times`` (K+1,) s and ``positions`` (K+1, N, 2) m, linear in between.
+        dt: ignored (kept for compatibility): the motion is exact per interval, and the fine
+            step where the command may saturate is ``0.1 / sqrt(kp)``.
+        kp, kd: PD gains on position (1/s^2) and velocity (1/s) error; the defaults are critically
+            damped with natural frequency 5 rad/s.
+        feedforward: ``"smooth"`` (default): velocity feedforward interpolated between segment
+            velocities (knots at the segment midpoints) and its slope, the plan's discrete
+            acceleration, as acceleration feedforward; ``"segment"``: the segment's own velocity
+            and no acceleration feedforward.
+        accel_factor: the command is saturated at ``accel_factor * max_accel`` (norm).
+        settle_time: extra simulated time after the plan ends (default: the time to stop from
+            the plan's largest speed at that saturation, plus ``8 / sqrt(kp)`` s).
+        arrive_tol: arrival tolerance in m (default ``0.05 * R``).
+        deadline: a ``time.monotonic()`` instant; past it the run stops and the report says so
+            (``timed_out``, not ok).
+
+    Returns:
+        A :class:`ValidationReport`: ``ok`` follows docs/model.md section 7.1; ``steps`` counts
+        the intervals processed plus any fine steps; ``min_separation`` and ``min_clearance`` are
+        sound lower bounds on the tracked motion.
+    """
+    del dt
+    _check_knobs(feedforward, accel_factor)
+    if plan.positions.shape[1:] != problem.starts.shape:
+        raise ValueError(f"plan has {plan.positions.shape[1]} robots, problem has {problem.n}")
+    r = problem.robot.radius
+    violations: list[str] = []
+    a_lim = accel_factor * problem.robot.max_accel
+    seg_speed = (
+        np.linalg.norm(np.diff(plan.positions, axis=0), axis=2) / np.diff(plan.times)[:, None]
+    )
+    plan_vmax = float(seg_speed.max())
+    settle = _settle(plan_vmax, problem, a_lim, kp, settle_time)
+    start_err, goal_err = _ends(problem, plan.positions[0], plan.positions[-1], violations)
+    if plan_vmax > problem.robot.max_speed * (1.0 + REF_TOL):
+        seg, robot = (int(x) for x in np.unravel_index(int(np.argmax(seg_speed)), seg_speed.shape))
+        violations.append(
+            f"plan speed {plan_vmax:.4g} m/s (robot {robot}, segment {seg}) exceeds max_speed "
+            f"{problem.robot.max_speed:.4g}"
+        )
+    ref = plan_intervals(plan, feedforward, settle)
+    x0 = plan.positions[0].astype(float)
+    tracked = track(ref, x0, np.zeros_like(x0), kp=kp, kd=kd, a_lim=a_lim, deadline=deadline)
+    a = np.concatenate([plan.positions[:-1], plan.positions[-1:]])
+    b = np.concatenate([plan.positions[1:], plan.positions[-1:]])
+    ref_sep, track_sep, worst, late = separations(
+        a, b, tracked.error_bound, 3.0 * r + 2.0 * float(tracked.error_bound.max()), deadline
+    )
+    tracked.timed_out = tracked.timed_out or late
+    where = f"near t = {plan.times[min(worst[0], len(plan.times) - 1)]:.4g} s" if worst else ""
+    clear = clearances(a, b, tracked.error_bound, problem.obstacles)
+    report = _finish(
+        problem,
+        tracked,
+        violations=violations,
+        sep=(ref_sep, track_sep, worst, where),
+        clear=clear,
+        plan_vmax=plan_vmax,
+        start_err=start_err,
+        goal_err=goal_err,
+        total_time=float(plan.times[-1] - plan.times[0]) + settle,
+        settle=settle,
+        tol=0.05 * r if arrive_tol is None else float(arrive_tol),
+        dt=FALLBACK_STEP / math.sqrt(kp),
+    )
+    logger.debug(
+        "simulate_plan: %d robots, %d intervals, ok=%s", problem.n, report.steps, report.ok
+    )
+    return report
+
+
+def simulate_trajectory(
+    problem: Problem,
+    trajectory: Trajectory,
+    *,
+    deadline: float | None = None,
+    kp: float = 25.0,
+    kd: float = 10.0,
+    accel_factor: float = 1.0,
+    settle_time: float | None = None,
+    arrive_tol: float | None = None,
+) -> ValidationReport:
+    """Track a smooth ``trajectory`` (pieces of :class:`planner.smooth.Trajectory`) with position,
+    velocity and acceleration feedforward from the curve itself, and check the tracked motion.
+
+    The curve's own separation and clearance are certified by
+    :func:`planner.smooth.certify_trajectory`; here the reference's minimum separation and
+    clearance are sampled (``PIECE_SAMPLES`` chords per piece) and reported, and the tracked
+    separation is bounded by each piece's exact minimum
+    (:func:`planner.smooth.certify.piece_separations`) minus twice the piece's largest tracking
+    error. The curve's speed and acceleration are sampled at every piece end and
+    ``PIECE_SAMPLES - 1`` interior times and must be within the limits (``1 + 1e-6``). Knobs and
+    the rest of the policy as :func:`simulate_plan`.
+    """
+    _check_knobs("smooth", accel_factor)
+    if trajectory.n != problem.n:
+        raise ValueError(f"trajectory has {trajectory.n} robots, problem has {problem.n}")
+    r = problem.robot.radius
+    lim = problem.robot
+    violations: list[str] = []
+    a_lim = accel_factor * lim.max_accel
+    u = np.arange(PIECE_SAMPLES + 1) / PIECE_SAMPLES
+    t_samples = (trajectory.times[:-1, None] + u[None] * trajectory.durations[:, None]).ravel()
+    # Sample inside each piece (the breakpoint itself belongs to the later piece otherwise).
+    inner = np.minimum(t_samples, np.repeat(trajectory.times[1:], PIECE_SAMPLES + 1))
+    pos = trajectory.evaluate(inner).reshape(trajectory.pieces, PIECE_SAMPLES + 1, problem.n, 2)
+    speeds = np.linalg.norm(trajectory.velocity(inner), axis=2)
+    accels = np.linalg.norm(trajectory.acceleration(inner), axis=2)
+    # At a piece's end use that piece's own polynomial (evaluate gives the next piece's start).
+    last_tau = trajectory.durations
+    for order, store in ((1, speeds), (2, accels)):
+        c = trajectory.derivative_coefficients(order)
+        val = np.zeros(c.shape[:3])
+        for k in range(c.shape[3] - 1, -1, -1):
+            val = val * last_tau[:, None, None] + c[..., k]
+        store[PIECE_SAMPLES :: PIECE_SAMPLES + 1] = np.linalg.norm(val, axis=2)
+    plan_vmax = float(speeds.max())
+    curve_amax = float(accels.max())
+    settle = _settle(plan_vmax, problem, a_lim, kp, settle_time)
+    first = trajectory.evaluate(trajectory.times[:1])[0]
+    last = pos[-1, -1]
+    start_err, goal_err = _ends(problem, first, last, violations)
+    if plan_vmax > lim.max_speed * (1.0 + REF_TOL):
+        violations.append(f"curve speed {plan_vmax:.4g} m/s exceeds max_speed {lim.max_speed:.4g}")
+    if curve_amax > a_lim * (1.0 + REF_TOL):
+        violations.append(
+            f"curve acceleration {curve_amax:.4g} m/s^2 exceeds max_accel {a_lim:.4g}"
+        )
+    ref = trajectory_intervals(trajectory, settle)
+    tracked = track(ref, first, np.zeros_like(first), kp=kp, kd=kd, a_lim=a_lim, deadline=deadline)
+    err_piece = tracked.error_bound[:-1]  # (P, N)
+    err_chord = np.repeat(err_piece, PIECE_SAMPLES, axis=0)
+    a = pos[:, :-1].reshape(-1, problem.n, 2)
+    b = pos[:, 1:].reshape(-1, problem.n, 2)
+    ref_sep, chord_track, worst, late = separations(
+        a, b, err_chord, 3.0 * r + 2.0 * float(err_chord.max(initial=0.0)), deadline
+    )
+    # The tracked bounds: the curve's exact per-piece minimum separation (pairs that stay
+    # beyond the reach count at the reach) and its sound per-piece clearance, minus the errors.
+    reach = 4.0 * r + 4.0 * float(err_piece.max(initial=0.0))
+    piece_err = err_piece.max(axis=1)
+    track_sep = clear_track = math.inf
+    try:
+        if problem.n > 1:
+            exact = piece_separations(trajectory, reach, deadline)
+            track_sep = float(np.min(np.where(np.isfinite(exact), exact, reach) - 2 * piece_err))
+        if problem.obstacles:
+            clear_track = float(np.min(piece_clearances(problem, trajectory, deadline) - piece_err))
+    except TimeLimitError:
+        late = True
+    del chord_track
+    tracked.timed_out = tracked.timed_out or late
+    where = f"near t = {trajectory.times[worst[0] // PIECE_SAMPLES]:.4g} s" if worst else ""
+    clear_ref, _ = clearances(a, b, err_chord, problem.obstacles)
+    report = _finish(
+        problem,
+        tracked,
+        violations=violations,
+        sep=(ref_sep, track_sep, worst, where),
+        clear=(clear_ref, clear_track),
+        plan_vmax=plan_vmax,
+        start_err=start_err,
+        goal_err=goal_err,
+        total_time=trajectory.makespan + settle,
+        settle=settle,
+        tol=0.05 * r if arrive_tol is None else float(arrive_tol),
+        dt=FALLBACK_STEP / math.sqrt(kp),
+        judge_reference=False,
+    )
+    logger.debug("simulate_trajectory: %d robots, ok=%s", problem.n, report.ok)
+    return report

@@ -1,0 +1,145 @@
+"""``planner.time_limit_s`` bounds the whole answer: goals, planners, IPOPT, the certificate and
+the integrator all watch one deadline (issue 11, item 4).
+
+The two end-to-end tests measure wall-clock time because that is the contract under test (an
+answer within the limit plus one second); nothing here asserts how fast a stage is.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import pytest
+
+from planner.certificate import certify
+from planner.errors import TimeLimitError
+from planner.problem import Plan, Problem, Status
+from planner.trajectory import PlanOptions, load_planners, plan_trajectory
+from tests import problems
+
+#: Wall-clock slack allowed past ``time_limit_s``: stages check the deadline between steps, and
+#: on a loaded 2-core machine a step can take a while (the service adds its own grace, 5 s).
+GRACE_S = 2.0
+
+
+def _warm() -> None:
+    """Import the planners and the simulator first, so the timed call measures the answer."""
+    import sim.integrator  # noqa: F401
+
+    load_planners()
+
+
+def _timed_plan(data: dict[str, Any]) -> tuple[Any, float]:
+    from api.contract.convert import parse_request
+    from api.pipeline.run import plan
+
+    request = parse_request(data)
+    _warm()
+    started = time.monotonic()
+    out = plan(request)
+    return out, time.monotonic() - started
+
+
+def _antipodal_points(n: int, radius: float) -> list[list[float]]:
+    ang = 2 * np.pi * np.arange(n) / n
+    return (radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)).tolist()
+
+
+def test_two_hundred_robots_polygon_to_line_answer_within_the_limit() -> None:
+    limit = 2.0
+    data = {
+        "start": {"polygon": {"n": 200, "radius": 10.0}},
+        "target": {"mobius": {"map": "circle_to_line", "variant": "exact"}},
+        "robot": {"radius": 0.1, "max_speed": 1.0, "max_accel": 2.0},
+        "planner": {"time_limit_s": limit},
+    }
+    out, elapsed = _timed_plan(data)
+    assert out.status in ("ok", "time_limit"), out.reason
+    assert elapsed <= limit + GRACE_S, f"answered after {elapsed:.2f} s"
+
+
+def test_nlp_answers_within_the_limit() -> None:
+    limit = 2.0
+    start = _antipodal_points(6, 1.0)
+    data = {
+        "start": {"points": start},
+        "target": {"points": [[-x, -y] for x, y in start]},
+        "robot": {"radius": 0.1, "max_speed": 1.0, "max_accel": 2.0},
+        "planner": {"method": "nlp", "assignment": "keep", "time_limit_s": limit},
+    }
+    out, elapsed = _timed_plan(data)
+    assert out.status in ("ok", "time_limit"), out.reason
+    assert elapsed <= limit + GRACE_S, f"answered after {elapsed:.2f} s"
+
+
+def test_nlp_with_little_time_is_time_limit_not_late() -> None:
+    # Thirty robots swapping: building the NLP alone takes a good part of a second.
+    problem = problems.antipodal(30)
+    options = PlanOptions(time_limit_s=0.3)
+    result = plan_trajectory(problem, "nlp", options)
+    assert result.status in (Status.OK, Status.TIME_LIMIT)
+    if result.status is Status.TIME_LIMIT:
+        assert result.plan is None and result.reason and "time limit" in result.reason
+
+
+def _straight_plan(problem: Problem) -> Plan:
+    from planner.trajectory._common import single_segment
+
+    return single_segment(problem)
+
+
+def test_certify_past_its_deadline_raises() -> None:
+    problem = problems.head_on_swap()
+    plan = _straight_plan(problem)
+    certify(problem, plan, deadline=time.monotonic() + 60.0)  # in time: an answer
+    with pytest.raises(TimeLimitError, match="certifying"):
+        certify(problem, plan, deadline=time.monotonic() - 1.0)
+
+
+def test_a_certificate_that_runs_out_of_time_is_a_time_limit_result(monkeypatch) -> None:
+    import planner.trajectory.base as base
+
+    def late(problem: Problem, plan: Plan, deadline: float | None = None) -> Any:
+        raise TimeLimitError("the time limit ran out while certifying the plan (separation)")
+
+    monkeypatch.setattr(base, "certify", late)
+    problem = problems.crossing_pair()
+    result = plan_trajectory(problem, "straight", PlanOptions(time_limit_s=5.0))
+    assert result.status is Status.TIME_LIMIT
+    assert result.plan is None  # a plan whose check did not finish is never returned as ok
+    assert result.reason and "certifying" in result.reason
+
+
+def test_the_integrator_past_its_deadline_is_not_ok() -> None:
+    from sim.integrator import simulate_plan
+
+    problem = Problem.build([[0.0, 0.0], [0.0, 1.0]], [[2.0, 0.0], [2.0, 1.0]], problems.ROBOT)
+    plan = _straight_plan(problem)
+    assert simulate_plan(problem, plan, deadline=time.monotonic() + 60.0).ok
+    report = simulate_plan(problem, plan, deadline=time.monotonic() - 1.0)
+    assert not report.ok and report.timed_out and not report.arrived
+    assert any("time limit ran out" in v for v in report.violations)
+    assert report.to_dict()["timed_out"] is True
+
+
+def test_an_integrator_out_of_time_answers_time_limit_not_not_validated(monkeypatch) -> None:
+    import api.pipeline.run as run
+    from api.contract.convert import parse_request
+
+    real = run.integrator_check
+
+    def expired(problem: Problem, plan: Plan, deadline: float | None) -> Any:
+        return real(problem, plan, time.monotonic() - 1.0)
+
+    monkeypatch.setattr(run, "integrator_check", expired)
+    data = {
+        "start": {"points": [[0, 0], [0, 1]]},
+        "target": {"points": [[2, 0], [2, 1]]},
+        "robot": {"radius": 0.1, "max_speed": 1.0, "max_accel": 2.0},
+        "planner": {"method": "straight", "time_limit_s": 5.0, "smoothness": "linear"},
+    }
+    out = run.plan(parse_request(data))
+    assert out.status == "time_limit", out.reason
+    assert out.validation is not None and out.validation["timed_out"] is True

@@ -1,0 +1,200 @@
+"""The exact per-segment integrator against the stepping reference, its cost, and smooth plans."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from planner.problem import Obstacle, Plan, Problem, RobotLimits
+from planner.smooth import certify_trajectory, smooth_plan
+from planner.trajectory import PlanOptions, plan_trajectory
+from planner.trajectory.profile import trapezoid_samples
+from sim.integrator import _simulate_stepping, simulate_trajectory
+from sim.integrator import simulate_plan_exact as simulate_plan
+from sim.integrator.tracking import particular, propagator
+
+ROBOT = RobotLimits(radius=0.1, max_speed=1.0, max_accel=2.0)
+
+
+def _trapezoid(starts: np.ndarray, goals: np.ndarray, count: int = 21) -> Plan:
+    length = float(np.linalg.norm(goals - starts, axis=1).max())
+    t, s = trapezoid_samples(length, ROBOT.max_speed, ROBOT.max_accel, count)
+    frac = np.clip(s / length, 0.0, 1.0)
+    return Plan(times=t, positions=starts[None] + frac[:, None, None] * (goals - starts)[None])
+
+
+def _polygon(n: int, radius: float) -> np.ndarray:
+    ang = 2 * np.pi * np.arange(n) / n
+    return radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+
+
+def _plans() -> list[tuple[str, Problem, Plan]]:
+    out = []
+    s = np.array([[0.0, 0.0], [0.0, 1.0]])
+    out.append(("parallel", Problem.build(s, s + [3.0, 0.0], ROBOT), _trapezoid(s, s + [3.0, 0.0])))
+    s = _polygon(8, 1.0)
+    problem = Problem.build(s, -s, ROBOT)
+    result = plan_trajectory(problem, "auto", PlanOptions(time_limit_s=20.0))
+    assert result.plan is not None
+    out.append(("antipodal8", problem, result.plan))
+    s = _polygon(6, 1.0)
+    g = s * 1.6 + [0.5, 0.2]
+    out.append(("spread", Problem.build(s, g, ROBOT), _trapezoid(s, g, 9)))
+    return out
+
+
+@pytest.mark.parametrize("name", ["parallel", "antipodal8", "spread"])
+def test_exact_and_stepping_agree_on_tracking_error_and_separation(name: str) -> None:
+    _, problem, plan = next(p for p in _plans() if p[0] == name)
+    old = _simulate_stepping(problem, plan, dt=1e-3)  # fine steps: Euler's own error is small
+    new = simulate_plan(problem, plan)
+    assert new.ok == old.ok
+    assert new.tracking_error == pytest.approx(old.tracking_error, rel=0.15, abs=1e-4)
+    assert new.reference_min_separation == pytest.approx(old.reference_min_separation, abs=1e-9)
+    # The tracked separation is a sound lower bound: at most the stepped one, within the errors.
+    assert new.min_separation <= old.min_separation + 1e-6
+    # (the per-segment error bound |p| + |free response| can be ~10x the sampled error where the
+    # two cancel; see the report)
+    assert new.min_separation >= old.min_separation - 0.15
+    assert new.final_goal_error == pytest.approx(old.final_goal_error, abs=1e-3)
+
+
+def test_cost_does_not_grow_with_the_duration() -> None:
+    s = _polygon(6, 1.0)
+    g = s * 1.6
+    problem = Problem.build(s, g, ROBOT)
+    plan = _trapezoid(s, g, 15)
+    counts = []
+    for factor in (100.0, 1e4):
+        slow = Plan(times=plan.times * factor, positions=plan.positions)
+        report = simulate_plan(problem, slow)
+        assert report.ok, report.violations
+        counts.append(report.steps)
+    # One exact interval per half segment plus the settle window: the same for any duration.
+    assert counts[0] == counts[1] == 2 * (len(plan.times) - 1) + 1
+
+
+def test_a_very_long_plan_is_validated() -> None:
+    # 1e300 s to move 1 m: within every limit; the stepping integrator had to give up.
+    s = np.array([[0.0, 0.0], [1.0, 0.0]])
+    problem = Problem.build(s, s + [0.0, 1.0], ROBOT)
+    report = simulate_plan(problem, Plan(np.array([0.0, 1e300]), np.stack([s, s + [0.0, 1.0]])))
+    assert report.ok, report.violations
+    assert report.steps <= 10
+
+
+def test_the_free_response_and_the_particular_solution_are_exact() -> None:
+    kp, kd = 25.0, 10.0
+    # exp(A t) against a fine matrix-exponential series.
+    from scipy.linalg import expm
+
+    a = np.array([[0.0, 1.0], [-kp, -kd]])
+    for t in (0.0, 0.05, 0.7, 3.0):
+        np.testing.assert_allclose(propagator(np.array([t]), kp, kd)[0], expm(a * t), atol=1e-12)
+    for gains in ((25.0, 12.0), (25.0, 6.0)):  # over- and underdamped
+        a = np.array([[0.0, 1.0], [-gains[0], -gains[1]]])
+        np.testing.assert_allclose(
+            propagator(np.array([0.3]), *gains)[0], expm(a * 0.3), atol=1e-12
+        )
+    f = np.array([1.0, -2.0, 0.5])
+    p = particular(f, kp, kd)
+    lhs = np.zeros(3)
+    lhs += kp * p
+    lhs[:2] += kd * p[1:] * np.arange(1, 3)
+    lhs[:1] += p[2:] * 2.0
+    np.testing.assert_allclose(lhs, f)
+
+
+def test_a_concave_obstacle_is_judged_by_the_polygon_not_its_hull() -> None:
+    # A U-shaped wall; the robots pass through its notch, inside the hull but clear of the wall.
+    u_shape = Obstacle.from_points(
+        [
+            [-1.0, -1.0],
+            [1.0, -1.0],
+            [1.0, 1.0],
+            [0.5, 1.0],
+            [0.5, -0.5],
+            [-0.5, -0.5],
+            [-0.5, 1.0],
+            [-1.0, 1.0],
+        ]
+    )
+    s = np.array([[0.0, 1.5], [3.0, 1.5]])
+    g = np.array([[0.0, 0.2], [3.0, 0.2]])
+    problem = Problem.build(s, g, ROBOT, (u_shape,))
+    plan = _trapezoid(s, g)
+    report = simulate_plan(problem, plan)
+    assert report.ok, report.violations
+    assert report.reference_min_clearance == pytest.approx(0.5, abs=1e-9)
+    old = _simulate_stepping(problem, plan)
+    assert old.ok and old.reference_min_clearance == pytest.approx(0.5, abs=1e-9)
+
+
+@pytest.mark.parametrize("method", ["stop", "blend"])
+def test_a_certified_smooth_plan_is_tracked_exactly(method: str) -> None:
+    s = _polygon(8, 1.0)
+    problem = Problem.build(s, -s, ROBOT)
+    result = plan_trajectory(problem, "auto", PlanOptions(time_limit_s=20.0))
+    assert result.plan is not None
+    trajectory = smooth_plan(problem, result.plan, method)
+    if not certify_trajectory(problem, trajectory).ok:
+        pytest.skip("this construction does not certify here")
+    report = simulate_trajectory(problem, trajectory, deadline=time.monotonic() + 60.0)
+    assert report.ok, report.violations
+    assert report.tracking_error < 1e-3 * ROBOT.radius
+    assert report.min_separation >= 2 * ROBOT.radius * (1 - 1e-3)
+    assert report.max_accel <= ROBOT.max_accel * (1 + 1e-6)
+    assert report.plan_max_speed <= ROBOT.max_speed * (1 + 1e-6)
+    assert report.saturated_fraction == 0.0
+
+
+def test_a_smooth_plan_over_the_limits_or_past_its_deadline_is_not_ok() -> None:
+    s = np.array([[0.0, 0.0], [0.0, 1.0]])
+    problem = Problem.build(s, s + [3.0, 0.0], ROBOT)
+    trajectory = smooth_plan(problem, _trapezoid(s, s + [3.0, 0.0]), "stop")
+    assert simulate_trajectory(problem, trajectory).ok
+    fast = type(trajectory)(
+        trajectory.durations / 3.0,
+        trajectory.coefficients * (3.0 ** np.arange(trajectory.degree + 1)),
+        trajectory.start_time,
+    )
+    report = simulate_trajectory(problem, fast)
+    assert not report.ok
+    assert any("exceeds max_speed" in v for v in report.violations)
+    assert any("exceeds max_accel" in v for v in report.violations)
+    late = simulate_trajectory(problem, trajectory, deadline=time.monotonic() - 1.0)
+    assert late.timed_out and not late.ok
+
+
+def _mobius_1000() -> tuple[Problem, Plan]:
+    from planner.formation import Formation
+    from planner.transformation import MobiusTarget, TransformationRequest, plan_transformation
+
+    n = 1000
+    radius = 2.5 * ROBOT.radius / (2 * np.sin(np.pi / n))
+    start = Formation(n, radius)
+    req = TransformationRequest(
+        start.positions(), MobiusTarget(), ROBOT, start_formation=start, time_limit_s=600.0
+    )
+    result = plan_transformation(req)
+    assert result.result.plan is not None, result.result.reason
+    return result.problem, result.result.plan
+
+
+@pytest.mark.slow
+def test_the_n1000_mobius_plan_is_simulated_in_full() -> None:
+    problem, plan = _mobius_1000()
+    assert plan.times[-1] > 1e5  # far beyond what 20,000 stepping steps could cover
+    report = simulate_plan(problem, plan)
+    assert not report.timed_out
+    assert not any("too long" in v for v in report.violations)
+    assert report.arrived and report.reference_min_separation >= 2 * ROBOT.radius * (1 - 1e-6)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="smooth feedforward lags 0.4 m on 844 s segments", strict=False)
+def test_the_n1000_mobius_plan_validates() -> None:
+    problem, plan = _mobius_1000()
+    assert simulate_plan(problem, plan).ok
