@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -49,25 +50,85 @@ def box_pairs(lo: FloatArray, hi: FloatArray) -> IndexArray:
     return np.stack([i[keep], j[keep]], axis=1)
 
 
+#: A callback giving sound bounds (M,) on ``|e_i - e_j|`` on segment ``k`` for pairs ``i``,
+#: ``j`` (M,): sharper than ``err[k, i] + err[k, j]`` where the errors are correlated.
+PairBound = Callable[[int, IndexArray, IndexArray], FloatArray]
+#: Pair-segment rows measured at once when every pair is checked.
+PAIR_CHUNK = 200_000
+
+
+def _refined(
+    k: int,
+    i: IndexArray,
+    j: IndexArray,
+    d: FloatArray,
+    err: FloatArray,
+    pair_bound: PairBound | None,
+    refine_below: float,
+) -> FloatArray:
+    """Tracked lower bounds (M,) of pairs ``i``, ``j`` on segment ``k`` at reference distance
+    ``d``: ``d - err_i - err_j``, sharpened by ``pair_bound`` where that is below
+    ``refine_below``."""
+    tracked = d - err[i] - err[j]
+    if pair_bound is not None:
+        low = np.flatnonzero(tracked < refine_below)
+        if low.size:
+            tracked[low] = np.maximum(tracked[low], d[low] - pair_bound(k, i[low], j[low]))
+    return tracked
+
+
 def _segment_minima(
-    a: FloatArray, b: FloatArray, err: FloatArray, reach: float
+    k: int,
+    a: FloatArray,
+    b: FloatArray,
+    err: FloatArray,
+    reach: float,
+    pair_bound: PairBound | None,
+    refine_below: float,
 ) -> tuple[float, float, tuple[int, int] | None]:
     """(reference min, tracked lower bound, worst reference pair) on one segment among pairs
     that can come within ``reach`` (inf when none)."""
-    n = a.shape[0]
-    if n <= ALL_PAIRS_MAX_N:
-        pairs = np.stack(np.triu_indices(n, 1), axis=1)
-    else:
-        grow = 0.5 * reach + err[:, None]
-        pairs = box_pairs(np.minimum(a, b) - grow, np.maximum(a, b) + grow)
+    grow = 0.5 * reach + err[:, None]
+    pairs = box_pairs(np.minimum(a, b) - grow, np.maximum(a, b) + grow)
     if len(pairs) == 0:
         return math.inf, math.inf, None
     i, j = pairs[:, 0], pairs[:, 1]
     d0 = a[i] - a[j]
     d = closest_approach(d0, (b[i] - b[j]) - d0)
-    tracked = d - err[i] - err[j]
+    tracked = _refined(k, i, j, d, err, pair_bound, refine_below)
     w = int(np.argmin(d))
     return float(d[w]), float(tracked.min()), (int(i[w]), int(j[w]))
+
+
+def _all_pairs(
+    a: FloatArray,
+    b: FloatArray,
+    err: FloatArray,
+    pair_bound: PairBound | None,
+    refine_below: float,
+) -> tuple[float, float, tuple[int, int, int] | None]:
+    """:func:`separations` of a small swarm: every pair on every segment, segments at once."""
+    n = a.shape[1]
+    i, j = np.triu_indices(n, 1)
+    ref_min, tracked_min, worst = math.inf, math.inf, None
+    step = max(1, PAIR_CHUNK // i.size)
+    for k0 in range(0, a.shape[0], step):
+        sa, sb = a[k0 : k0 + step], b[k0 : k0 + step]
+        d0 = sa[:, i] - sa[:, j]
+        dv = sb[:, i] - sb[:, j] - d0
+        d = closest_approach(d0.reshape(-1, 2), dv.reshape(-1, 2)).reshape(d0.shape[:2])
+        tracked = d - err[k0 : k0 + step, i] - err[k0 : k0 + step, j]
+        if pair_bound is not None:
+            for kk in np.unique(np.nonzero(tracked < refine_below)[0]):
+                tracked[kk] = _refined(
+                    k0 + int(kk), i, j, d[kk], err[k0 + kk], pair_bound, refine_below
+                )
+        flat = int(np.argmin(d))
+        kk, p = divmod(flat, i.size)
+        if d[kk, p] < ref_min:
+            ref_min, worst = float(d[kk, p]), (k0 + kk, int(i[p]), int(j[p]))
+        tracked_min = min(tracked_min, float(tracked.min()))
+    return ref_min, tracked_min, worst
 
 
 def separations(
@@ -76,11 +137,19 @@ def separations(
     err: FloatArray,
     reach: float,
     deadline: float | None = None,
+    *,
+    pair_bound: PairBound | None = None,
+    refine_below: float = -math.inf,
 ) -> tuple[float, float, tuple[int, int, int] | None, bool]:
     """Smallest reference distance and tracked lower bound over segments ``a``-``b`` (K, N, 2)
-    with error bounds ``err`` (K, N): (reference, tracked, (segment, i, j), timed_out)."""
+    with error bounds ``err`` (K, N): (reference, tracked, (segment, i, j), timed_out).
+
+    Where ``d - err_i - err_j`` is below ``refine_below`` the tracked bound is sharpened with
+    ``pair_bound`` (a bound on ``|e_i - e_j|``)."""
     if a.shape[1] < 2:
         return math.inf, math.inf, None, False
+    if a.shape[1] <= ALL_PAIRS_MAX_N:
+        return (*_all_pairs(a, b, err, pair_bound, refine_below), False)
     ref_min, tracked_min, worst = math.inf, math.inf, None
     span = float(np.ptp(np.concatenate([a, b]).reshape(-1, 2), axis=0).max())
     for k in range(a.shape[0]):
@@ -88,9 +157,9 @@ def separations(
             return ref_min, tracked_min, worst, True
         r = reach
         while True:
-            d, t, pair = _segment_minima(a[k], b[k], err[k], r)
+            d, t, pair = _segment_minima(k, a[k], b[k], err[k], r, pair_bound, refine_below)
             found = min(ref_min, d) <= r and min(tracked_min, t) <= r
-            if found or r > 2.0 * span + 1.0 or a.shape[1] <= ALL_PAIRS_MAX_N:
+            if found or r > 2.0 * span + 1.0:
                 break
             r *= 2.0
         if d < ref_min and pair is not None:

@@ -19,22 +19,25 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 
 import numpy as np
 
 from planner._types import FloatArray
 from planner.errors import TimeLimitError
 from planner.problem import Plan, Problem
-from planner.smooth.certify import piece_clearances, piece_separations
+from planner.smooth.certify import min_squared_distance, piece_clearances
 from planner.smooth.trajectory import Trajectory
-from sim.integrator.checks import clearances, separations
+from sim.integrator.checks import ALL_PAIRS_MAX_N, box_pairs, clearances, separations
 from sim.integrator.report import REF_TOL, TRACK_TOL, ValidationReport
 from sim.integrator.tracking import FALLBACK_STEP, PolyReference, Tracking, derivative, track
 
 logger = logging.getLogger(__name__)
 
-#: Chords per trajectory piece for its sampled speed, separation and clearance.
+#: Samples per trajectory piece for its speed and acceleration, chords for its clearance.
 PIECE_SAMPLES = 32
+#: Pair-piece rows given to the exact minimum at once.
+PAIR_ROWS = 100_000
 
 
 def _check_knobs(feedforward: str, accel_factor: float) -> None:
@@ -107,6 +110,46 @@ def trajectory_intervals(trajectory: Trajectory, settle: float) -> PolyReference
         np.arange(pieces + 1),
         pieces + 1,
     )
+
+
+def piece_minima(
+    trajectory: Trajectory, err: FloatArray, reach: float
+) -> tuple[float, float, tuple[int, int, int] | None]:
+    """The curve's exact smallest pair distance and a sound lower bound on the tracked one,
+    over pairs whose control-point boxes come within ``reach`` on a piece (a pair beyond it
+    counts at ``reach``): (reference, tracked, (piece, i, j)). ``err`` (P, N) bounds each
+    robot's tracking error on each piece.
+
+    Every candidate pair of every piece goes through one call of the core's exact
+    :func:`planner.smooth.certify.min_squared_distance`."""
+    n = trajectory.n
+    if n < 2:
+        return math.inf, math.inf, None
+    cp = trajectory.control_points()  # (P, N, d+1, 2)
+    lo, hi = cp.min(axis=2), cp.max(axis=2)
+    if n <= ALL_PAIRS_MAX_N:
+        i, j = np.triu_indices(n, 1)
+        piece = np.repeat(np.arange(trajectory.pieces), i.size)
+        i, j = np.tile(i, trajectory.pieces), np.tile(j, trajectory.pieces)
+    else:
+        found = [
+            box_pairs(lo[p] - 0.5 * reach, hi[p] + 0.5 * reach) for p in range(trajectory.pieces)
+        ]
+        piece = np.repeat(np.arange(trajectory.pieces), [len(f) for f in found])
+        both = np.concatenate(found) if found else np.zeros((0, 2), dtype=np.intp)
+        i, j = both[:, 0], both[:, 1]
+    if i.size == 0:
+        return reach, reach, None
+    powers = np.arange(trajectory.degree + 1)
+    c = trajectory.coefficients * (trajectory.durations[:, None, None, None] ** powers)
+    d = np.empty(i.size)
+    for s in range(0, i.size, PAIR_ROWS):
+        rows = slice(s, s + PAIR_ROWS)
+        d2, _ = min_squared_distance(c[piece[rows], i[rows]] - c[piece[rows], j[rows]])
+        d[rows] = np.sqrt(d2)
+    tracked = np.minimum(d, reach) - err[piece, i] - err[piece, j]
+    w = int(np.argmin(d))
+    return float(d[w]), float(tracked.min()), (int(piece[w]), int(i[w]), int(j[w]))
 
 
 def _finish(
@@ -340,29 +383,23 @@ def simulate_trajectory(
     ref = trajectory_intervals(trajectory, settle)
     tracked = track(ref, first, np.zeros_like(first), kp=kp, kd=kd, a_lim=a_lim, deadline=deadline)
     err_piece = tracked.error_bound[:-1]  # (P, N)
-    err_chord = np.repeat(err_piece, PIECE_SAMPLES, axis=0)
-    a = pos[:, :-1].reshape(-1, problem.n, 2)
-    b = pos[:, 1:].reshape(-1, problem.n, 2)
-    ref_sep, chord_track, worst, late = separations(
-        a, b, err_chord, 3.0 * r + 2.0 * float(err_chord.max(initial=0.0)), deadline
-    )
-    # The tracked bounds: the curve's exact per-piece minimum separation (pairs that stay
-    # beyond the reach count at the reach) and its sound per-piece clearance, minus the errors.
     reach = 4.0 * r + 4.0 * float(err_piece.max(initial=0.0))
-    piece_err = err_piece.max(axis=1)
-    track_sep = clear_track = math.inf
-    try:
-        if problem.n > 1:
-            exact = piece_separations(trajectory, reach, deadline)
-            track_sep = float(np.min(np.where(np.isfinite(exact), exact, reach) - 2 * piece_err))
-        if problem.obstacles:
-            clear_track = float(np.min(piece_clearances(problem, trajectory, deadline) - piece_err))
-    except TimeLimitError:
-        late = True
-    del chord_track
+    ref_sep, track_sep, worst = piece_minima(trajectory, err_piece, reach)
+    late = deadline is not None and time.monotonic() > deadline
+    clear_ref = clear_track = math.inf
+    if problem.obstacles:
+        err_chord = np.repeat(err_piece, PIECE_SAMPLES, axis=0)
+        a = pos[:, :-1].reshape(-1, problem.n, 2)
+        b = pos[:, 1:].reshape(-1, problem.n, 2)
+        clear_ref, _ = clearances(a, b, err_chord, problem.obstacles)
+        try:
+            clear_track = float(
+                np.min(piece_clearances(problem, trajectory, deadline) - err_piece.max(axis=1))
+            )
+        except TimeLimitError:
+            late = True
     tracked.timed_out = tracked.timed_out or late
-    where = f"near t = {trajectory.times[worst[0] // PIECE_SAMPLES]:.4g} s" if worst else ""
-    clear_ref, _ = clearances(a, b, err_chord, problem.obstacles)
+    where = f"near t = {trajectory.times[worst[0]]:.4g} s" if worst else ""
     report = _finish(
         problem,
         tracked,

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from math import comb
 
 import numpy as np
+from numpy.typing import NDArray
 
 from planner._types import FloatArray, IndexArray
 from planner.smooth.bezier import monomial_to_bernstein
@@ -59,6 +60,8 @@ WINDOW = 2.0
 FALLBACK_STEP = 0.1
 MIN_WINDOW_STEPS = 20
 MAX_FALLBACK_ROBOT_STEPS = 5_000_000
+#: Template rows (interval-robot pairs times template times) evaluated at once.
+ROW_CHUNK = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -96,6 +99,12 @@ class Tracking:
     simulated: float = 0.0
     timed_out: bool = False
     exhausted: bool = False
+    #: The free response ``(h, h')`` (J, 2, N, 2) at the start of every interval where
+    #: ``exact`` (J, N) says the robot was solved exactly from that start (see
+    #: :func:`pair_error_bound`), and the intervals' polynomials.
+    free: FloatArray = field(default_factory=lambda: np.zeros((0, 2, 0, 2)))
+    exact: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    pieces: _Pieces | None = None
 
 
 def derivative(c: FloatArray) -> FloatArray:
@@ -294,19 +303,19 @@ def _step(
     kp, kd, a_lim = gains.kp, gains.kd, gains.a_lim
     count = max(MIN_WINDOW_STEPS, math.ceil(length * gains.omega / FALLBACK_STEP))
     h = length / count
-    r, vff, aff = piece.r[idx], piece.vff[idx], piece.aff[idx]
+    taus = tau0 + h * np.arange(count + 1)
+    # The reference at every step time at once; the loop is only the saturated law.
+    ref = horner(piece.r[idx], taus)
+    ref_v = horner(piece.rd[idx], taus)
+    vff = horner(piece.vff[idx], taus)
+    aff = horner(piece.aff[idx], taus)
     err = np.zeros(len(idx))
+    err_rate = np.zeros(len(idx))
     sat = 0
     x, v = x.copy(), v.copy()
     for s in range(count):
-        tau = np.array([tau0 + s * h])
-        ref = horner(r, tau)[0]
-        a = (
-            horner(aff, tau)[0]
-            + position_correction(ref - x, kp, kd, a_lim)
-            + kd * (horner(vff, tau)[0] - v)
-        )
-        norm = np.linalg.norm(a, axis=1)
+        a = aff[s] + position_correction(ref[s] - x, kp, kd, a_lim) + kd * (vff[s] - v)
+        norm = np.sqrt((a * a).sum(axis=1))
         over = norm > a_lim
         if over.any():
             sat += int(over.sum())
@@ -315,16 +324,234 @@ def _step(
         out.max_accel = max(out.max_accel, float(norm.max()))
         v = v + h * a
         x = x + h * v
-        tau_next = np.array([tau0 + (s + 1) * h])
-        err = np.maximum(err, np.linalg.norm(x - horner(r, tau_next)[0], axis=1))
-        out.max_speed = max(out.max_speed, float(np.linalg.norm(v, axis=1).max()))
-    # Between steps the error moves by at most h |e'|; the step is a tenth of the loop's time.
-    out.error_bound[seg, idx] = np.maximum(out.error_bound[seg, idx], err)
+        err = np.maximum(err, np.sqrt(((x - ref[s + 1]) ** 2).sum(axis=1)))
+        err_rate = np.maximum(err_rate, np.sqrt(((v - ref_v[s + 1]) ** 2).sum(axis=1)))
+        out.max_speed = max(out.max_speed, float(np.sqrt((v * v).sum(axis=1)).max()))
+    # Between steps the error moves by at most about h |e'|: the bound, not the report.
+    out.error_bound[seg, idx] = np.maximum(out.error_bound[seg, idx], err + h * err_rate)
     out.tracking_error = max(out.tracking_error, float(err.max()))
     out.saturated_time += sat * h
     out.fallback_steps += count
     out.fallback_robot_steps += count * len(idx)
     return x, v
+
+
+@dataclass(frozen=True)
+class _Pieces:
+    """Every interval's polynomials and propagator for all robots, computed at once."""
+
+    lengths: FloatArray  # (J,)
+    segment: IndexArray  # (J,)
+    r: FloatArray  # (J, N, 2, m+1)
+    rd: FloatArray
+    p: FloatArray
+    pd: FloatArray
+    q: FloatArray
+    start: FloatArray  # (J, 2, N, 2): r + p and r' + p' at each interval's start
+    gap: FloatArray  # (J, 2, N, 2): end value of interval j minus start value of j + 1
+    end: FloatArray  # (J, 2, N, 2): r + p and r' + p' at each interval's end
+    prop: FloatArray  # (J, 2, 2): exp(A L_j)
+    sup: FloatArray  # (J, 2, 2): sup |exp(A tau)| over [0, L_j]
+    sup_u: FloatArray  # (J, 2): sup of the command's free-response rows over [0, L_j]
+    p_bound: FloatArray  # (J, N): sup |p| over the interval
+    q_bound: FloatArray  # (J, N): sup |r'' + p''| over the interval
+    v_bound: FloatArray  # (J, N): sup |r' + p'| over the interval
+
+
+def _at(c: FloatArray, tau: FloatArray) -> FloatArray:
+    """Values (J, ...) of coefficients (J, ..., m+1) at one time per interval ``tau`` (J,)."""
+    t = tau.reshape(tau.shape + (1,) * (c.ndim - 2))
+    out = np.zeros(c.shape[:-1])
+    for k in range(c.shape[-1] - 1, -1, -1):
+        out = out * t + c[..., k]
+    return out
+
+
+def _norm_bounds(c: FloatArray, lengths: FloatArray) -> FloatArray:
+    """:func:`norm_bound` of coefficients (J, N, 2, m+1) with one length per interval (J,)."""
+    m = c.shape[-1] - 1
+    a = c * (lengths[:, None, None, None] ** np.arange(m + 1))
+    b = np.einsum("jk,...k->...j", monomial_to_bernstein(m), a)
+    return np.sqrt((b**2).sum(axis=-2)).max(axis=-1)
+
+
+def _pieces(ref: PolyReference, gains: _Gains) -> _Pieces:
+    kp, kd = gains.kp, gains.kd
+    lengths = np.asarray(ref.durations, dtype=float)
+    r = ref.position
+    rd = derivative(r)
+    rdd = derivative(rd)
+    p = particular(ref.accel - rdd + kd * (ref.velocity - rd), kp, kd)
+    pd = derivative(p)
+    q = rdd + derivative(pd)
+    zero = np.zeros_like(lengths)
+    start = np.stack([_at(r, zero) + _at(p, zero), _at(rd, zero) + _at(pd, zero)], axis=1)
+    end = np.stack([_at(r, lengths) + _at(p, lengths), _at(rd, lengths) + _at(pd, lengths)], 1)
+    gap = np.zeros_like(end)
+    gap[:-1] = end[:-1] - start[1:]
+    # Sups of the propagator's entries over each interval, on its template.
+    big_e = propagator(_templates(lengths, kp), kp, kd)  # (J, S, 2, 2)
+    sup = SUP_MARGIN * np.abs(big_e).max(axis=1)
+    cmd = kp * big_e[:, :, 0, :] + kd * big_e[:, :, 1, :]
+    sup_u = SUP_MARGIN * np.abs(cmd).max(axis=1)
+    return _Pieces(
+        lengths,
+        np.asarray(ref.segment),
+        r,
+        rd,
+        p,
+        pd,
+        q,
+        start,
+        gap,
+        end,
+        propagator(lengths, kp, kd),
+        sup,
+        sup_u,
+        _norm_bounds(p, lengths),
+        _norm_bounds(q, lengths),
+        _norm_bounds(rd + pd, lengths),
+    )
+
+
+def _templates(lengths: FloatArray, kp: float) -> FloatArray:
+    """:func:`template` of each length (R,) as rows (R, S), unsorted, repeats allowed."""
+    fine = np.minimum(GEOMETRIC[None] / math.sqrt(kp), lengths[:, None])
+    return np.concatenate([fine, UNIFORM[None] * lengths[:, None]], axis=1)
+
+
+def _horner_rows(c: FloatArray, tau: FloatArray) -> FloatArray:
+    """Values (R, S, 2) of coefficients (R, 2, m+1) at each row's times ``tau`` (R, S)."""
+    out = np.zeros(tau.shape + (2,))
+    t = tau[..., None]
+    for k in range(c.shape[-1] - 1, -1, -1):
+        out = out * t + c[:, None, :, k]
+    return out
+
+
+def _sampled(
+    pieces: _Pieces,
+    js: IndexArray,
+    robots: IndexArray,
+    h0: FloatArray,
+    h1: FloatArray,
+    kp: float,
+    kd: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Exact |e|, speed and |u| maxima (R,) on the template of rows (interval ``js``, robot
+    ``robots``) whose free response starts at ``h0``, ``h1`` (R, 2)."""
+    out_e, out_v, out_u = (np.zeros(js.size) for _ in range(3))
+    step = max(1, ROW_CHUNK // (GEOMETRIC.size + UNIFORM.size))
+    for c0 in range(0, js.size, step):
+        sel = slice(c0, c0 + step)
+        j, i = js[sel], robots[sel]
+        sig = _templates(pieces.lengths[j], kp)
+        big_e = propagator(sig, kp, kd)  # (R, S, 2, 2)
+        a, b = h0[sel][:, None], h1[sel][:, None]
+        he = big_e[..., 0, 0, None] * a + big_e[..., 0, 1, None] * b
+        hd = big_e[..., 1, 0, None] * a + big_e[..., 1, 1, None] * b
+        e = _horner_rows(pieces.p[j, i], sig) + he
+        speed = _horner_rows(pieces.rd[j, i] + pieces.pd[j, i], sig) + hd
+        u = _horner_rows(pieces.q[j, i], sig) - kp * he - kd * hd
+        out_e[sel] = np.linalg.norm(e, axis=2).max(axis=1)
+        out_v[sel] = np.linalg.norm(speed, axis=2).max(axis=1)
+        out_u[sel] = np.linalg.norm(u, axis=2).max(axis=1)
+    return out_e, out_v, out_u
+
+
+def _pass(
+    pieces: _Pieces,
+    j0: int,
+    idx: IndexArray,
+    x: FloatArray,
+    v: FloatArray,
+    gains: _Gains,
+    out: Tracking,
+    deadline: float | None,
+) -> tuple[IndexArray, FloatArray, FloatArray]:
+    """Robots ``idx`` exactly from the start of interval ``j0`` in state ``x``, ``v`` (n, 2),
+    as far as each robot's first flagged interval. Records what it accepts in ``out`` and
+    returns each robot's first flagged interval (J if none) and its state at that
+    interval's start (at the end of the plan if none)."""
+    count = pieces.lengths.size
+    js = np.arange(j0, count)
+    n = idx.size
+    free = np.empty((js.size, 2, n, 2))
+    h = np.stack([x, v]) - pieces.start[j0][:, idx]
+    prop = pieces.prop
+    gap = pieces.gap[j0:][:, :, idx]
+    # The affine recursion of the free response from interval to interval: its only loop.
+    for a in range(js.size):
+        free[a] = h
+        j = j0 + a
+        if deadline is not None and a % 64 == 63 and time.monotonic() > deadline:
+            out.timed_out = True
+            return np.full(n, count), x, v
+        h = np.einsum("ab,b...->a...", prop[j], h) + gap[a]
+    h0, h1 = free[:, 0], free[:, 1]  # (A, n, 2)
+    n0, n1 = np.linalg.norm(h0, axis=2), np.linalg.norm(h1, axis=2)
+    sup, sup_u = pieces.sup[js], pieces.sup_u[js]
+    e_bound = pieces.p_bound[js][:, idx] + sup[:, 0, 0, None] * n0 + sup[:, 0, 1, None] * n1
+    free_u = sup_u[:, 0, None] * n0 + sup_u[:, 1, None] * n1
+    u_bound = pieces.q_bound[js][:, idx] + free_u
+    limit = gains.a_lim * (1.0 + SAT_TOL)
+    # Exact samples only where a bound could decide something: the command near the limit, the
+    # error near the switch, or a bound above the values at the intervals' starts (the
+    # reported maxima lie on such rows; elsewhere the bound itself is below them).
+    at_start = (
+        np.stack([h0, h1], axis=1)
+        + pieces.start[js][:, :, idx]
+        - np.stack([pieces.r[js][:, idx][..., 0], np.zeros_like(h0)], axis=1)
+    )
+    e0 = np.linalg.norm(at_start[:, 0], axis=2)
+    v0 = np.linalg.norm(at_start[:, 1], axis=2)
+    v_bound = pieces.v_bound[js][:, idx] + sup[:, 1, 0, None] * n0 + sup[:, 1, 1, None] * n1
+    a_all, i_all = np.meshgrid(np.arange(js.size), np.arange(n), indexing="ij")
+    need = (u_bound > limit) | (e_bound > gains.switch)
+    need |= e_bound > max(out.tracking_error, float(e0.max()))
+    need |= v_bound > max(out.max_speed, float(v0.max()))
+    need |= u_bound > out.max_accel
+    rows = np.flatnonzero(need.ravel())
+    sampled_e = np.zeros((js.size, n))
+    sampled_u = np.zeros((js.size, n))
+    sampled_v = np.zeros((js.size, n))
+    if rows.size:
+        ra, ri = a_all.ravel()[rows], i_all.ravel()[rows]
+        se, sv, su = _sampled(pieces, js[ra], idx[ri], h0[ra, ri], h1[ra, ri], gains.kp, gains.kd)
+        sampled_e[ra, ri], sampled_v[ra, ri], sampled_u[ra, ri] = se, sv, su
+    flagged = (
+        (sampled_u > limit)
+        | ((u_bound > limit) & (free_u > SAT_TOL * gains.a_lim))
+        | (e_bound > gains.switch)
+    )
+    first = np.where(flagged.any(axis=0), np.argmax(flagged, axis=0), js.size)  # (n,)
+    valid = np.arange(js.size)[:, None] < first[None, :]
+    if valid.any():
+        va, vi = np.nonzero(valid)
+        seg = pieces.segment[js[va]]
+        bound = np.maximum(e_bound[va, vi], sampled_e[va, vi])
+        np.maximum.at(out.error_bound, (seg, idx[vi]), bound)
+        out.tracking_error = max(out.tracking_error, float(sampled_e[va, vi].max()))
+        out.max_speed = max(out.max_speed, float(sampled_v[va, vi].max()))
+        out.max_accel = max(out.max_accel, float(sampled_u[va, vi].max()))
+        out.free[js[va], :, idx[vi]] = free[va, :, vi]
+        out.exact[js[va], idx[vi]] = True
+    # State at each robot's first flagged interval, or after the last one.
+    stop = js[0] + first
+    x_out, v_out = np.empty_like(x), np.empty_like(v)
+    inside = first < js.size
+    if inside.any():
+        k = np.flatnonzero(inside)
+        s = pieces.start[stop[k], :, idx[k]] + free[first[k], :, k]
+        x_out[k], v_out[k] = s[:, 0], s[:, 1]
+    done = ~inside
+    if done.any():
+        k = np.flatnonzero(done)
+        s = pieces.end[count - 1][:, idx[k]] + np.einsum(
+            "ab,bn...->an...", prop[count - 1], free[-1][:, k]
+        )
+        x_out[k], v_out[k] = s[0], s[1]
+    return stop, x_out, v_out
 
 
 def track(
@@ -337,42 +564,84 @@ def track(
     a_lim: float,
     deadline: float | None = None,
 ) -> Tracking:
-    """Track ``ref`` from state ``x0``, ``v0`` (N, 2) at the start of its first interval."""
+    """Track ``ref`` from state ``x0``, ``v0`` (N, 2) at the start of its first interval.
+
+    Every interval's particular solution, propagator and bounds are computed for all robots at
+    once (:func:`_pieces`); a pass (:func:`_pass`) then runs the affine recursion of the free
+    response over the intervals for a group of robots and accepts each robot up to its first
+    flagged interval. Only the flagged robots on that interval are stepped (and continued
+    exactly inside it, as before), and they rejoin at the next interval as a new group."""
     gains = _Gains(kp, kd, a_lim)
     n = x0.shape[0]
+    count = int(ref.durations.shape[0])
     out = Tracking(error_bound=np.zeros((ref.segments, n)))
+    out.free = np.zeros((count, 2, n, 2))
+    out.exact = np.zeros((count, n), dtype=bool)
     x = np.array(x0, dtype=float)
     v = np.array(v0, dtype=float)
-    everyone = np.arange(n)
+    pieces = _pieces(ref, gains)
+    out.pieces = pieces
     window = WINDOW / gains.omega
-    for j in range(ref.durations.shape[0]):
+    queue: dict[int, IndexArray] = {0: np.arange(n)}
+    reached = 0
+    while queue:
+        j0 = min(queue)
+        idx = queue.pop(j0)
         if deadline is not None and time.monotonic() > deadline:
             out.timed_out = True
             break
-        length = float(ref.durations[j])
-        seg = int(ref.segment[j])
-        piece = _interval(ref, j, gains)
-        idx, tau0 = everyone, 0.0
-        xs, vs = x, v
-        while idx.size:
-            x_end, v_end, flagged = _exact(piece, idx, tau0, length - tau0, xs, vs, gains, out, seg)
-            keep = np.ones(idx.size, dtype=bool)
-            keep[flagged] = False
-            x[idx[keep]], v[idx[keep]] = x_end[keep], v_end[keep]
-            if not flagged.size:
+        stop, xs, vs = _pass(pieces, j0, idx, x[idx], v[idx], gains, out, deadline)
+        x[idx], v[idx] = xs, vs
+        if out.timed_out:
+            break
+        for j in np.unique(stop[stop < count]):
+            group = idx[stop == j]
+            _within(ref, int(j), group, x, v, gains, out, window)
+            if out.exhausted:
+                queue.clear()
                 break
-            if out.fallback_robot_steps > MAX_FALLBACK_ROBOT_STEPS:
-                out.exhausted = True
-                x[idx[flagged]], v[idx[flagged]] = x_end[flagged], v_end[flagged]
-                break
-            idx = idx[flagged]
-            span = min(window, length - tau0)
-            xs, vs = _step(piece, idx, tau0, span, xs[flagged], vs[flagged], gains, out, seg)
-            tau0 += span
-            if tau0 >= length * (1.0 - 1e-12):
-                x[idx], v[idx] = xs, vs
-                break
-        out.intervals += 1
-        out.simulated += length
+            if j + 1 < count:
+                queue[int(j) + 1] = (
+                    np.concatenate([queue[int(j) + 1], group]) if int(j) + 1 in queue else group
+                )
+        reached = max(reached, j0)
+    out.intervals = count if not out.timed_out else reached
+    out.simulated = float(pieces.lengths[: out.intervals].sum())
     out.x, out.v = x, v
     return out
+
+
+def _within(
+    ref: PolyReference,
+    j: int,
+    idx: IndexArray,
+    x: FloatArray,
+    v: FloatArray,
+    gains: _Gains,
+    out: Tracking,
+    window: float,
+) -> None:
+    """Interval ``j`` for robots ``idx`` that its exact pass flagged: stepped ``window`` s at a
+    time and continued exactly as soon as a window ends unflagged. Updates ``x``, ``v``."""
+    length = float(ref.durations[j])
+    seg = int(ref.segment[j])
+    piece = _interval(ref, j, gains)
+    tau0 = 0.0
+    xs, vs = x[idx], v[idx]
+    while True:
+        if out.fallback_robot_steps > MAX_FALLBACK_ROBOT_STEPS:
+            out.exhausted = True
+            break
+        span = min(window, length - tau0)
+        xs, vs = _step(piece, idx, tau0, span, xs, vs, gains, out, seg)
+        tau0 += span
+        if tau0 >= length * (1.0 - 1e-12):
+            break
+        x_end, v_end, flagged = _exact(piece, idx, tau0, length - tau0, xs, vs, gains, out, seg)
+        keep = np.ones(idx.size, dtype=bool)
+        keep[flagged] = False
+        x[idx[keep]], v[idx[keep]] = x_end[keep], v_end[keep]
+        if not flagged.size:
+            return
+        idx, xs, vs = idx[flagged], xs[flagged], vs[flagged]
+    x[idx], v[idx] = xs, vs
