@@ -61,7 +61,8 @@ def _descendants(pid: int) -> list[int]:
                 parents[int(entry.name)] = int(fields[1])
     found, frontier = [], [pid]
     while frontier:
-        kids = [p for p, pp in parents.items() if pp == frontier.pop()]
+        parent = frontier.pop()
+        kids = [p for p, pp in parents.items() if pp == parent]
         found += kids
         frontier += kids
     return found

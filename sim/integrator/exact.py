@@ -147,9 +147,13 @@ def piece_minima(
         rows = slice(s, s + PAIR_ROWS)
         d2, _ = min_squared_distance(c[piece[rows], i[rows]] - c[piece[rows], j[rows]])
         d[rows] = np.sqrt(d2)
-    tracked = np.minimum(d, reach) - err[piece, i] - err[piece, j]
+    tracked = d - err[piece, i] - err[piece, j]
     w = int(np.argmin(d))
-    return float(d[w]), float(tracked.min()), (int(piece[w]), int(i[w]), int(j[w]))
+    ref_min, track_min = float(d[w]), float(tracked.min())
+    if n > ALL_PAIRS_MAX_N:
+        # Pairs whose boxes stay beyond ``reach`` were not measured: they count at ``reach``.
+        ref_min, track_min = min(ref_min, reach), min(track_min, reach)
+    return ref_min, track_min, (int(piece[w]), int(i[w]), int(j[w]))
 
 
 def _finish(
