@@ -100,6 +100,8 @@ class Goals:
     pattern_path: MacroscopicPath | None = None
     #: Method 2's map, frame and magnification: what undoes the goals exactly (``invert``).
     mobius: MobiusResult | None = None
+    #: What the user should know about these goals although they are valid (in words).
+    warnings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -108,6 +110,34 @@ class _TargetPoints:
     details: dict[str, Any] = field(default_factory=dict)
     path: MacroscopicPath | None = None
     mobius: MobiusResult | None = None
+    warnings: tuple[str, ...] = ()
+
+
+#: A line of goals longer than this many times the evenly spaced line with its smallest gap is
+#: worth a warning (the exact circle-to-line map spreads the line as n squared).
+SPREAD_WARNING_RATIO = 4.0
+
+
+def _spread_warnings(goals: FloatArray) -> tuple[str, ...]:
+    """A warning when collinear ``goals`` (N, 2) span much more than the same number of robots
+    evenly spaced at their smallest gap would."""
+    n = goals.shape[0]
+    if n < 3:
+        return ()
+    centre = goals.mean(axis=0)
+    _, _, vt = np.linalg.svd(goals - centre)
+    along = (goals - centre) @ vt[0]
+    order = np.sort(along)
+    gaps = np.diff(order)
+    span = float(order[-1] - order[0])
+    even = float(gaps.min()) * (n - 1)
+    if even <= 0 or span <= SPREAD_WARNING_RATIO * even:
+        return ()
+    return (
+        f"the Möbius line is {span:.4g} m long, {span / even:.3g} times an evenly spaced line "
+        f"of {n} robots with the same smallest gap ({even:.4g} m), so the plan takes long; "
+        "a macroscopic target, explicit points or a smaller magnification give a shorter line",
+    )
 
 
 def _target_points(req: TransformationRequest, deadline: float | None) -> _TargetPoints:
@@ -162,7 +192,7 @@ def _target_points(req: TransformationRequest, deadline: float | None) -> _Targe
             "pole_rotation_deg": math.degrees(m.pre_rotation),
             "local_scale": m.frame.scale,
         }
-        return _TargetPoints(m.goals, details, mobius=m)
+        return _TargetPoints(m.goals, details, mobius=m, warnings=_spread_warnings(m.goals))
     raise InvalidInputError("target", f"unknown target kind {type(t).__name__}")
 
 
@@ -184,7 +214,9 @@ def resolve_goals(req: TransformationRequest, deadline: float | None = None) -> 
     if path is not None and method != "keep":
         path = None  # the pattern's own path takes robot i to its own slot only
     case = classify(req.start, goals, req.case_tol)
-    return Goals(goals, assignment, case, method, target.details, path, target.mobius)
+    return Goals(
+        goals, assignment, case, method, target.details, path, target.mobius, target.warnings
+    )
 
 
 @dataclass(frozen=True)

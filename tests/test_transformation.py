@@ -193,3 +193,20 @@ def test_goal_making_honours_the_time_limit_with_a_status():
     req["planner"] = {"time_limit_s": 0.001}
     out = plan(parse_request(req))
     assert out.status == "time_limit" and out.reason is not None and "s_x" in out.reason
+
+
+def test_a_long_mobius_line_is_warned_about_in_words_with_both_lengths() -> None:
+    from api.pipeline.run import goals
+
+    def warnings(n: int) -> list[str]:
+        target = {"mobius": {"map": "circle_to_line"}}
+        return goals(parse_request(rq.request(rq.polygon(n, 1.0), target))).warnings
+
+    assert warnings(6) == []  # the hexagon's line is nearly even
+    (message,) = warnings(17)
+    assert "Möbius line is 28.87 m long" in message
+    assert "evenly spaced line of 17 robots" in message and "(4 m)" in message
+    explicit = rq.request(
+        {"points": [[0, 0], [1, 0], [2, 0]]}, {"points": [[0, 5], [1, 5], [90, 5]]}
+    )
+    assert goals(parse_request(explicit)).warnings == []  # only method 2's line is judged

@@ -244,6 +244,7 @@ def _goals_fields(goals: Goals) -> dict[str, Any]:
         "assignment": [int(i) for i in goals.assignment],
         "assignment_method": goals.assignment_method,
         "details": json_safe(goals.details),
+        "warnings": list(goals.warnings),
     }
 
 

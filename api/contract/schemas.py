@@ -352,6 +352,9 @@ class PlanResponse(BaseModel):
     queue_wait_s: float | None = Field(
         default=None, description="how long the request waited for a planning process (s)"
     )
+    warnings: list[str] = Field(
+        default=[], description="what to know about a valid plan, in words (e.g. a long line)"
+    )
 
 
 # --- Service-only models (POST /formations, POST /validate, GET /healthz, GET /version, errors) ---
