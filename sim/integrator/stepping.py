@@ -228,7 +228,7 @@ def _simulate_stepping(
     """Track ``plan`` with one PD-controlled double integrator per robot and check the result.
 
     Args:
-        problem: starts/goals (N, 2) m, robot radius and limits, convex obstacles.
+        problem: starts/goals (N, 2) m, robot radius and limits, obstacles (simple polygons).
         plan: ``times`` (K+1,) s and ``positions`` (K+1, N, 2) m, linear in between.
         dt: integration step in s; default ``min segment duration / 20``, enlarged so that the
             run takes at most :data:`MAX_STEPS` steps and :data:`MAX_ROBOT_STEPS` robot-steps.
