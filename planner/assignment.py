@@ -1,6 +1,10 @@
-"""Which robot takes which goal (docs/model.md section 5): ``keep``, ``min_sum`` (Hungarian on
-squared distances; with synchronised straight lines this is CAPT) and ``bottleneck`` (minimise the
-longest distance, then the sum of squares among those)."""
+"""Which robot takes which goal (docs/model.md section 5): ``keep``, ``min_sum`` (the assignment
+problem on squared distances; with synchronised straight lines this is CAPT) and ``bottleneck``
+(minimise the longest distance, then the sum of squares among those).
+
+Both optimising assignments are exact and dense (N x N); ``min_sum`` works on normalised
+coordinates, which keeps the optimum and makes the solver much faster on far or rescaled goals.
+"""
 
 from __future__ import annotations
 
@@ -24,13 +28,33 @@ def assign_keep(starts: FloatArray, goals: FloatArray) -> NDArray[np.intp]:
     return np.arange(len(starts))
 
 
-def assign_min_sum(starts: FloatArray, goals: FloatArray) -> NDArray[np.intp]:
-    """Minimise the sum of squared distances; returns goal index per robot, shape (N,)."""
+def _min_sum_dense(starts: FloatArray, goals: FloatArray) -> NDArray[np.intp]:
+    """Dense Hungarian (LSAP) on the (N, N) squared distances; goal index per robot, (N,)."""
     cost = cdist(starts, goals, "sqeuclidean")
     rows, cols = linear_sum_assignment(cost)
     out = np.empty(len(starts), dtype=np.intp)
     out[rows] = cols
     return out
+
+
+def _normalise(points: FloatArray) -> NDArray[np.float64]:
+    """Centred at the centroid and scaled to unit RMS radius (a single point stays at 0)."""
+    p = np.asarray(points, dtype=np.float64)
+    p = p - p.mean(axis=0)
+    rms = float(np.sqrt(np.mean(np.sum(p * p, axis=1))))
+    return p / rms if rms > 0 else p
+
+
+def assign_min_sum(starts: FloatArray, goals: FloatArray) -> NDArray[np.intp]:
+    """Minimise the sum of squared distances; returns goal index per robot, shape (N,).
+
+    Exact: the dense Hungarian solver (LSAP), on normalised coordinates (each point set centred
+    and scaled to unit RMS radius). Over perfect matchings
+    ``sum |s_i - g_m(i)|^2 = const - 2 sum s_i . g_m(i)``, so translating or scaling either set
+    changes the cost by a constant and a positive factor only and the minimisers are the same;
+    the solver is several times faster when goals lie far from the starts or at another scale
+    (a circle to a distant line), because the costs then no longer share one dominant term."""
+    return _min_sum_dense(_normalise(starts), _normalise(goals))
 
 
 def _has_perfect_matching(mask: NDArray[np.bool_]) -> bool:

@@ -4,7 +4,9 @@ A plan is accepted only if, on every segment (linear motion), every pair keeps a
 robot keeps at least R from every obstacle (any simple polygon, measured exactly: never the
 convex pieces the planners use), speeds and accelerations (docs/model.md section 6, with rest
 before the first and after the last segment) stay within the limits, and the plan starts at the
-starts and ends at the goals. Pairs are pruned with a k-d tree per segment, so n = 1000 is cheap.
+starts and ends at the goals. On each segment only the pairs whose swept boxes overlap get the
+exact closest-approach test (:func:`~planner.geometry.swept_box_pairs`), so the pair search costs
+what the pairs that can meet cost, not what the longest move does.
 
 Given a deadline, :func:`certify` watches it between segments and obstacle chunks and raises
 :class:`~planner.errors.TimeLimitError` once it has passed: a check that did not finish never
@@ -17,11 +19,10 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from planner._types import FloatArray
 from planner.errors import TimeLimitError
-from planner.geometry import closest_approach, segment_polygon_distance
+from planner.geometry import closest_approach, segment_polygon_distance, swept_box_pairs
 from planner.problem import Plan, Problem
 from planner.validation import closest_pair
 
@@ -97,15 +98,8 @@ def pair_min_distances(
     for k in range(pos.shape[0] - 1):
         check_deadline(deadline, "separation")
         a, b = pos[k], pos[k + 1]
-        mid = 0.5 * (a + b)
-        half = 0.5 * np.linalg.norm(b - a, axis=1)
-        # Two robots can come within `reach` only if their midpoints are within reach + both halves.
-        radius = reach + 2.0 * float(half.max())
-        if n <= 60:
-            iu = np.triu_indices(n, 1)
-            pairs = np.stack(iu, axis=1)
-        else:
-            pairs = cKDTree(mid).query_pairs(radius, output_type="ndarray")
+        # Only robots whose swept boxes (grown by reach / 2) overlap can come within reach.
+        pairs = swept_box_pairs(a, b, reach)
         if len(pairs) == 0:
             continue
         i, j = pairs[:, 0], pairs[:, 1]

@@ -115,3 +115,42 @@ def segment_polygon_distance(a: FloatArray, b: FloatArray, vertices: FloatArray)
     hit = segments_intersect(A, B, v0[None], v1[None]).any(axis=1)
     inside = points_in_polygon(a, vertices) | points_in_polygon(b, vertices)
     return np.where(hit | inside, 0.0, d)
+
+
+def swept_box_pairs(a: FloatArray, b: FloatArray, reach: float) -> NDArray[np.intp]:
+    """Pairs (i, j), i < j, shape (M, 2), of points moving linearly from ``a`` to ``b`` ((N, 2)
+    each, m) that may come within ``reach`` (m): those whose swept boxes, the bounding boxes of
+    ``a_i``-``b_i`` grown by ``reach / 2``, overlap.
+
+    Exact as a filter: a point moving linearly stays in its segment's box, so two points closer
+    than ``reach`` at some instant have boxes, each grown by half of it, that overlap on both axes;
+    every such pair is returned. Found by sort and sweep on the axis where fewer boxes overlap,
+    then the other axis tested; the work follows the number of overlapping boxes, not N^2.
+    A non-finite ``reach`` returns every pair."""
+    n = a.shape[0]
+    if n < 2:
+        return np.empty((0, 2), dtype=np.intp)
+    if not np.isfinite(reach):
+        iu = np.triu_indices(n, 1)
+        return np.stack(iu, axis=1).astype(np.intp)
+    # A little more than reach / 2, so that rounding in the box corners never drops a pair.
+    grow = 0.5 * reach * (1.0 + 1e-9) + 1e-12 * (1.0 + float(np.abs(a).max(initial=0.0)))
+    lo = np.minimum(a, b) - grow
+    hi = np.maximum(a, b) + grow
+    sweeps = []
+    for axis in (0, 1):
+        order = np.argsort(lo[:, axis], kind="stable")
+        # Boxes after position p in this order that start before box p ends overlap it on axis.
+        end = np.searchsorted(lo[order, axis], hi[order, axis], side="right")
+        sweeps.append((order, np.maximum(end - np.arange(n) - 1, 0)))
+    order, count = min(sweeps, key=lambda sweep: int(sweep[1].sum()))
+    total = int(count.sum())
+    if total == 0:
+        return np.empty((0, 2), dtype=np.intp)
+    first = np.repeat(np.arange(n), count)
+    offset = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
+    i = order[first]
+    j = order[first + 1 + offset]
+    other = np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
+    i, j = i[other], j[other]
+    return np.stack([np.minimum(i, j), np.maximum(i, j)], axis=1).astype(np.intp)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.certificate import accelerations, certify
 from planner.problem import Plan, Problem
@@ -114,3 +116,62 @@ def test_chunked_obstacle_distances_equal_the_whole_computation(monkeypatch):
     monkeypatch.setattr(certificate, "CHUNK_PAIRS", 300)
     assert certificate.obstacle_clearance(plan, p) == full
     assert abs(full - 1.0) < 1e-3  # the robots pass 2 m from the centre of a unit circle
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(min_value=2, max_value=80),
+    st.integers(min_value=0, max_value=10_000),
+    st.sampled_from([0.05, 0.2, 1.0, 5.0]),
+)
+def test_swept_boxes_keep_every_pair_that_comes_within_reach(n, seed, step):
+    # Random one-segment motions, short and long: every pair the all-pairs closest approach puts
+    # within reach is among the swept-box candidates.
+    from planner.geometry import closest_approach, swept_box_pairs
+
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(0.0, 0.5 * np.sqrt(n), (n, 2))
+    b = a + rng.normal(0.0, step, (n, 2))
+    b[: n // 4] = a[: n // 4]  # some robots stand still
+    reach = 0.2
+    i, j = np.triu_indices(n, 1)
+    d = closest_approach(a[i] - a[j], (b[i] - a[i]) - (b[j] - a[j]))
+    near = {(int(p), int(q)) for p, q, x in zip(i, j, d, strict=True) if x < reach}
+    found = {(int(p), int(q)) for p, q in swept_box_pairs(a, b, reach)}
+    assert near <= found
+    assert all(p < q for p, q in found) and len(found) == len(swept_box_pairs(a, b, reach))
+
+
+def test_swept_boxes_touching_pair_and_infinite_reach():
+    from planner.geometry import swept_box_pairs
+
+    # Robot 0 sweeps right to x = 1; robot 1 stands at x = 1.2: exactly 0.2 apart at the end.
+    a = np.array([[0.0, 0.0], [1.2, 0.0], [9.0, 9.0]])
+    b = np.array([[1.0, 0.0], [1.2, 0.0], [9.0, 9.0]])
+    assert swept_box_pairs(a, b, 0.2).tolist() == [[0, 1]]
+    assert swept_box_pairs(a, b, 0.1).tolist() == []
+    assert len(swept_box_pairs(a, b, np.inf)) == 3
+
+
+def test_pair_search_equals_all_pairs_on_random_plans():
+    # Several segments, 150 robots (beyond any small-n shortcut): the smallest separation and
+    # the pair and segment where it happens equal the brute-force all-pairs answer.
+    from planner.certificate import pair_min_distances
+    from planner.geometry import closest_approach
+
+    rng = np.random.default_rng(7)
+    n, k = 150, 6
+    steps = rng.normal(0.0, 0.4, (k + 1, n, 2))
+    steps[0] = rng.uniform(0.0, 8.0, (n, 2))  # the starts
+    pos = np.cumsum(steps, axis=0)
+    plan = Plan(times=np.arange(k + 1, dtype=float), positions=pos)
+    i, j = np.triu_indices(n, 1)
+    brute = []
+    for s in range(k):
+        a, b = pos[s], pos[s + 1]
+        d = closest_approach(a[i] - a[j], (b[i] - a[i]) - (b[j] - a[j]))
+        m = int(np.argmin(d))
+        brute.append((float(d[m]), (s, int(i[m]), int(j[m]))))
+    best = min(brute)
+    got = pair_min_distances(plan, best[0] * 1.5)
+    assert got[0] == best[0] and got[1] == best[1]
