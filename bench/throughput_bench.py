@@ -1,0 +1,119 @@
+"""Throughput of a real `formation serve` on the small request (a polygon of 10 to a Möbius line):
+``--clients`` concurrent clients post it for ``--seconds``; plans per second and latency
+percentiles are printed, JSON written only with ``--out``.
+
+    python -m bench.throughput_bench [--clients 8] [--seconds 20] [--pool 2] [--smoothness smooth]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def small_request(smoothness: str) -> dict[str, Any]:
+    return {
+        "start": {"polygon": {"n": 10, "radius": 1.0}},
+        "target": {"mobius": {"map": "circle_to_line"}},
+        "robot": {"radius": 0.1, "max_speed": 1.0, "max_accel": 2.0},
+        "planner": {"smoothness": smoothness},
+    }
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+async def _load(url: str, body: dict[str, Any], clients: int, seconds: float) -> dict[str, Any]:
+    latencies: list[float] = []
+    statuses: dict[str, int] = {}
+    stop = time.monotonic() + seconds
+
+    async def client() -> None:
+        async with httpx.AsyncClient(base_url=url, timeout=60) as http:
+            while time.monotonic() < stop:
+                t0 = time.perf_counter()
+                answer = await http.post("/transform", json=body)
+                latencies.append(time.perf_counter() - t0)
+                key = str(answer.status_code)
+                if answer.status_code == 200:
+                    key = answer.json()["status"]
+                statuses[key] = statuses.get(key, 0) + 1
+
+    started = time.monotonic()
+    await asyncio.gather(*(client() for _ in range(clients)))
+    elapsed = time.monotonic() - started
+    ms = sorted(x * 1000 for x in latencies)
+
+    def pct(q: float) -> float:
+        return ms[min(len(ms) - 1, int(q * len(ms)))]
+
+    return {
+        "requests": len(ms),
+        "plans_per_s": len(ms) / elapsed,
+        "p50_ms": pct(0.5),
+        "p99_ms": pct(0.99),
+        "statuses": statuses,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.throughput_bench", description=__doc__)
+    parser.add_argument("--clients", type=int, default=8)
+    parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--pool", type=int, default=2)
+    parser.add_argument("--smoothness", choices=("smooth", "linear"), default="smooth")
+    parser.add_argument("--out", help="write the JSON here (nothing is written without it)")
+    args = parser.parse_args(argv)
+    port = _free_port()
+    env = {**os.environ, "FORMATION_POOL_SIZE": str(args.pool)}
+    server = subprocess.Popen(
+        [sys.executable, "-m", "api.cli", "-q", "serve", "--port", str(port)],
+        cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                if httpx.get(url + "/healthz", timeout=1).status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                raise RuntimeError("the server did not start")
+            time.sleep(0.2)
+        body = small_request(args.smoothness)
+        asyncio.run(_load(url, body, 2, 2.0))  # warm up
+        result = asyncio.run(_load(url, body, args.clients, args.seconds))
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+    result.update(clients=args.clients, pool=args.pool, smoothness=args.smoothness)
+    print(
+        f"{args.clients} clients, pool {args.pool}, {args.smoothness}: "
+        f"{result['plans_per_s']:.1f} plans/s, p50 {result['p50_ms']:.1f} ms, "
+        f"p99 {result['p99_ms']:.1f} ms ({result['requests']} requests: {result['statuses']})"
+    )
+    if args.out:
+        Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+        print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
