@@ -4,7 +4,7 @@ it is parsed (in batches) instead of holding the whole job in memory.
 The body is counted first (and refused past the per-job limit before anything is parsed); then
 :func:`job_items` yields one :class:`~api.jobs.lines.BatchItem` per request, raising
 InvalidInputError (naming the line and field) or MalformedBodyError at the first bad one. The
-rules are those of :func:`api.jobs.lines.parse_job_body`: any invalid request refuses the job.
+rules are those of :func:`api.jobs.lines.parse_requests`: any invalid request refuses the job.
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@ request an item carrying its parsed :class:`~api.contract.schemas.TransformReque
 
 A line that is not a valid request is not an error of the whole batch: its item carries the
 ``invalid`` outcome instead of a request (the CLI writes it as that line's result). The service is
-strict (:func:`parse_job_body`): any invalid request refuses the job, naming the line and field.
+strict (:func:`parse_requests`, fed by :mod:`api.jobs.intake`): any invalid request refuses the
+job, naming the line and field.
 """
 
 from __future__ import annotations
@@ -20,14 +21,13 @@ from typing import Any
 from api.contract import schemas as s
 from api.contract.convert import (
     MAX_JSON_DEPTH,
-    NOT_UTF8,
     TOO_DEEP,
     decode_json,
     json_depth,
     parse_request,
 )
 from api.outfile import is_stdio
-from api.pipeline.errors import LimitExceededError, MalformedBodyError
+from api.pipeline.errors import MalformedBodyError
 from api.pipeline.outcome import outcome_for
 from planner.errors import InvalidInputError
 
@@ -168,52 +168,12 @@ def parse_requests(
     return items
 
 
-def parse_job_body(
-    body: bytes, content_type: str, limit: int, check: Check | None = None
-) -> list[BatchItem]:
-    """The items of a ``POST /jobs`` body: ``{"requests": [...]}`` (JSON; ids default to the
-    1-based position) or JSON lines (``application/x-ndjson``; ids default to the line number).
-
-    Raises MalformedBodyError for a body that is not JSON, LimitExceededError past ``limit``
-    requests, InvalidInputError naming the field for anything else invalid.
-    """
-    try:
-        text = body.decode("utf-8")
-    except UnicodeDecodeError:
-        raise MalformedBodyError("body", NOT_UTF8) from None
-    if content_type.split(";")[0].strip().lower() in (NDJSON, "application/jsonl"):
-        values = [
-            (n, decode_json(line, "body", f"line {n} is "))
-            for n, line in enumerate(text.splitlines(), start=1)
-            if line.strip()
-        ]
-        if not values:
-            raise InvalidInputError("body", "no requests (every line is blank)")
-        _check_count(len(values), limit)
-        return parse_requests(values, lambda n: f"line {n}", check)
-    data = decode_json(text)
-    if not isinstance(data, dict) or set(data) != {"requests"}:
-        raise InvalidInputError("body", 'must be an object {"requests": [...]} and nothing else')
-    requests = data["requests"]
-    if not isinstance(requests, list) or not requests:
-        raise InvalidInputError("requests", "must be a non-empty list of requests")
-    _check_count(len(requests), limit)
-    values = list(enumerate(requests, start=1))
-    return parse_requests(values, lambda n: f"requests[{n - 1}]", check)
-
-
-def _check_count(count: int, limit: int) -> None:
-    if count > limit:
-        raise LimitExceededError("requests", f"{count} requests; the limit is {limit} per job")
-
-
 __all__ = [
     "NDJSON",
     "BatchItem",
     "check_unique_ids",
     "id_problem",
     "parse_item",
-    "parse_job_body",
     "parse_line",
     "parse_lines",
     "parse_requests",
