@@ -24,13 +24,17 @@ from planner._types import FloatArray
 from planner.errors import TimeLimitError
 from planner.geometry import closest_approach, segment_polygon_distance, swept_box_pairs
 from planner.problem import Plan, Problem
-from planner.validation import closest_pair
+from planner.validation import smallest_distance
 
 #: Relative slack on limits and distances, to absorb floating-point round-off only.
 REL_TOL = 1e-6
 POS_TOL = 1e-6
 #: Segment-edge pairs measured at once in the obstacle check (bounds temporary memory).
 CHUNK_PAIRS = 1_000_000
+#: Segment-pairs up to which the pair search is one dense vectorised pass (small swarms).
+DENSE_PAIR_SEGMENTS = 200_000
+#: Waypoint rows measured between two looks at the deadline.
+ROWS_PER_CHECK = 16
 
 
 @dataclass(frozen=True)
@@ -83,18 +87,48 @@ def accelerations(plan: Plan) -> FloatArray:
     return np.linalg.norm(np.diff(vpad, axis=0), axis=2) / mean_dt[:, None]
 
 
+def _all_pairs_min(
+    pos: FloatArray, deadline: float | None
+) -> tuple[float, tuple[int, int, int] | None]:
+    """Exact smallest pair distance over every segment and every pair, vectorised in chunks of
+    about :data:`DENSE_PAIR_SEGMENTS` segment-pairs; returns (distance, (segment, i, j))."""
+    n = pos.shape[1]
+    i, j = np.triu_indices(n, 1)
+    step = max(1, DENSE_PAIR_SEGMENTS // len(i))
+    best = np.inf
+    where: tuple[int, int, int] | None = None
+    for k0 in range(0, pos.shape[0] - 1, step):
+        check_deadline(deadline, "separation")
+        a = pos[k0 : k0 + step + 1]
+        d0 = a[:-1, i] - a[:-1, j]  # (k, P, 2)
+        dv = (a[1:, i] - a[1:, j]) - d0
+        d = closest_approach(d0.reshape(-1, 2), dv.reshape(-1, 2))
+        m = int(np.argmin(d))
+        if d[m] < best:
+            best = float(d[m])
+            where = (k0 + m // len(i), int(i[m % len(i)]), int(j[m % len(i)]))
+    return best, where
+
+
 def pair_min_distances(
     plan: Plan, reach: float, deadline: float | None = None
 ) -> tuple[float, tuple[int, int, int] | None]:
     """Smallest continuous-time pair distance over the plan, considering only pairs that can
     come within ``reach`` on a segment; returns (distance, (segment, i, j)) or (inf, None).
-    Raises TimeLimitError past ``deadline`` (``time.monotonic()``)."""
+    Raises TimeLimitError past ``deadline`` (``time.monotonic()``).
+
+    When every pair on every segment costs no more than :data:`DENSE_PAIR_SEGMENTS` in all, the
+    exact minimum over all of them is computed at once (then pairs beyond ``reach`` are counted
+    too, which only makes the answer the true smallest distance); otherwise a swept-box search
+    per segment keeps the work to the pairs that can meet."""
     pos = plan.positions
     n = pos.shape[1]
     best = np.inf
     where: tuple[int, int, int] | None = None
     if n < 2:
         return best, where
+    if (pos.shape[0] - 1) * n * (n - 1) // 2 <= DENSE_PAIR_SEGMENTS:
+        return _all_pairs_min(pos, deadline)
     for k in range(pos.shape[0] - 1):
         check_deadline(deadline, "separation")
         a, b = pos[k], pos[k + 1]
@@ -159,9 +193,9 @@ def certify(problem: Problem, plan: Plan, deadline: float | None = None) -> Cert
         # Nobody came near 2R: measure the true smallest separation for the report. It is no
         # larger than the closest pair at any waypoint, so that distance bounds the search.
         reach = np.inf
-        for row in plan.positions:
+        for k in range(0, len(plan.positions), ROWS_PER_CHECK):
             check_deadline(deadline, "separation")
-            reach = min(reach, closest_pair(row)[0])
+            reach = min(reach, smallest_distance(plan.positions[k : k + ROWS_PER_CHECK]))
         sep, worst = pair_min_distances(plan, reach * (1.0 + 1e-9), deadline)
     if sep < 2.0 * r * (1.0 - REL_TOL):
         k, i, j = worst if worst else (-1, -1, -1)

@@ -66,6 +66,20 @@ def closest_pair(points: FloatArray) -> tuple[float, int, int]:
     return float(dist[i, 1]), min(i, j), max(i, j)
 
 
+#: Row-pairs up to which :func:`smallest_distance` measures every pair at once.
+DENSE_ROW_PAIRS = 200_000
+
+
+def smallest_distance(rows: FloatArray) -> float:
+    """Smallest pairwise distance within any row of ``rows`` (K, N, 2), N >= 2: all pairs at
+    once for small swarms, else a k-d tree per row."""
+    k, n = rows.shape[:2]
+    if k * n * (n - 1) // 2 <= DENSE_ROW_PAIRS:
+        i, j = np.triu_indices(n, 1)
+        return float(np.sqrt(np.min(np.sum((rows[:, i] - rows[:, j]) ** 2, axis=2))))
+    return min(closest_pair(row)[0] for row in rows)
+
+
 def check_separation(points: FloatArray, radius: float, field: str) -> None:
     """Raise unless every pair of (N, 2) ``points`` is at least ``2 * radius`` apart."""
     d, i, j = closest_pair(points)

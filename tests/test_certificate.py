@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -153,10 +154,15 @@ def test_swept_boxes_touching_pair_and_infinite_reach():
     assert len(swept_box_pairs(a, b, np.inf)) == 3
 
 
-def test_pair_search_equals_all_pairs_on_random_plans():
-    # Several segments, 150 robots (beyond any small-n shortcut): the smallest separation and
-    # the pair and segment where it happens equal the brute-force all-pairs answer.
+@pytest.mark.parametrize("dense", [0, 10**9], ids=["swept-boxes", "dense"])
+def test_pair_search_equals_all_pairs_on_random_plans(monkeypatch, dense):
+    # Several segments, 150 robots: the smallest separation and the pair and segment where it
+    # happens equal the brute-force all-pairs answer, by the swept-box search and by the dense
+    # pass of small swarms alike.
+    from planner import certificate
     from planner.certificate import pair_min_distances
+
+    monkeypatch.setattr(certificate, "DENSE_PAIR_SEGMENTS", dense)
     from planner.geometry import closest_approach
 
     rng = np.random.default_rng(7)

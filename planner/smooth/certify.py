@@ -50,7 +50,7 @@ from planner.geometry import points_polygon_distance, segment_polygon_distance
 from planner.problem import Problem
 from planner.smooth.bezier import derivative_points, split_half
 from planner.smooth.trajectory import Trajectory
-from planner.validation import closest_pair
+from planner.validation import smallest_distance
 
 #: Coefficients below this fraction of a row's largest are treated as zero when finding roots.
 ROOT_TRIM = 1e-12
@@ -155,27 +155,49 @@ def _candidate_pairs(lo: FloatArray, hi: FloatArray, reach: float) -> IndexArray
     return pairs[np.linalg.norm(gap, axis=1) < reach]
 
 
+def _piece_candidates(lo: FloatArray, hi: FloatArray, reach: float) -> IndexArray:
+    """Triples (piece, i, j), (M, 3), of pairs whose control-point boxes ``lo``/``hi``
+    (P, N, 2) come within ``reach`` on that piece: for a small swarm all pieces at once."""
+    pieces, n = lo.shape[:2]
+    if n <= ALL_PAIRS_MAX:
+        i, j = np.triu_indices(n, 1)
+        gap = np.maximum(0.0, np.maximum(lo[:, i] - hi[:, j], lo[:, j] - hi[:, i]))
+        p, m = np.nonzero(np.linalg.norm(gap, axis=2) < reach)
+        return np.stack([p, i[m], j[m]], axis=1).astype(np.intp)
+    found = [np.zeros((0, 3), dtype=np.intp)]
+    for p in range(pieces):
+        pairs = _candidate_pairs(lo[p], hi[p], reach)
+        found.append(np.column_stack([np.full(len(pairs), p), pairs]).astype(np.intp))
+    return np.concatenate(found)
+
+
 def _pair_minima(
     trajectory: Trajectory, reach: float, deadline: float | None
 ) -> tuple[FloatArray, list[tuple[int, int]], FloatArray]:
     """Per piece (P,): the smallest distance among pairs whose boxes come within ``reach``
-    (inf if none), that pair, and the local parameter u where it is reached."""
+    (inf if none), that pair, and the local parameter u where it is reached. The candidate
+    pairs of all pieces are measured together, in chunks of :data:`CHUNK_PAIRS` coefficients."""
     cp = trajectory.control_points()  # (P, N, d+1, 2)
-    lo, hi = cp.min(axis=2), cp.max(axis=2)
-    t = trajectory.durations
+    triples = _piece_candidates(cp.min(axis=2), cp.max(axis=2), reach)
     powers = np.arange(trajectory.degree + 1)
+    scale = trajectory.durations[:, None] ** powers  # (P, d+1): monomial in local u
+    d2 = np.empty(len(triples))
+    u = np.empty(len(triples))
+    step = max(1, CHUNK_PAIRS // (2 * (trajectory.degree + 1)))
+    for k in range(0, len(triples), step):
+        _check_deadline(deadline)
+        p, i, j = triples[k : k + step].T
+        diff = (trajectory.coefficients[p, i] - trajectory.coefficients[p, j]) * scale[p, None]
+        d2[k : k + step], u[k : k + step] = min_squared_distance(diff)
     best = np.full(trajectory.pieces, np.inf)
     pair: list[tuple[int, int]] = [(-1, -1)] * trajectory.pieces
     at = np.zeros(trajectory.pieces)
-    for p in range(trajectory.pieces):
-        _check_deadline(deadline)
-        pairs = _candidate_pairs(lo[p], hi[p], reach)
-        if len(pairs) == 0:
-            continue
-        c = trajectory.coefficients[p] * t[p] ** powers  # (N, 2, d+1), monomial in u
-        d2, u = min_squared_distance(c[pairs[:, 0]] - c[pairs[:, 1]])
-        m = int(np.argmin(d2))
-        best[p], pair[p], at[p] = np.sqrt(d2[m]), (int(pairs[m, 0]), int(pairs[m, 1])), u[m]
+    if len(triples):
+        order = np.lexsort((d2, triples[:, 0]))  # by piece, then distance
+        first = order[np.r_[True, np.diff(triples[order, 0]) != 0]]
+        for m in first:
+            p = int(triples[m, 0])
+            best[p], pair[p], at[p] = np.sqrt(d2[m]), (int(triples[m, 1]), int(triples[m, 2])), u[m]
     return best, pair, at
 
 
@@ -386,8 +408,7 @@ def certify_trajectory(
     if not np.isfinite(sep) and problem.n > 1:
         # Nobody came near 2R: measure the true smallest separation for the report. It is no
         # larger than the closest pair at any breakpoint, so that distance bounds the search.
-        at = trajectory.evaluate(trajectory.times)
-        reach = min(closest_pair(p)[0] for p in at)
+        reach = smallest_distance(trajectory.evaluate(trajectory.times))
         sep, worst, when = pair_min_distance(trajectory, reach * (1.0 + 1e-9), deadline)
     if sep < 2.0 * r * (1.0 - REL_TOL):
         k, i, j = worst if worst else (-1, -1, -1)
