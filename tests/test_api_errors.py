@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from api.service.app import create_app
 from api.service.deps import get_pool
-from api.service.settings import Settings, get_settings
+from api.service.settings import Settings, current_settings
 from tests.requests import INVALID, POLYGON_TO_LINE, polygon, request
 
 PROBLEM = "application/problem+json"
@@ -171,7 +171,7 @@ def test_corridor_narrower_than_2r_is_a_status(client: TestClient) -> None:
 
 def test_time_limit_answers_a_status(client: TestClient) -> None:
     app = client.app
-    app.dependency_overrides[get_settings] = lambda: SETTINGS.model_copy(
+    app.dependency_overrides[current_settings] = lambda: SETTINGS.model_copy(
         update={"request_grace_s": 0.0}
     )
     try:
@@ -179,7 +179,7 @@ def test_time_limit_answers_a_status(client: TestClient) -> None:
         big = request(polygon(200, 20.0), {"mobius": {"map": "circle_to_line"}})
         response = client.post("/transform", json={**big, "planner": {"time_limit_s": 0.001}})
     finally:
-        app.dependency_overrides[get_settings] = lambda: SETTINGS
+        app.dependency_overrides[current_settings] = lambda: SETTINGS
     assert response.status_code == 200
     plan = response.json()
     # Either the planner noticed its own deadline or the service stopped waiting for it.
@@ -447,7 +447,7 @@ def test_validate_past_its_time_limit_is_413_not_503() -> None:
 
 def test_an_omitted_time_limit_is_clamped_to_the_configured_maximum(client: TestClient) -> None:
     app = client.app
-    app.dependency_overrides[get_settings] = lambda: SETTINGS.model_copy(
+    app.dependency_overrides[current_settings] = lambda: SETTINGS.model_copy(
         update={"max_time_limit_s": 5.0}
     )
     try:
@@ -457,7 +457,7 @@ def test_an_omitted_time_limit_is_clamped_to_the_configured_maximum(client: Test
         # Asking for more than the maximum explicitly is still refused, naming the field.
         too_long = client.post("/transform", json={**req, "planner": {"time_limit_s": 10.0}})
     finally:
-        app.dependency_overrides[get_settings] = lambda: SETTINGS
+        app.dependency_overrides[current_settings] = lambda: SETTINGS
     assert ok.status_code == 200 and ok.json()["status"] == "ok"
     assert too_long.status_code == 413
     assert "planner.time_limit_s" in too_long.text

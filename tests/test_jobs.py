@@ -233,10 +233,10 @@ def test_the_real_app_resumes_unfinished_jobs_at_startup(tmp_path: Path) -> None
 
 
 def test_an_omitted_time_limit_is_clamped_like_transform_does(manager: JobManager) -> None:
-    from api.service.settings import Settings, get_settings
+    from api.service.settings import Settings, current_settings
 
     app = make_app(manager)
-    app.dependency_overrides[get_settings] = lambda: Settings(max_time_limit_s=3.0)
+    app.dependency_overrides[current_settings] = lambda: Settings(max_time_limit_s=3.0)
     request = {k: v for k, v in requests_for_job(1)[0].items() if k != "planner"}
     with TestClient(app) as client:
         created = client.post("/jobs", json={"requests": [request]})

@@ -564,3 +564,14 @@ class ProblemDetails(BaseModel):
     status: int
     detail: str
     errors: list[FieldError] = []
+
+
+def robot_count(spec: object) -> tuple[str, int] | None:
+    """(field, robots) of a start or target spec that fixes a number of robots, else None."""
+    points = getattr(spec, "points", None)
+    if points is not None:
+        return "points", len(points)
+    polygon = getattr(spec, "polygon", None)
+    if polygon is not None and hasattr(polygon, "n"):
+        return "polygon.n", int(polygon.n)
+    return None

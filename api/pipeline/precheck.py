@@ -13,6 +13,18 @@ from api.contract.convert import request_from_schema
 from planner.problem import check_starts_clear
 from planner.validation import check_separation
 
+#: Robots and obstacle vertices up to which :func:`precheck` takes well under a millisecond.
+SMALL_ROBOTS = 200
+SMALL_VERTICES = 200
+
+
+def is_small(request: s.TransformRequest) -> bool:
+    """Whether :func:`precheck` of ``request`` is cheap enough to run on an event loop."""
+    counted = s.robot_count(request.start)
+    robots = counted[1] if counted else 0
+    vertices = sum(len(o.polygon) for o in request.obstacles)
+    return robots <= SMALL_ROBOTS and vertices <= SMALL_VERTICES
+
 
 def precheck(request: s.TransformRequest) -> None:
     """Raise InvalidInputError naming the field if ``request`` cannot be planned as given."""

@@ -239,6 +239,18 @@ def plan(request: s.TransformRequest) -> s.PlanResponse:
     return out
 
 
+def plan_json(job: tuple[s.TransformRequest, float]) -> str:
+    """:func:`plan` as the JSON text the service answers, made where it is planned (a pool
+    worker), so the service's event loop neither unpickles nor encodes a plan. ``job`` is the
+    request and the wall-clock instant (``time.time()``) it was submitted; the wait until now
+    is the plan's ``queue_wait_s``."""
+    request, submitted = job
+    waited = max(0.0, time.time() - submitted)
+    outcome = plan(request)
+    outcome.queue_wait_s = waited
+    return encode(outcome)
+
+
 def _rejected_smooth(
     result: TransformationResult, found: SmoothOutcome, deadline: float
 ) -> s.PlanResponse:

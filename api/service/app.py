@@ -39,7 +39,7 @@ WARM_UP_S = 120.0
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
-    """The service. ``settings`` (default :func:`get_settings`) also overrides the dependency."""
+    """The service. ``settings`` (default :func:`get_settings`) is what its handlers get."""
     settings = settings or get_settings()
 
     @asynccontextmanager
@@ -81,7 +81,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.settings = settings
-    app.dependency_overrides[get_settings] = lambda: settings
     # Added innermost first: a request meets access, then the in-flight bound, media type, size.
     app.add_middleware(BodyLimitMiddleware, settings=settings)
     app.add_middleware(MediaTypeMiddleware)

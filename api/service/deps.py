@@ -1,5 +1,6 @@
 """The route handlers' dependencies, as ``Annotated`` aliases: settings, the planning pool and the
-job manager (both made in the app's lifespan and kept on ``app.state``)."""
+job manager (both made in the app's lifespan and kept on ``app.state``). All are coroutines:
+FastAPI runs a plain function dependency in a worker thread, a hop per request for nothing."""
 
 from __future__ import annotations
 
@@ -12,11 +13,11 @@ from api.pipeline.pool import PlanningPool
 from api.service.settings import SettingsDep
 
 
-def get_pool(request: Request) -> PlanningPool:
+async def get_pool(request: Request) -> PlanningPool:
     return request.app.state.pool  # type: ignore[no-any-return]
 
 
-def get_jobs(request: Request) -> JobManager:
+async def get_jobs(request: Request) -> JobManager:
     return request.app.state.jobs  # type: ignore[no-any-return]
 
 

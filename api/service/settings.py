@@ -1,6 +1,7 @@
 """Service configuration from the environment (``FORMATION_*``), with embedded defaults so that
 ``formation serve`` needs nothing else. Handlers receive it through the :data:`SettingsDep`
-dependency, which tests override with ``app.dependency_overrides[get_settings]``."""
+dependency (:func:`current_settings`), which tests override with
+``app.dependency_overrides[current_settings]``."""
 
 from __future__ import annotations
 
@@ -8,11 +9,11 @@ import os
 from functools import lru_cache
 from typing import Annotated
 
-from fastapi import Depends
+from fastapi import Depends, Request
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from api.contract.schemas import TransformRequest
+from api.contract.schemas import TransformRequest, robot_count
 from api.pipeline.errors import LimitExceededError
 
 
@@ -91,18 +92,14 @@ def get_settings() -> Settings:
     return Settings()
 
 
-SettingsDep = Annotated[Settings, Depends(get_settings)]
+async def current_settings(request: Request) -> Settings:
+    """The dependency: the settings the app was made with (``app.state.settings``), else the
+    process-wide ones. A coroutine, so FastAPI calls it on the event loop, not in a thread."""
+    settings = getattr(request.app.state, "settings", None)
+    return settings if isinstance(settings, Settings) else get_settings()
 
 
-def _count(spec: object) -> tuple[str, int] | None:
-    """(field, robots) of a start/target spec that fixes a number of robots, else None."""
-    points = getattr(spec, "points", None)
-    if points is not None:
-        return "points", len(points)
-    polygon = getattr(spec, "polygon", None)
-    if polygon is not None:
-        return "polygon.n", int(polygon.n)
-    return None
+SettingsDep = Annotated[Settings, Depends(current_settings)]
 
 
 def enforce_robot_limit(n: int, field: str, settings: Settings) -> None:
@@ -119,7 +116,7 @@ def enforce_limits(request: TransformRequest, settings: Settings, prefix: str = 
     A request that leaves ``planner.time_limit_s`` out gets the default clamped to the configured
     maximum (in place), rather than an error for a value it never asked for."""
     for name in ("start", "target"):
-        counted = _count(getattr(request, name))
+        counted = robot_count(getattr(request, name))
         if counted is not None:
             enforce_robot_limit(counted[1], f"{prefix}{name}.{counted[0]}", settings)
     if "time_limit_s" not in request.planner.model_fields_set:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 from fastapi import APIRouter, Response
 from starlette.concurrency import run_in_threadpool
 
@@ -9,8 +11,8 @@ from api.contract.encode import encode
 from api.contract.schemas import PlanResponse, TransformRequest
 from api.pipeline.errors import answer_for
 from api.pipeline.outcome import outcome_for
-from api.pipeline.precheck import precheck
-from api.pipeline.run import plan
+from api.pipeline.precheck import is_small, precheck
+from api.pipeline.run import plan_json
 from api.service.deps import PoolDep, SettingsDep
 from api.service.problems import PROBLEM_RESPONSES
 from api.service.settings import enforce_limits
@@ -29,14 +31,18 @@ async def transform(body: TransformRequest, settings: SettingsDep, pool: PoolDep
     """A collision-free, certified plan (status ``ok``) or a plan with a non-ok status and a
     reason (infeasible, time_limit, ...). Invalid input is a 4xx problem naming the field."""
     enforce_limits(body, settings)
-    # Cheap checks here, not behind a queue: invalid input is a 422 at once whatever the load.
-    await run_in_threadpool(precheck, body)
+    # Cheap checks here, not behind a queue: invalid input is a 422 at once whatever the load;
+    # on the event loop when they take microseconds, in a thread when they could take longer.
+    if is_small(body):
+        precheck(body)
+    else:
+        await run_in_threadpool(precheck, body)
     limit = body.planner.time_limit_s
     try:
-        outcome, waited = await pool.run(
-            plan, body, limit + settings.request_grace_s, settings.queue_wait_s
+        text, _ = await pool.run(
+            plan_json, (body, time.time()), limit + settings.request_grace_s, settings.queue_wait_s
         )
-        outcome.queue_wait_s = waited
+        return Response(text, media_type="application/json")
     except TimeLimitError:
         outcome = outcome_for(
             TimeLimitError(
