@@ -425,6 +425,20 @@ def test_real_plans_smooth_and_certify(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", list(CASES))
+def test_smooth_certified_is_smooth_plan_with_its_own_certificate(name: str) -> None:
+    """The pipeline's one-pass entry point returns what smooth_plan does, and the certificate
+    it carries is the one certify_trajectory gives that trajectory."""
+    from planner.smooth import smooth_certified
+
+    problem, result = planned(name)
+    assert result.plan is not None
+    traj, cert = smooth_certified(problem, result.plan)
+    again = smooth_plan(problem, result.plan)
+    assert traj.makespan == again.makespan and traj.pieces == again.pieces
+    assert cert == certify_trajectory(problem, traj)
+
+
+@pytest.mark.parametrize("name", list(CASES))
 def test_stopping_keeps_the_linear_plans_separation_exactly(name: str) -> None:
     """The baseline visits only configurations of the linear plan: same minimum separation."""
     problem, result = planned(name)

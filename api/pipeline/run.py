@@ -36,7 +36,7 @@ from planner._types import FloatArray
 from planner.certificate import Certificate, certify
 from planner.errors import InfeasibleError, InvalidInputError, SolverError, TimeLimitError
 from planner.problem import Plan, Problem, Status
-from planner.smooth import Trajectory, certify_trajectory, smooth_plan
+from planner.smooth import Trajectory, certify_trajectory, smooth_certified
 from planner.trajectory.base import AcceptFn, Verdict
 from planner.transformation import TransformationResult, plan_transformation, resolve_goals
 
@@ -125,8 +125,8 @@ def _pinned(problem: Problem, waypoints: Plan) -> Plan:
 
 def smooth_check(sample_dt: float | None = None) -> AcceptFn:
     """The acceptance check of a smooth request (``PlanOptions.accept``): for each certified
-    linear candidate, :func:`planner.smooth.smooth_plan`, then
-    :func:`planner.smooth.certify_trajectory` on the curve, waypoints sampled from it that
+    linear candidate, :func:`planner.smooth.smooth_certified` (the curve and its certificate,
+    :func:`planner.smooth.certify_trajectory`), waypoints sampled from it that
     certify as a linear plan (:func:`sample_waypoints`), and the integrator tracking the curve
     (``sim.integrator.simulate_trajectory``). Any failure rejects the candidate, with the reason,
     so ``auto`` goes on; the :class:`SmoothOutcome` is the verdict's report."""
@@ -134,8 +134,7 @@ def smooth_check(sample_dt: float | None = None) -> AcceptFn:
     def check(problem: Problem, plan: Plan, deadline: float | None) -> Verdict:
         from sim.integrator import simulate_trajectory
 
-        trajectory = smooth_plan(problem, plan, "auto", deadline=deadline)
-        cert = certify_trajectory(problem, trajectory, deadline)
+        trajectory, cert = smooth_certified(problem, plan, deadline=deadline)
         found = SmoothOutcome(plan, trajectory, cert)
         if not cert.ok:
             return Verdict("the smooth plan did not certify: " + "; ".join(cert.violations), found)

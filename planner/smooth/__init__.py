@@ -4,14 +4,15 @@ a vehicle can fly, built from a certified linear plan and certified exactly in c
 - :class:`Trajectory`: the value type (shared breakpoints, monomial coefficients, Bézier form).
 - :func:`smooth_plan`: one entry point (smoothing.py) over two constructions: stopping at every
   corner of the joint path, safe by argument (:func:`rest_to_rest_plan`, construct.py), and
-  parabolic corner blends, faster, kept only if certified (:func:`blend_plan`, blend.py).
+  parabolic corner blends, faster, kept only if certified (:func:`blend_plan`, blend.py);
+  :func:`smooth_certified` the same with the trajectory's certificate, computed once.
 - :func:`certify_trajectory`: the independent check, without sampling (certify.py).
 """
 
 from planner.smooth.blend import blend_plan
 from planner.smooth.certify import certify_trajectory
 from planner.smooth.construct import LAWS, QUINTIC, SEPTIC, TimeLaw, rest_to_rest_plan
-from planner.smooth.smoothing import smooth_plan
+from planner.smooth.smoothing import smooth_certified, smooth_plan
 from planner.smooth.trajectory import MAX_DEGREE, Trajectory
 
 __all__ = [
@@ -24,5 +25,6 @@ __all__ = [
     "rest_to_rest_plan",
     "Trajectory",
     "certify_trajectory",
+    "smooth_certified",
     "smooth_plan",
 ]

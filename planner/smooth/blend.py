@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 from planner._types import FloatArray, IndexArray
-from planner.certificate import segment_velocities
+from planner.certificate import Certificate, segment_velocities
 from planner.problem import Plan, Problem
 from planner.smooth.certify import certify_trajectory, piece_clearances, piece_separations
 from planner.smooth.trajectory import Trajectory
@@ -95,8 +95,9 @@ def _blends(
 
 def certified_blend(
     problem: Problem, plan: Plan, deadline: float | None = None
-) -> Trajectory | None:
-    """Blends that pass :func:`planner.smooth.certify_trajectory`, or None.
+) -> tuple[Trajectory, Certificate] | None:
+    """Blends that pass :func:`planner.smooth.certify_trajectory`, with their certificate, or
+    None.
 
     Only blend pieces can come closer than the linear plan (between blends robots are on the
     plan's own segments), and a blend's shape depends on its own fraction only (the uniform
@@ -131,4 +132,4 @@ def certified_blend(
     cert = certify_trajectory(problem, traj, deadline)
     if not cert.ok:
         log.debug("blends rejected: %s", "; ".join(cert.violations))
-    return traj if cert.ok else None
+    return (traj, cert) if cert.ok else None

@@ -15,9 +15,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Literal
 
+from planner.certificate import Certificate
 from planner.errors import InvalidInputError
 from planner.problem import Plan, Problem
 from planner.smooth.blend import blend_plan, certified_blend
+from planner.smooth.certify import certify_trajectory
 from planner.smooth.construct import QUINTIC, TimeLaw, rest_to_rest_plan
 from planner.smooth.trajectory import Trajectory
 
@@ -48,6 +50,19 @@ def smooth_plan(
         return CONSTRUCTIONS[method](problem, plan, law)
     stop = rest_to_rest_plan(problem, plan, law)
     blended = certified_blend(problem, plan, deadline)
-    if blended is not None and blended.makespan < stop.makespan:
-        return blended
+    if blended is not None and blended[0].makespan < stop.makespan:
+        return blended[0]
     return stop
+
+
+def smooth_certified(
+    problem: Problem, plan: Plan, law: TimeLaw = QUINTIC, deadline: float | None = None
+) -> tuple[Trajectory, Certificate]:
+    """:func:`smooth_plan` ``auto`` and the trajectory's certificate
+    (:func:`planner.smooth.certify_trajectory`), computed once: blends come certified from
+    their search, the rest-to-rest plan is certified here."""
+    stop = rest_to_rest_plan(problem, plan, law)
+    blended = certified_blend(problem, plan, deadline)
+    if blended is not None and blended[0].makespan < stop.makespan:
+        return blended
+    return stop, certify_trajectory(problem, stop, deadline)
