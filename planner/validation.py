@@ -56,8 +56,17 @@ def finite(value: float, field: str) -> float:
     return x
 
 
+#: Points up to which :func:`closest_pair` compares every pair directly (no k-d tree).
+DENSE_POINTS = 64
+
+
 def closest_pair(points: FloatArray) -> tuple[float, int, int]:
     """Smallest pairwise distance of (N, 2) points and the pair (i, j), i < j, that has it."""
+    if len(points) <= DENSE_POINTS:
+        rows, cols = np.triu_indices(len(points), 1)
+        d = np.hypot(*(points[rows] - points[cols]).T)
+        m = int(np.argmin(d))
+        return float(d[m]), int(rows[m]), int(cols[m])
     tree = cKDTree(points)
     dist, idx = tree.query(points, k=2)
     i = int(np.argmin(dist[:, 1]))

@@ -181,3 +181,23 @@ def test_pair_search_equals_all_pairs_on_random_plans(monkeypatch, dense):
     best = min(brute)
     got = pair_min_distances(plan, best[0] * 1.5)
     assert got[0] == best[0] and got[1] == best[1]
+
+
+@pytest.mark.parametrize("n", [2, 3, 30, 64])
+def test_closest_pair_by_every_pair_equals_the_k_d_tree(monkeypatch, n):
+    # Small sets compare every pair; the answer (distance and pair) is the k-d tree's, duplicate
+    # points included.
+    from planner import validation
+
+    rng = np.random.default_rng(n)
+    pts = rng.uniform(0.0, 3.0, (n, 2))
+    pts[-1] = pts[0]  # a duplicate: distance 0, pair (0, n - 1)
+    dense = validation.closest_pair(pts)
+    monkeypatch.setattr(validation, "DENSE_POINTS", 0)
+    tree = validation.closest_pair(pts)
+    assert dense == (0.0, 0, n - 1) and tree[0] == 0.0 and {tree[1], tree[2]} == {0, n - 1}
+    pts[-1] += 1e-3
+    monkeypatch.setattr(validation, "DENSE_POINTS", 64)
+    dense = validation.closest_pair(pts)
+    monkeypatch.setattr(validation, "DENSE_POINTS", 0)
+    assert validation.closest_pair(pts) == pytest.approx(dense)

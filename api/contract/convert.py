@@ -18,7 +18,7 @@ from api.pipeline.errors import MalformedBodyError
 from planner.errors import InvalidInputError
 from planner.formation import Formation
 from planner.mobius import MobiusMap
-from planner.problem import Obstacle, Problem, RobotLimits
+from planner.problem import Obstacle, Plan, Problem, RobotLimits
 from planner.smooth import Trajectory
 from planner.transformation import (
     ElementaryTarget,
@@ -254,28 +254,38 @@ def goals_response(goals: Goals) -> s.PlanResponse:
 
 
 def plan_response(
-    result: TransformationResult, validation: dict[str, Any] | None = None
+    result: TransformationResult,
+    validation: dict[str, Any] | None = None,
+    *,
+    waypoints: Plan | None = None,
+    **fields: Any,
 ) -> s.PlanResponse:
-    """The plan response of a planned request; ``validation`` is the integrator's report."""
+    """The plan response of a planned request; ``validation`` is the integrator's report.
+
+    ``waypoints`` replaces the result's own plan (a smooth plan's samples) and ``fields``
+    replace whole response fields (``trajectory``, ``certificate``, ...), so a response is
+    built, and its arrays converted, once."""
     res = result.result
-    plan = res.plan
-    return s.PlanResponse(
-        status=res.status.value,
-        reason=res.reason,
+    plan = res.plan if waypoints is None else waypoints
+    out: dict[str, Any] = {
+        "status": res.status.value,
+        "reason": res.reason,
         **_goals_fields(result.goals),
-        times=None if plan is None else plan.times.tolist(),
-        waypoints=None if plan is None else plan.positions.tolist(),
-        metrics=json_safe(result.metrics),
-        validation=None if validation is None else json_safe(validation),
-        certificate=None if res.certificate is None else json_safe(res.certificate.to_dict()),
-        solver=s.SolverReport(
+        "times": None if plan is None else plan.times.tolist(),
+        "waypoints": None if plan is None else plan.positions.tolist(),
+        "metrics": json_safe(result.metrics),
+        "validation": None if validation is None else json_safe(validation),
+        "certificate": None if res.certificate is None else json_safe(res.certificate.to_dict()),
+        "solver": s.SolverReport(
             method=res.solver.method,
             iterations=res.solver.iterations,
             solve_time_s=res.solver.solve_time_s,
             solver_status=res.solver.solver_status,
             attempts=[list(a) for a in res.solver.attempts],
         ),
-    )
+    }
+    out.update(fields)
+    return s.PlanResponse(**out)
 
 
 def trajectory_schema(trajectory: Trajectory) -> s.TrajectorySpec:

@@ -173,31 +173,29 @@ def _smooth_response(result: TransformationResult, found: SmoothOutcome) -> s.Pl
     assert found.waypoints is not None and found.linear_certificate is not None
     assert found.report is not None
     trajectory, waypoints = found.trajectory, found.waypoints
-    out = plan_response(result, found.report.to_dict())
     certificate = json_safe(found.certificate.to_dict())
     certificate["linear"] = json_safe(found.linear_certificate.to_dict())
-    metrics = dict(out.metrics)
+    metrics = json_safe(result.metrics)
     metrics.update(
         makespan=trajectory.makespan,
         linear_makespan=found.linear.makespan,
         path_length_sum=float(waypoints.path_lengths.sum()),
         min_separation=json_safe(found.certificate.min_separation),
     )
-    details = dict(out.details)
+    details = json_safe(result.goals.details)
     details["smoothing"] = {
         "pieces": trajectory.pieces,
         "degree": trajectory.degree,
         "sample_dt": found.sample_dt,
     }
-    return out.model_copy(
-        update={
-            "times": waypoints.times.tolist(),
-            "waypoints": waypoints.positions.tolist(),
-            "trajectory": trajectory_schema(trajectory),
-            "certificate": certificate,
-            "metrics": metrics,
-            "details": details,
-        }
+    return plan_response(
+        result,
+        found.report.to_dict(),
+        waypoints=waypoints,
+        trajectory=trajectory_schema(trajectory),
+        certificate=certificate,
+        metrics=metrics,
+        details=details,
     )
 
 
