@@ -162,8 +162,8 @@ def _piece_candidates(lo: FloatArray, hi: FloatArray, reach: float) -> IndexArra
     if n <= ALL_PAIRS_MAX:
         i, j = np.triu_indices(n, 1)
         gap = np.maximum(0.0, np.maximum(lo[:, i] - hi[:, j], lo[:, j] - hi[:, i]))
-        p, m = np.nonzero(np.linalg.norm(gap, axis=2) < reach)
-        return np.stack([p, i[m], j[m]], axis=1).astype(np.intp)
+        at, m = np.nonzero(np.linalg.norm(gap, axis=2) < reach)
+        return np.stack([at, i[m], j[m]], axis=1).astype(np.intp)
     found = [np.zeros((0, 3), dtype=np.intp)]
     for p in range(pieces):
         pairs = _candidate_pairs(lo[p], hi[p], reach)

@@ -250,6 +250,51 @@ def obstacle_halfplanes(
     return n, c, true_d
 
 
+def limit_rows(
+    problem: Problem, x_prev: NDArray[Any], travel: NDArray[Any], dt: float, lim: float
+) -> list[tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]]:
+    """COO rows (row, col, value, h) keeping the speed and acceleration of the robots of
+    ``x_prev`` (K+1, M, 2) inside polygons inscribed in ``lim`` times the limit discs, turned
+    along the previous iterate's directions (``travel`` (M,) angles where it does not move)."""
+    k_steps = x_prev.shape[0] - 1
+    v_bound = problem.robot.max_speed * dt * lim
+    a_bound = problem.robot.max_accel * dt * dt * lim
+    seg_dir = _directions(np.diff(x_prev, axis=0), travel)  # (K, M)
+    acc_vec = x_prev[2:] - 2.0 * x_prev[1:-1] + x_prev[:-2]
+    acc_dir = _directions(acc_vec, travel)  # (K-1, M)
+    return [
+        _polygon_rows(np.arange(k_steps), [(0, -1.0), (1, 1.0)], v_bound, seg_dir),
+        _polygon_rows(np.arange(1, k_steps), [(-1, 1.0), (0, -2.0), (1, 1.0)], a_bound, acc_dir),
+        _polygon_rows(np.array([0]), [(0, -1.0), (1, 1.0)], 0.5 * a_bound, seg_dir[:1]),
+        _polygon_rows(np.array([k_steps]), [(-1, -1.0), (0, 1.0)], 0.5 * a_bound, seg_dir[-1:]),
+    ]
+
+
+def separation_rhs(
+    x_prev: NDArray[Any],
+    kp: NDArray[Any],
+    ip: NDArray[Any],
+    jp: NDArray[Any],
+    normals: NDArray[Any],
+    radius: float,
+    margin: float,
+) -> NDArray[Any]:
+    """The separation ``n . (p_i - p_j)`` demanded of each pair (segment ``kp``, robots ``ip``,
+    ``jp``): ``2R (1 + margin)``, but on a segment touching the fixed start or goal never more
+    than that fixed end provides (nor less than 2R)."""
+    k_steps = x_prev.shape[0] - 1
+    rhs = np.full(kp.size, 2.0 * radius * (1.0 + margin))
+    for end, fixed_k in ((0, 0), (1, k_steps)):
+        kk = kp + end
+        at = kk == fixed_k
+        if at.any():
+            dfix = np.einsum(
+                "md,md->m", normals[at], x_prev[kk[at], ip[at]] - x_prev[kk[at], jp[at]]
+            )
+            rhs[at] = np.minimum(rhs[at], np.maximum(dfix, 2.0 * radius))
+    return rhs
+
+
 def solve_subproblem(
     problem: Problem,
     x_prev: NDArray[Any],
@@ -278,16 +323,9 @@ def solve_subproblem(
         h_parts.append(hh)
         row0 += hh.size
 
-    v_bound = problem.robot.max_speed * dt * lim
-    a_bound = problem.robot.max_accel * dt * dt * lim
     travel = _directions(problem.goals - problem.starts, np.zeros(n))
-    seg_dir = _directions(np.diff(x_prev, axis=0), travel)  # (K, N)
-    acc_vec = x_prev[2:] - 2.0 * x_prev[1:-1] + x_prev[:-2]
-    acc_dir = _directions(acc_vec, travel)  # (K-1, N)
-    add(*_polygon_rows(np.arange(k_steps), [(0, -1.0), (1, 1.0)], v_bound, seg_dir))
-    add(*_polygon_rows(np.arange(1, k_steps), [(-1, 1.0), (0, -2.0), (1, 1.0)], a_bound, acc_dir))
-    add(*_polygon_rows(np.array([0]), [(0, -1.0), (1, 1.0)], 0.5 * a_bound, seg_dir[:1]))
-    add(*_polygon_rows(np.array([k_steps]), [(-1, -1.0), (0, 1.0)], 0.5 * a_bound, seg_dir[-1:]))
+    for part in limit_rows(problem, x_prev, travel, dt, lim):
+        add(*part)
 
     # Separation: one slack per (pair, segment), two rows (both segment ends).
     n_slack = 0
@@ -295,17 +333,7 @@ def solve_subproblem(
     pair_rows = 0
     if kp.size:
         normals = pair_normals(x_prev, kp, ip, jp)
-        base = 2.0 * r * (1.0 + settings.sep_margin)
-        rhs = np.full(kp.size, base)
-        for end, fixed_k in ((0, 0), (1, k_steps)):
-            # Segments touching a fixed end: never demand more than the fixed end provides.
-            kk = kp + end
-            at = kk == fixed_k
-            if at.any():
-                dfix = np.einsum(
-                    "md,md->m", normals[at], x_prev[kk[at], ip[at]] - x_prev[kk[at], jp[at]]
-                )
-                rhs[at] = np.minimum(rhs[at], np.maximum(dfix, 2.0 * r))
+        rhs = separation_rhs(x_prev, kp, ip, jp, normals, r, settings.sep_margin)
         slack_idx = nx + np.arange(kp.size)
         n_slack = kp.size
         for end in (0, 1):
@@ -391,7 +419,23 @@ def solve_subproblem(
         ub[sl] = xp[sl]
     lb[nx:] = 0.0
     init = np.concatenate([xp, np.zeros(n_slack)])
-    qp = qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub)
+    sol, status, iters = run_osqp(
+        qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub), init, settings, time_limit
+    )
+    x = sol[:nx].reshape(k_steps + 1, n, 2).copy()
+    x[0] = x_prev[0]
+    x[-1] = x_prev[-1]
+    max_slack = float(sol[nx:].max()) if n_slack else 0.0
+    return QpOutcome(x, max_slack, status, iters, pair_rows, obstacle_rows)
+
+
+def run_osqp(
+    qp: qpsolvers.Problem, init: NDArray[Any], settings: QpSettings, time_limit: float
+) -> tuple[NDArray[Any], str, int]:
+    """OSQP's point, status and iteration count for ``qp``, warm-started at ``init``.
+
+    Raises :class:`SolverError` with OSQP's status if OSQP returns no usable point.
+    """
     sol = qpsolvers.solve_problem(
         qp,
         solver="osqp",
@@ -409,8 +453,4 @@ def solve_subproblem(
     iters = int(getattr(info, "iter", 0))
     if sol.x is None or not np.all(np.isfinite(sol.x)) or "infeasible" in status:
         raise SolverError("osqp", status, f"OSQP returned no usable point (status {status!r})")
-    x = sol.x[:nx].reshape(k_steps + 1, n, 2).copy()
-    x[0] = x_prev[0]
-    x[-1] = x_prev[-1]
-    max_slack = float(sol.x[nx:].max()) if n_slack else 0.0
-    return QpOutcome(x, max_slack, status, iters, pair_rows, obstacle_rows)
+    return np.asarray(sol.x), status, iters

@@ -11,6 +11,9 @@ plan is certified, so the makespan is close to what the limits allow.
 The initial guess is either the straight synchronised lines or a "vortex" that turns every robot
 the same way about the common centre (the good guess for swaps through the centre); the one with
 fewer collisions per unit of extra path length is used.
+
+A rotationally symmetric problem without obstacles is first planned over one robot per orbit from
+a roundabout guess (:mod:`planner.trajectory.symscp`); the full SCP runs only if that fails.
 """
 
 from __future__ import annotations
@@ -24,8 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.bounds import makespan_lower_bound, path_length_lower_bound, rest_to_rest_time
-from planner.certificate import certify
-from planner.errors import SolverError, TimeLimitError
+from planner.errors import TimeLimitError
 from planner.problem import Plan, PlanResult, Problem, Status
 from planner.trajectory._common import (
     failed,
@@ -33,9 +35,12 @@ from planner.trajectory._common import (
     out_of_time,
     precheck,
 )
-from planner.trajectory._scpqp import QpSettings, close_pairs, solve_subproblem
+from planner.trajectory._scploop import iterate
+from planner.trajectory._scpqp import QpOutcome, QpSettings, close_pairs, solve_subproblem
 from planner.trajectory.base import PlanOptions, register
 from planner.trajectory.profile import trapezoid_progress
+from planner.trajectory.symmetry import Symmetry, rotational_symmetry
+from planner.trajectory.symscp import plan_symmetric
 
 log = logging.getLogger(__name__)
 
@@ -118,50 +123,18 @@ def _attempt(
     horizon: float,
     log_state: dict[str, object],
 ) -> tuple[Plan | None, NDArray[Any]]:
-    """SCP iterations at one horizon (s) from ``x``; (certified plan or None, last iterate).
+    """SCP iterations on every robot at one horizon (s) from ``x``; see :func:`iterate`."""
 
-    Stops early when the largest slack stops shrinking. Raises TimeLimitError at the deadline.
-    """
-    k_steps = x.shape[0] - 1
-    best_slack = np.inf
-    stall = 0
-    for _ in range(settings.iterations_per_horizon):
-        left = options.remaining()
-        if left <= 0:
-            raise TimeLimitError
-        try:
-            out = solve_subproblem(problem, x, horizon, settings.qp, left)
-        except SolverError as exc:
-            log.debug("scp: %s at horizon %.3f", exc, horizon)
-            log_state["status"] = exc.solver_status
-            log_state["reason"] = str(exc)
-            return None, x
-        log_state["iterations"] = int(log_state.get("iterations", 0)) + 1  # type: ignore[call-overload]
-        log_state["status"] = out.status
-        x = out.x
-        plan = Plan(times=np.linspace(0.0, horizon, k_steps + 1), positions=x)
-        cert = certify(problem, plan)
-        log.debug(
-            "scp T=%.3f slack=%.2e pair rows=%d obstacle rows=%d osqp=%s (%d it) ok=%s",
-            horizon,
-            out.max_slack,
-            out.pair_rows,
-            out.obstacle_rows,
-            out.status,
-            out.iterations,
-            cert.ok,
-        )
-        if cert.ok:
-            return plan, x
-        log_state["reason"] = "; ".join(cert.violations)
-        if out.max_slack < 0.7 * best_slack:
-            best_slack = out.max_slack
-            stall = 0
-        else:
-            stall += 1
-            if stall >= 2:
-                break
-    return None, x
+    def step(x_prev: NDArray[Any], t: float, left: float) -> QpOutcome:
+        return solve_subproblem(problem, x_prev, t, settings.qp, left)
+
+    return iterate(
+        problem, options, step, _same, x, horizon, settings.iterations_per_horizon, log_state
+    )
+
+
+def _same(x: NDArray[Any]) -> NDArray[Any]:
+    return x
 
 
 def run_scp(
@@ -241,7 +214,50 @@ def run_scp(
     )
 
 
+def run_symmetric_scp(
+    problem: Problem, options: PlanOptions, settings: ScpSettings, sym: Symmetry
+) -> PlanResult:
+    """SCP over the representatives of ``sym`` from a roundabout (:mod:`symscp`)."""
+    started = time.perf_counter()
+    pre = precheck(problem, METHOD, started)
+    if pre is not None:
+        return pre
+    state: dict[str, object] = {"iterations": 0}
+    try:
+        got = plan_symmetric(
+            problem,
+            options,
+            sym,
+            settings.steps,
+            settings.qp,
+            settings.iterations_per_horizon,
+            settings.max_factor,
+            state,
+        )
+    except TimeLimitError:
+        return out_of_time(options, METHOD, started, "searching the symmetric horizon")
+    iterations = int(state["iterations"])  # type: ignore[call-overload]
+    if got is None:
+        return failed(
+            Status.NOT_CERTIFIED,
+            METHOD,
+            f"no certified symmetric plan up to {settings.max_factor:g} x the makespan lower "
+            f"bound (last check: {state.get('reason')})",
+            started,
+            iterations,
+        )
+    return finished(got[0], METHOD, started, iterations, **got[1])
+
+
 @register(METHOD, cost_rank=50, description="sequential convex programming (OSQP), horizon search")
 def plan_scp(problem: Problem, options: PlanOptions) -> PlanResult:
-    """SCP with the default settings; see the module docstring."""
-    return run_scp(problem, options, ScpSettings(), None, METHOD)
+    """SCP with the default settings; see the module docstring. A rotationally symmetric problem
+    is first planned over its representatives, and in full only if that fails."""
+    settings = ScpSettings()
+    sym = rotational_symmetry(problem)
+    if sym is not None:
+        result = run_symmetric_scp(problem, options, settings, sym)
+        log.debug("scp: symmetric attempt %s (%s)", result.status.value, result.reason)
+        if result.status is Status.OK or options.remaining() <= 0:
+            return result
+    return run_scp(problem, options, settings, None, METHOD)

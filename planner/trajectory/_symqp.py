@@ -1,0 +1,193 @@
+"""The convex SCP subproblem of a rotationally symmetric problem, over the representatives only.
+
+Robot q's waypoints are its representative's turned about the centre
+(:class:`~planner.trajectory.symmetry.Symmetry`): ``p_q = c + Rot(b_q) y_{rep(q)}``. The variables
+are the representatives' centred waypoints ``y`` of shape (K+1, M, 2), M = N / order, so the QP is
+``order`` times smaller than :func:`~planner.trajectory._scpqp.solve_subproblem`'s and the
+constraints are the same ones written through that map:
+
+- speed and acceleration polygons for the representatives (a turn keeps both norms);
+- for every close pair (a, b) with a direction ``n`` from the previous iterate,
+  ``n . (p_a - p_b) >= 2R (1 + margin) - slack`` at both ends of the segment, which is
+  ``(Rot(-b_a) n) . y_{rep(a)} - (Rot(-b_b) n) . y_{rep(b)}``: linear in ``y``. Every pair is a
+  turned copy of one with a representative, and copies give the same row, so one row per class of
+  copies is kept.
+
+The solution, turned into every robot, is exactly symmetric, and the argument of
+:mod:`~planner.trajectory._scpqp` (one separating line at both ends of a linear segment) makes a
+slack-free solution collision-free in continuous time; the certificate still judges the full plan.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import qpsolvers
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from planner.certificate import REL_TOL as CERT_REL_TOL
+from planner.geometry import closest_approach
+from planner.problem import Problem
+from planner.trajectory._scpqp import (
+    QpOutcome,
+    QpSettings,
+    _acceleration_operator,
+    _col,
+    _directions,
+    limit_rows,
+    pair_normals,
+    run_osqp,
+    separation_rhs,
+)
+from planner.trajectory.symmetry import Symmetry, rotate
+
+
+def separated(problem: Problem, sym: Symmetry, x: NDArray[Any]) -> bool:
+    """Whether every pair of the symmetric waypoints ``x`` (K+1, N, 2) keeps 2R in continuous
+    time, to the certificate's round-off slack: a cheap screen before the full certificate."""
+    sep = 2.0 * problem.robot.radius
+    _, _, _, d = rep_pairs(sym, x, sep)
+    return bool(d.size == 0 or d.min() >= sep * (1.0 - CERT_REL_TOL))
+
+
+def expand(sym: Symmetry, y: NDArray[Any]) -> NDArray[Any]:
+    """Every robot's waypoints (K+1, N, 2) from the representatives' centred ones (K+1, M, 2)."""
+    return np.asarray(sym.centre + rotate(y[:, sym.rep_of], sym.angles[None, :]))
+
+
+def rep_pairs(
+    sym: Symmetry, x: NDArray[Any], reach: float
+) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]:
+    """(segment k, i, j, closest approach) for every pair with a representative as ``i`` that
+    comes closer than ``reach`` on a segment of the waypoints ``x`` (K+1, N, 2). By symmetry
+    every close pair is a turned copy of one of these, so they are all a check needs, at the
+    cost of M neighbour queries per segment instead of a search over all N robots."""
+    reps = sym.reps
+    ks, iis, jjs = [], [], []
+    for k in range(x.shape[0] - 1):
+        a, b = x[k], x[k + 1]
+        mid = 0.5 * (a + b)
+        half = 0.5 * np.linalg.norm(b - a, axis=1)
+        near = cKDTree(mid).query_ball_point(mid[reps], reach + half[reps] + float(half.max()))
+        for rep, js in zip(reps.tolist(), near, strict=True):
+            js = np.array([j for j in js if j != rep], dtype=np.intp)
+            ks.append(np.full(js.size, k, dtype=np.intp))
+            iis.append(np.full(js.size, rep, dtype=np.intp))
+            jjs.append(js)
+    k_all, i_all, j_all = (np.concatenate(v) for v in (ks, iis, jjs))
+    a0 = x[k_all, i_all] - x[k_all, j_all]
+    dv = (x[k_all + 1, i_all] - x[k_all, i_all]) - (x[k_all + 1, j_all] - x[k_all, j_all])
+    d = closest_approach(a0, dv)
+    keep = d < reach
+    return k_all[keep], i_all[keep], j_all[keep], d[keep]
+
+
+def _pair_classes(
+    sym: Symmetry, kp: NDArray[Any], ip: NDArray[Any], jp: NDArray[Any]
+) -> NDArray[np.intp]:
+    """Indices of one (segment, pair) per class of turned copies among the pairs given (pairs
+    with a representative, :func:`rep_pairs`)."""
+    ra, rb = sym.rep_of[ip], sym.rep_of[jp]
+    rel = np.mod(sym.turns[jp] - sym.turns[ip], sym.order)
+    back = np.mod(-rel, sym.order)
+    forward = (ra < rb) | ((ra == rb) & (rel <= back))
+    lo = np.where(forward, ra, rb)
+    hi = np.where(forward, rb, ra)
+    turn = np.where(forward, rel, back)
+    keys = np.stack([kp, lo, hi, turn], axis=1)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return np.asarray(first, dtype=np.intp)
+
+
+def solve_symmetric_subproblem(
+    problem: Problem,
+    sym: Symmetry,
+    y_prev: NDArray[Any],
+    horizon: float,
+    settings: QpSettings,
+    time_limit: float,
+) -> QpOutcome:
+    """One convex subproblem around the representatives' centred waypoints ``y_prev``
+    (K+1, M, 2) for makespan ``horizon`` (s); ``QpOutcome.x`` holds the new ``y``.
+
+    Raises :class:`~planner.errors.SolverError` if OSQP returns no usable point.
+    """
+    k_steps, m = y_prev.shape[0] - 1, y_prev.shape[1]
+    r = problem.robot.radius
+    dt = horizon / k_steps
+    ny = (k_steps + 1) * m * 2
+    reps = sym.reps
+    rows_parts: list[tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]] = []
+    travel = _directions(problem.goals[reps] - problem.starts[reps], np.zeros(m))
+    rows_parts.extend(limit_rows(problem, y_prev, travel, dt, settings.limit_margin))
+
+    x_full = expand(sym, y_prev)
+    kp, ip, jp, _ = rep_pairs(sym, x_full, settings.pair_reach * 2.0 * r)
+    keep = _pair_classes(sym, kp, ip, jp)
+    kp, ip, jp = kp[keep], ip[keep], jp[keep]
+    n_slack = kp.size
+    pair_rows = 0
+    if n_slack:
+        normals = pair_normals(x_full, kp, ip, jp)
+        rhs = separation_rhs(x_full, kp, ip, jp, normals, r, settings.sep_margin)
+        na = rotate(normals, -sym.angles[ip])  # n . Rot(b) y = (Rot(-b) n) . y
+        nb = rotate(normals, -sym.angles[jp])
+        ra, rb = sym.rep_of[ip], sym.rep_of[jp]
+        slack_idx = ny + np.arange(n_slack)
+        for end in (0, 1):
+            kk = kp + end
+            free = (kk != 0) & (kk != k_steps)
+            cnt = int(free.sum())
+            rr = np.arange(cnt)
+            kf = kk[free]
+            cols = [_col(kf, ra[free], d, m) for d in (0, 1)]
+            cols += [_col(kf, rb[free], d, m) for d in (0, 1)]
+            vals = [-na[free, 0], -na[free, 1], nb[free, 0], nb[free, 1]]
+            rows_parts.append(
+                (
+                    np.concatenate([rr] * 5),
+                    np.concatenate([*cols, slack_idx[free]]),
+                    np.concatenate([*vals, -np.ones(cnt)]),
+                    -rhs[free],
+                )
+            )
+            pair_rows += cnt
+
+    offsets = np.cumsum([0] + [part[3].size for part in rows_parts])[:-1]
+    nv = ny + n_slack
+    G = sp.csc_matrix(
+        (
+            np.concatenate([part[2] for part in rows_parts]),
+            (
+                np.concatenate([p[0] + off for p, off in zip(rows_parts, offsets, strict=True)]),
+                np.concatenate([part[1] for part in rows_parts]),
+            ),
+        ),
+        shape=(sum(part[3].size for part in rows_parts), nv),
+    )
+    h = np.concatenate([part[3] for part in rows_parts])
+
+    D = _acceleration_operator(k_steps, m)
+    w_acc = 1.0 / (problem.robot.max_accel * dt * dt) ** 2
+    w_prox = settings.proximal / r**2
+    P_pos = (2.0 * w_acc) * (D.T @ D) + (2.0 * w_prox) * sp.eye(ny)
+    P = sp.block_diag([P_pos, sp.csc_matrix((n_slack, n_slack))], format="csc")
+    yp = y_prev.reshape(-1)
+    q = np.concatenate([-2.0 * w_prox * yp, np.full(n_slack, settings.slack_weight / r)])
+    lb = np.full(nv, -np.inf)
+    ub = np.full(nv, np.inf)
+    for kf in (0, k_steps):
+        sl = slice(kf * m * 2, (kf + 1) * m * 2)
+        lb[sl] = yp[sl]
+        ub[sl] = yp[sl]
+    lb[ny:] = 0.0
+    init = np.concatenate([yp, np.zeros(n_slack)])
+    qp = qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub)
+    sol, status, iters = run_osqp(qp, init, settings, time_limit)
+    y = sol[:ny].reshape(k_steps + 1, m, 2).copy()
+    y[0], y[-1] = y_prev[0], y_prev[-1]
+    max_slack = float(sol[ny:].max()) if n_slack else 0.0
+    return QpOutcome(y, max_slack, status, iters, pair_rows, 0)
