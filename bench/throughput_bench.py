@@ -12,6 +12,7 @@ import argparse
 import asyncio
 import json
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -38,6 +39,17 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+#: The plan's status near the start of the response (the contract's field order).
+STATUS = re.compile(rb'"status":"([a-z_]+)"')
+
+
+def _status(answer: bytes) -> str:
+    """The plan's ``status``: read from the first bytes (a full parse of a 100 kB plan would
+    cost the load generator more than the server's own share of a request), else parsed."""
+    found = STATUS.search(answer, 0, 200)
+    return found.group(1).decode() if found else str(json.loads(answer)["status"])
 
 
 async def _post(
@@ -76,7 +88,7 @@ async def _load(port: int, body: dict[str, Any], clients: int, seconds: float) -
                 latencies.append(time.perf_counter() - t0)
                 key = str(code)
                 if code == 200:
-                    key = json.loads(answer)["status"]
+                    key = _status(answer)
                 statuses[key] = statuses.get(key, 0) + 1
         finally:
             writer.close()
