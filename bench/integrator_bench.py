@@ -1,5 +1,7 @@
-"""Integrator benchmark (issue 13 item 1): the stepping reference against the exact per-segment
-integrator, and validation's share of the small request's CPU.
+"""Integrator benchmark (issue 13 item 1): the stepping reference against the exact per-interval
+integrator (``simulate_plan``, the validation of every linear plan), and validation's share of
+the small request's CPU (smooth, linear with the exact integrator, linear as it was with the
+stepping one).
 
 Cases: the polygon of 10 to the Möbius line (smooth: ``simulate_trajectory`` on the curve,
 stepping on the waypoints sampled from it; linear: both on the waypoint plan), the antipodal swap

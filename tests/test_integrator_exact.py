@@ -194,7 +194,24 @@ def test_the_n1000_mobius_plan_is_simulated_in_full() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="smooth feedforward lags 0.4 m on 844 s segments", strict=False)
 def test_the_n1000_mobius_plan_validates() -> None:
+    # The smooth feedforward lags up to 0.4 m on its 844 s segments (beyond the position law's
+    # switch, so some robots are stepped), but neighbours lag alike: the tracked pair offsets
+    # keep 2R (1 - 1e-3).
     problem, plan = _mobius_1000()
-    assert simulate_plan(problem, plan).ok
+    report = simulate_plan(problem, plan, deadline=time.monotonic() + 120.0)
+    assert report.ok, report.violations
+    assert report.tracking_error > 0.3  # the lag is real; the pair bound is what passes it
+    assert report.min_separation >= 2 * ROBOT.radius * (1 - 1e-3)
+
+
+def test_a_swap_at_exactly_2r_passes_when_pairs_deviate_alike() -> None:
+    # The antipodal swap of 50 robots passes pairs at about 2R; the stepping reference passes
+    # it, and so must the exact integrator (the old |e_i| + |e_j| bound did not).
+    from bench.integrator_bench import _antipodal
+
+    problem, plan = _antipodal(50)
+    new = simulate_plan(problem, plan)
+    old = _simulate_stepping(problem, plan, dt=1e-3)
+    assert old.ok and new.ok, new.violations
+    assert new.min_separation == pytest.approx(old.min_separation, abs=5e-3)

@@ -151,20 +151,21 @@ def test_smooth_feedforward_tracks_better_than_segment_velocity():
         simulate_plan(problem, plan, feedforward="bogus")
 
 
-def test_a_plan_too_long_to_simulate_stably_is_not_ok():
+def test_a_plan_too_long_to_simulate_stably_is_not_ok_for_the_stepping_reference():
     # Two robots 1 m apart take 1e300 s to move 1 m: within every limit, but no stable step
-    # exists for 20 000 steps; the report must say so rather than call it ok.
-    import numpy as np
-
-    from planner.problem import Plan, Problem, RobotLimits
-    from sim.integrator import simulate_plan
+    # exists for 20 000 steps; the stepping reference must say so rather than call it ok. The
+    # exact integrator (simulate_plan) validates it: its cost does not depend on the duration.
+    from sim.integrator import _simulate_stepping
 
     s = np.array([[0.0, 0.0], [1.0, 0.0]])
     g = s + [0.0, 1.0]
     problem = Problem.build(s, g, RobotLimits(0.1, 1.0, 2.0))
-    report = simulate_plan(problem, Plan(np.array([0.0, 1e300]), np.stack([s, g])))
+    plan = Plan(np.array([0.0, 1e300]), np.stack([s, g]))
+    report = _simulate_stepping(problem, plan)
     assert not report.ok
     assert any("too long to simulate" in v for v in report.violations)
+    exact = simulate_plan(problem, plan)
+    assert exact.ok, exact.violations
 
 
 def _two_robots_far(v: float, a: float, length: float) -> dict[str, object]:

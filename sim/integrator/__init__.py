@@ -2,7 +2,7 @@
 double integrator tracking the plan, checked independently of the certificate.
 
 - :func:`simulate_plan` (waypoint plans) and :func:`simulate_trajectory` (smooth
-  :class:`planner.smooth.Trajectory` plans): exact per segment and vectorised over robots
+  :class:`planner.smooth.Trajectory` plans): exact per interval and vectorised over robots
   (:mod:`sim.integrator.exact`, :mod:`sim.integrator.tracking`, :mod:`sim.integrator.checks`);
 - :class:`ValidationReport` and the tolerances (:mod:`sim.integrator.report`);
 - :mod:`sim.integrator.stepping`: the reference's helpers (:func:`plan_reference`,
@@ -21,9 +21,9 @@ from sim.integrator.stepping import (
     position_correction,
 )
 
-#: The validation every waypoint plan goes through. Still the stepping implementation: the exact
-#: per-segment one (``simulate_plan_exact``) is not yet its drop-in replacement (issue 13).
-simulate_plan = _simulate_stepping
+#: The validation every waypoint plan goes through: exact per interval, pairs judged by their
+#: tracked offsets (``simulate_plan_exact`` is the same function, under its former name).
+simulate_plan = simulate_plan_exact
 
 __all__ = [
     "REF_TOL",

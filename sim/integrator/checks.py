@@ -18,10 +18,12 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from planner._types import FloatArray, IndexArray
 from planner.geometry import closest_approach, segment_polygon_distance
 from planner.problem import Obstacle
+from sim.integrator.tracking import SUP_MARGIN, Tracking, propagator
 
 #: Swarms up to this size check every pair of every segment directly.
 ALL_PAIRS_MAX_N = 60
@@ -195,3 +197,412 @@ def clearances(
             ref_best = min(ref_best, float(d.min()))
             tracked_best = min(tracked_best, float((d - e[rows]).min()))
     return ref_best, tracked_best
+
+
+# --- the tracked pair offset, exactly per interval ---------------------------------------------
+
+#: Window ends of the pairwise free-response bound, in ``1 / sqrt(kp)`` from where the free
+#: response starts (clipped to the interval, whose end closes the last window, the tail
+#: ``[48, inf)``); fine where the free response is large, and ``1`` among them, where the
+#: critically damped propagator's off-diagonal entry peaks, so that every entry is monotone on
+#: every window for the default gains.
+PAIR_WINDOWS = np.array(
+    [0.0, 0.125, 0.25, 0.375, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0]
+    + [10.0, 12.0, 16.0, 24.0, 48.0]
+)
+#: Propagator samples per window (both ends included) for its sups; ``SUP_MARGIN`` on top.
+WINDOW_SAMPLES = 9
+#: Pair-interval rows measured at once.
+TRACK_ROWS = 100_000
+
+
+def _approach(
+    ax: FloatArray, ay: FloatArray, vx: FloatArray, vy: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Min over s in [0, 1] of |a + s v| and the s where it is reached, componentwise arrays."""
+    vv = vx * vx + vy * vy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(vv > 0.0, -(ax * vx + ay * vy) / vv, 0.0)
+    s = np.clip(s, 0.0, 1.0)
+    return np.hypot(ax + s * vx, ay + s * vy), s
+
+
+def window_sups(kp: float, kd: float) -> FloatArray:
+    """Sups (W, 4) on each window of :data:`PAIR_WINDOWS` (the last, ``[48, inf)``, sampled to
+    ``4 * 48``) of ``|E11|``, ``|E12|`` of ``exp(A tau)`` (the free response's position rows)
+    and of ``|kp E11 + kd E21|``, ``|kp E12 + kd E22|`` (its acceleration's rows), times
+    ``SUP_MARGIN``. A window clipped by an interval's end is a subset of its own, so these bound
+    it too."""
+    ends = np.concatenate([PAIR_WINDOWS, [4.0 * PAIR_WINDOWS[-1]]]) / math.sqrt(kp)
+    frac = np.linspace(0.0, 1.0, WINDOW_SAMPLES)
+    tau = ends[:-1, None] + np.diff(ends)[:, None] * frac  # (W, S)
+    big_e = propagator(tau, kp, kd)  # (W, S, 2, 2)
+    acc = kp * big_e[..., 0, :] + kd * big_e[..., 1, :]
+    rows = np.concatenate([np.abs(big_e[..., 0, :]), np.abs(acc)], axis=-1)  # (W, S, 4)
+    return SUP_MARGIN * rows.max(axis=1)
+
+
+def _closed_rows(
+    d0: FloatArray,
+    d1: FloatArray,
+    start: FloatArray,
+    stop: FloatArray,
+    h: FloatArray,
+    wsup: FloatArray,
+    kp: float,
+    kd: float,
+    refine_below: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Lower bounds (M,) on ``|d0 + d1 tau + h(tau)|`` for tau in [start, stop] (M,), where
+    ``h`` is a free response from ``start`` with ``(h, h')(start)`` = ``h`` (M, 2, 2), and the
+    local time where each is reached.
+
+    Coarse first: the closest approach of the polynomial part minus the free response's sup.
+    Where that is below ``refine_below``, window by window the better of that bound on the
+    window and the chord bound: the offset's exact values at the window's ends, their closest
+    approach, minus ``width^2 / 8`` times the sup of the free response's acceleration (the
+    polynomial part is linear), which keeps the direction of a large early free response."""
+    omega = math.sqrt(kp)
+    g = np.linalg.norm(h, axis=2)  # (M, 2)
+    ax, ay = d0[:, 0] + d1[:, 0] * start, d0[:, 1] + d1[:, 1] * start
+    span = stop - start
+    dist, s = _approach(ax, ay, d1[:, 0] * span, d1[:, 1] * span)
+    total = wsup.max(axis=0)
+    floor = dist - (total[0] * g[:, 0] + total[1] * g[:, 1])
+    at = start + s * span
+    low = np.flatnonzero(floor < refine_below)
+    if low.size:
+        rel = np.minimum(PAIR_WINDOWS[None] / omega, span[low, None])
+        rel = np.concatenate([rel, span[low, None]], axis=1)  # (L, W+1) from ``start``
+        ends = start[low, None] + rel
+        px = d0[low, 0, None] + d1[low, 0, None] * ends
+        py = d0[low, 1, None] + d1[low, 1, None] * ends
+        gl = g[low]
+        # Triangle bound per window.
+        wd, ws = _approach(px[:, :-1], py[:, :-1], np.diff(px, axis=1), np.diff(py, axis=1))
+        tri = wd - (wsup[None, :, 0] * gl[:, 0, None] + wsup[None, :, 1] * gl[:, 1, None])
+        # Chord bound per window: exact ends, curvature from the free response only.
+        big_e = propagator(rel, kp, kd)  # (L, W+1, 2, 2)
+        hl = h[low]  # (L, 2, 2): rows h, h'
+        qx = px + big_e[..., 0, 0] * hl[:, None, 0, 0] + big_e[..., 0, 1] * hl[:, None, 1, 0]
+        qy = py + big_e[..., 0, 0] * hl[:, None, 0, 1] + big_e[..., 0, 1] * hl[:, None, 1, 1]
+        cd, cs = _approach(qx[:, :-1], qy[:, :-1], np.diff(qx, axis=1), np.diff(qy, axis=1))
+        width = np.diff(rel, axis=1)
+        bend = wsup[None, :, 2] * gl[:, 0, None] + wsup[None, :, 3] * gl[:, 1, None]
+        chord = cd - 0.125 * width * width * bend
+        use_chord = chord > tri
+        wfloor = np.where(use_chord, chord, tri)
+        wpos = np.where(use_chord, cs, ws)
+        w = np.argmin(wfloor, axis=1)
+        r = np.arange(low.size)
+        pick = wfloor[r, w]
+        better = pick > floor[low]
+        floor[low[better]] = pick[better]
+        t = ends[r, w] + wpos[r, w] * (ends[r, w + 1] - ends[r, w])
+        at[low[better]] = t[better]
+    return floor, at
+
+
+def _sampled_rows(
+    path: FloatArray, taus: FloatArray, a: IndexArray, b: IndexArray, slack: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Smallest distance (M,) between the polygonal paths ``path[:, a]`` and ``path[:, b]``
+    ((S+1, n, 2) at ``taus``), minus ``slack`` (M,), and the local time of each."""
+    rel = path[:, a] - path[:, b]  # (S+1, M, 2)
+    dv = np.diff(rel, axis=0)
+    d, s = _approach(rel[:-1, :, 0], rel[:-1, :, 1], dv[..., 0], dv[..., 1])  # (S, M)
+    k = np.argmin(d, axis=0)
+    m = np.arange(a.size)
+    at = taus[k] + s[k, m] * (taus[k + 1] - taus[k])
+    return d[k, m] - slack, at
+
+
+def _interval_state(
+    tracked: Tracking, k: int, kp: float, kd: float
+) -> tuple[
+    float, FloatArray | None, FloatArray | None, NDArray[np.bool_], FloatArray, NDArray[np.bool_]
+]:
+    """For interval ``k`` with stepped robots: the time T from which every robot with a
+    representation is exact, the grid times (S+1,) on [0, T] and every such robot's positions
+    there (S+1, N, 2), which robots have one (N,), every robot's free response at T
+    (2, N, 2), and which robots are exact somewhere on [0, T] (N,) (the others move on the
+    grid's polygon). (T = 0 and no grid when nothing was stepped.)"""
+    pieces = tracked.pieces
+    assert pieces is not None
+    n = pieces.r.shape[1]
+    exact = tracked.exact[k]
+    records = tracked.stepped.get(k, [])
+    free0 = tracked.free[k]  # (2, N, 2)
+    if not records:
+        return 0.0, None, None, exact.copy(), free0, exact.copy()
+    longest = max(records, key=lambda rec: rec.taus.size)
+    taus = longest.taus
+    until = max(rec.until for rec in records)
+    known = exact.copy()
+    curved = np.ones(n, dtype=bool)
+    path = np.zeros((taus.size, n, 2))
+    r, p = pieces.r[k], pieces.p[k]
+
+    def centre(idx: IndexArray, t: FloatArray) -> FloatArray:
+        tt = t[:, None, None]
+        return r[idx, :, 0] + p[idx, :, 0] + (r[idx, :, 1] + p[idx, :, 1]) * tt
+
+    def free_at(h: FloatArray, t: FloatArray) -> FloatArray:
+        big_e = propagator(t, kp, kd)  # (S, 2, 2)
+        return big_e[:, 0, 0, None, None] * h[0] + big_e[:, 0, 1, None, None] * h[1]
+
+    e_idx = np.flatnonzero(exact)
+    if e_idx.size:
+        path[:, e_idx] = centre(e_idx, taus) + free_at(free0[:, e_idx], taus)
+    state = np.zeros((2, n, 2))
+    big_e = propagator(np.array([until]), kp, kd)[0]
+    state[:, e_idx] = np.einsum("ab,bnc->anc", big_e, free0[:, e_idx])
+    for rec in records:
+        if not np.array_equal(rec.taus, taus[: rec.taus.size]):
+            continue  # a grid of its own: these robots keep their error bounds
+        m = rec.taus.size
+        if m < taus.size and rec.until >= pieces.lengths[k]:
+            continue  # cut short (out of budget): no representation
+        path[:m, rec.idx] = rec.path
+        if m < taus.size:  # resumed exactly at rec.until
+            rest = taus[m:] - rec.until
+            path[m:, rec.idx] = centre(rec.idx, taus[m:]) + free_at(rec.free, rest)
+        big = propagator(np.array([until - rec.until]), kp, kd)[0]
+        state[:, rec.idx] = np.einsum("ab,bnc->anc", big, rec.free)
+        known[rec.idx] = True
+        curved[rec.idx] = rec.since < until
+    return until, taus, path, known, state, curved
+
+
+def tracked_separation(
+    tracked: Tracking,
+    kp: float,
+    kd: float,
+    reach: float,
+    *,
+    accel_bound: float,
+    refine_below: float = math.inf,
+    deadline: float | None = None,
+) -> tuple[float, tuple[int, int, int] | None, float, bool]:
+    """A sound lower bound on the smallest distance between tracked robots over every interval
+    of a degree-1 reference tracked by :func:`sim.integrator.tracking.track`: (bound, (interval,
+    i, j) where it is reached, local time there, timed_out).
+
+    Where robots i and j were solved exactly from the start of interval J, each tracked
+    position is ``c + h`` with ``c = r + p`` (reference plus particular solution, degree 1) and
+    ``h`` the free response. By linearity the pair offset is ``c_i - c_j + h_ij`` with ``h_ij``
+    the free response of the difference of their starting states, so on any window
+    ``|x_i - x_j| >= min |c_i - c_j| - sup |h_ij|``, the minimum exact (a closest approach) and
+    ``sup |h_ij| <= sup|E11| |h_ij(0)| + sup|E12| |h_ij'(0)|``: robots that deviate alike cost
+    nothing. The bound is taken over the whole interval and, where that is below
+    ``refine_below``, as the smallest over the windows of :data:`PAIR_WINDOWS` (the free
+    response decays while the offset moves).
+
+    On an interval where some robots were stepped (the fallback), every robot is exact again
+    from the time T its group left the fallback: pairs with a stepped robot are measured on the
+    fallback's grid on [0, T] (polygonal paths; the exact robots' own chords deviate from their
+    path by at most ``h^2 accel_bound / 8``, taken off twice) and by the closed form from T.
+    A robot with no representation (a run cut short) keeps its segment's error bound around
+    its reference. Pairs whose tracked boxes stay ``reach`` apart count at ``reach`` (all pairs
+    are measured for ``N <= ALL_PAIRS_MAX_N``)."""
+    pieces = tracked.pieces
+    assert pieces is not None and pieces.r.shape[-1] <= 2, "a degree-1 reference is expected"
+    count, n = pieces.r.shape[:2]
+    if n < 2:
+        return math.inf, None, 0.0, False
+    pad = [(0, 0)] * 3 + [(0, 2 - pieces.r.shape[-1])]
+    centre = np.pad(pieces.r, pad) + np.pad(pieces.p, pad)  # (J, N, 2, 2)
+    lengths = pieces.lengths
+    wsup = window_sups(kp, kd)
+    total = wsup.max(axis=0)
+    exact = tracked.exact
+    h = tracked.free  # (J, 2, N, 2)
+    norms = np.linalg.norm(h, axis=3)  # (J, 2, N)
+    own = total[0] * norms[:, 0] + total[1] * norms[:, 1]
+    seg_err = tracked.error_bound[pieces.segment]  # (J, N)
+    best, where, when = math.inf, None, 0.0
+
+    def consider(floor: FloatArray, at: FloatArray, k: IndexArray, a: IndexArray, b: IndexArray):
+        nonlocal best, where, when
+        if floor.size:
+            m = int(np.argmin(floor))
+            if floor[m] < best:
+                best, where, when = float(floor[m]), (int(k[m]), int(a[m]), int(b[m])), float(at[m])
+
+    # Rows of exact robots on whole intervals, all intervals at once.
+    a0 = centre[..., 0]
+    a1 = a0 + centre[..., 1] * lengths[:, None, None]
+    rho = np.where(exact, own, seg_err)
+    lo, hi = np.minimum(a0, a1) - rho[..., None], np.maximum(a0, a1) + rho[..., None]
+    if n <= ALL_PAIRS_MAX_N:
+        pi, pj = np.triu_indices(n, 1)
+        kk, ii, jj = np.repeat(np.arange(count), pi.size), np.tile(pi, count), np.tile(pj, count)
+    else:
+        found = [box_pairs(lo[k] - 0.5 * reach, hi[k] + 0.5 * reach) for k in range(count)]
+        both_ = np.concatenate(found) if found else np.zeros((0, 2), dtype=np.intp)
+        kk = np.repeat(np.arange(count), [len(f) for f in found])
+        ii, jj = both_[:, 0], both_[:, 1]
+    if kk.size == 0:
+        return reach, None, 0.0, False
+    both = exact[kk, ii] & exact[kk, jj]
+    ek, ei, ej = kk[both], ii[both], jj[both]
+    for s0 in range(0, ek.size, TRACK_ROWS):
+        if deadline is not None and time.monotonic() > deadline:
+            return best, where, when, True
+        k, a, b = ek[s0 : s0 + TRACK_ROWS], ei[s0 : s0 + TRACK_ROWS], ej[s0 : s0 + TRACK_ROWS]
+        d0 = centre[k, a, :, 0] - centre[k, b, :, 0]
+        d1 = centre[k, a, :, 1] - centre[k, b, :, 1]
+        hij = h[k, :, a] - h[k, :, b]  # (M, 2, 2)
+        floor, at = _closed_rows(
+            d0, d1, np.zeros(k.size), lengths[k], hij, wsup, kp, kd, refine_below
+        )
+        consider(floor, at, k, a, b)
+    # Rows with a stepped robot, interval by interval.
+    mixed = ~both
+    for k in np.unique(kk[mixed]):
+        if deadline is not None and time.monotonic() > deadline:
+            return best, where, when, True
+        rows = np.flatnonzero(mixed & (kk == k))
+        a, b = ii[rows], jj[rows]
+        until, taus, path, known, state, curved = _interval_state(tracked, int(k), kp, kd)
+        ok = known[a] & known[b]
+        kr = np.full(a.size, k)
+        # No representation: the reference's closest approach minus both error bounds.
+        if (~ok).any():
+            u, w = a[~ok], b[~ok]
+            d0 = a0[k, u] - a0[k, w]
+            dv = a1[k, u] - a1[k, w] - d0
+            dist, s = _approach(d0[:, 0], d0[:, 1], dv[:, 0], dv[:, 1])
+            consider(dist - seg_err[k, u] - seg_err[k, w], s * lengths[k], kr[~ok], u, w)
+        a, b = a[ok], b[ok]
+        if a.size == 0:
+            continue
+        if taus is not None and path is not None and taus.size > 1:
+            # An exact robot's path leaves its chord by at most step^2 / 8 * |x''|; a stepped
+            # one moves on the polygon.
+            step = float(np.diff(taus).max())
+            bow = 0.125 * step * step * accel_bound
+            slack = bow * (curved[a].astype(float) + curved[b].astype(float))
+            floor, at = _sampled_rows(path, taus, a, b, slack)
+            consider(floor, at, kr[: a.size], a, b)
+        if until < lengths[k]:
+            d0 = centre[k, a, :, 0] - centre[k, b, :, 0]
+            d1 = centre[k, a, :, 1] - centre[k, b, :, 1]
+            hij = (state[:, a] - state[:, b]).transpose(1, 0, 2)  # (M, 2, 2)
+            floor, at = _closed_rows(
+                d0,
+                d1,
+                np.full(a.size, until),
+                np.full(a.size, lengths[k]),
+                hij,
+                wsup,
+                kp,
+                kd,
+                refine_below,
+            )
+            consider(floor, at, kr[: a.size], a, b)
+    if n > ALL_PAIRS_MAX_N:
+        best = min(best, reach)
+    return best, where, when, False
+
+
+def tracked_clearances(
+    tracked: Tracking,
+    kp: float,
+    kd: float,
+    obstacles: tuple[Obstacle, ...],
+    refine_below: float,
+    accel_bound: float,
+) -> float:
+    """A sound lower bound on the tracked robots' clearance from ``obstacles`` over every
+    interval of a degree-1 reference tracked by :func:`sim.integrator.tracking.track`.
+
+    Every row (interval, robot) starts at the reference segment's exact distance minus the
+    segment's error bound. A row below ``refine_below`` whose robot was exact on the whole
+    interval is then bounded window by window (:data:`PAIR_WINDOWS`): the tracked position's
+    exact values at the window's ends make a chord, whose distance to the polygon, minus
+    ``width^2 / 8`` times the sup of the free response's acceleration (the rest of the motion,
+    ``r + p``, is linear), bounds the window; the better of the two bounds counts."""
+    if not obstacles:
+        return math.inf
+    pieces = tracked.pieces
+    assert pieces is not None and pieces.r.shape[-1] <= 2, "a degree-1 reference is expected"
+    count, n = pieces.r.shape[:2]
+    pad = [(0, 0)] * 3 + [(0, 2 - pieces.r.shape[-1])]
+    ref = np.pad(pieces.r, pad)
+    lengths = pieces.lengths
+    a = ref[..., 0].reshape(-1, 2)
+    b = (ref[..., 0] + ref[..., 1] * lengths[:, None, None]).reshape(-1, 2)
+    err = tracked.error_bound[pieces.segment].reshape(-1)
+    exact = tracked.exact.reshape(-1)
+    centre = (ref + np.pad(pieces.p, pad)).reshape(-1, 2, 2)
+    free = tracked.free.transpose(0, 2, 1, 3).reshape(-1, 2, 2)  # (J*N, 2 (h, h'), 2)
+    rows_len = np.repeat(lengths, n)
+    wsup = window_sups(kp, kd)
+    best = math.inf
+    for obstacle in obstacles:
+        bound = segment_polygon_distance(a, b, obstacle.vertices) - err
+        low = np.flatnonzero(exact & (bound < refine_below))
+        for s0 in range(0, low.size, CLEARANCE_CHUNK):
+            rows = low[s0 : s0 + CLEARANCE_CHUNK]
+            rel = np.minimum(PAIR_WINDOWS[None] / math.sqrt(kp), rows_len[rows, None])
+            rel = np.concatenate([rel, rows_len[rows, None]], axis=1)  # (M, W+1)
+            big_e = propagator(rel, kp, kd)  # (M, W+1, 2, 2)
+            h = free[rows]
+            q = (
+                centre[rows, None, :, 0]
+                + centre[rows, None, :, 1] * rel[..., None]
+                + big_e[..., 0, 0, None] * h[:, None, 0]
+                + big_e[..., 0, 1, None] * h[:, None, 1]
+            )  # (M, W+1, 2)
+            d = segment_polygon_distance(
+                q[:, :-1].reshape(-1, 2), q[:, 1:].reshape(-1, 2), obstacle.vertices
+            ).reshape(rows.size, -1)
+            g = np.linalg.norm(h, axis=2)
+            width = np.diff(rel, axis=1)
+            bend = wsup[None, :, 2] * g[:, 0, None] + wsup[None, :, 3] * g[:, 1, None]
+            window = (d - 0.125 * width * width * bend).min(axis=1)
+            bound[rows] = np.maximum(bound[rows], window)
+        # Rows with a stepped robot: its polygon on the fallback's grid (an exact robot's chord
+        # bowed by at most step^2 / 8 * |x''|), then the windows from where all are exact.
+        for k in sorted(tracked.stepped):
+            base = k * n
+            robots = np.flatnonzero(
+                ~exact[base : base + n] & (bound[base : base + n] < refine_below)
+            )
+            if robots.size == 0:
+                continue
+            until, taus, path, known, state, curved = _interval_state(tracked, k, kp, kd)
+            robots = robots[known[robots]]
+            if robots.size == 0 or taus is None or path is None:
+                continue
+            window = np.full(robots.size, math.inf)
+            if taus.size > 1:
+                step = float(np.diff(taus).max())
+                seg_a = path[:-1, robots].reshape(-1, 2)
+                seg_b = path[1:, robots].reshape(-1, 2)
+                d = segment_polygon_distance(seg_a, seg_b, obstacle.vertices)
+                d = d.reshape(taus.size - 1, robots.size).min(axis=0)
+                window = d - 0.125 * step * step * accel_bound * curved[robots]
+            if until < lengths[k]:
+                span = lengths[k] - until
+                rel = np.concatenate([np.minimum(PAIR_WINDOWS / math.sqrt(kp), span), [span]])
+                big_e = propagator(rel, kp, kd)  # (W+1, 2, 2)
+                c = centre[base + robots]
+                h = state[:, robots].transpose(1, 0, 2)  # (m, 2, 2)
+                q = (
+                    c[:, None, :, 0]
+                    + c[:, None, :, 1] * (until + rel)[None, :, None]
+                    + big_e[None, :, 0, 0, None] * h[:, None, 0]
+                    + big_e[None, :, 0, 1, None] * h[:, None, 1]
+                )
+                d = segment_polygon_distance(
+                    q[:, :-1].reshape(-1, 2), q[:, 1:].reshape(-1, 2), obstacle.vertices
+                ).reshape(robots.size, -1)
+                g = np.linalg.norm(h, axis=2)
+                width = np.diff(rel)
+                bend = wsup[None, :, 2] * g[:, 0, None] + wsup[None, :, 3] * g[:, 1, None]
+                window = np.minimum(window, (d - 0.125 * width * width * bend).min(axis=1))
+            bound[base + robots] = np.maximum(bound[base + robots], window)
+        best = min(best, float(bound.min()))
+    return best

@@ -28,9 +28,23 @@ from planner.errors import TimeLimitError
 from planner.problem import Plan, Problem
 from planner.smooth.certify import min_squared_distance, piece_clearances
 from planner.smooth.trajectory import Trajectory
-from sim.integrator.checks import ALL_PAIRS_MAX_N, box_pairs, clearances, separations
+from sim.integrator.checks import (
+    ALL_PAIRS_MAX_N,
+    box_pairs,
+    clearances,
+    separations,
+    tracked_clearances,
+    tracked_separation,
+)
 from sim.integrator.report import REF_TOL, TRACK_TOL, ValidationReport
-from sim.integrator.tracking import FALLBACK_STEP, PolyReference, Tracking, derivative, track
+from sim.integrator.tracking import (
+    FALLBACK_STEP,
+    SAT_TOL,
+    PolyReference,
+    Tracking,
+    derivative,
+    track,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -112,16 +126,45 @@ def trajectory_intervals(trajectory: Trajectory, settle: float) -> PolyReference
     )
 
 
+def piece_samples(trajectory: Trajectory) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Positions (P, S+1, N, 2), speeds and acceleration norms (P, S+1, N) of every piece at
+    ``S = PIECE_SAMPLES`` uniform local times, both ends included, each piece on its own
+    polynomial (one product with the pieces' Vandermonde matrices, no search)."""
+    c = trajectory.coefficients
+    m = c.shape[-1]
+    u = np.arange(PIECE_SAMPLES + 1) / PIECE_SAMPLES
+    tau = u[None, :] * trajectory.durations[:, None]  # (P, S+1)
+    vander = tau[..., None] ** np.arange(m)  # (P, S+1, m)
+    k = np.arange(m)
+    vel = np.zeros_like(c)
+    vel[..., : m - 1] = c[..., 1:] * k[1:]
+    acc = np.zeros_like(c)
+    acc[..., : m - 1] = vel[..., 1:] * k[1:]
+    pieces, n = c.shape[:2]
+    stacked = np.concatenate([c, vel, acc], axis=1).reshape(pieces, 6 * n, m)
+    values = np.matmul(stacked, vander.transpose(0, 2, 1)).reshape(pieces, 3, n, 2, -1)
+    pos = values[:, 0].transpose(0, 3, 1, 2)
+    speed = np.sqrt(values[:, 1, :, 0] ** 2 + values[:, 1, :, 1] ** 2).transpose(0, 2, 1)
+    accel = np.sqrt(values[:, 2, :, 0] ** 2 + values[:, 2, :, 1] ** 2).transpose(0, 2, 1)
+    return pos, speed, accel
+
+
 def piece_minima(
-    trajectory: Trajectory, err: FloatArray, reach: float
+    trajectory: Trajectory,
+    err: FloatArray,
+    reach: float,
+    pos: FloatArray | None = None,
 ) -> tuple[float, float, tuple[int, int, int] | None]:
     """The curve's exact smallest pair distance and a sound lower bound on the tracked one,
     over pairs whose control-point boxes come within ``reach`` on a piece (a pair beyond it
     counts at ``reach``): (reference, tracked, (piece, i, j)). ``err`` (P, N) bounds each
     robot's tracking error on each piece.
 
-    Every candidate pair of every piece goes through one call of the core's exact
-    :func:`planner.smooth.certify.min_squared_distance`."""
+    The candidate pairs of every piece go through one call of the core's exact
+    :func:`planner.smooth.certify.min_squared_distance`, except those that cannot be the
+    smallest: with the pieces' samples ``pos`` (P, S+1, N, 2) given, a row's sampled distances
+    bound its minimum from above, its control-point box gap from below, and a row whose gap is
+    above the smallest sampled distance (reference, or tracked: minus the errors) is skipped."""
     n = trajectory.n
     if n < 2:
         return math.inf, math.inf, None
@@ -140,6 +183,26 @@ def piece_minima(
         i, j = both[:, 0], both[:, 1]
     if i.size == 0:
         return reach, reach, None
+    slack = err[piece, i] + err[piece, j]
+    if pos is not None:
+        gap = np.linalg.norm(
+            np.maximum(0.0, np.maximum(lo[piece, i] - hi[piece, j], lo[piece, j] - hi[piece, i])),
+            axis=1,
+        )
+        ends = pos[:, :: PIECE_SAMPLES // 2]  # (P, 3, N, 2): both ends and the middle
+        if n <= ALL_PAIRS_MAX_N:  # rows piece-major over the same pairs: one dense pass
+            pi, pj = i[: i.size // trajectory.pieces], j[: i.size // trajectory.pieces]
+            diff = ends[:, :, pi] - ends[:, :, pj]  # (P, 3, M, 2)
+            upper = np.sqrt((diff[..., 0] ** 2 + diff[..., 1] ** 2).min(axis=1)).ravel()
+        else:
+            upper = np.empty(i.size)
+            for s in range(0, i.size, PAIR_ROWS):
+                rows = slice(s, s + PAIR_ROWS)
+                diff = ends[piece[rows], :, i[rows]] - ends[piece[rows], :, j[rows]]
+                upper[rows] = np.sqrt((diff[..., 0] ** 2 + diff[..., 1] ** 2).min(axis=1))
+        best_ref, best_track = float(upper.min()), float((upper - slack).min())
+        keep = np.flatnonzero((gap <= best_ref) | (gap - slack <= best_track))
+        piece, i, j, slack = piece[keep], i[keep], j[keep], slack[keep]
     powers = np.arange(trajectory.degree + 1)
     c = trajectory.coefficients * (trajectory.durations[:, None, None, None] ** powers)
     d = np.empty(i.size)
@@ -147,7 +210,7 @@ def piece_minima(
         rows = slice(s, s + PAIR_ROWS)
         d2, _ = min_squared_distance(c[piece[rows], i[rows]] - c[piece[rows], j[rows]])
         d[rows] = np.sqrt(d2)
-    tracked = d - err[piece, i] - err[piece, j]
+    tracked = d - slack
     w = int(np.argmin(d))
     ref_min, track_min = float(d[w]), float(tracked.min())
     if n > ALL_PAIRS_MAX_N:
@@ -171,6 +234,7 @@ def _finish(
     tol: float,
     dt: float,
     judge_reference: bool = True,
+    track_where: str = "",
 ) -> ValidationReport:
     r = problem.robot.radius
     n = problem.n
@@ -187,7 +251,9 @@ def _finish(
             f"(< 2R = {2 * r:.4g} m) {where}"
         )
     if sep_track < 2.0 * r * (1.0 - TRACK_TOL):
-        violations.append(f"tracked robots come {sep_track:.4g} m apart (< 2R = {2 * r:.4g} m)")
+        violations.append(
+            f"tracked robots come {sep_track:.4g} m apart (< 2R = {2 * r:.4g} m){track_where}"
+        )
     if judge_reference and clear_ref < r * (1.0 - REF_TOL):
         violations.append(f"plan brings a robot {clear_ref:.4g} m from an obstacle (< R = {r:.4g})")
     if clear_track < r * (1.0 - TRACK_TOL):
@@ -237,6 +303,43 @@ def _ends(problem: Problem, first: FloatArray, last: FloatArray, violations: lis
     if goal_err > 1e-6:
         violations.append(f"last waypoint is {goal_err:.3g} m from the goals")
     return start_err, goal_err
+
+
+def _tracked_pairs(
+    problem: Problem,
+    plan: Plan,
+    ref: PolyReference,
+    tracked: Tracking,
+    kp: float,
+    kd: float,
+    a_lim: float,
+    deadline: float | None,
+) -> tuple[float, str, bool]:
+    """:func:`sim.integrator.checks.tracked_separation` of a tracked plan, the reach doubled
+    until the smallest bound lies within it (so the minimum reported is the true bound), and
+    where it is reached, for the report."""
+    r = problem.robot.radius
+    span = float(np.ptp(plan.positions.reshape(-1, 2), axis=0).max())
+    reach = 3.0 * r
+    while True:
+        bound, worst, tau, late = tracked_separation(
+            tracked,
+            kp,
+            kd,
+            reach,
+            accel_bound=a_lim * (1.0 + SAT_TOL),
+            refine_below=2.0 * r,
+            deadline=deadline,
+        )
+        if late or bound < reach or reach > 2.0 * span + 1.0:
+            break
+        reach *= 2.0
+    pair = ""
+    if worst is not None:
+        k, i, j = worst
+        t = float(plan.times[0] + ref.durations[:k].sum() + tau)
+        pair = f" (robots {i} and {j} near t = {t:.4g} s)"
+    return bound, pair, late
 
 
 def simulate_plan(
@@ -301,17 +404,23 @@ def simulate_plan(
     tracked = track(ref, x0, np.zeros_like(x0), kp=kp, kd=kd, a_lim=a_lim, deadline=deadline)
     a = np.concatenate([plan.positions[:-1], plan.positions[-1:]])
     b = np.concatenate([plan.positions[1:], plan.positions[-1:]])
-    ref_sep, track_sep, worst, late = separations(
-        a, b, tracked.error_bound, 3.0 * r + 2.0 * float(tracked.error_bound.max()), deadline
+    ref_sep, _, worst, late = separations(a, b, np.zeros(a.shape[:2]), 3.0 * r, deadline)
+    track_sep, pair, late_track = _tracked_pairs(
+        problem, plan, ref, tracked, kp, kd, a_lim, deadline
     )
-    tracked.timed_out = tracked.timed_out or late
+    tracked.timed_out = tracked.timed_out or late or late_track
     where = f"near t = {plan.times[min(worst[0], len(plan.times) - 1)]:.4g} s" if worst else ""
-    clear = clearances(a, b, tracked.error_bound, problem.obstacles)
+    clear_ref, _ = clearances(a, b, np.zeros(a.shape[:2]), problem.obstacles)
+    clear = (
+        clear_ref,
+        tracked_clearances(tracked, kp, kd, problem.obstacles, r, a_lim * (1.0 + SAT_TOL)),
+    )
     report = _finish(
         problem,
         tracked,
         violations=violations,
         sep=(ref_sep, track_sep, worst, where),
+        track_where=pair,
         clear=clear,
         plan_vmax=plan_vmax,
         start_err=start_err,
@@ -357,25 +466,12 @@ def simulate_trajectory(
     lim = problem.robot
     violations: list[str] = []
     a_lim = accel_factor * lim.max_accel
-    u = np.arange(PIECE_SAMPLES + 1) / PIECE_SAMPLES
-    t_samples = (trajectory.times[:-1, None] + u[None] * trajectory.durations[:, None]).ravel()
-    # Sample inside each piece (the breakpoint itself belongs to the later piece otherwise).
-    inner = np.minimum(t_samples, np.repeat(trajectory.times[1:], PIECE_SAMPLES + 1))
-    pos = trajectory.evaluate(inner).reshape(trajectory.pieces, PIECE_SAMPLES + 1, problem.n, 2)
-    speeds = np.linalg.norm(trajectory.velocity(inner), axis=2)
-    accels = np.linalg.norm(trajectory.acceleration(inner), axis=2)
-    # At a piece's end use that piece's own polynomial (evaluate gives the next piece's start).
-    last_tau = trajectory.durations
-    for order, store in ((1, speeds), (2, accels)):
-        c = trajectory.derivative_coefficients(order)
-        val = np.zeros(c.shape[:3])
-        for k in range(c.shape[3] - 1, -1, -1):
-            val = val * last_tau[:, None, None] + c[..., k]
-        store[PIECE_SAMPLES :: PIECE_SAMPLES + 1] = np.linalg.norm(val, axis=2)
+    pos, speed_s, accel_s = piece_samples(trajectory)
+    speeds, accels = speed_s.reshape(-1, problem.n), accel_s.reshape(-1, problem.n)
     plan_vmax = float(speeds.max())
     curve_amax = float(accels.max())
     settle = _settle(plan_vmax, problem, a_lim, kp, settle_time)
-    first = trajectory.evaluate(trajectory.times[:1])[0]
+    first = pos[0, 0]
     last = pos[-1, -1]
     start_err, goal_err = _ends(problem, first, last, violations)
     if plan_vmax > lim.max_speed * (1.0 + REF_TOL):
@@ -385,10 +481,24 @@ def simulate_trajectory(
             f"curve acceleration {curve_amax:.4g} m/s^2 exceeds max_accel {a_lim:.4g}"
         )
     ref = trajectory_intervals(trajectory, settle)
-    tracked = track(ref, first, np.zeros_like(first), kp=kp, kd=kd, a_lim=a_lim, deadline=deadline)
+    rest = np.zeros((1, problem.n))
+    maxima = (
+        np.concatenate([speed_s.max(axis=1), rest]),
+        np.concatenate([accel_s.max(axis=1), rest]),
+    )
+    tracked = track(
+        ref,
+        first,
+        np.zeros_like(first),
+        kp=kp,
+        kd=kd,
+        a_lim=a_lim,
+        deadline=deadline,
+        ref_maxima=maxima,
+    )
     err_piece = tracked.error_bound[:-1]  # (P, N)
     reach = 4.0 * r + 4.0 * float(err_piece.max(initial=0.0))
-    ref_sep, track_sep, worst = piece_minima(trajectory, err_piece, reach)
+    ref_sep, track_sep, worst = piece_minima(trajectory, err_piece, reach, pos)
     late = deadline is not None and time.monotonic() > deadline
     clear_ref = clear_track = math.inf
     if problem.obstacles:

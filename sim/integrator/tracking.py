@@ -105,6 +105,25 @@ class Tracking:
     free: FloatArray = field(default_factory=lambda: np.zeros((0, 2, 0, 2)))
     exact: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
     pieces: _Pieces | None = None
+    #: Per interval stepped by :func:`_within`, one record per call: see :class:`Stepped`.
+    stepped: dict[int, list[Stepped]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Stepped:
+    """Robots ``idx`` (g,) that interval ``j``'s exact pass flagged, as :func:`_within` moved
+    them: positions ``path`` (S+1, g, 2) at local times ``taus`` (S+1,) from the interval's
+    start to ``until`` (stepped, or exact after a robot left the fallback), and from ``until``
+    on (if before the interval's end) every one exact, its free response starting at ``free``
+    (2, g, 2) = (h, h') there. ``since`` (g,): when each robot left the fallback (``until`` for
+    those stepped throughout): stepped before, exact after."""
+
+    idx: IndexArray
+    taus: FloatArray
+    path: FloatArray
+    until: float
+    free: FloatArray
+    since: FloatArray
 
 
 def derivative(c: FloatArray) -> FloatArray:
@@ -298,8 +317,9 @@ def _step(
     gains: _Gains,
     out: Tracking,
     seg: int,
-) -> tuple[FloatArray, FloatArray]:
-    """Semi-implicit Euler with the saturated law for robots ``idx`` over ``length`` s."""
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Semi-implicit Euler with the saturated law for robots ``idx`` over ``length`` s: the end
+    state, and the step times (S+1,) (local, from ``tau0``) with the positions (S+1, n, 2)."""
     kp, kd, a_lim = gains.kp, gains.kd, gains.a_lim
     count = max(MIN_WINDOW_STEPS, math.ceil(length * gains.omega / FALLBACK_STEP))
     h = length / count
@@ -313,6 +333,8 @@ def _step(
     err_rate = np.zeros(len(idx))
     sat = 0
     x, v = x.copy(), v.copy()
+    path = np.empty((count + 1,) + x.shape)
+    path[0] = x
     for s in range(count):
         a = aff[s] + position_correction(ref[s] - x, kp, kd, a_lim) + kd * (vff[s] - v)
         norm = np.sqrt((a * a).sum(axis=1))
@@ -324,6 +346,7 @@ def _step(
         out.max_accel = max(out.max_accel, float(norm.max()))
         v = v + h * a
         x = x + h * v
+        path[s + 1] = x
         err = np.maximum(err, np.sqrt(((x - ref[s + 1]) ** 2).sum(axis=1)))
         err_rate = np.maximum(err_rate, np.sqrt(((v - ref_v[s + 1]) ** 2).sum(axis=1)))
         out.max_speed = max(out.max_speed, float(np.sqrt((v * v).sum(axis=1)).max()))
@@ -333,7 +356,7 @@ def _step(
     out.saturated_time += sat * h
     out.fallback_steps += count
     out.fallback_robot_steps += count * len(idx)
-    return x, v
+    return x, v, taus, path
 
 
 @dataclass(frozen=True)
@@ -356,6 +379,11 @@ class _Pieces:
     p_bound: FloatArray  # (J, N): sup |p| over the interval
     q_bound: FloatArray  # (J, N): sup |r'' + p''| over the interval
     v_bound: FloatArray  # (J, N): sup |r' + p'| over the interval
+    #: (J, N): rows with no forcing (``p`` identically 0) whose reference's own sampled speed
+    #: and acceleration maxima ``ref_speed``, ``ref_accel`` (J, N) were given (see :func:`track`).
+    quiet: NDArray[np.bool_] | None = None
+    ref_speed: FloatArray | None = None
+    ref_accel: FloatArray | None = None
 
 
 def _at(c: FloatArray, tau: FloatArray) -> FloatArray:
@@ -375,7 +403,11 @@ def _norm_bounds(c: FloatArray, lengths: FloatArray) -> FloatArray:
     return np.sqrt((b**2).sum(axis=-2)).max(axis=-1)
 
 
-def _pieces(ref: PolyReference, gains: _Gains) -> _Pieces:
+def _pieces(
+    ref: PolyReference,
+    gains: _Gains,
+    ref_maxima: tuple[FloatArray, FloatArray] | None = None,
+) -> _Pieces:
     kp, kd = gains.kp, gains.kd
     lengths = np.asarray(ref.durations, dtype=float)
     r = ref.position
@@ -394,6 +426,10 @@ def _pieces(ref: PolyReference, gains: _Gains) -> _Pieces:
     sup = SUP_MARGIN * np.abs(big_e).max(axis=1)
     cmd = kp * big_e[:, :, 0, :] + kd * big_e[:, :, 1, :]
     sup_u = SUP_MARGIN * np.abs(cmd).max(axis=1)
+    quiet = ref_speed = ref_accel = None
+    if ref_maxima is not None:
+        ref_speed, ref_accel = (np.asarray(m, dtype=float) for m in ref_maxima)
+        quiet = np.asarray(~p.any(axis=(2, 3)), dtype=bool)
     return _Pieces(
         lengths,
         np.asarray(ref.segment),
@@ -411,6 +447,9 @@ def _pieces(ref: PolyReference, gains: _Gains) -> _Pieces:
         _norm_bounds(p, lengths),
         _norm_bounds(q, lengths),
         _norm_bounds(rd + pd, lengths),
+        quiet,
+        ref_speed,
+        ref_accel,
     )
 
 
@@ -495,28 +534,41 @@ def _pass(
     free_u = sup_u[:, 0, None] * n0 + sup_u[:, 1, None] * n1
     u_bound = pieces.q_bound[js][:, idx] + free_u
     limit = gains.a_lim * (1.0 + SAT_TOL)
-    # Exact samples only where a bound could decide something: the command near the limit, the
-    # error near the switch, or a bound above the values at the intervals' starts (the
-    # reported maxima lie on such rows; elsewhere the bound itself is below them).
-    at_start = (
-        np.stack([h0, h1], axis=1)
-        + pieces.start[js][:, :, idx]
-        - np.stack([pieces.r[js][:, idx][..., 0], np.zeros_like(h0)], axis=1)
-    )
-    e0 = np.linalg.norm(at_start[:, 0], axis=2)
-    v0 = np.linalg.norm(at_start[:, 1], axis=2)
     v_bound = pieces.v_bound[js][:, idx] + sup[:, 1, 0, None] * n0 + sup[:, 1, 1, None] * n1
-    a_all, i_all = np.meshgrid(np.arange(js.size), np.arange(n), indexing="ij")
-    need = (u_bound > limit) | (e_bound > gains.switch)
-    need |= e_bound > max(out.tracking_error, float(e0.max()))
-    need |= v_bound > max(out.max_speed, float(v0.max()))
-    need |= u_bound > out.max_accel
-    rows = np.flatnonzero(need.ravel())
     sampled_e = np.zeros((js.size, n))
     sampled_u = np.zeros((js.size, n))
     sampled_v = np.zeros((js.size, n))
+    quiet = np.zeros((js.size, n), dtype=bool)
+    if pieces.quiet is not None:
+        # No forcing: e = h, the free response, exactly. Its bound is the error reported, and
+        # the reference's own sampled speed and acceleration plus the free response's bounds
+        # stand for the tracked ones (equal up to that bound), without any template.
+        assert pieces.ref_speed is not None and pieces.ref_accel is not None
+        quiet = pieces.quiet[js][:, idx]
+        free_v = v_bound - pieces.v_bound[js][:, idx]
+        sampled_e[quiet] = e_bound[quiet]
+        sampled_v[quiet] = pieces.ref_speed[js][:, idx][quiet] + free_v[quiet]
+        sampled_u[quiet] = pieces.ref_accel[js][:, idx][quiet] + free_u[quiet]
+    need = np.zeros((js.size, n), dtype=bool)
+    if not quiet.all():
+        # Exact samples only where a bound could decide something: the command near the limit,
+        # the error near the switch, or a bound above the values at the intervals' starts (the
+        # reported maxima lie on such rows; elsewhere the bound itself is below them).
+        at_start = (
+            np.stack([h0, h1], axis=1)
+            + pieces.start[js][:, :, idx]
+            - np.stack([pieces.r[js][:, idx][..., 0], np.zeros_like(h0)], axis=1)
+        )
+        e0 = np.linalg.norm(at_start[:, 0], axis=2)
+        v0 = np.linalg.norm(at_start[:, 1], axis=2)
+        need = (u_bound > limit) | (e_bound > gains.switch)
+        need |= e_bound > max(out.tracking_error, float(e0.max()))
+        need |= v_bound > max(out.max_speed, float(v0.max()))
+        need |= u_bound > out.max_accel
+        need &= ~quiet
+    rows = np.flatnonzero(need.ravel())
     if rows.size:
-        ra, ri = a_all.ravel()[rows], i_all.ravel()[rows]
+        ra, ri = np.divmod(rows, n)
         se, sv, su = _sampled(pieces, js[ra], idx[ri], h0[ra, ri], h1[ra, ri], gains.kp, gains.kd)
         sampled_e[ra, ri], sampled_v[ra, ri], sampled_u[ra, ri] = se, sv, su
     flagged = (
@@ -563,8 +615,15 @@ def track(
     kd: float,
     a_lim: float,
     deadline: float | None = None,
+    ref_maxima: tuple[FloatArray, FloatArray] | None = None,
 ) -> Tracking:
     """Track ``ref`` from state ``x0``, ``v0`` (N, 2) at the start of its first interval.
+
+    ``ref_maxima``: the reference's own largest sampled speed and acceleration (J, N) on every
+    interval, if the caller has them. On a row with no forcing (``f`` and so ``p`` identically
+    0: a curve tracked with its own derivatives as feedforward) the error is the free response
+    alone and is bounded without sampling; the tracked speed and command are reported as those
+    maxima plus the free response's bounds, and saturation is judged on them.
 
     Every interval's particular solution, propagator and bounds are computed for all robots at
     once (:func:`_pieces`); a pass (:func:`_pass`) then runs the affine recursion of the free
@@ -579,7 +638,7 @@ def track(
     out.exact = np.zeros((count, n), dtype=bool)
     x = np.array(x0, dtype=float)
     v = np.array(v0, dtype=float)
-    pieces = _pieces(ref, gains)
+    pieces = _pieces(ref, gains, ref_maxima)
     out.pieces = pieces
     window = WINDOW / gains.omega
     queue: dict[int, IndexArray] = {0: np.arange(n)}
@@ -622,18 +681,36 @@ def _within(
     window: float,
 ) -> None:
     """Interval ``j`` for robots ``idx`` that its exact pass flagged: stepped ``window`` s at a
-    time and continued exactly as soon as a window ends unflagged. Updates ``x``, ``v``."""
+    time and continued exactly as soon as a window ends unflagged. Updates ``x``, ``v`` and
+    records the motion in ``out.stepped[j]`` (:class:`Stepped`)."""
     length = float(ref.durations[j])
     seg = int(ref.segment[j])
     piece = _interval(ref, j, gains)
     tau0 = 0.0
+    group = idx
     xs, vs = x[idx], v[idx]
+    active = np.arange(idx.size)  # positions in ``group`` still stepped
+    resumed_at = np.zeros(idx.size)
+    left = np.zeros(idx.size, dtype=bool)
+    resumed = np.zeros((2, idx.size, 2))  # free response where a robot resumed exactly
+    taus_all: list[FloatArray] = [np.zeros(1)]
+    paths: list[FloatArray] = [x[group][None]]
+    all_resumed = False
     while True:
         if out.fallback_robot_steps > MAX_FALLBACK_ROBOT_STEPS:
             out.exhausted = True
             break
         span = min(window, length - tau0)
-        xs, vs = _step(piece, idx, tau0, span, xs, vs, gains, out, seg)
+        xs, vs, taus, path = _step(piece, idx, tau0, span, xs, vs, gains, out, seg)
+        full = np.empty((taus.size - 1, group.size, 2))
+        full[:, active] = path[1:]
+        done = np.setdiff1d(np.arange(group.size), active)
+        if done.size:
+            full[:, done] = _free_positions(
+                piece, group[done], taus[1:], resumed_at[done], resumed[:, done], gains
+            )
+        taus_all.append(taus[1:])
+        paths.append(full)
         tau0 += span
         if tau0 >= length * (1.0 - 1e-12):
             break
@@ -641,7 +718,57 @@ def _within(
         keep = np.ones(idx.size, dtype=bool)
         keep[flagged] = False
         x[idx[keep]], v[idx[keep]] = x_end[keep], v_end[keep]
+        if keep.any():
+            base = _centre(piece, idx[keep], tau0)
+            resumed[:, active[keep]] = np.stack([xs[keep], vs[keep]]) - base
+            resumed_at[active[keep]] = tau0
+            left[active[keep]] = True
         if not flagged.size:
-            return
-        idx, xs, vs = idx[flagged], xs[flagged], vs[flagged]
-    x[idx], v[idx] = xs, vs
+            all_resumed = True
+            break
+        idx, xs, vs, active = idx[flagged], xs[flagged], vs[flagged], active[flagged]
+    if not all_resumed:
+        x[idx], v[idx] = xs, vs
+    # From ``until`` on every robot of the group is exact (none is, if stepping ran to the
+    # interval's end or ran out of budget: the latter is a violation of its own).
+    until = tau0 if all_resumed else length
+    free = np.zeros((2, group.size, 2))
+    if all_resumed:
+        big_e = propagator(until - resumed_at, gains.kp, gains.kd)  # (g, 2, 2)
+        free = np.einsum("gab,bgc->agc", big_e, resumed)
+    out.stepped.setdefault(j, []).append(
+        Stepped(
+            group,
+            np.concatenate(taus_all),
+            np.concatenate(paths),
+            until,
+            free,
+            np.where(left, resumed_at, until),
+        )
+    )
+
+
+def _centre(piece: _Interval, idx: IndexArray, tau: float) -> FloatArray:
+    """``(r + p, r' + p')`` (2, n, 2) of robots ``idx`` at local time ``tau``."""
+    t = np.array([tau])
+    return np.stack(
+        [
+            horner(piece.r[idx], t)[0] + horner(piece.p[idx], t)[0],
+            horner(piece.rd[idx], t)[0] + horner(piece.pd[idx], t)[0],
+        ]
+    )
+
+
+def _free_positions(
+    piece: _Interval,
+    idx: IndexArray,
+    taus: FloatArray,
+    since: FloatArray,
+    free: FloatArray,
+    gains: _Gains,
+) -> FloatArray:
+    """Exact positions (S, n, 2) at local times ``taus`` (S,) of robots ``idx`` whose free
+    response was ``free`` (2, n, 2) at local times ``since`` (n,)."""
+    big_e = propagator(np.maximum(taus[:, None] - since[None], 0.0), gains.kp, gains.kd)
+    h = big_e[..., 0, 0, None] * free[0][None] + big_e[..., 0, 1, None] * free[1][None]
+    return horner(piece.r[idx], taus) + horner(piece.p[idx], taus) + h
