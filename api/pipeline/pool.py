@@ -17,6 +17,7 @@ worker with an error id and arrives as :class:`~api.pipeline.errors.InternalErro
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 import multiprocessing
 import os
@@ -54,6 +55,15 @@ def _init_worker() -> None:
     from planner.trajectory import load_planners
 
     load_planners()
+    freeze_imports()
+
+
+def freeze_imports() -> None:
+    """Move everything alive now (modules, the planners, their tables) out of the garbage
+    collector's generations: it is never garbage, and otherwise every full collection walks the
+    whole import graph (numpy, scipy, CasADi, pydantic), about 1.5 ms of a 9 ms small request."""
+    gc.collect()
+    gc.freeze()
 
 
 def _exit_with(parent: Any) -> None:
@@ -142,4 +152,4 @@ class PlanningPool:
         self._pool.join(timeout=10)
 
 
-__all__ = ["WORKER_ENV", "PlanningPool"]
+__all__ = ["WORKER_ENV", "PlanningPool", "freeze_imports"]

@@ -20,7 +20,7 @@ from fastapi_offline import FastAPIOffline
 
 from api.contract.schemas import CONTRACT_VERSION
 from api.jobs.manager import JobLimits, JobManager
-from api.pipeline.pool import PlanningPool
+from api.pipeline.pool import PlanningPool, freeze_imports
 from api.service.middleware import (
     AccessMiddleware,
     BodyLimitMiddleware,
@@ -60,6 +60,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         log.info("planning pool of %d processes started", settings.pool_size)
         # Jobs survive a restart: pick up unfinished ones now.
         manager.resume()
+        freeze_imports()  # the service's own startup objects, as in each worker
         try:
             yield
         finally:
