@@ -439,6 +439,28 @@ def test_smooth_certified_is_smooth_plan_with_its_own_certificate(name: str) -> 
 
 
 @pytest.mark.parametrize("name", list(CASES))
+def test_pruned_pair_minima_equal_every_candidate_solved(name: str) -> None:
+    """Skipping pairs whose Bernstein lower bound is above their piece's smallest end value
+    leaves every piece's minimum exactly what solving every candidate pair gives."""
+    from planner.smooth import certify as sc
+
+    problem, result = planned(name)
+    assert result.plan is not None
+    for traj in (smooth_plan(problem, result.plan), smooth_plan(problem, result.plan, "stop")):
+        reach = 4.0 * problem.robot.radius
+        cp = traj.control_points()
+        triples = sc._piece_candidates(cp.min(axis=2), cp.max(axis=2), reach)
+        p, i, j = triples.T
+        scale = traj.durations[:, None] ** np.arange(traj.degree + 1)
+        diff = (traj.coefficients[p, i] - traj.coefficients[p, j]) * scale[p, None]
+        d2, _ = sc.min_squared_distance(diff)
+        brute = np.full(traj.pieces, np.inf)
+        np.minimum.at(brute, p, d2)
+        got = sc.piece_separations(traj, reach)
+        assert np.allclose(got, np.sqrt(brute), rtol=1e-12, atol=0.0)
+
+
+@pytest.mark.parametrize("name", list(CASES))
 def test_stopping_keeps_the_linear_plans_separation_exactly(name: str) -> None:
     """The baseline visits only configurations of the linear plan: same minimum separation."""
     problem, result = planned(name)

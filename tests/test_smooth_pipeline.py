@@ -120,6 +120,25 @@ def test_sample_dt_resamples_the_curve() -> None:
     assert fine.certificate is not None and fine.certificate["linear"]["ok"] is True
 
 
+def test_the_default_sample_step_keeps_a_large_plans_waypoints_bounded() -> None:
+    """2,000 robots for over a minute: the default step grows so that about
+    DEFAULT_SAMPLE_POSITIONS positions are sampled (plus the breakpoints), and they certify."""
+    from planner.problem import Problem, RobotLimits
+    from planner.smooth import rest_to_rest_plan
+
+    side = np.arange(50) * 0.5
+    starts = np.stack(np.meshgrid(side, side[:40]), axis=2).reshape(-1, 2)
+    goals = starts + [40.0, 0.0]
+    problem = Problem.build(starts, goals, RobotLimits(0.1, 1.0, 2.0))
+    traj = rest_to_rest_plan(problem, Plan(np.array([0.0, 80.0]), np.stack([starts, goals])))
+    waypoints, cert, step = run.sample_waypoints(problem, traj)
+    assert cert.ok, cert.violations
+    assert step == pytest.approx(traj.makespan * problem.n / run.DEFAULT_SAMPLE_POSITIONS)
+    rows = len(waypoints.times)
+    assert rows * problem.n <= run.DEFAULT_SAMPLE_POSITIONS + (traj.pieces + 2) * problem.n
+    assert run.default_sample_dt(traj) > run.DEFAULT_SAMPLE_DT
+
+
 def test_sample_dt_is_bounded() -> None:
     request = {**CASE["antipodal_swap"].request, "output": {"sample_dt": 0.0}}
     with pytest.raises(Exception, match="output.sample_dt"):

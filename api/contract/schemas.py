@@ -188,7 +188,9 @@ class OutputSpec(Model):
         description=(
             "smooth plans: resample `waypoints` from the curves every sample_dt s at most (plus "
             "every breakpoint), finer where needed for them to certify as a linear plan (the "
-            "step used is `details.smoothing.sample_dt`); default 0.05 s, refined the same way"
+            "step used is `details.smoothing.sample_dt`); default 0.05 s, or coarser for large "
+            "plans so that about 100,000 positions are sampled (N robots times T / step), "
+            "refined the same way"
         ),
     )
 

@@ -73,6 +73,16 @@ def integrator_check(problem: Problem, trajectory: Plan, deadline: float | None)
 #: SAMPLE_HALVINGS times) until the samples certify as a linear plan.
 DEFAULT_SAMPLE_DT = 0.05
 SAMPLE_HALVINGS = 8
+#: Robot positions (rows times robots) the default step aims at, at most: past it the default
+#: step grows (a 1,000-robot, 90 s plan at 0.05 s would be 3.6 million numbers, 70 MB of JSON).
+DEFAULT_SAMPLE_POSITIONS = 100_000
+
+
+def default_sample_dt(trajectory: Trajectory) -> float:
+    """:data:`DEFAULT_SAMPLE_DT`, or coarser so that about :data:`DEFAULT_SAMPLE_POSITIONS`
+    positions are sampled (breakpoints come on top, and halving still refines the step)."""
+    rows = DEFAULT_SAMPLE_POSITIONS / max(1, trajectory.n)
+    return max(DEFAULT_SAMPLE_DT, trajectory.makespan / max(1.0, rows))
 
 
 @dataclass(frozen=True)
@@ -98,13 +108,13 @@ def sample_waypoints(
     deadline: float | None = None,
 ) -> tuple[Plan, Certificate, float]:
     """Waypoints through ``trajectory`` at every breakpoint and at most ``max_step`` s apart
-    (default :data:`DEFAULT_SAMPLE_DT`), the step halved until they certify as a linear plan.
+    (default :func:`default_sample_dt`), the step halved until they certify as a linear plan.
 
     Rest-to-rest pieces certify at any step (their chords stay on the linear plan's own joint
     path); blends cut corners, and a chord of a piece with |a| <= a_max strays at most
     ``a_max dt**2 / 8`` from it, so they certify once that is inside the blends' margin.
     Returns the plan, its certificate (not ok if no step certified) and the step used."""
-    step = DEFAULT_SAMPLE_DT if max_step is None else float(max_step)
+    step = default_sample_dt(trajectory) if max_step is None else float(max_step)
     for attempt in range(SAMPLE_HALVINGS + 1):
         waypoints = _pinned(problem, trajectory.sample(trajectory.sample_times(step)))
         cert = certify(problem, waypoints, deadline)

@@ -48,7 +48,7 @@ from planner.certificate import POS_TOL, REL_TOL, Certificate
 from planner.errors import TimeLimitError
 from planner.geometry import points_polygon_distance, segment_polygon_distance
 from planner.problem import Problem
-from planner.smooth.bezier import derivative_points, split_half
+from planner.smooth.bezier import derivative_points, monomial_to_bernstein, split_half
 from planner.smooth.trajectory import Trajectory
 from planner.validation import smallest_distance
 
@@ -176,19 +176,39 @@ def _pair_minima(
 ) -> tuple[FloatArray, list[tuple[int, int]], FloatArray]:
     """Per piece (P,): the smallest distance among pairs whose boxes come within ``reach``
     (inf if none), that pair, and the local parameter u where it is reached. The candidate
-    pairs of all pieces are measured together, in chunks of :data:`CHUNK_PAIRS` coefficients."""
+    pairs of all pieces are measured together, in chunks of :data:`CHUNK_PAIRS` coefficients.
+
+    Exact, with the roots found only where they can matter: a pair's squared distance on a
+    piece is at least its smallest Bernstein coefficient and at most its value at either end,
+    so a pair whose lower bound is above the smallest end value of its piece cannot hold that
+    piece's minimum and is skipped."""
     cp = trajectory.control_points()  # (P, N, d+1, 2)
     triples = _piece_candidates(cp.min(axis=2), cp.max(axis=2), reach)
     powers = np.arange(trajectory.degree + 1)
     scale = trajectory.durations[:, None] ** powers  # (P, d+1): monomial in local u
-    d2 = np.empty(len(triples))
-    u = np.empty(len(triples))
+    to_bernstein = monomial_to_bernstein(2 * trajectory.degree).T
     step = max(1, CHUNK_PAIRS // (2 * (trajectory.degree + 1)))
+
+    def diffs(rows: IndexArray) -> FloatArray:
+        p, i, j = triples[rows].T
+        return (trajectory.coefficients[p, i] - trajectory.coefficients[p, j]) * scale[p, None]
+
+    lower = np.empty(len(triples))
+    upper = np.empty(len(triples))
     for k in range(0, len(triples), step):
         _check_deadline(deadline)
-        p, i, j = triples[k : k + step].T
-        diff = (trajectory.coefficients[p, i] - trajectory.coefficients[p, j]) * scale[p, None]
-        d2[k : k + step], u[k : k + step] = min_squared_distance(diff)
+        f = _squared_norm(diffs(np.arange(k, min(k + step, len(triples)))))
+        lower[k : k + step] = (f @ to_bernstein).min(axis=1)
+        upper[k : k + step] = np.minimum(f[:, 0], f.sum(axis=1))
+    piece_upper = np.full(trajectory.pieces, np.inf)
+    np.minimum.at(piece_upper, triples[:, 0], upper)
+    need = np.flatnonzero(lower <= piece_upper[triples[:, 0]] * (1.0 + 1e-9) + 1e-300)
+    d2 = np.full(len(triples), np.inf)
+    u = np.zeros(len(triples))
+    for k in range(0, len(need), step):
+        _check_deadline(deadline)
+        rows = need[k : k + step]
+        d2[rows], u[rows] = min_squared_distance(diffs(rows))
     best = np.full(trajectory.pieces, np.inf)
     pair: list[tuple[int, int]] = [(-1, -1)] * trajectory.pieces
     at = np.zeros(trajectory.pieces)
