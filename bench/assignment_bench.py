@@ -1,11 +1,14 @@
 """The assignment benchmark: ``python -m bench.assignment_bench [--sizes N ...] [--out FILE]``.
 
-Per instance and size, CPU seconds (one run each): ``min_sum`` as dense LSAP on raw squared
-distances (the previous solver) against :func:`~planner.assignment.assign_min_sum` (normalised
-coordinates), whether they agree (equal cost within 1e-9 relative), and
-:func:`~planner.assignment.assign_bottleneck` up to ``--bottleneck-max`` robots (it is still the
-dense threshold search and runs for minutes beyond). Prints the table and writes JSON only with
-``--out``; exits 1 if a min_sum cost disagrees.
+Per instance, size and assignment (``min_sum``, ``bottleneck``), CPU seconds (one run each) of
+the sparse certified solver, whether it certified its answer (otherwise the assigner falls back
+to the dense solver, which this bench does not run beyond the reference sizes), and whether the
+answer agrees with the dense reference (min_sum: equal cost within 1e-9 relative; bottleneck:
+equal longest distance, then equal sum of squares, within 1e-9 relative) where that reference is
+affordable (both up to 2000 robots by default: ``--reference-max`` for min_sum,
+``--bottleneck-reference-max`` for the dense bottleneck threshold search); an uncertified row
+has nothing to compare (the assigner would answer with the dense solver). Prints the table and
+writes JSON only with ``--out``; exits 1 if an answer disagrees with its reference.
 
 Instances (density one robot per square metre): ``uniform`` (random starts and goals in one
 square) and ``circle_line`` (a circle of robots to a distant line, the shape of method 2's
@@ -23,12 +26,14 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
-from scipy.spatial.distance import cdist
 
-from planner.assignment import assign_bottleneck, assign_min_sum
+from planner.assignment.bottleneck import sparse_bottleneck
+from planner.assignment.dense import bottleneck_dense, min_sum_dense
+from planner.assignment.min_sum import certified_min_sum
+from planner.assignment.normalise import normalise
 
 Points = NDArray[np.float64]
+Solver = Callable[[Points, Points], NDArray[np.intp] | None]
 
 
 def uniform(n: int, rng: np.random.Generator) -> tuple[Points, Points]:
@@ -50,43 +55,62 @@ INSTANCES: dict[str, Callable[[int, np.random.Generator], tuple[Points, Points]]
 }
 
 
-def min_sum_raw(s: Points, g: Points) -> NDArray[np.intp]:
-    """The previous min_sum: dense LSAP on raw squared distances."""
-    rows, cols = linear_sum_assignment(cdist(s, g, "sqeuclidean"))
-    out = np.empty(len(s), dtype=np.intp)
-    out[rows] = cols
-    return out
+def sparse_min_sum(s: Points, g: Points) -> NDArray[np.intp] | None:
+    """The sparse certified min_sum on normalised coordinates, as the assigner runs it."""
+    return certified_min_sum(normalise(s), normalise(g))
 
 
-def timed(fn: Callable[[Points, Points], NDArray[np.intp]], s: Points, g: Points) -> Any:
+SOLVERS: dict[str, tuple[Solver, Callable[[Points, Points], NDArray[np.intp]]]] = {
+    "min_sum": (sparse_min_sum, min_sum_dense),
+    "bottleneck": (sparse_bottleneck, bottleneck_dense),
+}
+
+
+def _same(a: float, b: float) -> bool:
+    return abs(a - b) <= 1e-9 * max(abs(b), 1e-300)
+
+
+def agree(method: str, s: Points, g: Points, a: NDArray[np.intp], b: NDArray[np.intp]) -> bool:
+    """Whether assignment ``a`` is as good as the reference ``b`` by ``method``'s objective."""
+    sq_a, sq_b = float(np.sum((s - g[a]) ** 2)), float(np.sum((s - g[b]) ** 2))
+    if method == "min_sum":
+        return _same(sq_a, sq_b)
+    long_a = float(np.linalg.norm(s - g[a], axis=1).max())
+    long_b = float(np.linalg.norm(s - g[b], axis=1).max())
+    return _same(long_a, long_b) and _same(sq_a, sq_b)
+
+
+def measure(method: str, s: Points, g: Points, reference: bool) -> dict[str, Any]:
+    """One row: the sparse solver's time and certificate, and the reference check."""
+    sparse, dense = SOLVERS[method]
     t = time.process_time()
-    out = fn(s, g)
-    return time.process_time() - t, out
+    a = sparse(s, g)
+    row: dict[str, Any] = {"method": method, "seconds": time.process_time() - t}
+    row |= {"certified": a is not None, "dense_s": None, "agrees": None}
+    if reference:
+        t = time.process_time()
+        b = dense(s, g)
+        row["dense_s"] = time.process_time() - t
+        row["agrees"] = None if a is None else agree(method, s, g, a, b)
+    return row
 
 
-def run(sizes: list[int], bottleneck_max: int) -> list[dict[str, Any]]:
+def run(sizes: list[int], reference_max: dict[str, int]) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     for name, build in INSTANCES.items():
         for n in sizes:
             s, g = build(n, np.random.default_rng(n))
-            row: dict[str, Any] = {"instance": name, "n": n}
-            t_old, a_old = timed(min_sum_raw, s, g)
-            t_new, a_new = timed(assign_min_sum, s, g)
-            c_old = float(np.sum((s - g[a_old]) ** 2))
-            c_new = float(np.sum((s - g[a_new]) ** 2))
-            row |= {"min_sum_dense_s": t_old, "min_sum_new_s": t_new}
-            row["min_sum_agree"] = abs(c_new - c_old) <= 1e-9 * max(c_old, 1e-300)
-            if n <= bottleneck_max:
-                row["bottleneck_s"] = timed(assign_bottleneck, s, g)[0]
-            else:
-                row["bottleneck_s"] = None
-            rows.append(row)
-            print(format_row(row), flush=True)
+            for method in SOLVERS:
+                row = {"instance": name, "n": n}
+                row |= measure(method, s, g, n <= reference_max[method])
+                rows.append(row)
+                print(format_row(row), flush=True)
     return rows
 
 
 HEADER = (
-    f"{'instance':<12} {'n':>5}  {'min_sum raw':>11} {'new':>7} {'same':>5}  {'bottleneck':>10}"
+    f"{'instance':<12} {'n':>5}  {'method':<10} {'sparse_s':>8} {'certified':>9}"
+    f"  {'dense_s':>8} {'agrees':>6}"
 )
 
 
@@ -95,26 +119,28 @@ def _secs(x: float | None) -> str:
 
 
 def format_row(r: dict[str, Any]) -> str:
+    agrees = "-" if r["agrees"] is None else str(r["agrees"])
     return (
-        f"{r['instance']:<12} {r['n']:>5}  {_secs(r['min_sum_dense_s']):>11} "
-        f"{_secs(r['min_sum_new_s']):>7} {str(r['min_sum_agree']):>5}  "
-        f"{_secs(r['bottleneck_s']):>10}"
+        f"{r['instance']:<12} {r['n']:>5}  {r['method']:<10} {_secs(r['seconds']):>8} "
+        f"{str(r['certified']):>9}  {_secs(r['dense_s']):>8} {agrees:>6}"
     )
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.assignment_bench", description=__doc__)
     parser.add_argument("--sizes", type=int, nargs="+", default=[500, 1000, 2000, 5000])
-    parser.add_argument("--bottleneck-max", type=int, default=1000)
+    parser.add_argument("--reference-max", type=int, default=2000)
+    parser.add_argument("--bottleneck-reference-max", type=int, default=2000)
     parser.add_argument("--out", help="write the JSON results here")
     args = parser.parse_args(argv)
     print("CPU seconds, one run each", flush=True)
     print(HEADER, flush=True)
-    rows = run(args.sizes, args.bottleneck_max)
+    limits = {"min_sum": args.reference_max, "bottleneck": args.bottleneck_reference_max}
+    rows = run(args.sizes, limits)
     if args.out:
         with open(args.out, "w", encoding="utf-8") as fh:
             json.dump({"rows": rows}, fh, indent=2)
-    return 0 if all(r["min_sum_agree"] for r in rows) else 1
+    return 0 if all(r["agrees"] is not False for r in rows) else 1
 
 
 if __name__ == "__main__":
