@@ -5,24 +5,31 @@ stepping one).
 
 Cases: the polygon of 10 to the Möbius line (smooth: ``simulate_trajectory`` on the curve,
 stepping on the waypoints sampled from it; linear: both on the waypoint plan), the antipodal swap
-of 50, and with ``--big`` the n = 1000 Möbius plan (209 waypoints, 1.76e5 s). Prints a table;
-writes JSON only with ``--out``.
+of 50, and with ``--big`` the n = 1000 Möbius plan (209 waypoints, 1.76e5 s). First the small
+request's validation share (request CPU in process: parse, plan, encode; validation CPU;
+medians), the validation CPU of its linear plan with the times scaled by 1, 1e2, 1e4, and with
+``--big`` the n = 1000 verdict and CPU; ``--shares-only`` stops there. Prints tables; writes
+JSON only with ``--out``.
 
-    .venv/bin/python -m bench.integrator_bench [--big] [--repeat 5] [--out results.json]
+    .venv/bin/python -m bench.integrator_bench [--big] [--shares-only] [--repeat 5] [--out FILE]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
 
 import sim.integrator as si
 from api.contract.convert import parse_request
+from api.contract.encode import encode
+from api.contract.schemas import TransformRequest
 from api.pipeline import run
 from planner.formation import Formation
 from planner.problem import Plan, Problem, RobotLimits
@@ -78,9 +85,11 @@ def _captured(request: dict[str, Any]) -> dict[str, tuple[Problem, Any]]:
 
 
 def _share(request: dict[str, Any], repeat: int, plan_fn: Callable[..., Any]) -> dict[str, float]:
-    """CPU of the whole request and of its validation calls, with ``simulate_plan = plan_fn``."""
+    """CPU of the whole request in process (parse, plan, encode) and of its validation calls,
+    with ``simulate_plan = plan_fn``: medians over ``repeat`` runs after two warm-ups."""
     spent = [0.0]
     traj, plan = si.simulate_trajectory, si.simulate_plan
+    raw = json.dumps(request)
 
     def count(fn: Callable[..., Any]) -> Callable[..., Any]:
         def wrapped(*args: Any, **kw: Any) -> Any:
@@ -93,22 +102,43 @@ def _share(request: dict[str, Any], repeat: int, plan_fn: Callable[..., Any]) ->
         return wrapped
 
     si.simulate_trajectory, si.simulate_plan = count(traj), count(plan_fn)  # type: ignore[assignment]
+    totals, vals = [], []
     try:
-        best_total = best_val = float("inf")
-        for _ in range(repeat):
+        for r in range(repeat + 2):
             spent[0] = 0.0
             c0 = time.process_time()
-            run.plan(parse_request(request))
+            encode(run.plan(TransformRequest.model_validate_json(raw)))
             total = time.process_time() - c0
-            if total < best_total:
-                best_total, best_val = total, spent[0]
+            if r >= 2:
+                totals.append(total)
+                vals.append(spent[0])
     finally:
         si.simulate_trajectory, si.simulate_plan = traj, plan  # type: ignore[assignment]
     return {
-        "request_cpu_s": best_total,
-        "validation_cpu_s": best_val,
-        "share": best_val / best_total,
+        "request_cpu_s": statistics.median(totals),
+        "validation_cpu_s": statistics.median(vals),
+        "share": statistics.median([v / t for v, t in zip(vals, totals, strict=True)]),
     }
+
+
+def _median_cpu(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
+    """Median CPU seconds over ``repeat`` runs, and the last result."""
+    spent, out = [], None
+    for _ in range(repeat):
+        c0 = time.process_time()
+        out = fn()
+        spent.append(time.process_time() - c0)
+    return statistics.median(spent), out
+
+
+def _duration_scaling(problem: Problem, plan: Plan, repeat: int) -> list[dict[str, Any]]:
+    """Validation CPU (median) of ``plan`` with its times scaled by 1, 1e2, 1e4."""
+    rows = []
+    for factor in (1.0, 1e2, 1e4):
+        slow = Plan(times=plan.times * factor, positions=plan.positions)
+        cpu, report = _median_cpu(partial(si.simulate_plan, problem, slow), repeat)
+        rows.append({"factor": factor, "cpu_s": cpu, "ok": bool(report.ok), "steps": report.steps})
+    return rows
 
 
 def _antipodal(n: int) -> tuple[Problem, Plan]:
@@ -153,8 +183,47 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--big", action="store_true", help="include the n = 1000 Möbius plan")
     parser.add_argument("--out", help="write the results as JSON here")
+    parser.add_argument(
+        "--shares-only",
+        action="store_true",
+        help="only the small request's validation shares and the cost versus duration",
+    )
     args = parser.parse_args()
     rows = []
+    shares = {
+        "smooth": _share(_small("smooth"), args.repeat, si.simulate_plan),
+        "linear_exact": _share(_small("linear"), args.repeat, si.simulate_plan_exact),
+    }
+    lin_problem, linear = _captured(_small("linear"))["plan"]
+    scaling = _duration_scaling(lin_problem, linear, args.repeat)
+    print(f"{'small request':26} {'request cpu':>12} {'validation':>12} {'share':>7}  (medians)")
+    for name, sh in shares.items():
+        print(
+            f"{name:26} {sh['request_cpu_s'] * 1e3:10.2f}ms {sh['validation_cpu_s'] * 1e3:10.2f}ms "
+            f"{100 * sh['share']:6.1f}%"
+        )
+    print(f"\n{'linear plan, times x':26} {'validation cpu':>14} {'steps':>6}  ok")
+    for row in scaling:
+        print(f"{row['factor']:<26g} {row['cpu_s'] * 1e3:12.2f}ms {row['steps']:6d}  {row['ok']}")
+    big_row: dict[str, Any] | None = None
+    if args.big:
+        big_problem, big_plan = _mobius_1000()
+        cpu, report = _median_cpu(lambda: si.simulate_plan(big_problem, big_plan), 1)
+        big_row = {
+            "ok": bool(report.ok),
+            "cpu_s": cpu,
+            "min_separation": report.min_separation,
+            "tracking_error": report.tracking_error,
+            "steps": report.steps,
+        }
+        print(f"\nmobius1000 linear: ok={big_row['ok']} cpu={cpu:.2f}s steps={report.steps}")
+    if args.shares_only:
+        if args.out:
+            with open(args.out, "w", encoding="utf-8") as fh:
+                json.dump(
+                    {"shares": shares, "duration": scaling, "mobius1000": big_row}, fh, indent=2
+                )
+        return
     smooth = _captured(_small("smooth"))
     problem, trajectory = smooth["trajectory"]
     _, waypoints = smooth["waypoints"]
@@ -166,12 +235,11 @@ def main() -> None:
             args.repeat,
         )
     )
-    problem, linear = _captured(_small("linear"))["plan"]
     rows.append(
         _row(
             "polygon10->line linear",
-            lambda: si._simulate_stepping(problem, linear),
-            lambda: si.simulate_plan_exact(problem, linear),
+            lambda: si._simulate_stepping(lin_problem, linear),
+            lambda: si.simulate_plan_exact(lin_problem, linear),
             args.repeat,
         )
     )
@@ -185,7 +253,7 @@ def main() -> None:
         )
     )
     if args.big:
-        problem, big = _mobius_1000()
+        problem, big = big_problem, big_plan
         rows.append(
             _row(
                 "mobius1000 linear",
@@ -194,13 +262,9 @@ def main() -> None:
                 1,
             )
         )
-    shares = {
-        "smooth": _share(_small("smooth"), args.repeat, si.simulate_plan),
-        "linear_stepping": _share(_small("linear"), args.repeat, si._simulate_stepping),
-        "linear_exact": _share(_small("linear"), args.repeat, si.simulate_plan_exact),
-    }
+    shares["linear_stepping"] = _share(_small("linear"), args.repeat, si._simulate_stepping)
     print(
-        f"{'case':26} {'step wall':>10} {'step cpu':>10} {'exact wall':>10} {'exact cpu':>10}  ok"
+        f"\n{'case':26} {'step wall':>10} {'step cpu':>10} {'exact wall':>10} {'exact cpu':>10}  ok"
     )
     for r in rows:
         print(
@@ -209,15 +273,18 @@ def main() -> None:
             f"{r['exact_wall_s'] * 1e3:8.1f}ms {r['exact_cpu_s'] * 1e3:8.1f}ms  "
             f"{r['stepping_ok']}/{r['exact_ok']}"
         )
-    print(f"\n{'small request':26} {'request cpu':>12} {'validation':>12} {'share':>7}")
-    for name, s in shares.items():
-        print(
-            f"{name:26} {s['request_cpu_s'] * 1e3:10.1f}ms {s['validation_cpu_s'] * 1e3:10.1f}ms "
-            f"{100 * s['share']:6.1f}%"
-        )
+    sh = shares["linear_stepping"]
+    print(
+        f"\nlinear, the old stepping validation: request {sh['request_cpu_s'] * 1e3:.2f}ms, "
+        f"validation {sh['validation_cpu_s'] * 1e3:.2f}ms ({100 * sh['share']:.1f}%)"
+    )
     if args.out:
         with open(args.out, "w", encoding="utf-8") as fh:
-            json.dump({"cases": rows, "shares": shares}, fh, indent=2)
+            json.dump(
+                {"cases": rows, "shares": shares, "duration": scaling, "mobius1000": big_row},
+                fh,
+                indent=2,
+            )
 
 
 if __name__ == "__main__":

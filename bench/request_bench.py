@@ -38,7 +38,7 @@ STAGES: dict[str, tuple[str, str]] = {
     "smooth": ("planner/smooth/smoothing.py", "smooth_plan"),
     "curve_cert": ("planner/smooth/certify.py", "certify_trajectory"),
     "validate": ("sim/integrator/exact.py", "simulate_trajectory"),
-    "validate_linear": ("sim/integrator/stepping.py", "_simulate_stepping"),
+    "validate_linear": ("sim/integrator/exact.py", "simulate_plan"),
 }
 
 

@@ -61,6 +61,23 @@ def test_exact_and_stepping_agree_on_tracking_error_and_separation(name: str) ->
     assert new.final_goal_error == pytest.approx(old.final_goal_error, abs=1e-3)
 
 
+@pytest.mark.parametrize("name", ["parallel", "antipodal8", "spread"])
+def test_a_saturating_plan_agrees_with_fine_stepping(name: str) -> None:
+    # At 0.6 x max_accel the command saturates on 28-51 % of robot-time: most of the motion
+    # goes through the vectorised fallback (stepped at 0.1 / sqrt(kp), exact in between).
+    _, problem, plan = next(p for p in _plans() if p[0] == name)
+    old = _simulate_stepping(problem, plan, dt=1e-3, accel_factor=0.6)
+    new = simulate_plan(problem, plan, accel_factor=0.6)
+    assert new.saturated_fraction > 0.2
+    assert new.ok == old.ok
+    assert new.saturated_fraction == pytest.approx(old.saturated_fraction, abs=0.02)
+    assert new.tracking_error == pytest.approx(old.tracking_error, rel=0.1)
+    # A lower bound, up to the two Euler discretisations' difference (0.02 s against 1e-3 s).
+    assert new.min_separation <= old.min_separation + 1e-3
+    assert new.min_separation >= old.min_separation - 0.15
+    assert new.final_goal_error == pytest.approx(old.final_goal_error, abs=1e-3)
+
+
 def test_cost_does_not_grow_with_the_duration() -> None:
     s = _polygon(6, 1.0)
     g = s * 1.6

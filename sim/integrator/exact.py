@@ -331,7 +331,8 @@ def _tracked_pairs(
             refine_below=2.0 * r,
             deadline=deadline,
         )
-        if late or bound < reach or reach > 2.0 * span + 1.0:
+        # A small swarm has every pair measured whatever the reach: one call is the answer.
+        if late or bound < reach or reach > 2.0 * span + 1.0 or problem.n <= ALL_PAIRS_MAX_N:
             break
         reach *= 2.0
     pair = ""

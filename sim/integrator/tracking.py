@@ -26,8 +26,14 @@ reported tracking error, speed and acceleration.
 
 Saturation (``|u| > a_lim``) or a position error beyond the linear part of the position term can
 only happen where those bounds say so; only those robots on only those intervals are stepped
-finely (semi-implicit Euler with the full saturated law, ``WINDOW`` s at a time, at most
-``FALLBACK_STEP`` s per step), after which they continue exactly from their stepped state.
+finely (semi-implicit Euler with the full saturated law), after which they continue exactly from
+their stepped state. Robots are independent of each other, so every robot flagged anywhere is
+stepped in one loop vectorised over (interval, robot) rows, each row on its own interval: a window
+is ``WINDOW / sqrt(kp)`` s (or the rest of the interval) in a fixed ``WINDOW_STEPS`` steps, so the
+work follows the number of saturated windows, not the plan's duration. After each window a row
+is checked exactly on the rest of its interval (or, at the interval's end, on the next one) and
+continues exactly from there if unflagged; the next exact pass takes every robot from its own
+interval.
 """
 
 from __future__ import annotations
@@ -54,12 +60,15 @@ SUP_MARGIN = 1.05
 #: A command within this fraction above ``a_lim`` counts as unsaturated (round-off of a plan
 #: that demands exactly the limit: the clip it ignores is below ``REF_TOL * a_lim``).
 SAT_TOL = REF_TOL
-#: Fallback stepping: window length (in ``1 / sqrt(kp)``), largest step (same unit), fewest
-#: steps per window, and the most robot-steps one run may spend on it.
+#: Fallback stepping: window length (in ``1 / sqrt(kp)``), the largest step (same unit), the
+#: steps per window (fixed: a window shorter than ``WINDOW``, the rest of an interval, has
+#: shorter steps), and the most robot-steps one run may spend on it.
 WINDOW = 2.0
 FALLBACK_STEP = 0.1
-MIN_WINDOW_STEPS = 20
+WINDOW_STEPS = math.ceil(WINDOW / FALLBACK_STEP)
 MAX_FALLBACK_ROBOT_STEPS = 5_000_000
+#: Rows of the largest bounds sampled first for the reported maxima (see :func:`_pass`).
+TOP_ROWS = 16
 #: Template rows (interval-robot pairs times template times) evaluated at once.
 ROW_CHUNK = 1_000_000
 
@@ -105,13 +114,13 @@ class Tracking:
     free: FloatArray = field(default_factory=lambda: np.zeros((0, 2, 0, 2)))
     exact: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
     pieces: _Pieces | None = None
-    #: Per interval stepped by :func:`_within`, one record per call: see :class:`Stepped`.
+    #: Per interval stepped by :func:`_fallback`, its record: see :class:`Stepped`.
     stepped: dict[int, list[Stepped]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
 class Stepped:
-    """Robots ``idx`` (g,) that interval ``j``'s exact pass flagged, as :func:`_within` moved
+    """Robots ``idx`` (g,) that interval ``j``'s exact pass flagged, as :func:`_fallback` moved
     them: positions ``path`` (S+1, g, 2) at local times ``taus`` (S+1,) from the interval's
     start to ``until`` (stepped, or exact after a robot left the fallback), and from ``until``
     on (if before the interval's end) every one exact, its free response starting at ``free``
@@ -130,37 +139,6 @@ def derivative(c: FloatArray) -> FloatArray:
     """Coefficients (..., m+1) of d/dtau, padded to the same length."""
     k = np.arange(1, c.shape[-1])
     return np.concatenate([c[..., 1:] * k, np.zeros_like(c[..., :1])], axis=-1)
-
-
-def horner(c: FloatArray, tau: FloatArray) -> FloatArray:
-    """Values (S, ...) of coefficients (..., m+1) at times ``tau`` (S,)."""
-    tau = np.asarray(tau, dtype=float)
-    out = np.zeros(tau.shape + c.shape[:-1])
-    t = tau.reshape(tau.shape + (1,) * (c.ndim - 1))
-    for k in range(c.shape[-1] - 1, -1, -1):
-        out = out * t + c[..., k]
-    return out
-
-
-def shift(c: FloatArray, tau0: float) -> FloatArray:
-    """Coefficients of ``q(sigma) = c(tau0 + sigma)`` (Taylor shift), same shape."""
-    if tau0 == 0.0:
-        return c
-    m = c.shape[-1]
-    out = np.zeros_like(c)
-    for k in range(m):
-        for i in range(k, m):
-            out[..., k] += c[..., i] * comb(i, k) * tau0 ** (i - k)
-    return out
-
-
-def norm_bound(c: FloatArray, length: float) -> FloatArray:
-    """Upper bound (...,) on ``|q(sigma)|`` over sigma in [0, length] for planar polynomials
-    ``c`` (..., 2, m+1): the largest Bézier control point (the curve lies in their hull)."""
-    m = c.shape[-1] - 1
-    a = c * length ** np.arange(m + 1)
-    b = np.einsum("jk,...k->...j", monomial_to_bernstein(m), a)  # (..., 2, m+1)
-    return np.sqrt((b**2).sum(axis=-2)).max(axis=-1)
 
 
 def particular(f: FloatArray, kp: float, kd: float) -> FloatArray:
@@ -209,26 +187,6 @@ def propagator(tau: FloatArray, kp: float, kd: float) -> FloatArray:
     return out
 
 
-def template(length: float, kp: float) -> FloatArray:
-    """Sorted template offsets (S,) in [0, length], ``length`` included."""
-    fine = np.minimum(GEOMETRIC / math.sqrt(kp), length)
-    return np.unique(np.concatenate([fine, UNIFORM * length]))
-
-
-@dataclass(frozen=True)
-class _Interval:
-    """One interval's polynomials for a subset of robots, local time from its start."""
-
-    r: FloatArray  # (n, 2, m+1)
-    rd: FloatArray
-    rdd: FloatArray
-    vff: FloatArray
-    aff: FloatArray
-    p: FloatArray
-    pd: FloatArray
-    q: FloatArray  # r'' + p'': the command once the free response has died out
-
-
 class _Gains:
     def __init__(self, kp: float, kd: float, a_lim: float) -> None:
         self.kp, self.kd, self.a_lim = kp, kd, a_lim
@@ -236,127 +194,6 @@ class _Gains:
         gain = kp / kd if kd > 0 else math.inf
         # Beyond this error the position term leaves its linear part (position_correction).
         self.switch = a_lim / gain**2 if kd > 0 and a_lim > 0 else math.inf
-
-
-def _interval(ref: PolyReference, j: int, gains: _Gains) -> _Interval:
-    r = ref.position[j]
-    rd = derivative(r)
-    rdd = derivative(rd)
-    f = ref.accel[j] - rdd + gains.kd * (ref.velocity[j] - rd)
-    p = particular(f, gains.kp, gains.kd)
-    pd = derivative(p)
-    return _Interval(r, rd, rdd, ref.velocity[j], ref.accel[j], p, pd, rdd + derivative(pd))
-
-
-def _exact(
-    piece: _Interval,
-    idx: IndexArray,
-    tau0: float,
-    length: float,
-    x: FloatArray,
-    v: FloatArray,
-    gains: _Gains,
-    out: Tracking,
-    seg: int,
-) -> tuple[FloatArray, FloatArray, IndexArray]:
-    """Exact motion of robots ``idx`` from local time ``tau0`` for ``length`` s, starting at
-    ``x``, ``v`` (n, 2). Updates ``out`` for the robots it accepts and returns their end state
-    and the robots (positions in ``idx``) it flags for stepping (whose end state is garbage)."""
-    kp, kd = gains.kp, gains.kd
-    sig = template(length, kp)
-    big_e = propagator(sig, kp, kd)  # (S, 2, 2)
-    sub = lambda c: shift(c[idx], tau0)  # noqa: E731
-    r, rd, p, pd, q = sub(piece.r), sub(piece.rd), sub(piece.p), sub(piece.pd), sub(piece.q)
-    h0 = x - horner(r, np.zeros(1))[0] - horner(p, np.zeros(1))[0]
-    h1 = v - horner(rd, np.zeros(1))[0] - horner(pd, np.zeros(1))[0]
-    # Free response (S, n, 2) and the values at the template times.
-    he = big_e[:, 0, 0, None, None] * h0 + big_e[:, 0, 1, None, None] * h1
-    hd = big_e[:, 1, 0, None, None] * h0 + big_e[:, 1, 1, None, None] * h1
-    e = horner(p, sig) + he
-    ed = horner(pd, sig) + hd
-    u = horner(q, sig) - kp * he - kd * hd
-    # Sound bounds over the whole interval.
-    n0, n1 = np.linalg.norm(h0, axis=1), np.linalg.norm(h1, axis=1)
-    sup = SUP_MARGIN * np.abs(big_e).max(axis=0)  # (2, 2)
-    cmd = kp * big_e[:, 0, :] + kd * big_e[:, 1, :]  # (S, 2): rows of -h'' per (h0, h1)
-    sup_u = SUP_MARGIN * np.abs(cmd).max(axis=0)
-    e_bound = norm_bound(p, length) + sup[0, 0] * n0 + sup[0, 1] * n1
-    u_bound = norm_bound(q, length) + sup_u[0] * n0 + sup_u[1] * n1
-    # The polynomial part of the command (the curve's own acceleration once the free response
-    # is gone) is judged on the template; the free response by its bound.
-    limit = gains.a_lim * (1.0 + SAT_TOL)
-    free = sup_u[0] * n0 + sup_u[1] * n1
-    sampled = np.linalg.norm(u, axis=2).max(axis=0)
-    flagged = (
-        (sampled > limit)
-        | ((u_bound > limit) & (free > SAT_TOL * gains.a_lim))
-        | (e_bound > gains.switch)
-    )
-    ok = ~flagged
-    if ok.any():
-        en = np.linalg.norm(e[:, ok], axis=2)
-        out.error_bound[seg, idx[ok]] = np.maximum(
-            out.error_bound[seg, idx[ok]], np.maximum(e_bound[ok], en.max(axis=0))
-        )
-        out.tracking_error = max(out.tracking_error, float(en.max()))
-        speed = np.linalg.norm(horner(rd[ok], sig) + ed[:, ok], axis=2)
-        out.max_speed = max(out.max_speed, float(speed.max()))
-        out.max_accel = max(out.max_accel, float(np.linalg.norm(u[:, ok], axis=2).max()))
-    x_end = horner(r, sig[-1:])[0] + e[-1]
-    v_end = horner(rd, sig[-1:])[0] + ed[-1]
-    return x_end, v_end, np.flatnonzero(flagged)
-
-
-def _step(
-    piece: _Interval,
-    idx: IndexArray,
-    tau0: float,
-    length: float,
-    x: FloatArray,
-    v: FloatArray,
-    gains: _Gains,
-    out: Tracking,
-    seg: int,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Semi-implicit Euler with the saturated law for robots ``idx`` over ``length`` s: the end
-    state, and the step times (S+1,) (local, from ``tau0``) with the positions (S+1, n, 2)."""
-    kp, kd, a_lim = gains.kp, gains.kd, gains.a_lim
-    count = max(MIN_WINDOW_STEPS, math.ceil(length * gains.omega / FALLBACK_STEP))
-    h = length / count
-    taus = tau0 + h * np.arange(count + 1)
-    # The reference at every step time at once; the loop is only the saturated law.
-    ref = horner(piece.r[idx], taus)
-    ref_v = horner(piece.rd[idx], taus)
-    vff = horner(piece.vff[idx], taus)
-    aff = horner(piece.aff[idx], taus)
-    err = np.zeros(len(idx))
-    err_rate = np.zeros(len(idx))
-    sat = 0
-    x, v = x.copy(), v.copy()
-    path = np.empty((count + 1,) + x.shape)
-    path[0] = x
-    for s in range(count):
-        a = aff[s] + position_correction(ref[s] - x, kp, kd, a_lim) + kd * (vff[s] - v)
-        norm = np.sqrt((a * a).sum(axis=1))
-        over = norm > a_lim
-        if over.any():
-            sat += int(over.sum())
-            a[over] *= (a_lim / norm[over])[:, None]
-            norm = np.minimum(norm, a_lim)
-        out.max_accel = max(out.max_accel, float(norm.max()))
-        v = v + h * a
-        x = x + h * v
-        path[s + 1] = x
-        err = np.maximum(err, np.sqrt(((x - ref[s + 1]) ** 2).sum(axis=1)))
-        err_rate = np.maximum(err_rate, np.sqrt(((v - ref_v[s + 1]) ** 2).sum(axis=1)))
-        out.max_speed = max(out.max_speed, float(np.sqrt((v * v).sum(axis=1)).max()))
-    # Between steps the error moves by at most about h |e'|: the bound, not the report.
-    out.error_bound[seg, idx] = np.maximum(out.error_bound[seg, idx], err + h * err_rate)
-    out.tracking_error = max(out.tracking_error, float(err.max()))
-    out.saturated_time += sat * h
-    out.fallback_steps += count
-    out.fallback_robot_steps += count * len(idx)
-    return x, v, taus, path
 
 
 @dataclass(frozen=True)
@@ -367,6 +204,8 @@ class _Pieces:
     segment: IndexArray  # (J,)
     r: FloatArray  # (J, N, 2, m+1)
     rd: FloatArray
+    vff: FloatArray  # the feedforward, for the fallback's steps
+    aff: FloatArray
     p: FloatArray
     pd: FloatArray
     q: FloatArray
@@ -396,9 +235,12 @@ def _at(c: FloatArray, tau: FloatArray) -> FloatArray:
 
 
 def _norm_bounds(c: FloatArray, lengths: FloatArray) -> FloatArray:
-    """:func:`norm_bound` of coefficients (J, N, 2, m+1) with one length per interval (J,)."""
+    """Upper bounds (...,) on ``|q(sigma)|`` over sigma in [0, length] for planar polynomials
+    ``c`` (..., 2, m+1), one length per leading index (``lengths`` of the leading shape of
+    ``c``): the largest Bézier control point (the curve lies in their hull)."""
     m = c.shape[-1] - 1
-    a = c * (lengths[:, None, None, None] ** np.arange(m + 1))
+    scale = lengths.reshape(lengths.shape + (1,) * (c.ndim - lengths.ndim))
+    a = c * scale ** np.arange(m + 1)
     b = np.einsum("jk,...k->...j", monomial_to_bernstein(m), a)
     return np.sqrt((b**2).sum(axis=-2)).max(axis=-1)
 
@@ -435,6 +277,8 @@ def _pieces(
         np.asarray(ref.segment),
         r,
         rd,
+        ref.velocity,
+        ref.accel,
         p,
         pd,
         q,
@@ -500,7 +344,7 @@ def _sampled(
 
 def _pass(
     pieces: _Pieces,
-    j0: int,
+    starts: IndexArray,
     idx: IndexArray,
     x: FloatArray,
     v: FloatArray,
@@ -508,25 +352,34 @@ def _pass(
     out: Tracking,
     deadline: float | None,
 ) -> tuple[IndexArray, FloatArray, FloatArray]:
-    """Robots ``idx`` exactly from the start of interval ``j0`` in state ``x``, ``v`` (n, 2),
-    as far as each robot's first flagged interval. Records what it accepts in ``out`` and
-    returns each robot's first flagged interval (J if none) and its state at that
+    """Robots ``idx`` exactly, each from the start of its own interval ``starts`` (n,) in state
+    ``x``, ``v`` (n, 2), as far as each robot's first flagged interval. Records what it accepts
+    in ``out`` and returns each robot's first flagged interval (J if none) and its state at that
     interval's start (at the end of the plan if none)."""
     count = pieces.lengths.size
+    j0 = int(starts.min())
     js = np.arange(j0, count)
     n = idx.size
+    offset = starts - j0
     free = np.empty((js.size, 2, n, 2))
-    h = np.stack([x, v]) - pieces.start[j0][:, idx]
+    init = (np.stack([x, v], axis=1) - pieces.start[starts, :, idx]).transpose(1, 0, 2)
+    late = {int(a): np.flatnonzero(offset == a) for a in np.unique(offset)}
+    h = np.zeros((2, n, 2))
     prop = pieces.prop
     gap = pieces.gap[j0:][:, :, idx]
-    # The affine recursion of the free response from interval to interval: its only loop.
+    # The affine recursion of the free response from interval to interval: its only loop. A
+    # robot joins at its own interval (before that its rows are unused).
     for a in range(js.size):
+        joining = late.get(a)
+        if joining is not None:
+            h[:, joining] = init[:, joining]
         free[a] = h
         j = j0 + a
         if deadline is not None and a % 64 == 63 and time.monotonic() > deadline:
             out.timed_out = True
             return np.full(n, count), x, v
         h = np.einsum("ab,b...->a...", prop[j], h) + gap[a]
+    active = np.arange(js.size)[:, None] >= offset[None, :]  # (A, n)
     h0, h1 = free[:, 0], free[:, 1]  # (A, n, 2)
     n0, n1 = np.linalg.norm(h0, axis=2), np.linalg.norm(h1, axis=2)
     sup, sup_u = pieces.sup[js], pieces.sup_u[js]
@@ -549,35 +402,60 @@ def _pass(
         sampled_e[quiet] = e_bound[quiet]
         sampled_v[quiet] = pieces.ref_speed[js][:, idx][quiet] + free_v[quiet]
         sampled_u[quiet] = pieces.ref_accel[js][:, idx][quiet] + free_u[quiet]
-    need = np.zeros((js.size, n), dtype=bool)
-    if not quiet.all():
-        # Exact samples only where a bound could decide something: the command near the limit,
-        # the error near the switch, or a bound above the values at the intervals' starts (the
-        # reported maxima lie on such rows; elsewhere the bound itself is below them).
+    # Rows flagged whatever their samples say, and each robot's first: rows from there on are
+    # not accepted in this pass, so nothing there needs sampling.
+    sure = active & (
+        ((u_bound > limit) & (free_u > SAT_TOL * gains.a_lim)) | (e_bound > gains.switch)
+    )
+    first = np.where(sure.any(axis=0), np.argmax(sure, axis=0), js.size)  # (n,)
+    before = active & (np.arange(js.size)[:, None] < first[None, :]) & ~quiet
+    # The command's samples decide a flag only where its bound is above the limit.
+    decide = np.flatnonzero((before & (u_bound > limit)).ravel())
+    sampled = np.zeros((js.size, n), dtype=bool)
+
+    def sample(rows: IndexArray) -> None:
+        if rows.size:
+            ra, ri = np.divmod(rows, n)
+            se, sv, su = _sampled(
+                pieces, js[ra], idx[ri], h0[ra, ri], h1[ra, ri], gains.kp, gains.kd
+            )
+            sampled_e[ra, ri], sampled_v[ra, ri], sampled_u[ra, ri] = se, sv, su
+            sampled[ra, ri] = True
+
+    sample(decide)
+    flagged = sure | (active & (sampled_u > limit))
+    first = np.where(flagged.any(axis=0), np.argmax(flagged, axis=0), js.size)  # (n,)
+    valid = active & (np.arange(js.size)[:, None] < first[None, :])
+    if not quiet.all() and valid.any():
+        # The reported maxima are exact values on the templates of the accepted rows: only a
+        # row whose bound is above the largest value known can raise one. The rows of the
+        # largest bounds first, then the rest above what they gave.
         at_start = (
             np.stack([h0, h1], axis=1)
             + pieces.start[js][:, :, idx]
             - np.stack([pieces.r[js][:, idx][..., 0], np.zeros_like(h0)], axis=1)
         )
-        e0 = np.linalg.norm(at_start[:, 0], axis=2)
-        v0 = np.linalg.norm(at_start[:, 1], axis=2)
-        need = (u_bound > limit) | (e_bound > gains.switch)
-        need |= e_bound > max(out.tracking_error, float(e0.max()))
-        need |= v_bound > max(out.max_speed, float(v0.max()))
-        need |= u_bound > out.max_accel
-        need &= ~quiet
-    rows = np.flatnonzero(need.ravel())
-    if rows.size:
-        ra, ri = np.divmod(rows, n)
-        se, sv, su = _sampled(pieces, js[ra], idx[ri], h0[ra, ri], h1[ra, ri], gains.kp, gains.kd)
-        sampled_e[ra, ri], sampled_v[ra, ri], sampled_u[ra, ri] = se, sv, su
-    flagged = (
-        (sampled_u > limit)
-        | ((u_bound > limit) & (free_u > SAT_TOL * gains.a_lim))
-        | (e_bound > gains.switch)
-    )
-    first = np.where(flagged.any(axis=0), np.argmax(flagged, axis=0), js.size)  # (n,)
-    valid = np.arange(js.size)[:, None] < first[None, :]
+        open_ = valid & ~quiet
+        e0 = np.where(valid, np.linalg.norm(at_start[:, 0], axis=2), 0.0)
+        v0 = np.where(valid, np.linalg.norm(at_start[:, 1], axis=2), 0.0)
+        bounds = [e_bound, v_bound, u_bound]
+        known = [
+            max(out.tracking_error, float(e0.max())),
+            max(out.max_speed, float(v0.max())),
+            out.max_accel,
+        ]
+        cand = [
+            np.flatnonzero((open_ & (b > k)).ravel()) for b, k in zip(bounds, known, strict=True)
+        ]
+        top = [c[np.argsort(b.ravel()[c])[-TOP_ROWS:]] for b, c in zip(bounds, cand, strict=True)]
+        first_rows = np.unique(np.concatenate(top))
+        sample(first_rows[~sampled.ravel()[first_rows]])
+        have = valid & (sampled | quiet)
+        for q, (b, kn) in enumerate(zip(bounds, known, strict=True)):
+            values = (sampled_e, sampled_v, sampled_u)[q]
+            best = max(kn, float(np.where(have, values, 0.0).max()))
+            rest = cand[q][b.ravel()[cand[q]] > best]
+            sample(rest[~sampled.ravel()[rest]])
     if valid.any():
         va, vi = np.nonzero(valid)
         seg = pieces.segment[js[va]]
@@ -627,9 +505,10 @@ def track(
 
     Every interval's particular solution, propagator and bounds are computed for all robots at
     once (:func:`_pieces`); a pass (:func:`_pass`) then runs the affine recursion of the free
-    response over the intervals for a group of robots and accepts each robot up to its first
-    flagged interval. Only the flagged robots on that interval are stepped (and continued
-    exactly inside it, as before), and they rejoin at the next interval as a new group."""
+    response over the intervals for every robot not yet at the end, each from its own interval,
+    and accepts each robot up to its first flagged interval. Every flagged robot is then stepped
+    (:func:`_fallback`, all of them in one loop) until it is exact again, and the next pass
+    takes each from where it was released."""
     gains = _Gains(kp, kd, a_lim)
     n = x0.shape[0]
     count = int(ref.durations.shape[0])
@@ -640,135 +519,314 @@ def track(
     v = np.array(v0, dtype=float)
     pieces = _pieces(ref, gains, ref_maxima)
     out.pieces = pieces
-    window = WINDOW / gains.omega
-    queue: dict[int, IndexArray] = {0: np.arange(n)}
-    reached = 0
-    while queue:
-        j0 = min(queue)
-        idx = queue.pop(j0)
+    start = np.zeros(n, dtype=np.intp)  # each robot's next interval to run exactly
+    log = _Log()
+    while True:
+        idx = np.flatnonzero(start < count)
+        if idx.size == 0:
+            break
         if deadline is not None and time.monotonic() > deadline:
             out.timed_out = True
             break
-        stop, xs, vs = _pass(pieces, j0, idx, x[idx], v[idx], gains, out, deadline)
-        x[idx], v[idx] = xs, vs
+        stop, xs, vs = _pass(pieces, start[idx], idx, x[idx], v[idx], gains, out, deadline)
         if out.timed_out:
             break
-        for j in np.unique(stop[stop < count]):
-            group = idx[stop == j]
-            _within(ref, int(j), group, x, v, gains, out, window)
-            if out.exhausted:
-                queue.clear()
-                break
-            if j + 1 < count:
-                queue[int(j) + 1] = (
-                    np.concatenate([queue[int(j) + 1], group]) if int(j) + 1 in queue else group
-                )
-        reached = max(reached, j0)
-    out.intervals = count if not out.timed_out else reached
+        x[idx], v[idx], start[idx] = xs, vs, stop
+        hit = stop < count
+        if hit.any():
+            _fallback(pieces, idx[hit], x, v, start, gains, out, deadline, log)
+        if out.timed_out or out.exhausted:
+            break
+    left = start[start < count]
+    out.intervals = int(left.min()) if (out.timed_out and left.size) else count
     out.simulated = float(pieces.lengths[: out.intervals].sum())
     out.x, out.v = x, v
+    out.stepped = log.records(pieces, gains)
     return out
 
 
-def _within(
-    ref: PolyReference,
-    j: int,
-    idx: IndexArray,
+class _Log:
+    """What :func:`_fallback` stepped: every window's rows (interval, robot, window number in
+    the interval, times and positions) and where a robot resumed exactly inside an interval
+    (interval, robot, local time, free response there)."""
+
+    def __init__(self) -> None:
+        self.windows: list[tuple[IndexArray, IndexArray, IndexArray, FloatArray, FloatArray]] = []
+        self.resumed: list[tuple[IndexArray, IndexArray, FloatArray, FloatArray]] = []
+        self.cut: list[tuple[IndexArray, IndexArray]] = []
+
+    def records(self, pieces: _Pieces, gains: _Gains) -> dict[int, list[Stepped]]:
+        """One :class:`Stepped` per interval with stepped robots (they share its grid: every
+        row enters an interval at its start and steps the same windows)."""
+        if not self.windows:
+            return {}
+        lj, li, lk, lt, lp = (np.concatenate(parts) for parts in zip(*self.windows, strict=True))
+        rj = ri = np.zeros(0, dtype=np.intp)
+        rh = np.zeros((0, 2, 2))
+        if self.resumed:
+            rj = np.concatenate([part[0] for part in self.resumed])
+            ri = np.concatenate([part[1] for part in self.resumed])
+            rh = np.concatenate([part[3] for part in self.resumed])
+        cut: set[tuple[int, int]] = set()
+        for cj, ci in self.cut:
+            cut.update(zip(cj.tolist(), ci.tolist(), strict=True))
+        steps = lt.shape[1] - 1
+        out: dict[int, list[Stepped]] = {}
+        for j in np.unique(lj).tolist():
+            sel = np.flatnonzero(lj == j)
+            if cut:
+                sel = sel[[(j, i) not in cut for i in li[sel].tolist()]]
+                if sel.size == 0:
+                    continue
+            group = np.unique(li[sel])
+            col = np.searchsorted(group, li[sel])
+            k = lk[sel]
+            windows = int(k.max()) + 1
+            taus = np.empty(windows * steps + 1)
+            first_of = np.full(windows, -1)
+            first_of[k[::-1]] = sel[::-1]  # a row of each window number
+            taus[0] = 0.0
+            for w in range(windows):
+                taus[w * steps + 1 : (w + 1) * steps + 1] = lt[first_of[w], 1:]
+            path = np.empty((taus.size, group.size, 2))
+            at0 = k == 0
+            path[0, col[at0]] = lp[sel[at0], 0]
+            place = k[:, None] * steps + 1 + np.arange(steps)
+            path[place, col[:, None]] = lp[sel, 1:]
+            # Each robot stepped to its last window's end; there it resumed exactly (its free
+            # response then given) or went on to the next interval.
+            last = np.zeros(group.size, dtype=np.intp)
+            np.maximum.at(last, col, k)
+            ends = taus[(last + 1) * steps]
+            mine = np.flatnonzero(rj == j)
+            back = np.full(group.size, -1)
+            back[np.searchsorted(group, ri[mine])] = mine
+            resumed = back >= 0
+            length = float(pieces.lengths[j])
+            all_resumed = bool(resumed.all())
+            until = float(ends.max()) if all_resumed else length
+            since = np.where(resumed, ends, until)
+            free = np.zeros((2, group.size, 2))
+            if resumed.any():
+                g = np.flatnonzero(resumed)
+                h = rh[back[g]]  # (m, 2, 2): rows h, h' at ``ends``
+                later = taus[None, :] > ends[g, None]  # grid times after each one resumed
+                tt = np.maximum(taus[None, :] - ends[g, None], 0.0)
+                big_e = propagator(tt, gains.kp, gains.kd)  # (m, S+1, 2, 2)
+                hx = big_e[..., 0, 0, None] * h[:, None, 0] + big_e[..., 0, 1, None] * h[:, None, 1]
+                c = pieces.r[j, group[g]] + pieces.p[j, group[g]]  # (m, 2, deg+1)
+                pos = _horner_rows(c, np.broadcast_to(taus, (g.size, taus.size))) + hx
+                fill = np.nonzero(later)
+                path[fill[1], g[fill[0]]] = pos[fill]
+                if all_resumed:
+                    big = propagator(until - ends[g], gains.kp, gains.kd)  # (m, 2, 2)
+                    free[:, g] = np.einsum("gab,gbc->agc", big, h)
+            out.setdefault(j, []).append(Stepped(group, taus, path, until, free, since))
+        return out
+
+
+def _fallback(
+    pieces: _Pieces,
+    robots: IndexArray,
+    x: FloatArray,
+    v: FloatArray,
+    start: IndexArray,
+    gains: _Gains,
+    out: Tracking,
+    deadline: float | None,
+    log: _Log,
+) -> None:
+    """Step ``robots``, each from the start of its interval ``start[robot]`` in state ``x``,
+    ``v`` (rows of the (N, 2) arrays), all in one loop, window by window, until each is exact
+    again: after a window the rest of its interval is checked exactly from the stepped state
+    (the next interval, from its start, if the window ended it). A robot leaves as soon as a
+    check passes; ``x``, ``v``, ``start`` then hold its state at the start of its next interval
+    (the end of the plan, ``start`` = J, after the last)."""
+    count = pieces.lengths.size
+    window = WINDOW / gains.omega
+    js = start[robots].copy()
+    tau0 = np.zeros(robots.size)
+    k = np.zeros(robots.size, dtype=np.intp)
+    xs, vs = x[robots], v[robots]
+    while robots.size:
+        if out.fallback_robot_steps > MAX_FALLBACK_ROBOT_STEPS:
+            out.exhausted = True
+            log.cut.append((js, robots))
+            break
+        if deadline is not None and time.monotonic() > deadline:
+            out.timed_out = True
+            log.cut.append((js, robots))
+            break
+        length = pieces.lengths[js]
+        span = np.minimum(window, length - tau0)
+        xs, vs, taus, path = _step_rows(pieces, js, robots, tau0, span, xs, vs, gains, out)
+        log.windows.append((js, robots, k, taus, path))
+        tau0 = tau0 + span
+        k = k + 1
+        ended = tau0 >= length * (1.0 - 1e-12)
+        # A row that ended its interval is checked on the next one, from its start.
+        last = ended & (js + 1 >= count)
+        if last.any():
+            x[robots[last]], v[robots[last]], start[robots[last]] = xs[last], vs[last], count
+        keep = ~last
+        robots, js, k, ended = robots[keep], js[keep], k[keep], ended[keep]
+        tau0, xs, vs = tau0[keep], xs[keep], vs[keep]
+        if robots.size == 0:
+            break
+        js = np.where(ended, js + 1, js)
+        tau0 = np.where(ended, 0.0, tau0)
+        k = np.where(ended, 0, k)
+        flagged, x_end, v_end, h = _check_rows(
+            pieces, js, robots, tau0, xs, vs, gains, out, accept=~ended
+        )
+        ok = ~flagged
+        inside = ok & ~ended  # resumed inside its interval: exact to its end
+        if inside.any():
+            log.resumed.append((js[inside], robots[inside], tau0[inside], h[inside]))
+            r = robots[inside]
+            x[r], v[r], start[r] = x_end[inside], v_end[inside], js[inside] + 1
+        at_start = ok & ended  # the next interval is exact from its start: the pass takes it
+        if at_start.any():
+            r = robots[at_start]
+            x[r], v[r], start[r] = xs[at_start], vs[at_start], js[at_start]
+        robots, js, k = robots[flagged], js[flagged], k[flagged]
+        tau0, xs, vs = tau0[flagged], xs[flagged], vs[flagged]
+
+
+def _shift_rows(c: FloatArray, tau0: FloatArray) -> FloatArray:
+    """Coefficients (R, 2, m+1) of ``q(sigma) = c(tau0 + sigma)`` (Taylor shift), one ``tau0``
+    (R,) per row."""
+    m = c.shape[-1]
+    if not tau0.any():
+        return c
+    mat = np.zeros((tau0.size, m, m))  # mat[r, i, k]: coefficient i's share in power k
+    for i in range(m):
+        for kk in range(i + 1):
+            mat[:, i, kk] = comb(i, kk) * tau0 ** (i - kk)
+    return np.einsum("rci,rik->rck", c, mat)
+
+
+def _check_rows(
+    pieces: _Pieces,
+    js: IndexArray,
+    robots: IndexArray,
+    tau0: FloatArray,
     x: FloatArray,
     v: FloatArray,
     gains: _Gains,
     out: Tracking,
-    window: float,
-) -> None:
-    """Interval ``j`` for robots ``idx`` that its exact pass flagged: stepped ``window`` s at a
-    time and continued exactly as soon as a window ends unflagged. Updates ``x``, ``v`` and
-    records the motion in ``out.stepped[j]`` (:class:`Stepped`)."""
-    length = float(ref.durations[j])
-    seg = int(ref.segment[j])
-    piece = _interval(ref, j, gains)
-    tau0 = 0.0
-    group = idx
-    xs, vs = x[idx], v[idx]
-    active = np.arange(idx.size)  # positions in ``group`` still stepped
-    resumed_at = np.zeros(idx.size)
-    left = np.zeros(idx.size, dtype=bool)
-    resumed = np.zeros((2, idx.size, 2))  # free response where a robot resumed exactly
-    taus_all: list[FloatArray] = [np.zeros(1)]
-    paths: list[FloatArray] = [x[group][None]]
-    all_resumed = False
-    while True:
-        if out.fallback_robot_steps > MAX_FALLBACK_ROBOT_STEPS:
-            out.exhausted = True
-            break
-        span = min(window, length - tau0)
-        xs, vs, taus, path = _step(piece, idx, tau0, span, xs, vs, gains, out, seg)
-        full = np.empty((taus.size - 1, group.size, 2))
-        full[:, active] = path[1:]
-        done = np.setdiff1d(np.arange(group.size), active)
-        if done.size:
-            full[:, done] = _free_positions(
-                piece, group[done], taus[1:], resumed_at[done], resumed[:, done], gains
-            )
-        taus_all.append(taus[1:])
-        paths.append(full)
-        tau0 += span
-        if tau0 >= length * (1.0 - 1e-12):
-            break
-        x_end, v_end, flagged = _exact(piece, idx, tau0, length - tau0, xs, vs, gains, out, seg)
-        keep = np.ones(idx.size, dtype=bool)
-        keep[flagged] = False
-        x[idx[keep]], v[idx[keep]] = x_end[keep], v_end[keep]
-        if keep.any():
-            base = _centre(piece, idx[keep], tau0)
-            resumed[:, active[keep]] = np.stack([xs[keep], vs[keep]]) - base
-            resumed_at[active[keep]] = tau0
-            left[active[keep]] = True
-        if not flagged.size:
-            all_resumed = True
-            break
-        idx, xs, vs, active = idx[flagged], xs[flagged], vs[flagged], active[flagged]
-    if not all_resumed:
-        x[idx], v[idx] = xs, vs
-    # From ``until`` on every robot of the group is exact (none is, if stepping ran to the
-    # interval's end or ran out of budget: the latter is a violation of its own).
-    until = tau0 if all_resumed else length
-    free = np.zeros((2, group.size, 2))
-    if all_resumed:
-        big_e = propagator(until - resumed_at, gains.kp, gains.kd)  # (g, 2, 2)
-        free = np.einsum("gab,bgc->agc", big_e, resumed)
-    out.stepped.setdefault(j, []).append(
-        Stepped(
-            group,
-            np.concatenate(taus_all),
-            np.concatenate(paths),
-            until,
-            free,
-            np.where(left, resumed_at, until),
-        )
+    accept: NDArray[np.bool_],
+) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray]:
+    """Rows (interval ``js``, robot ``robots``) exactly from local time ``tau0`` (R,) to their
+    interval's end, starting at ``x``, ``v`` (R, 2): which are flagged (the command may
+    saturate or the error leave the position term's linear part: the bounds of the module
+    docstring on the rest of the interval), their end states, and their free responses ``(h,
+    h')`` (R, 2, 2) at ``tau0``. Records in ``out`` the rows ``accept`` says and it does not
+    flag."""
+    kp, kd = gains.kp, gains.kd
+    length = np.maximum(pieces.lengths[js] - tau0, 0.0)
+    sig = _templates(length, kp)  # (R, S)
+    big_e = propagator(sig, kp, kd)  # (R, S, 2, 2)
+
+    def sub(c: FloatArray) -> FloatArray:
+        return _shift_rows(c[js, robots], tau0)
+
+    r, rd, p, pd, q = sub(pieces.r), sub(pieces.rd), sub(pieces.p), sub(pieces.pd), sub(pieces.q)
+    h0 = x - r[..., 0] - p[..., 0]
+    h1 = v - rd[..., 0] - pd[..., 0]
+    a, b = h0[:, None], h1[:, None]
+    he = big_e[..., 0, 0, None] * a + big_e[..., 0, 1, None] * b  # (R, S, 2)
+    hd = big_e[..., 1, 0, None] * a + big_e[..., 1, 1, None] * b
+    e = _horner_rows(p, sig) + he
+    ed = _horner_rows(pd, sig) + hd
+    u = _horner_rows(q, sig) - kp * he - kd * hd
+    n0, n1 = np.linalg.norm(h0, axis=1), np.linalg.norm(h1, axis=1)
+    sup = SUP_MARGIN * np.abs(big_e).max(axis=1)  # (R, 2, 2)
+    cmd = kp * big_e[..., 0, :] + kd * big_e[..., 1, :]  # (R, S, 2): rows of -h'' per (h0, h1)
+    sup_u = SUP_MARGIN * np.abs(cmd).max(axis=1)  # (R, 2)
+    e_bound = _norm_bounds(p, length) + sup[:, 0, 0] * n0 + sup[:, 0, 1] * n1
+    free_u = sup_u[:, 0] * n0 + sup_u[:, 1] * n1
+    u_bound = _norm_bounds(q, length) + free_u
+    # The polynomial part of the command (the curve's own acceleration once the free response
+    # is gone) is judged on the template; the free response by its bound.
+    limit = gains.a_lim * (1.0 + SAT_TOL)
+    un = np.linalg.norm(u, axis=2)  # (R, S)
+    flagged = (
+        (un.max(axis=1) > limit)
+        | ((u_bound > limit) & (free_u > SAT_TOL * gains.a_lim))
+        | (e_bound > gains.switch)
     )
+    ok = np.flatnonzero(~flagged & accept)
+    if ok.size:
+        en = np.linalg.norm(e[ok], axis=2)
+        seg = pieces.segment[js[ok]]
+        np.maximum.at(out.error_bound, (seg, robots[ok]), np.maximum(e_bound[ok], en.max(axis=1)))
+        out.tracking_error = max(out.tracking_error, float(en.max()))
+        speed = np.linalg.norm(_horner_rows(rd[ok], sig[ok]) + ed[ok], axis=2)
+        out.max_speed = max(out.max_speed, float(speed.max()))
+        out.max_accel = max(out.max_accel, float(un[ok].max()))
+    x_end = _horner_rows(r, sig[:, -1:])[:, 0] + e[:, -1]
+    v_end = _horner_rows(rd, sig[:, -1:])[:, 0] + ed[:, -1]
+    return flagged, x_end, v_end, np.stack([h0, h1], axis=1)
 
 
-def _centre(piece: _Interval, idx: IndexArray, tau: float) -> FloatArray:
-    """``(r + p, r' + p')`` (2, n, 2) of robots ``idx`` at local time ``tau``."""
-    t = np.array([tau])
-    return np.stack(
-        [
-            horner(piece.r[idx], t)[0] + horner(piece.p[idx], t)[0],
-            horner(piece.rd[idx], t)[0] + horner(piece.pd[idx], t)[0],
-        ]
-    )
-
-
-def _free_positions(
-    piece: _Interval,
-    idx: IndexArray,
-    taus: FloatArray,
-    since: FloatArray,
-    free: FloatArray,
+def _step_rows(
+    pieces: _Pieces,
+    js: IndexArray,
+    robots: IndexArray,
+    tau0: FloatArray,
+    span: FloatArray,
+    x: FloatArray,
+    v: FloatArray,
     gains: _Gains,
-) -> FloatArray:
-    """Exact positions (S, n, 2) at local times ``taus`` (S,) of robots ``idx`` whose free
-    response was ``free`` (2, n, 2) at local times ``since`` (n,)."""
-    big_e = propagator(np.maximum(taus[:, None] - since[None], 0.0), gains.kp, gains.kd)
-    h = big_e[..., 0, 0, None] * free[0][None] + big_e[..., 0, 1, None] * free[1][None]
-    return horner(piece.r[idx], taus) + horner(piece.p[idx], taus) + h
+    out: Tracking,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Semi-implicit Euler with the saturated law for rows (interval ``js``, robot ``robots``)
+    from local times ``tau0`` over ``span`` (R,) s, ``WINDOW_STEPS`` steps each: the end states,
+    and the step times (R, S+1) (local) with the positions (R, S+1, 2)."""
+    kp, kd, a_lim = gains.kp, gains.kd, gains.a_lim
+    steps = WINDOW_STEPS
+    h = span / steps
+    taus = tau0[:, None] + h[:, None] * np.arange(steps + 1)
+    # The reference at every step time at once; the loop is only the saturated law.
+    ref = _horner_rows(pieces.r[js, robots], taus)  # (R, S+1, 2)
+    ref_v = _horner_rows(pieces.rd[js, robots], taus)
+    vff = _horner_rows(pieces.vff[js, robots], taus)
+    aff = _horner_rows(pieces.aff[js, robots], taus)
+    hh = h[:, None]
+    sat = np.zeros(robots.size)
+    path = np.empty((robots.size, steps + 1, 2))
+    vel = np.empty_like(path)
+    acc = np.empty((robots.size, steps))
+    path[:, 0], vel[:, 0] = x, v
+    switch = gains.switch
+    for s in range(steps):
+        err = ref[:, s] - x
+        # The position term: position_correction, its linear part inline (the common case).
+        size = np.sqrt(err[:, 0] * err[:, 0] + err[:, 1] * err[:, 1])
+        if (size > switch).any():
+            corr = position_correction(err, kp, kd, a_lim)
+        else:
+            corr = kp * err
+        a = aff[:, s] + corr + kd * (vff[:, s] - v)
+        norm = np.sqrt(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1])
+        over = norm > a_lim
+        if over.any():
+            sat += over
+            a[over] *= (a_lim / norm[over])[:, None]
+            norm = np.minimum(norm, a_lim)
+        acc[:, s] = norm
+        v = v + hh * a
+        x = x + hh * v
+        path[:, s + 1], vel[:, s + 1] = x, v
+    err = np.linalg.norm(path[:, 1:] - ref[:, 1:], axis=2).max(axis=1)
+    err_rate = np.linalg.norm(vel[:, 1:] - ref_v[:, 1:], axis=2).max(axis=1)
+    # Between steps the error moves by at most about h |e'|: the bound, not the report.
+    np.maximum.at(out.error_bound, (pieces.segment[js], robots), err + h * err_rate)
+    out.tracking_error = max(out.tracking_error, float(err.max()))
+    out.max_speed = max(out.max_speed, float(np.linalg.norm(vel[:, 1:], axis=2).max()))
+    out.max_accel = max(out.max_accel, float(acc.max()))
+    out.saturated_time += float((sat * h).sum())
+    out.fallback_steps += steps
+    out.fallback_robot_steps += steps * robots.size
+    return x, v, taus, path
