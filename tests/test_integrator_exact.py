@@ -150,6 +150,31 @@ def test_a_concave_obstacle_is_judged_by_the_polygon_not_its_hull() -> None:
 
 
 @pytest.mark.parametrize("method", ["stop", "blend"])
+def test_the_certificates_separation_gives_the_same_verdict(method: str) -> None:
+    """Given the curve's certified minimum, the tracked separation is that minus twice the
+    tracking error: the same verdict and, within that error, the same tracked separation as
+    measuring every piece; a known minimum too small for the quick bound is measured again."""
+    s = _polygon(8, 1.0)
+    problem = Problem.build(s, -s, ROBOT)
+    result = plan_trajectory(problem, "auto", PlanOptions(time_limit_s=20.0))
+    assert result.plan is not None
+    trajectory = smooth_plan(problem, result.plan, method)
+    cert = certify_trajectory(problem, trajectory)
+    if not cert.ok:
+        pytest.skip("this construction does not certify here")
+    measured = simulate_trajectory(problem, trajectory)
+    quick = simulate_trajectory(
+        problem, trajectory, curve_separation=(cert.min_separation, cert.worst_pair)
+    )
+    assert quick.ok == measured.ok
+    assert quick.reference_min_separation == cert.min_separation
+    assert quick.min_separation == pytest.approx(measured.min_separation, abs=1e-9)
+    assert quick.min_separation <= measured.min_separation + 1e-12
+    too_small = simulate_trajectory(problem, trajectory, curve_separation=(0.0, None))
+    assert too_small.min_separation == measured.min_separation and too_small.ok == measured.ok
+
+
+@pytest.mark.parametrize("method", ["stop", "blend"])
 def test_a_certified_smooth_plan_is_tracked_exactly(method: str) -> None:
     s = _polygon(8, 1.0)
     problem = Problem.build(s, -s, ROBOT)

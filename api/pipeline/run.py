@@ -156,7 +156,12 @@ def smooth_check(sample_dt: float | None = None) -> AcceptFn:
                 + "; ".join(linear_cert.violations),
                 found,
             )
-        report = simulate_trajectory(problem, trajectory, deadline=deadline)
+        report = simulate_trajectory(
+            problem,
+            trajectory,
+            deadline=deadline,
+            curve_separation=(cert.min_separation, cert.worst_pair),
+        )
         found = replace(found, report=report)
         if report.ok:
             return Verdict(report=found)

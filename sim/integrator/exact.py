@@ -447,6 +447,7 @@ def simulate_trajectory(
     accel_factor: float = 1.0,
     settle_time: float | None = None,
     arrive_tol: float | None = None,
+    curve_separation: tuple[float, tuple[int, int, int] | None] | None = None,
 ) -> ValidationReport:
     """Track a smooth ``trajectory`` (pieces of :class:`planner.smooth.Trajectory`) with position,
     velocity and acceleration feedforward from the curve itself, and check the tracked motion.
@@ -459,6 +460,11 @@ def simulate_trajectory(
     error. The curve's speed and acceleration are sampled at every piece end and
     ``PIECE_SAMPLES - 1`` interior times and must be within the limits (``1 + 1e-6``). Knobs and
     the rest of the policy as :func:`simulate_plan`.
+
+    ``curve_separation`` is the curve's exact smallest pair distance and where it is (``piece,
+    i, j``), when the caller has it from :func:`planner.smooth.certify_trajectory`: the tracked
+    pairs are then at least that minus twice the largest tracking error, and only when that
+    bound is not enough are the pieces' minima measured pair by pair.
     """
     _check_knobs("smooth", accel_factor)
     if trajectory.n != problem.n:
@@ -499,7 +505,13 @@ def simulate_trajectory(
     )
     err_piece = tracked.error_bound[:-1]  # (P, N)
     reach = 4.0 * r + 4.0 * float(err_piece.max(initial=0.0))
-    ref_sep, track_sep, worst = piece_minima(trajectory, err_piece, reach, pos)
+    quick = None
+    if curve_separation is not None:
+        known, at = curve_separation
+        bound = known - 2.0 * float(err_piece.max(initial=0.0))
+        if bound >= 2.0 * r * (1.0 - TRACK_TOL):
+            quick = (known, bound, at)
+    ref_sep, track_sep, worst = quick or piece_minima(trajectory, err_piece, reach, pos)
     late = deadline is not None and time.monotonic() > deadline
     clear_ref = clear_track = math.inf
     if problem.obstacles:
