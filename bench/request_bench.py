@@ -6,9 +6,10 @@ per stage, CPU and wall, and a scaling table with its growth exponent.
 The request is a grid of robots translated and mirrored onto another grid (explicit goals, the
 ``min_sum`` assignment): every stage has work at every size. The stages are read from a profile of
 one run (cumulative time of the function that does each): ``parse`` (the contract), ``goals``
-(goal making and assignment), ``plan`` (the planners themselves), ``cert`` (the linear
-certificate), ``smooth`` and ``curve_cert`` (smoothing and the trajectory certificate),
-``validate`` (the integrator), ``encode`` (JSON).
+(goal making, assignment included), ``assignment``, ``plan`` (the planners themselves),
+``cert`` (the linear certificate, of the candidates and of the sampled waypoints), ``smooth``
+(smoothing, the curve's certificate included) and ``curve_cert`` (that certificate alone),
+``validate`` (the integrator), ``encode`` (JSON). Sizes 10 to 5000 by default.
 Prints a table; writes JSON only with ``--out``.
 """
 
@@ -33,9 +34,10 @@ from api.pipeline.run import plan
 #: Stage -> (module path suffix, function name) whose cumulative time is the stage's.
 STAGES: dict[str, tuple[str, str]] = {
     "goals": ("planner/transformation.py", "resolve_goals"),
+    "assignment": ("planner/assignment/__init__.py", "assign_goals"),
     "certificate": ("planner/certificate.py", "certify"),
     "plan": ("planner/trajectory/base.py", "_run_one"),
-    "smooth": ("planner/smooth/smoothing.py", "smooth_plan"),
+    "smooth": ("planner/smooth/smoothing.py", "smooth_certified"),
     "curve_cert": ("planner/smooth/certify.py", "certify_trajectory"),
     "validate": ("sim/integrator/exact.py", "simulate_trajectory"),
     "validate_linear": ("sim/integrator/exact.py", "simulate_plan"),
@@ -81,9 +83,9 @@ def measure(n: int, smoothness: str) -> dict[str, Any]:
     stages = _stage_times(profile)
     stages["parse"] = parsed - wall0
     stages["encode"] = wall1 - planned
-    # _run_one holds the planner, its certificate and the acceptance check (smoothing, the
-    # curve's certificate, the integrator): the planners' own share is what is left.
-    nested = ("certificate", "smooth", "curve_cert", "validate", "validate_linear")
+    # _run_one holds the planner, its certificate and the acceptance check (smoothing with the
+    # curve's certificate inside it, the integrator): the planners' own share is what is left.
+    nested = ("certificate", "smooth", "validate", "validate_linear")
     stages["plan"] = max(0.0, stages["plan"] - sum(stages[k] for k in nested))
     return {
         "n": n,
@@ -108,12 +110,15 @@ def growth_exponent(rows: list[dict[str, Any]]) -> float | None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.request_bench", description=__doc__)
-    parser.add_argument("--sizes", type=int, nargs="+", default=[10, 30, 100, 300, 1000])
+    sizes = [10, 30, 100, 300, 1000, 3000, 5000]
+    parser.add_argument("--sizes", type=int, nargs="+", default=sizes)
     parser.add_argument("--smoothness", choices=("smooth", "linear"), default="smooth")
     parser.add_argument("--out", help="write the JSON here (nothing is written without it)")
     args = parser.parse_args(argv)
     rows = [measure(n, args.smoothness) for n in args.sizes]
-    names = ["parse", "goals", "plan", "cert", "smooth", "curve_cert", "validate", "encode"]
+    names = [
+        "parse", "goals", "assignment", "plan", "cert", "smooth", "curve_cert", "validate", "encode"
+    ]  # fmt: skip
     header = f"{'n':>6} {'status':>13} {'wall s':>8} {'cpu s':>8} " + " ".join(
         f"{name:>10}" for name in names
     )
@@ -122,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         st = r["stages_s"]
         validate = st["validate"] + st["validate_linear"]
-        cells = [st["parse"], st["goals"], st["plan"], st["certificate"], st["smooth"]]
+        cells = [st["parse"], st["goals"], st["assignment"], st["plan"], st["certificate"]]
+        cells.append(st["smooth"])
         cells += [st["curve_cert"], validate]
         cells.append(st["encode"])
         print(
