@@ -21,40 +21,7 @@ from planner.assignment.lifted import cheapest_goals
 from planner.assignment.min_sum import certified_min_sum
 from planner.assignment.normalise import normalise
 from planner.assignment.potentials import goal_prices
-
-
-def _instance(kind: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    side = np.sqrt(n) + 1.0
-    s = rng.uniform(0.0, side, (n, 2))
-    if kind == "uniform":
-        g = rng.uniform(0.0, side, (n, 2))
-    elif kind == "far":
-        g = rng.uniform(0.0, side, (n, 2)) + [1e3, -3e2]
-    elif kind == "clustered":
-        g = rng.normal(0.0, 0.05 * side, (n, 2)) + [3.0 * side, 0.0]
-    elif kind == "grid":  # many exactly tied costs
-        k = int(np.ceil(np.sqrt(n)))
-        cells = np.array([(i, j) for i in range(k) for j in range(k)], dtype=float)[:n]
-        s, g = cells.copy(), cells[rng.permutation(n)] + [0.5, 0.0]
-    elif kind == "duplicates":  # robots and goals stacked on a few points
-        s = rng.integers(0, 3, (n, 2)).astype(float)
-        g = rng.integers(0, 3, (n, 2)).astype(float) + [5.0, 0.0]
-    else:  # a circle to a line
-        ang = 2 * np.pi * np.arange(n) / n
-        s = side * np.column_stack([np.cos(ang), np.sin(ang)])
-        g = np.column_stack([np.linspace(-2 * side, 2 * side, n), np.full(n, 1.5 * side)])
-        g = g[rng.permutation(n)]
-    return s, g
-
-
-def _sum_sq(s: np.ndarray, g: np.ndarray, a: np.ndarray) -> float:
-    return float(np.sum((s - g[a]) ** 2))
-
-
-def _longest(s: np.ndarray, g: np.ndarray, a: np.ndarray) -> float:
-    return float(np.linalg.norm(s - g[a], axis=1).max())
-
+from tests.assignment_instances import instance, longest, sum_sq
 
 KINDS = ["uniform", "far", "clustered", "grid", "duplicates", "circle_line"]
 
@@ -62,12 +29,12 @@ KINDS = ["uniform", "far", "clustered", "grid", "duplicates", "circle_line"]
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("n", [1, 2, 7, 60, 250])
 def test_certified_min_sum_is_the_dense_optimum(kind, n):
-    s, g = _instance(kind, n, seed=n)
+    s, g = instance(kind, n, seed=n)
     a = certified_min_sum(normalise(s), normalise(g))
     assert a is not None, "the certificate should hold on these instances"
     assert sorted(a) == list(range(n))
-    best = _sum_sq(s, g, min_sum_dense(s, g))
-    assert _sum_sq(s, g, a) == pytest.approx(best, rel=1e-9, abs=1e-9)
+    best = sum_sq(s, g, min_sum_dense(s, g))
+    assert sum_sq(s, g, a) == pytest.approx(best, rel=1e-9, abs=1e-9)
 
 
 @settings(max_examples=25, deadline=None)
@@ -77,11 +44,11 @@ def test_certified_min_sum_matches_dense_on_random_instances(n, seed):
     s, g = rng.random((n, 2)), rng.random((n, 2)) * rng.uniform(0.1, 10.0)
     a = certified_min_sum(normalise(s), normalise(g))
     assert a is not None
-    assert _sum_sq(s, g, a) == pytest.approx(_sum_sq(s, g, min_sum_dense(s, g)), rel=1e-9)
+    assert sum_sq(s, g, a) == pytest.approx(sum_sq(s, g, min_sum_dense(s, g)), rel=1e-9)
 
 
 def test_a_failed_min_sum_certificate_falls_back_to_dense(monkeypatch):
-    s, g = _instance("uniform", 150, seed=3)
+    s, g = instance("uniform", 150, seed=3)
     real = min_sum_mod.certify
     calls = {"dense": 0}
 
@@ -98,7 +65,7 @@ def test_a_failed_min_sum_certificate_falls_back_to_dense(monkeypatch):
     assert certified_min_sum(normalise(s), normalise(g)) is None
     a = assign_min_sum(s, g)
     assert calls["dense"] == 1
-    assert _sum_sq(s, g, a) == pytest.approx(_sum_sq(s, g, min_sum_dense(s, g)), rel=1e-9)
+    assert sum_sq(s, g, a) == pytest.approx(sum_sq(s, g, min_sum_dense(s, g)), rel=1e-9)
 
 
 def test_prices_reject_a_matching_that_is_not_optimal():
@@ -133,26 +100,26 @@ def test_augmenting_paths_find_a_perfect_matching_or_prove_none():
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("n", [1, 2, 7, 60, 150])
 def test_sparse_bottleneck_keeps_the_dense_semantics(kind, n):
-    s, g = _instance(kind, n, seed=n + 1)
+    s, g = instance(kind, n, seed=n + 1)
     a = sparse_bottleneck(s, g)
     assert a is not None
     assert sorted(a) == list(range(n))
     b = bottleneck_dense(s, g)
-    assert _longest(s, g, a) == pytest.approx(_longest(s, g, b), rel=1e-12)
-    assert _sum_sq(s, g, a) == pytest.approx(_sum_sq(s, g, b), rel=1e-9, abs=1e-9)
+    assert longest(s, g, a) == pytest.approx(longest(s, g, b), rel=1e-12)
+    assert sum_sq(s, g, a) == pytest.approx(sum_sq(s, g, b), rel=1e-9, abs=1e-9)
 
 
 def test_bottleneck_trades_sum_for_a_shorter_longest_line():
     s = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
     g = np.array([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]])
     a = sparse_bottleneck(s, g)
-    assert a is not None and _longest(s, g, a) == pytest.approx(1.0)
+    assert a is not None and longest(s, g, a) == pytest.approx(1.0)
 
 
 def test_a_failed_bottleneck_proof_falls_back_to_dense(monkeypatch):
-    s, g = _instance("uniform", 120, seed=9)
+    s, g = instance("uniform", 120, seed=9)
     monkeypatch.setattr(bottleneck_mod, "goal_prices", lambda *args: None)
     assert sparse_bottleneck(s, g) is None
     a, b = assign_bottleneck(s, g), bottleneck_dense(s, g)
-    assert _longest(s, g, a) == pytest.approx(_longest(s, g, b), rel=1e-12)
-    assert _sum_sq(s, g, a) == pytest.approx(_sum_sq(s, g, b), rel=1e-9)
+    assert longest(s, g, a) == pytest.approx(longest(s, g, b), rel=1e-12)
+    assert sum_sq(s, g, a) == pytest.approx(sum_sq(s, g, b), rel=1e-9)

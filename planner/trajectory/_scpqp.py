@@ -403,30 +403,48 @@ def solve_subproblem(
     )
     h = np.concatenate(h_parts)
 
-    D = _acceleration_operator(k_steps, n)
-    w_acc = 1.0 / (problem.robot.max_accel * dt * dt) ** 2
-    w_prox = settings.proximal / r**2
-    P_pos = (2.0 * w_acc) * (D.T @ D) + (2.0 * w_prox) * sp.eye(nx)
-    P = sp.block_diag([P_pos, sp.csc_matrix((n_slack, n_slack))], format="csc")
-    xp = x_prev.reshape(-1)
-    q = np.concatenate([-2.0 * w_prox * xp, np.full(n_slack, settings.slack_weight / r)])
-
-    lb = np.full(nv, -np.inf)
-    ub = np.full(nv, np.inf)
-    for kf in (0, k_steps):
-        sl = slice(kf * n * 2, (kf + 1) * n * 2)
-        lb[sl] = xp[sl]
-        ub[sl] = xp[sl]
-    lb[nx:] = 0.0
-    init = np.concatenate([xp, np.zeros(n_slack)])
-    sol, status, iters = run_osqp(
-        qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub), init, settings, time_limit
-    )
+    sol, status, iters = solve_proximal_qp(problem, settings, G, h, x_prev, n_slack, dt, time_limit)
     x = sol[:nx].reshape(k_steps + 1, n, 2).copy()
     x[0] = x_prev[0]
     x[-1] = x_prev[-1]
     max_slack = float(sol[nx:].max()) if n_slack else 0.0
     return QpOutcome(x, max_slack, status, iters, pair_rows, obstacle_rows)
+
+
+def solve_proximal_qp(
+    problem: Problem,
+    settings: QpSettings,
+    G: sp.csc_matrix,
+    h: NDArray[Any],
+    prev: NDArray[Any],
+    n_slack: int,
+    dt: float,
+    time_limit: float,
+) -> tuple[NDArray[Any], str, int]:
+    """One SCP step's QP over waypoints ``prev`` (K+1, m, 2) and ``n_slack`` slacks: minimise the
+    squared discrete accelerations (scaled by ``max_accel * dt**2``) plus a proximal term that
+    keeps the step near ``prev`` plus the slacks' penalty, subject to ``G [x; s] <= h``, the
+    first and last waypoints fixed at ``prev``'s and the slacks non-negative. Returns OSQP's
+    point, status and iterations (:func:`run_osqp`)."""
+    k_steps, m = prev.shape[0] - 1, prev.shape[1]
+    ny = prev.size
+    r = problem.robot.radius
+    D = _acceleration_operator(k_steps, m)
+    w_acc = 1.0 / (problem.robot.max_accel * dt * dt) ** 2
+    w_prox = settings.proximal / r**2
+    P_pos = (2.0 * w_acc) * (D.T @ D) + (2.0 * w_prox) * sp.eye(ny)
+    P = sp.block_diag([P_pos, sp.csc_matrix((n_slack, n_slack))], format="csc")
+    yp = prev.reshape(-1)
+    q = np.concatenate([-2.0 * w_prox * yp, np.full(n_slack, settings.slack_weight / r)])
+    lb = np.full(ny + n_slack, -np.inf)
+    ub = np.full(ny + n_slack, np.inf)
+    for kf in (0, k_steps):
+        sl = slice(kf * m * 2, (kf + 1) * m * 2)
+        lb[sl] = yp[sl]
+        ub[sl] = yp[sl]
+    lb[ny:] = 0.0
+    init = np.concatenate([yp, np.zeros(n_slack)])
+    return run_osqp(qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub), init, settings, time_limit)
 
 
 def run_osqp(

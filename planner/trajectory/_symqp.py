@@ -23,7 +23,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import qpsolvers
 import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -34,13 +33,12 @@ from planner.problem import Problem
 from planner.trajectory._scpqp import (
     QpOutcome,
     QpSettings,
-    _acceleration_operator,
     _col,
     _directions,
     limit_rows,
     pair_normals,
-    run_osqp,
     separation_rhs,
+    solve_proximal_qp,
 )
 from planner.trajectory.symmetry import Symmetry, rotate
 
@@ -170,23 +168,7 @@ def solve_symmetric_subproblem(
     )
     h = np.concatenate([part[3] for part in rows_parts])
 
-    D = _acceleration_operator(k_steps, m)
-    w_acc = 1.0 / (problem.robot.max_accel * dt * dt) ** 2
-    w_prox = settings.proximal / r**2
-    P_pos = (2.0 * w_acc) * (D.T @ D) + (2.0 * w_prox) * sp.eye(ny)
-    P = sp.block_diag([P_pos, sp.csc_matrix((n_slack, n_slack))], format="csc")
-    yp = y_prev.reshape(-1)
-    q = np.concatenate([-2.0 * w_prox * yp, np.full(n_slack, settings.slack_weight / r)])
-    lb = np.full(nv, -np.inf)
-    ub = np.full(nv, np.inf)
-    for kf in (0, k_steps):
-        sl = slice(kf * m * 2, (kf + 1) * m * 2)
-        lb[sl] = yp[sl]
-        ub[sl] = yp[sl]
-    lb[ny:] = 0.0
-    init = np.concatenate([yp, np.zeros(n_slack)])
-    qp = qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub)
-    sol, status, iters = run_osqp(qp, init, settings, time_limit)
+    sol, status, iters = solve_proximal_qp(problem, settings, G, h, y_prev, n_slack, dt, time_limit)
     y = sol[:ny].reshape(k_steps + 1, m, 2).copy()
     y[0], y[-1] = y_prev[0], y_prev[-1]
     max_slack = float(sol[ny:].max()) if n_slack else 0.0
