@@ -76,20 +76,31 @@ def _blends(
     scale = max(1.0, math.sqrt(worst / problem.robot.max_accel))
     dt, v, vpad, half = dt * scale, v / scale, vpad / scale, half * scale
     p = plan.positions
-    durations: list[float] = []
-    coeffs: list[FloatArray] = []
-    corner = np.empty(k_seg + 1, dtype=np.intp)
-    for k in range(k_seg + 1):
-        vb, va, h = vpad[k], vpad[k + 1], half[k]
-        corner[k] = len(durations)
-        durations.append(2.0 * h)
-        coeffs.append(np.stack([p[k] - vb * h, vb, (va - vb) / (4.0 * h)], axis=2))
-        if k < k_seg:
-            gap = dt[k] - h - half[k + 1]
-            if gap > GAP_TOL * dt[k]:
-                durations.append(gap)
-                coeffs.append(np.stack([p[k] + v[k] * h, v[k], np.zeros_like(v[k])], axis=2))
-    traj = Trajectory(np.array(durations), np.stack(coeffs), float(plan.times[0]))
+    # Corner k's blend, then (where time is left) segment k's straight piece, all at once.
+    blend = np.stack(
+        [
+            p - vpad[:-1] * half[:, None, None],
+            vpad[:-1],
+            np.diff(vpad, axis=0) / (4.0 * half)[:, None, None],
+        ],
+        axis=3,
+    )  # (K+1, N, 2, 3)
+    gap = dt - half[:-1] - half[1:]
+    straight = gap > GAP_TOL * dt  # (K,)
+    line = np.stack([p[:-1] + v * half[:-1, None, None], v, np.zeros_like(v)], axis=3)
+    # Piece order: blend 0, [line 0], blend 1, [line 1], ..., blend K.
+    slot = np.zeros(2 * k_seg + 1, dtype=bool)
+    slot[0::2] = True
+    slot[1::2] = straight
+    durations = np.empty(2 * k_seg + 1)
+    durations[0::2] = 2.0 * half
+    durations[1::2] = gap
+    coeffs = np.empty((2 * k_seg + 1, *blend.shape[1:]))
+    coeffs[0::2] = blend
+    coeffs[1::2] = line
+    position = np.cumsum(slot) - 1  # each slot's piece index once the empty lines are dropped
+    corner = position[0::2].astype(np.intp)
+    traj = Trajectory(durations[slot], coeffs[slot], float(plan.times[0]))
     return traj, corner
 
 
@@ -114,6 +125,7 @@ def certified_blend(
     f = np.ones(size)
     for _ in range(ROUNDS):
         traj, corner = _blends(problem, plan, f)
+        built = f
         sep = piece_separations(traj, 2.0 * r, deadline)[corner]
         clear = piece_clearances(problem, traj, deadline)[corner]
         fails = (sep < 2.0 * r * (1.0 + MARGIN)) | (clear < r * (1.0 + MARGIN))
@@ -128,7 +140,8 @@ def certified_blend(
         f = np.where(settled, good, f)
     if (good == 0).any():
         return None
-    traj = _blends(problem, plan, good)[0]
+    if not np.array_equal(good, built):  # else the last round's blends are these
+        traj = _blends(problem, plan, good)[0]
     cert = certify_trajectory(problem, traj, deadline)
     if not cert.ok:
         log.debug("blends rejected: %s", "; ".join(cert.violations))
