@@ -89,6 +89,17 @@ def test_every_case_is_ok_with_a_certified_tracked_trajectory(case: SmoothCase) 
     assert plan.certificate["linear"]["ok"] is True
 
 
+@pytest.mark.parametrize("smoothness", ["smooth", "linear"])
+@pytest.mark.parametrize("name", list(CASE))
+def test_a_plan_response_is_valid_against_its_own_model(name: str, smoothness: str) -> None:
+    """Responses are constructed without re-validation; the JSON they encode to still parses
+    as the contract's PlanResponse, field for field."""
+    plan = planned(name, smoothness)
+    text = plan.model_dump_json()
+    again = s.PlanResponse.model_validate_json(text)
+    assert again.model_dump_json() == text
+
+
 def test_linear_smoothness_is_todays_plan() -> None:
     name = "macroscopic_to_line"
     plan = planned(name, "linear")

@@ -285,7 +285,10 @@ def plan_response(
         ),
     }
     out.update(fields)
-    return s.PlanResponse(**out)
+    # Built here from typed planner results (arrays through tolist, numbers through json_safe),
+    # so it is constructed without re-validating thousands of floats (about 1 ms of a small
+    # request); the contract tests check every response against the published schema.
+    return s.PlanResponse.model_construct(**out)
 
 
 def trajectory_schema(trajectory: Trajectory) -> s.TrajectorySpec:
