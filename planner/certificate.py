@@ -100,9 +100,8 @@ def _all_pairs_min(
     for k0 in range(0, pos.shape[0] - 1, step):
         check_deadline(deadline, "separation")
         a = pos[k0 : k0 + step + 1]
-        d0 = a[:-1, i] - a[:-1, j]  # (k, P, 2)
-        dv = (a[1:, i] - a[1:, j]) - d0
-        d = closest_approach(d0.reshape(-1, 2), dv.reshape(-1, 2))
+        rel = a[:, i] - a[:, j]  # (k+1, P, 2): each pair's offset at each waypoint
+        d = closest_approach(rel[:-1].reshape(-1, 2), np.diff(rel, axis=0).reshape(-1, 2))
         m = int(np.argmin(d))
         if d[m] < best:
             best = float(d[m])
