@@ -22,7 +22,12 @@ import numpy as np
 
 from planner._types import FloatArray
 from planner.errors import TimeLimitError
-from planner.geometry import closest_approach, segment_polygon_distance, swept_box_pairs
+from planner.geometry import (
+    closest_approach,
+    pair_indices,
+    segment_polygon_distance,
+    swept_box_pairs,
+)
 from planner.problem import Plan, Problem
 from planner.validation import smallest_distance
 
@@ -93,7 +98,7 @@ def _all_pairs_min(
     """Exact smallest pair distance over every segment and every pair, vectorised in chunks of
     about :data:`DENSE_PAIR_SEGMENTS` segment-pairs; returns (distance, (segment, i, j))."""
     n = pos.shape[1]
-    i, j = np.triu_indices(n, 1)
+    i, j = pair_indices(n)
     step = max(1, DENSE_PAIR_SEGMENTS // len(i))
     best = np.inf
     where: tuple[int, int, int] | None = None

@@ -7,10 +7,22 @@ segment that touches or enters it, is at distance 0.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.typing import NDArray
 
 from planner._types import FloatArray
+
+
+@lru_cache(maxsize=64)
+def pair_indices(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """``np.triu_indices(n, 1)``: every pair (i, j), i < j, of n points, read-only and cached
+    (the certificates ask for the same small n many times a request)."""
+    i, j = np.triu_indices(n, 1)
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
 
 
 def closest_approach(d0: FloatArray, dv: FloatArray) -> FloatArray:
@@ -131,7 +143,7 @@ def swept_box_pairs(a: FloatArray, b: FloatArray, reach: float) -> NDArray[np.in
     if n < 2:
         return np.empty((0, 2), dtype=np.intp)
     if not np.isfinite(reach):
-        iu = np.triu_indices(n, 1)
+        iu = pair_indices(n)
         return np.stack(iu, axis=1).astype(np.intp)
     # A little more than reach / 2, so that rounding in the box corners never drops a pair.
     grow = 0.5 * reach * (1.0 + 1e-9) + 1e-12 * (1.0 + float(np.abs(a).max(initial=0.0)))

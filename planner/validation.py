@@ -11,6 +11,7 @@ from scipy.spatial import cKDTree
 
 from planner._types import FloatArray
 from planner.errors import InvalidInputError
+from planner.geometry import pair_indices
 
 #: Largest swarm the core accepts; the service may configure a smaller limit.
 MAX_ROBOTS = 5000
@@ -63,7 +64,7 @@ DENSE_POINTS = 64
 def closest_pair(points: FloatArray) -> tuple[float, int, int]:
     """Smallest pairwise distance of (N, 2) points and the pair (i, j), i < j, that has it."""
     if len(points) <= DENSE_POINTS:
-        rows, cols = np.triu_indices(len(points), 1)
+        rows, cols = pair_indices(len(points))
         d = np.hypot(*(points[rows] - points[cols]).T)
         m = int(np.argmin(d))
         return float(d[m]), int(rows[m]), int(cols[m])
@@ -84,7 +85,7 @@ def smallest_distance(rows: FloatArray) -> float:
     once for small swarms, else a k-d tree per row."""
     k, n = rows.shape[:2]
     if k * n * (n - 1) // 2 <= DENSE_ROW_PAIRS:
-        i, j = np.triu_indices(n, 1)
+        i, j = pair_indices(n)
         return float(np.sqrt(np.min(np.sum((rows[:, i] - rows[:, j]) ** 2, axis=2))))
     return min(closest_pair(row)[0] for row in rows)
 

@@ -46,7 +46,7 @@ from scipy.spatial import cKDTree
 from planner._types import FloatArray, IndexArray
 from planner.certificate import POS_TOL, REL_TOL, Certificate
 from planner.errors import TimeLimitError
-from planner.geometry import points_polygon_distance, segment_polygon_distance
+from planner.geometry import pair_indices, points_polygon_distance, segment_polygon_distance
 from planner.problem import Problem
 from planner.smooth.bezier import derivative_points, monomial_to_bernstein, split_half
 from planner.smooth.trajectory import Trajectory
@@ -143,7 +143,7 @@ def _candidate_pairs(lo: FloatArray, hi: FloatArray, reach: float) -> IndexArray
     """Pairs (M, 2), i < j, whose control-point boxes (N, 2) come within ``reach``."""
     n = lo.shape[0]
     if n <= ALL_PAIRS_MAX:
-        pairs = np.stack(np.triu_indices(n, 1), axis=1)
+        pairs = np.stack(pair_indices(n), axis=1)
     else:
         centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
         radius = reach + 2.0 * float(np.linalg.norm(half, axis=1).max())
@@ -160,7 +160,7 @@ def _piece_candidates(lo: FloatArray, hi: FloatArray, reach: float) -> IndexArra
     (P, N, 2) come within ``reach`` on that piece: for a small swarm all pieces at once."""
     pieces, n = lo.shape[:2]
     if n <= ALL_PAIRS_MAX:
-        i, j = np.triu_indices(n, 1)
+        i, j = pair_indices(n)
         gap = np.maximum(0.0, np.maximum(lo[:, i] - hi[:, j], lo[:, j] - hi[:, i]))
         at, m = np.nonzero(np.linalg.norm(gap, axis=2) < reach)
         return np.stack([at, i[m], j[m]], axis=1).astype(np.intp)
