@@ -8,14 +8,15 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
 
 import planner.assignment.bottleneck as bottleneck_mod
 import planner.assignment.min_sum as min_sum_mod
 from planner.assignment import assign_bottleneck, assign_min_sum
 from planner.assignment.augment import maximise_matching
-from planner.assignment.bottleneck import sparse_bottleneck
-from planner.assignment.dense import bottleneck_dense, min_sum_dense
+from planner.assignment.bottleneck import _Budget, augment_full, sparse_bottleneck
+from planner.assignment.dense import _has_perfect_matching, bottleneck_dense, min_sum_dense
 from planner.assignment.graph import graph_of, pair_keys
 from planner.assignment.lifted import cheapest_goals
 from planner.assignment.min_sum import certified_min_sum
@@ -97,7 +98,7 @@ def test_augmenting_paths_find_a_perfect_matching_or_prove_none():
     assert not maximise_matching(3, np.array([0, 1, 2]), np.array([0, 0, 2]), goal_of)
 
 
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", [*KINDS, "scaled"])
 @pytest.mark.parametrize("n", [1, 2, 7, 60, 150])
 def test_sparse_bottleneck_keeps_the_dense_semantics(kind, n):
     s, g = instance(kind, n, seed=n + 1)
@@ -119,6 +120,51 @@ def test_bottleneck_trades_sum_for_a_shorter_longest_line():
 def test_a_failed_bottleneck_proof_falls_back_to_dense(monkeypatch):
     s, g = instance("uniform", 120, seed=9)
     monkeypatch.setattr(bottleneck_mod, "goal_prices", lambda *args: None)
+    assert sparse_bottleneck(s, g) is None
+    a, b = assign_bottleneck(s, g), bottleneck_dense(s, g)
+    assert longest(s, g, a) == pytest.approx(longest(s, g, b), rel=1e-12)
+    assert sum_sq(s, g, a) == pytest.approx(sum_sq(s, g, b), rel=1e-9)
+
+
+@pytest.mark.parametrize("kind", [*KINDS, "scaled"])
+@pytest.mark.parametrize("n", [7, 60, 150, 300])
+def test_bottleneck_proved_on_the_complete_graph_keeps_the_dense_semantics(kind, n, monkeypatch):
+    # No pair list: the longest distance is proved by complete-graph augmenting searches (or
+    # the lower bound), the sum of squares by the lifted check over the allowed pairs.
+    monkeypatch.setattr(bottleneck_mod, "MAX_PAIRS_PER_ROBOT", 0)
+    s, g = instance(kind, n, seed=n + 2)
+    a = sparse_bottleneck(s, g)
+    assert a is not None
+    assert sorted(a) == list(range(n))
+    b = bottleneck_dense(s, g)
+    assert longest(s, g, a) == pytest.approx(longest(s, g, b), rel=1e-12)
+    assert sum_sq(s, g, a) == pytest.approx(sum_sq(s, g, b), rel=1e-9, abs=1e-9)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.integers(min_value=1, max_value=30),
+    st.integers(min_value=0, max_value=10_000),
+    st.floats(min_value=0.05, max_value=1.5),
+)
+def test_complete_graph_augmenting_decides_perfect_matchings(n, seed, t):
+    rng = np.random.default_rng(seed)
+    s, g = rng.random((n, 2)), rng.random((n, 2))
+    goal_of = rng.permutation(n).astype(np.intp)  # a partial matching to repair
+    goal_of[np.linalg.norm(s - g[goal_of], axis=1) >= t] = -1
+    found = augment_full(s, g, (cKDTree(s), cKDTree(g)), t, goal_of, _Budget(10**9))
+    assert found is (bool(_has_perfect_matching(cdist(s, g) < t)))
+    held = goal_of[goal_of >= 0]
+    assert len(np.unique(held)) == len(held)
+    assert (np.linalg.norm(s - g[np.maximum(goal_of, 0)], axis=1)[goal_of >= 0] < t).all()
+    if found:
+        assert sorted(goal_of) == list(range(n))
+
+
+def test_an_exhausted_search_budget_falls_back_to_dense(monkeypatch):
+    s, g = instance("uniform", 200, seed=4)
+    monkeypatch.setattr(bottleneck_mod, "MAX_PAIRS_PER_ROBOT", 0)
+    monkeypatch.setattr(bottleneck_mod, "MAX_WORK_PER_ROBOT", 0)
     assert sparse_bottleneck(s, g) is None
     a, b = assign_bottleneck(s, g), bottleneck_dense(s, g)
     assert longest(s, g, a) == pytest.approx(longest(s, g, b), rel=1e-12)
