@@ -257,3 +257,56 @@ def test_a_swap_at_exactly_2r_passes_when_pairs_deviate_alike() -> None:
     old = _simulate_stepping(problem, plan, dt=1e-3)
     assert old.ok and new.ok, new.violations
     assert new.min_separation == pytest.approx(old.min_separation, abs=5e-3)
+
+
+def test_the_template_bounds_hold_on_a_fine_grid() -> None:
+    # The free response's command and the error p + h, bounded from the template: never below
+    # their values on a grid 100 times finer, and within a few per cent of them.
+    from sim.integrator.tracking import (
+        _command_rem,
+        _command_template,
+        _template_sup,
+        _templates,
+    )
+
+    kp, kd = 25.0, 10.0
+    rng = np.random.default_rng(7)
+    lengths = np.array([0.05, 0.16, 0.7, 3.0, 844.0] * 8)
+    h0, h1 = rng.normal(size=(lengths.size, 2)), 5.0 * rng.normal(size=(lengths.size, 2))
+    sig = np.sort(_templates(lengths, kp), axis=1)
+    big_e = propagator(sig, kp, kd)
+    cmd = kp * big_e[..., 0, :] + kd * big_e[..., 1, :]
+    quad, chord, rem = _command_template(sig, big_e, cmd)
+    w0 = kp * h0 + kd * h1
+    w1 = kp * h1 - kd * w0
+    top_w, bound_w = _template_sup(quad, w0, w1, _command_rem(rem, w0, w1))
+    p = rng.normal(size=(lengths.size, 2, 2)) * [1.0, 0.01]
+    p_t = p[:, None, :, 0] + p[:, None, :, 1] * sig[..., None]
+    top_e, bound_e = _template_sup(quad, h0, h1, chord * bound_w[:, None], p_t)
+    for r, length in enumerate(lengths):
+        t = np.concatenate([np.linspace(0.0, min(length, 10.0), 20001), [length]])
+        e = propagator(t, kp, kd)
+        h = e[:, 0, 0, None] * h0[r] + e[:, 0, 1, None] * h1[r]
+        hd = e[:, 1, 0, None] * h0[r] + e[:, 1, 1, None] * h1[r]
+        w = np.linalg.norm(kp * h + kd * hd, axis=1).max()
+        err = np.linalg.norm(h + p[r, :, 0] + p[r, :, 1] * t[:, None], axis=1).max()
+        assert top_w[r] <= w * (1 + 1e-12) <= bound_w[r] * (1 + 1e-12)
+        assert bound_w[r] <= 1.03 * w
+        assert top_e[r] <= err * (1 + 1e-12) <= bound_e[r] * (1 + 1e-12)
+
+
+def test_the_small_mobius_linear_plan_steps_only_where_it_saturates() -> None:
+    # Polygon of 10 to the Möbius line, linear: the command really saturates only for two
+    # robots at the start and the end; the bounds must not flag the others, and the verdict
+    # and values agree with fine stepping.
+    from bench.integrator_bench import _captured, _small
+
+    problem, plan = _captured(_small("linear"))["plan"]
+    new = simulate_plan(problem, plan)
+    old = _simulate_stepping(problem, plan, dt=1e-3)
+    assert new.ok and old.ok
+    assert new.steps - (2 * (len(plan.times) - 1) + 1) <= 3 * 20  # three stepped windows
+    assert new.saturated_fraction == pytest.approx(old.saturated_fraction, abs=2e-3)
+    assert new.tracking_error == pytest.approx(old.tracking_error, rel=0.1)
+    assert new.max_accel == pytest.approx(old.max_accel, rel=1e-6)
+    assert old.min_separation - 1e-3 <= new.min_separation <= old.min_separation + 1e-6

@@ -242,6 +242,21 @@ def window_sups(kp: float, kd: float) -> FloatArray:
     return SUP_MARGIN * rows.max(axis=1)
 
 
+def _bend(h: FloatArray, wsup: FloatArray, kp: float, kd: float) -> FloatArray:
+    """Bounds (M, W) on the free response's acceleration ``|h''|`` on every window of
+    :func:`window_sups` for free responses starting at ``(h, h')`` = ``h`` (M, 2, 2): the better
+    of ``sup|kp E11 + kd E21| |h0| + ...`` and, since ``w = -h''`` solves the same equation
+    (``w = E11 w0 + E12 w1``, ``w0 = kp h0 + kd h0'``, ``w1 = kp h0' - kd w0``), of
+    ``sup|E11| |w0| + sup|E12| |w1|``, which keeps the cancellation between ``h0`` and ``h0'``."""
+    w0 = kp * h[:, 0] + kd * h[:, 1]
+    w1 = kp * h[:, 1] - kd * w0
+    g = np.sqrt((h * h).sum(axis=2))  # (M, 2)
+    g0 = np.sqrt((w0 * w0).sum(axis=1))[:, None]
+    g1 = np.sqrt((w1 * w1).sum(axis=1))[:, None]
+    old = wsup[None, :, 2] * g[:, 0, None] + wsup[None, :, 3] * g[:, 1, None]
+    return np.minimum(old, wsup[None, :, 0] * g0 + wsup[None, :, 1] * g1)
+
+
 def _closed_rows(
     d0: FloatArray,
     d1: FloatArray,
@@ -288,8 +303,9 @@ def _closed_rows(
         qy = py + big_e[..., 0, 0] * hl[:, None, 0, 1] + big_e[..., 0, 1] * hl[:, None, 1, 1]
         cd, cs = _approach(qx[:, :-1], qy[:, :-1], np.diff(qx, axis=1), np.diff(qy, axis=1))
         width = np.diff(rel, axis=1)
-        bend = wsup[None, :, 2] * gl[:, 0, None] + wsup[None, :, 3] * gl[:, 1, None]
-        chord = cd - 0.125 * width * width * bend
+        bend = _bend(hl, wsup, kp, kd)
+        with np.errstate(over="ignore", invalid="ignore"):  # NaN (inf times 0): not used
+            chord = cd - 0.125 * width * width * bend
         use_chord = chord > tri
         wfloor = np.where(use_chord, chord, tri)
         wpos = np.where(use_chord, cs, ws)
@@ -394,9 +410,11 @@ def tracked_separation(
     the free response of the difference of their starting states, so on any window
     ``|x_i - x_j| >= min |c_i - c_j| - sup |h_ij|``, the minimum exact (a closest approach) and
     ``sup |h_ij| <= sup|E11| |h_ij(0)| + sup|E12| |h_ij'(0)|``: robots that deviate alike cost
-    nothing. The bound is taken over the whole interval and, where that is below
-    ``refine_below``, as the smallest over the windows of :data:`PAIR_WINDOWS` (the free
-    response decays while the offset moves).
+    nothing. The bound is taken over the whole interval and, on the rows where that is below
+    ``refine_below`` and could still hold the minimum (smallest first, until the next row's is
+    above the best bound found), as the smallest over the windows of :data:`PAIR_WINDOWS` (the
+    free response decays while the offset moves): the minimum is the one every row refined
+    would give.
 
     On an interval where some robots were stepped (the fallback), every robot is exact again
     from the time T its group left the fallback: pairs with a stepped robot are measured on the
@@ -446,17 +464,37 @@ def tracked_separation(
         return reach, None, 0.0, False
     both = exact[kk, ii] & exact[kk, jj]
     ek, ei, ej = kk[both], ii[both], jj[both]
-    for s0 in range(0, ek.size, TRACK_ROWS):
-        if deadline is not None and time.monotonic() > deadline:
-            return best, where, when, True
-        k, a, b = ek[s0 : s0 + TRACK_ROWS], ei[s0 : s0 + TRACK_ROWS], ej[s0 : s0 + TRACK_ROWS]
+
+    def closed(rows: IndexArray, below: float) -> tuple[FloatArray, FloatArray]:
+        k, a, b = ek[rows], ei[rows], ej[rows]
         d0 = centre[k, a, :, 0] - centre[k, b, :, 0]
         d1 = centre[k, a, :, 1] - centre[k, b, :, 1]
         hij = h[k, :, a] - h[k, :, b]  # (M, 2, 2)
-        floor, at = _closed_rows(
-            d0, d1, np.zeros(k.size), lengths[k], hij, wsup, kp, kd, refine_below
-        )
-        consider(floor, at, k, a, b)
+        return _closed_rows(d0, d1, np.zeros(k.size), lengths[k], hij, wsup, kp, kd, below)
+
+    # Every row's coarse bound, then the windows on the rows of the smallest first, as long as
+    # one could still be the smallest (below ``refine_below`` and below the best refined).
+    coarse, coarse_at = np.empty(ek.size), np.empty(ek.size)
+    for s0 in range(0, ek.size, TRACK_ROWS):
+        if deadline is not None and time.monotonic() > deadline:
+            return best, where, when, True
+        rows = np.arange(s0, min(s0 + TRACK_ROWS, ek.size))
+        coarse[rows], coarse_at[rows] = closed(rows, -math.inf)
+    order = np.argsort(coarse, kind="stable")
+    done, take = 0, 16
+    while done < order.size:
+        if deadline is not None and time.monotonic() > deadline:
+            return best, where, when, True
+        rows = order[done : done + take]
+        rows = rows[: int(np.searchsorted(coarse[rows], min(refine_below, best)))]
+        if rows.size == 0:
+            break
+        floor, at = closed(rows, math.inf)
+        consider(floor, at, ek[rows], ei[rows], ej[rows])
+        done += rows.size
+        take = min(4 * take, TRACK_ROWS)
+    rest = order[done:]
+    consider(coarse[rest], coarse_at[rest], ek[rest], ei[rest], ej[rest])
     # Rows with a stepped robot, interval by interval.
     mixed = ~both
     for k in np.unique(kk[mixed]):
@@ -558,9 +596,8 @@ def tracked_clearances(
             d = segment_polygon_distance(
                 q[:, :-1].reshape(-1, 2), q[:, 1:].reshape(-1, 2), obstacle.vertices
             ).reshape(rows.size, -1)
-            g = np.linalg.norm(h, axis=2)
             width = np.diff(rel, axis=1)
-            bend = wsup[None, :, 2] * g[:, 0, None] + wsup[None, :, 3] * g[:, 1, None]
+            bend = _bend(h, wsup, kp, kd)
             window = (d - 0.125 * width * width * bend).min(axis=1)
             bound[rows] = np.maximum(bound[rows], window)
         # Rows with a stepped robot: its polygon on the fallback's grid (an exact robot's chord
@@ -599,9 +636,8 @@ def tracked_clearances(
                 d = segment_polygon_distance(
                     q[:, :-1].reshape(-1, 2), q[:, 1:].reshape(-1, 2), obstacle.vertices
                 ).reshape(robots.size, -1)
-                g = np.linalg.norm(h, axis=2)
                 width = np.diff(rel)
-                bend = wsup[None, :, 2] * g[:, 0, None] + wsup[None, :, 3] * g[:, 1, None]
+                bend = _bend(h, wsup, kp, kd)
                 window = np.minimum(window, (d - 0.125 * width * width * bend).min(axis=1))
             bound[base + robots] = np.maximum(bound[base + robots], window)
         best = min(best, float(bound.min()))

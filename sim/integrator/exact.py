@@ -328,7 +328,6 @@ def _tracked_pairs(
             kd,
             reach,
             accel_bound=a_lim * (1.0 + SAT_TOL),
-            refine_below=2.0 * r,
             deadline=deadline,
         )
         # A small swarm has every pair measured whatever the reach: one call is the answer.

@@ -53,7 +53,7 @@ from sim.integrator.stepping import position_correction
 
 #: Template times per interval: fine geometric times ``GEOMETRIC / sqrt(kp)`` (clipped to the
 #: interval) plus ``UNIFORM`` uniform fractions of the interval.
-GEOMETRIC = np.concatenate([[0.0], np.geomspace(0.02, 40.0, 40), [1.0, 2.0]])
+GEOMETRIC = np.concatenate([[0.0], np.geomspace(0.02, 40.0, 40), [1.0, 2.0, 3.0]])
 UNIFORM = np.linspace(0.0, 1.0, 17)
 #: Margin on the propagator's sampled sups (exact on the template for critical damping).
 SUP_MARGIN = 1.05
@@ -223,6 +223,9 @@ class _Pieces:
     quiet: NDArray[np.bool_] | None = None
     ref_speed: FloatArray | None = None
     ref_accel: FloatArray | None = None
+    #: Computed on first use (:func:`_sharp`): each interval's sorted template times (J, S),
+    #: :func:`_command_template` of it, and ``sup |p''|`` (J, N).
+    sharp: dict[str, FloatArray] = field(default_factory=dict)
 
 
 def _at(c: FloatArray, tau: FloatArray) -> FloatArray:
@@ -297,6 +300,86 @@ def _pieces(
     )
 
 
+def _sharp(pieces: _Pieces, gains: _Gains) -> dict[str, FloatArray]:
+    """``pieces.sharp``, computed on first use: the sorted templates ``sig``, their
+    :func:`_command_template` ``quad``, ``chord``, ``rem``, and ``pdd`` = sup ``|p''|``."""
+    if not pieces.sharp:
+        kp, kd = gains.kp, gains.kd
+        sig = np.sort(_templates(pieces.lengths, kp), axis=1)
+        big_e = propagator(sig, kp, kd)
+        cmd = kp * big_e[..., 0, :] + kd * big_e[..., 1, :]
+        quad, chord, rem = _command_template(sig, big_e, cmd)
+        pdd = _norm_bounds(derivative(pieces.pd), pieces.lengths)
+        pieces.sharp.update(sig=sig, quad=quad, chord=chord, rem=rem, pdd=pdd)
+    return pieces.sharp
+
+
+def _command_template(
+    sig: FloatArray, big_e: FloatArray, cmd: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """For rows of sorted template times ``sig`` (R, S), the propagator there ``big_e``
+    (R, S, 2, 2) and ``cmd`` (R, S, 2) = ``-(E11'', E12'')`` = ``kp E1j + kd E2j``: the
+    weights ``(E11, E12)`` (R, S, 2) at those times, each window's ``width^2 / 8`` (R, S-1) and
+    that times the window sups of ``|E11''|``, ``|E12''|`` (R, S-1, 2), for
+    :func:`_template_sup`.
+
+    The window sup of ``|E1j''|`` is the larger end value times ``SUP_MARGIN``: exact for the
+    critically damped gains, where ``E11''`` and ``E12''`` are ``e^(-s)`` times a degree-1
+    polynomial in ``s = sqrt(kp) tau``, extremal only at ``s = 2`` and ``s = 3``, which the
+    template holds (so they are monotone on every window); the margin covers other gains, as
+    for :data:`SUP_MARGIN`'s other sups."""
+    quad = big_e[..., 0, :]  # (R, S, 2): E11, E12
+    a = np.abs(cmd)
+    width = np.diff(sig, axis=-1)
+    top = np.maximum(a[:, :-1], a[:, 1:])
+    with np.errstate(over="ignore", invalid="ignore"):
+        chord = 0.125 * width * width
+        # A window where both ends underflowed to 0 adds nothing (monotone between them),
+        # however wide.
+        rem = np.where(top > 0.0, (SUP_MARGIN * chord)[..., None] * top, 0.0)
+    return quad, chord, rem
+
+
+def _template_sup(
+    quad: FloatArray,
+    x0: FloatArray,
+    x1: FloatArray,
+    rem: FloatArray,
+    extra: FloatArray | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """For a free response ``y(tau) = E11(tau) x0 + E12(tau) x1`` ((R, 2) each) on rows of
+    templates (:func:`_command_template`'s ``quad``): its exact largest norm on the template,
+    and a sound bound on its sup over the template's span given ``rem`` (R, S-1), each window's
+    ``width^2 / 8`` times a bound on ``|y''|`` there: between two template times ``y`` is within
+    that of its chord, whose norm is at most the larger end's. (R,) each.
+
+    Used for the error ``h`` itself (``x0, x1 = h0, h0'``; ``h'' = -w``, bounded by the
+    command's bound) and for the free response's part of the command, ``w = kp h + kd h' =
+    -h''``, which solves the same equation, so ``w = E11 w0 + E12 w1`` with ``w0 = kp h0 + kd
+    h0'`` and ``w1 = w'(0) = kp h0' - kd w0``, and ``|w''| <= |E11''| |w0| + |E12''| |w1|``.
+    The norm at every template time is exact: no cancellation between the two terms is lost,
+    unlike ``sup|E11| |x0| + sup|E12| |x1|``. ``extra`` (R, S, 2): values of a polynomial
+    added to ``y`` at the template times (the particular solution, for the error ``p + h``;
+    ``rem`` then bounds the sum's second derivative)."""
+    yx = quad[..., 0] * x0[:, None, 0] + quad[..., 1] * x1[:, None, 0]  # (R, S)
+    yy = quad[..., 0] * x0[:, None, 1] + quad[..., 1] * x1[:, None, 1]
+    if extra is not None:
+        yx = yx + extra[..., 0]
+        yy = yy + extra[..., 1]
+    vals = np.sqrt(yx * yx + yy * yy)
+    ends = np.maximum(vals[:, :-1], vals[:, 1:])
+    bound = (ends + rem).max(axis=1)
+    # Overflowed remainders (inf times 0) bound nothing: no bound rather than a wrong one.
+    return vals.max(axis=1), np.where(np.isnan(bound), np.inf, bound)
+
+
+def _command_rem(rem: FloatArray, w0: FloatArray, w1: FloatArray) -> FloatArray:
+    """:func:`_template_sup`'s ``rem`` (R, S-1) for the command's free response from ``w0``,
+    ``w1`` (R, 2), given :func:`_command_template`'s ``rem`` (R, S-1, 2)."""
+    g0, g1 = np.sqrt((w0 * w0).sum(-1)), np.sqrt((w1 * w1).sum(-1))
+    return rem[..., 0] * g0[:, None] + rem[..., 1] * g1[:, None]
+
+
 def _templates(lengths: FloatArray, kp: float) -> FloatArray:
     """:func:`template` of each length (R,) as rows (R, S), unsorted, repeats allowed."""
     fine = np.minimum(GEOMETRIC[None] / math.sqrt(kp), lengths[:, None])
@@ -342,6 +425,50 @@ def _sampled(
     return out_e, out_v, out_u
 
 
+def _free_bound(
+    pieces: _Pieces,
+    js: IndexArray,
+    active: NDArray[np.bool_],
+    h0: FloatArray,
+    h1: FloatArray,
+    q_bound: FloatArray,
+    limit: float,
+    gains: _Gains,
+) -> FloatArray:
+    """Bounds (A, n) on the free response's part of the command on rows (interval ``js[a]``,
+    robot) from ``(h, h')`` = ``h0``, ``h1`` (A, n, 2) at their starts: the better of ``sup|E1j''|
+    |h0| + ...`` and ``sup|E11| |w0| + sup|E12| |w1|`` (:func:`_template_sup`'s ``w``), and
+    on the ``active`` rows where that still lets the command (``q_bound`` plus it) exceed
+    ``limit``, :func:`_template_sup`'s bound."""
+    kp, kd = gains.kp, gains.kd
+    sup, sup_u = pieces.sup[js], pieces.sup_u[js]
+    n0 = np.sqrt((h0 * h0).sum(-1))
+    n1 = np.sqrt((h1 * h1).sum(-1))
+    free = sup_u[:, 0, None] * n0 + sup_u[:, 1, None] * n1
+    if not (active & (q_bound + free > limit)).any():
+        return free  # the coarse bound is enough (a smooth plan's rows, typically)
+    w0 = kp * h0 + kd * h1
+    w1 = kp * h1 - kd * w0
+    g0 = np.sqrt((w0 * w0).sum(-1))
+    g1 = np.sqrt((w1 * w1).sum(-1))
+    free = np.minimum(free, sup[:, 0, 0, None] * g0 + sup[:, 0, 1, None] * g1)
+    rows = np.flatnonzero((active & (q_bound + free > limit)).ravel())
+    if rows.size:
+        n = h0.shape[1]
+        flat = free.reshape(-1)
+        sharp = _sharp(pieces, gains)
+        step = max(1, ROW_CHUNK // sharp["quad"].shape[1])
+        for c0 in range(0, rows.size, step):
+            sel = rows[c0 : c0 + step]
+            ra, ri = np.divmod(sel, n)
+            j = js[ra]
+            a, b = w0[ra, ri], w1[ra, ri]
+            rem = _command_rem(sharp["rem"][j], a, b)
+            _, bound = _template_sup(sharp["quad"][j], a, b, rem)
+            flat[sel] = np.minimum(flat[sel], bound)
+    return free
+
+
 def _pass(
     pieces: _Pieces,
     starts: IndexArray,
@@ -382,11 +509,24 @@ def _pass(
     active = np.arange(js.size)[:, None] >= offset[None, :]  # (A, n)
     h0, h1 = free[:, 0], free[:, 1]  # (A, n, 2)
     n0, n1 = np.linalg.norm(h0, axis=2), np.linalg.norm(h1, axis=2)
-    sup, sup_u = pieces.sup[js], pieces.sup_u[js]
+    sup = pieces.sup[js]
     e_bound = pieces.p_bound[js][:, idx] + sup[:, 0, 0, None] * n0 + sup[:, 0, 1, None] * n1
-    free_u = sup_u[:, 0, None] * n0 + sup_u[:, 1, None] * n1
-    u_bound = pieces.q_bound[js][:, idx] + free_u
     limit = gains.a_lim * (1.0 + SAT_TOL)
+    q_bound = pieces.q_bound[js][:, idx]
+    free_u = _free_bound(pieces, js, active, h0, h1, q_bound, limit, gains)
+    u_bound = q_bound + free_u
+    # Where the error may leave the position term's linear part: ``e = p + h`` on the
+    # template, its curvature ``|e''| <= |p''| + |w|`` bounded with the command's bound.
+    rows = np.flatnonzero((active & (e_bound > gains.switch)).ravel())
+    chunk = max(1, ROW_CHUNK // (GEOMETRIC.size + UNIFORM.size))
+    for c0 in range(0, rows.size, chunk):
+        sharp = _sharp(pieces, gains)
+        ra, ri = np.divmod(rows[c0 : c0 + chunk], n)
+        jr = js[ra]
+        rem = sharp["chord"][jr] * (free_u[ra, ri] + sharp["pdd"][jr, idx[ri]])[:, None]
+        poly = _horner_rows(pieces.p[jr, idx[ri]], sharp["sig"][jr])
+        _, tight = _template_sup(sharp["quad"][jr], h0[ra, ri], h1[ra, ri], rem, poly)
+        e_bound[ra, ri] = np.minimum(e_bound[ra, ri], tight)
     v_bound = pieces.v_bound[js][:, idx] + sup[:, 1, 0, None] * n0 + sup[:, 1, 1, None] * n1
     sampled_e = np.zeros((js.size, n))
     sampled_u = np.zeros((js.size, n))
@@ -725,7 +865,7 @@ def _check_rows(
     flag."""
     kp, kd = gains.kp, gains.kd
     length = np.maximum(pieces.lengths[js] - tau0, 0.0)
-    sig = _templates(length, kp)  # (R, S)
+    sig = np.sort(_templates(length, kp), axis=1)  # (R, S)
     big_e = propagator(sig, kp, kd)  # (R, S, 2, 2)
 
     def sub(c: FloatArray) -> FloatArray:
@@ -743,10 +883,16 @@ def _check_rows(
     n0, n1 = np.linalg.norm(h0, axis=1), np.linalg.norm(h1, axis=1)
     sup = SUP_MARGIN * np.abs(big_e).max(axis=1)  # (R, 2, 2)
     cmd = kp * big_e[..., 0, :] + kd * big_e[..., 1, :]  # (R, S, 2): rows of -h'' per (h0, h1)
-    sup_u = SUP_MARGIN * np.abs(cmd).max(axis=1)  # (R, 2)
     e_bound = _norm_bounds(p, length) + sup[:, 0, 0] * n0 + sup[:, 0, 1] * n1
-    free_u = sup_u[:, 0] * n0 + sup_u[:, 1] * n1
+    w0 = kp * h0 + kd * h1
+    w1 = kp * h1 - kd * w0
+    quad, chord, rem = _command_template(sig, big_e, cmd)
+    _, free_u = _template_sup(quad, w0, w1, _command_rem(rem, w0, w1))
     u_bound = _norm_bounds(q, length) + free_u
+    # The error ``p + h`` on the same template, ``|e''| <= |p''| + |w|``.
+    rem_e = chord * (free_u + _norm_bounds(derivative(pd), length))[:, None]
+    _, tight = _template_sup(quad, h0, h1, rem_e, _horner_rows(p, sig))
+    e_bound = np.minimum(e_bound, tight)
     # The polynomial part of the command (the curve's own acceleration once the free response
     # is gone) is judged on the template; the free response by its bound.
     limit = gains.a_lim * (1.0 + SAT_TOL)
