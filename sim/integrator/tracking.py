@@ -258,12 +258,21 @@ def _pieces(
     r = ref.position
     rd = derivative(r)
     rdd = derivative(rd)
-    p = particular(ref.accel - rdd + kd * (ref.velocity - rd), kp, kd)
-    pd = derivative(p)
-    q = rdd + derivative(pd)
+    forcing = ref.accel - rdd + kd * (ref.velocity - rd)
     zero = np.zeros_like(lengths)
-    start = np.stack([_at(r, zero) + _at(p, zero), _at(rd, zero) + _at(pd, zero)], axis=1)
-    end = np.stack([_at(r, lengths) + _at(p, lengths), _at(rd, lengths) + _at(pd, lengths)], 1)
+    if forcing.any():
+        p = particular(forcing, kp, kd)
+        pd = derivative(p)
+        q = rdd + derivative(pd)
+        start = np.stack([_at(r, zero) + _at(p, zero), _at(rd, zero) + _at(pd, zero)], axis=1)
+        end = np.stack([_at(r, lengths) + _at(p, lengths), _at(rd, lengths) + _at(pd, lengths)], 1)
+        p_bound = _norm_bounds(p, lengths)
+    else:  # the feedforward is the reference's own (a smooth plan): p = 0 exactly
+        p = pd = np.zeros(r.shape)
+        q = np.asarray(rdd, dtype=np.float64)
+        start = np.stack([_at(r, zero), _at(rd, zero)], axis=1)
+        end = np.stack([_at(r, lengths), _at(rd, lengths)], axis=1)
+        p_bound = np.zeros(r.shape[:2])
     gap = np.zeros_like(end)
     gap[:-1] = end[:-1] - start[1:]
     # Sups of the propagator's entries over each interval, on its template.
@@ -291,7 +300,7 @@ def _pieces(
         propagator(lengths, kp, kd),
         sup,
         sup_u,
-        _norm_bounds(p, lengths),
+        p_bound,
         _norm_bounds(q, lengths),
         _norm_bounds(rd + pd, lengths),
         quiet,
