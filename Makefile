@@ -1,6 +1,7 @@
 # Two commands do all the set-up on a fresh machine with Python 3.11 and pip:
 #   make serve   -> creates .venv, installs the project, runs the service on 127.0.0.1:8000
-#   make test    -> creates .venv, installs the project with dev tools, lints, type-checks, tests
+#   make test    -> creates .venv, installs the project with dev tools and the bench extra (pyrvo),
+#                   lints, type-checks, tests
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
