@@ -40,6 +40,8 @@ CHUNK_PAIRS = 1_000_000
 DENSE_PAIR_SEGMENTS = 200_000
 #: Waypoint rows measured between two looks at the deadline.
 ROWS_PER_CHECK = 16
+#: Most consecutive segments whose swept boxes are searched as one window.
+WINDOW_SEGMENTS = 32
 
 
 @dataclass(frozen=True)
@@ -114,6 +116,25 @@ def _all_pairs_min(
     return best, where
 
 
+def _windows(pos: FloatArray, reach: float) -> list[tuple[int, int]]:
+    """Runs of consecutive segments (first waypoint, last waypoint) searched together: up to
+    :data:`WINDOW_SEGMENTS` while no robot moves more than ``reach`` in all, so a window's
+    boxes stay about as tight as one segment's (densely sampled plans have many short segments;
+    a long segment is a window of its own)."""
+    steps = np.linalg.norm(np.diff(pos, axis=0), axis=2).max(axis=1)  # (K,)
+    if not np.isfinite(reach):  # every pair is a candidate: one segment at a time
+        return [(k, k + 1) for k in range(len(steps))]
+    out: list[tuple[int, int]] = []
+    k0, moved = 0, 0.0
+    for k, step in enumerate(steps.tolist()):
+        if k > k0 and (moved + step > reach or k - k0 >= WINDOW_SEGMENTS):
+            out.append((k0, k))
+            k0, moved = k, 0.0
+        moved += step
+    out.append((k0, len(steps)))
+    return out
+
+
 def pair_min_distances(
     plan: Plan, reach: float, deadline: float | None = None
 ) -> tuple[float, tuple[int, int, int] | None]:
@@ -124,7 +145,7 @@ def pair_min_distances(
     When every pair on every segment costs no more than :data:`DENSE_PAIR_SEGMENTS` in all, the
     exact minimum over all of them is computed at once (then pairs beyond ``reach`` are counted
     too, which only makes the answer the true smallest distance); otherwise a swept-box search
-    per segment keeps the work to the pairs that can meet."""
+    per window of short segments (:func:`_windows`) keeps the work to the pairs that can meet."""
     pos = plan.positions
     n = pos.shape[1]
     best = np.inf
@@ -133,19 +154,21 @@ def pair_min_distances(
         return best, where
     if (pos.shape[0] - 1) * n * (n - 1) // 2 <= DENSE_PAIR_SEGMENTS:
         return _all_pairs_min(pos, deadline)
-    for k in range(pos.shape[0] - 1):
+    for k0, k1 in _windows(pos, reach):
         check_deadline(deadline, "separation")
-        a, b = pos[k], pos[k + 1]
-        # Only robots whose swept boxes (grown by reach / 2) overlap can come within reach.
-        pairs = swept_box_pairs(a, b, reach)
+        block = pos[k0 : k1 + 1]
+        # Only robots whose boxes over the window (grown by reach / 2) overlap can come within
+        # reach on one of its segments.
+        pairs = swept_box_pairs(block.min(axis=0), block.max(axis=0), reach)
         if len(pairs) == 0:
             continue
         i, j = pairs[:, 0], pairs[:, 1]
-        d = closest_approach(a[i] - a[j], (b[i] - a[i]) - (b[j] - a[j]))
+        rel = block[:, i] - block[:, j]  # (w+1, M, 2)
+        d = closest_approach(rel[:-1].reshape(-1, 2), np.diff(rel, axis=0).reshape(-1, 2))
         m = int(np.argmin(d))
         if d[m] < best:
             best = float(d[m])
-            where = (k, int(i[m]), int(j[m]))
+            where = (k0 + m // len(i), int(i[m % len(i)]), int(j[m % len(i)]))
     return best, where
 
 

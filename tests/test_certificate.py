@@ -201,3 +201,27 @@ def test_closest_pair_by_every_pair_equals_the_k_d_tree(monkeypatch, n):
     dense = validation.closest_pair(pts)
     monkeypatch.setattr(validation, "DENSE_POINTS", 0)
     assert validation.closest_pair(pts) == pytest.approx(dense)
+
+
+def test_windows_of_short_segments_find_the_all_pairs_minimum(monkeypatch):
+    # A densely sampled plan (many short segments, searched several at a time): the smallest
+    # separation and where it happens equal the brute-force all-pairs answer.
+    from planner import certificate
+    from planner.geometry import closest_approach
+
+    monkeypatch.setattr(certificate, "DENSE_PAIR_SEGMENTS", 0)
+    rng = np.random.default_rng(11)
+    n, k = 120, 200
+    starts = rng.uniform(0.0, 12.0, (n, 2))
+    velocity = rng.normal(0.0, 0.5, (n, 2))
+    t = np.linspace(0.0, 4.0, k + 1)
+    pos = starts[None] + t[:, None, None] * velocity[None]
+    plan = Plan(times=t, positions=pos)
+    assert len(certificate._windows(pos, 0.6)) < k / 4  # several segments per window
+    i, j = np.triu_indices(n, 1)
+    rel = pos[:, i] - pos[:, j]
+    d = closest_approach(rel[:-1].reshape(-1, 2), np.diff(rel, axis=0).reshape(-1, 2))
+    m = int(np.argmin(d))
+    brute = (float(d[m]), (m // len(i), int(i[m % len(i)]), int(j[m % len(i)])))
+    got = certificate.pair_min_distances(plan, brute[0] * 1.5)
+    assert got[0] == pytest.approx(brute[0], abs=1e-12) and got[1] == brute[1]
