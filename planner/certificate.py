@@ -19,6 +19,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from planner._types import FloatArray
 from planner.errors import TimeLimitError
@@ -94,6 +95,17 @@ def accelerations(plan: Plan) -> FloatArray:
     return np.linalg.norm(np.diff(vpad, axis=0), axis=2) / mean_dt[:, None]
 
 
+def _block_min(
+    block: FloatArray, i: NDArray[np.intp], j: NDArray[np.intp]
+) -> tuple[float, tuple[int, int, int]]:
+    """Smallest distance of pairs (i, j) over the segments of ``block`` (w+1, N, 2) waypoints,
+    and where: (distance, (segment in the block, i, j))."""
+    rel = block[:, i] - block[:, j]  # (w+1, M, 2): each pair's offset at each waypoint
+    d = closest_approach(rel[:-1].reshape(-1, 2), np.diff(rel, axis=0).reshape(-1, 2))
+    m = int(np.argmin(d))
+    return float(d[m]), (m // len(i), int(i[m % len(i)]), int(j[m % len(i)]))
+
+
 def _all_pairs_min(
     pos: FloatArray, deadline: float | None
 ) -> tuple[float, tuple[int, int, int] | None]:
@@ -106,13 +118,9 @@ def _all_pairs_min(
     where: tuple[int, int, int] | None = None
     for k0 in range(0, pos.shape[0] - 1, step):
         check_deadline(deadline, "separation")
-        a = pos[k0 : k0 + step + 1]
-        rel = a[:, i] - a[:, j]  # (k+1, P, 2): each pair's offset at each waypoint
-        d = closest_approach(rel[:-1].reshape(-1, 2), np.diff(rel, axis=0).reshape(-1, 2))
-        m = int(np.argmin(d))
-        if d[m] < best:
-            best = float(d[m])
-            where = (k0 + m // len(i), int(i[m % len(i)]), int(j[m % len(i)]))
+        d, at = _block_min(pos[k0 : k0 + step + 1], i, j)
+        if d < best:
+            best, where = d, (k0 + at[0], at[1], at[2])
     return best, where
 
 
@@ -162,13 +170,9 @@ def pair_min_distances(
         pairs = swept_box_pairs(block.min(axis=0), block.max(axis=0), reach)
         if len(pairs) == 0:
             continue
-        i, j = pairs[:, 0], pairs[:, 1]
-        rel = block[:, i] - block[:, j]  # (w+1, M, 2)
-        d = closest_approach(rel[:-1].reshape(-1, 2), np.diff(rel, axis=0).reshape(-1, 2))
-        m = int(np.argmin(d))
-        if d[m] < best:
-            best = float(d[m])
-            where = (k0 + m // len(i), int(i[m % len(i)]), int(j[m % len(i)]))
+        d, at = _block_min(block, pairs[:, 0], pairs[:, 1])
+        if d < best:
+            best, where = d, (k0 + at[0], at[1], at[2])
     return best, where
 
 

@@ -98,16 +98,21 @@ def test_augmenting_paths_find_a_perfect_matching_or_prove_none():
     assert not maximise_matching(3, np.array([0, 1, 2]), np.array([0, 0, 2]), goal_of)
 
 
+def assert_dense_bottleneck(s: np.ndarray, g: np.ndarray, a: np.ndarray | None) -> None:
+    """``a`` is an assignment with the dense search's longest move and, among those, its sum of
+    squares."""
+    assert a is not None
+    assert sorted(a) == list(range(len(s)))
+    b = bottleneck_dense(s, g)
+    assert longest(s, g, a) == pytest.approx(longest(s, g, b), rel=1e-12)
+    assert sum_sq(s, g, a) == pytest.approx(sum_sq(s, g, b), rel=1e-9, abs=1e-9)
+
+
 @pytest.mark.parametrize("kind", [*KINDS, "scaled"])
 @pytest.mark.parametrize("n", [1, 2, 7, 60, 150])
 def test_sparse_bottleneck_keeps_the_dense_semantics(kind, n):
     s, g = instance(kind, n, seed=n + 1)
-    a = sparse_bottleneck(s, g)
-    assert a is not None
-    assert sorted(a) == list(range(n))
-    b = bottleneck_dense(s, g)
-    assert longest(s, g, a) == pytest.approx(longest(s, g, b), rel=1e-12)
-    assert sum_sq(s, g, a) == pytest.approx(sum_sq(s, g, b), rel=1e-9, abs=1e-9)
+    assert_dense_bottleneck(s, g, sparse_bottleneck(s, g))
 
 
 def test_bottleneck_trades_sum_for_a_shorter_longest_line():
@@ -133,12 +138,7 @@ def test_bottleneck_proved_on_the_complete_graph_keeps_the_dense_semantics(kind,
     # the lower bound), the sum of squares by the lifted check over the allowed pairs.
     monkeypatch.setattr(bottleneck_mod, "MAX_PAIRS_PER_ROBOT", 0)
     s, g = instance(kind, n, seed=n + 2)
-    a = sparse_bottleneck(s, g)
-    assert a is not None
-    assert sorted(a) == list(range(n))
-    b = bottleneck_dense(s, g)
-    assert longest(s, g, a) == pytest.approx(longest(s, g, b), rel=1e-12)
-    assert sum_sq(s, g, a) == pytest.approx(sum_sq(s, g, b), rel=1e-9, abs=1e-9)
+    assert_dense_bottleneck(s, g, sparse_bottleneck(s, g))
 
 
 @settings(max_examples=30, deadline=None)
