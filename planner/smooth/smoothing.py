@@ -48,11 +48,19 @@ def smooth_plan(
         if method not in CONSTRUCTIONS:
             raise InvalidInputError("method", f"unknown smoothing {method!r}")
         return CONSTRUCTIONS[method](problem, plan, law)
+    return _auto(problem, plan, law, deadline)[0]
+
+
+def _auto(
+    problem: Problem, plan: Plan, law: TimeLaw, deadline: float | None
+) -> tuple[Trajectory, Certificate | None]:
+    """``auto``'s choice: the certified blends with their certificate if they are shorter,
+    else the rest-to-rest plan (safe by construction, not certified here: None)."""
     stop = rest_to_rest_plan(problem, plan, law)
     blended = certified_blend(problem, plan, deadline)
     if blended is not None and blended[0].makespan < stop.makespan:
-        return blended[0]
-    return stop
+        return blended
+    return stop, None
 
 
 def smooth_certified(
@@ -61,8 +69,7 @@ def smooth_certified(
     """:func:`smooth_plan` ``auto`` and the trajectory's certificate
     (:func:`planner.smooth.certify_trajectory`), computed once: blends come certified from
     their search, the rest-to-rest plan is certified here."""
-    stop = rest_to_rest_plan(problem, plan, law)
-    blended = certified_blend(problem, plan, deadline)
-    if blended is not None and blended[0].makespan < stop.makespan:
-        return blended
-    return stop, certify_trajectory(problem, stop, deadline)
+    trajectory, cert = _auto(problem, plan, law, deadline)
+    if cert is None:
+        cert = certify_trajectory(problem, trajectory, deadline)
+    return trajectory, cert
