@@ -82,7 +82,8 @@ class MobiusMap:
 
     def __call__(self, z: ComplexArray) -> ComplexArray:
         self.check_poles(z)
-        return (self.a * z + self.b) / (self.c * z + self.d)
+        w: ComplexArray = np.asarray((self.a * z + self.b) / (self.c * z + self.d), dtype=complex)
+        return w
 
 
 #: w = i (1 - z) / (1 + z): the unit circle onto the real axis, exp(i*alpha) -> tan(alpha/2).
