@@ -30,11 +30,18 @@ PATTERN_TOL = 1e-6
 
 @dataclass(frozen=True)
 class RobotLimits:
-    """Robots are discs of ``radius`` (m) with ``max_speed`` (m/s) and ``max_accel`` (m/s^2)."""
+    """Robots are discs of ``radius`` (m) with ``max_speed`` (m/s) and ``max_accel`` (m/s^2).
+
+    ``radius`` is what every plan keeps (2R between robots, R from obstacles). A request's safety
+    ``margin`` (m, >= 0) is already in it: ``radius`` = the body's radius + ``margin``, so the
+    planners, the certificate and the integrator keep the margin without knowing of it, and
+    ``body_radius`` is what the answer reports next to it.
+    """
 
     radius: float
     max_speed: float
     max_accel: float
+    margin: float = 0.0
 
     def __post_init__(self) -> None:
         positive(self.radius, "robot.radius")
@@ -47,6 +54,16 @@ class RobotLimits:
             )
         positive(self.max_speed, "robot.max_speed")
         positive(self.max_accel, "robot.max_accel")
+        if not (math.isfinite(self.margin) and 0.0 <= self.margin < self.radius):
+            raise InvalidInputError(
+                "robot.margin",
+                f"must be >= 0 and less than the planning radius, got {self.margin!r}",
+            )
+
+    @property
+    def body_radius(self) -> float:
+        """The robot's own radius (m): ``radius`` without ``margin``."""
+        return float(self.radius) - float(self.margin)
 
 
 @dataclass(frozen=True)

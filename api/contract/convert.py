@@ -15,6 +15,7 @@ from pydantic import BaseModel, ValidationError
 
 from api.contract import schemas as s
 from api.pipeline.errors import MalformedBodyError
+from planner.certificate import Certificate
 from planner.errors import InvalidInputError
 from planner.formation import Formation
 from planner.mobius import MobiusMap
@@ -197,7 +198,12 @@ def request_from_schema(req: s.TransformRequest) -> TransformationRequest:
         start = formation.positions()
     else:
         start = np.asarray(req.start.points, dtype=float)
-    robot = RobotLimits(req.robot.radius, req.robot.max_speed, req.robot.max_accel)
+    robot = RobotLimits(
+        req.robot.radius + req.robot.margin,
+        req.robot.max_speed,
+        req.robot.max_accel,
+        req.robot.margin,
+    )
     obstacles = tuple(
         Obstacle.from_points(o.polygon, f"obstacles[{k}].polygon")
         for k, o in enumerate(req.obstacles)
@@ -235,6 +241,27 @@ def json_safe(value: Any) -> Any:
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     return value
+
+
+def certificate_fields(certificate: Certificate, robot: RobotLimits) -> dict[str, Any]:
+    """A certificate as the answer reports it: :meth:`Certificate.to_dict` (distances in m,
+    judged against the planning radius R + margin), plus the body's ``radius`` R and ``margin``
+    and the smallest separation and clearance relative to both: ``min_separation_over_2R``
+    (the bodies: > 1 means they never touch) and ``min_separation_over_2R_margin`` (what the
+    plan was certified to keep: >= 1), ``min_clearance_over_R`` and
+    ``min_clearance_over_R_margin`` the same for obstacles (None without obstacles)."""
+    out = json_safe(certificate.to_dict())
+    body, planned = robot.body_radius, float(robot.radius)
+    sep, clear = certificate.min_separation, certificate.min_clearance
+    out.update(
+        radius=body,
+        margin=float(robot.margin),
+        min_separation_over_2R=json_safe(sep / (2.0 * body)),
+        min_separation_over_2R_margin=json_safe(sep / (2.0 * planned)),
+        min_clearance_over_R=json_safe(clear / body),
+        min_clearance_over_R_margin=json_safe(clear / planned),
+    )
+    return out
 
 
 def _goals_fields(goals: Goals) -> dict[str, Any]:
@@ -275,7 +302,11 @@ def plan_response(
         "waypoints": None if plan is None else plan.positions.tolist(),
         "metrics": json_safe(result.metrics),
         "validation": None if validation is None else json_safe(validation),
-        "certificate": None if res.certificate is None else json_safe(res.certificate.to_dict()),
+        "certificate": (
+            None
+            if res.certificate is None
+            else certificate_fields(res.certificate, result.problem.robot)
+        ),
         "solver": s.SolverReport(
             method=res.solver.method,
             iterations=res.solver.iterations,

@@ -149,6 +149,14 @@ Target = Annotated[
 
 class RobotSpec(Model):
     radius: Annotated[Positive, Field(le=1e3)] = 0.1
+    margin: Annotated[float, Field(ge=0, le=1e3, allow_inf_nan=False)] = Field(
+        default=0.0,
+        description=(
+            "safety margin (m) for vehicles that do not follow the plan exactly: plans keep "
+            "2(radius + margin) between robots and radius + margin from obstacles, certified so "
+            "(`formation fly` reports the margin a quadrotor needs)"
+        ),
+    )
     max_speed: Annotated[Positive, Field(le=1e3)] = 1.0
     max_accel: Annotated[Positive, Field(le=1e4)] = 2.0
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from api.contract import schemas as s
 from api.contract.convert import (
+    certificate_fields,
     goals_response,
     json_safe,
     plan_response,
@@ -188,8 +189,9 @@ def _smooth_response(result: TransformationResult, found: SmoothOutcome) -> s.Pl
     assert found.waypoints is not None and found.linear_certificate is not None
     assert found.report is not None
     trajectory, waypoints = found.trajectory, found.waypoints
-    certificate = json_safe(found.certificate.to_dict())
-    certificate["linear"] = json_safe(found.linear_certificate.to_dict())
+    robot = result.problem.robot
+    certificate = certificate_fields(found.certificate, robot)
+    certificate["linear"] = certificate_fields(found.linear_certificate, robot)
     metrics = json_safe(result.metrics)
     metrics.update(
         makespan=trajectory.makespan,
@@ -357,7 +359,7 @@ def validate(body: s.ValidateRequest) -> s.ValidationResponse:
     problem, waypoints = _checked_problem(body.request, body.plan)
     if body.plan.trajectory is None:
         report = json_safe(simulate_plan(problem, waypoints).to_dict())
-        report["certificate"] = json_safe(certify(problem, waypoints).to_dict())
+        report["certificate"] = certificate_fields(certify(problem, waypoints), problem.robot)
         return s.ValidationResponse(**report)
     trajectory = trajectory_from_schema(body.plan.trajectory, problem.n)
     report = json_safe(simulate_trajectory(problem, trajectory).to_dict())
@@ -370,8 +372,8 @@ def validate(body: s.ValidateRequest) -> s.ValidationResponse:
             f"waypoint {k} of robot {i} is {float(off.max()):.3g} m from the trajectory at "
             f"t = {waypoints.times[k]:.4g} s",
         ]
-    certificate = json_safe(certify_trajectory(problem, trajectory).to_dict())
-    certificate["linear"] = json_safe(certify(problem, waypoints).to_dict())
+    certificate = certificate_fields(certify_trajectory(problem, trajectory), problem.robot)
+    certificate["linear"] = certificate_fields(certify(problem, waypoints), problem.robot)
     report["certificate"] = certificate
     return s.ValidationResponse(**report)
 
@@ -404,7 +406,7 @@ def export(body: s.ExportRequest) -> s.ExportResponse:
             )
         problem, waypoints = _checked_problem(body.request, body.plan)
         trajectory = refit_within(problem, waypoints, body.max_pieces)
-        certificate = json_safe(certify_trajectory(problem, trajectory).to_dict())
+        certificate = certificate_fields(certify_trajectory(problem, trajectory), problem.robot)
         refit = True
     if body.format == "json":
         files = {"trajectory.json": encode(trajectory_schema(trajectory), indent=2) + "\n"}
