@@ -29,6 +29,7 @@ from api.export.crazyswarm import (
 )
 from api.export.samples import COLUMNS, grid, sample_rows
 from api.pipeline import run
+from api.pipeline.export import export as export_plan
 from bench.smooth_bench import antipodal_swap, corridor
 from planner.errors import InfeasibleError, InvalidInputError
 from planner.problem import Plan, Problem, RobotLimits
@@ -77,7 +78,7 @@ def trajectory_of(doc: dict[str, Any]) -> Trajectory:
 
 def export(doc: dict[str, Any], **options: Any) -> s.ExportResponse:
     plan = {k: doc[k] for k in ("times", "waypoints", "goals", "trajectory")}
-    return run.export(parse_model({"plan": plan, **options}, s.ExportRequest))
+    return export_plan(parse_model({"plan": plan, **options}, s.ExportRequest))
 
 
 # --- the evaluator (written here, as Crazyswarm evaluates) ------------------------------------
@@ -210,7 +211,7 @@ def test_max_pieces_needs_the_request_and_export_needs_a_trajectory() -> None:
     assert info.value.field == "request"
     plan = {k: doc[k] for k in ("times", "waypoints", "goals")}
     with pytest.raises(InvalidInputError) as info:
-        run.export(parse_model({"plan": plan}, s.ExportRequest))
+        export_plan(parse_model({"plan": plan}, s.ExportRequest))
     assert info.value.field == "plan.trajectory"
 
 

@@ -1,4 +1,4 @@
-"""Smooth plans through the pipeline (api.pipeline.run): the bench's five cases are ok with a
+"""Smooth plans through the pipeline (api.pipeline): the bench's five cases are ok with a
 trajectory certified on the curve, tracked within 1e-3 R, and waypoints that are samples of it and
 certify as a linear plan (checked here independently); ``planner.smoothness`` "linear" is today's
 plan; ``output.sample_dt`` resamples; ``/validate``, ``formation validate`` and ``/export``
@@ -28,12 +28,13 @@ from api.contract.convert import (
     trajectory_from_schema,
 )
 from api.pipeline import run
+from api.pipeline.validate import validate as validate_plan
 from api.service.app import create_app
 from api.service.settings import Settings
 from bench.smooth_bench import CASES, TRACKING_TOL, R, SmoothCase, with_smoothness
 from planner.certificate import certify
 from planner.problem import Plan
-from planner.smooth import MAX_DEGREE, Trajectory
+from planner.smooth import MAX_DEGREE, Trajectory, sampling
 from planner.transformation import plan_transformation
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -142,12 +143,12 @@ def test_the_default_sample_step_keeps_a_large_plans_waypoints_bounded() -> None
     goals = starts + [40.0, 0.0]
     problem = Problem.build(starts, goals, RobotLimits(0.1, 1.0, 2.0))
     traj = rest_to_rest_plan(problem, Plan(np.array([0.0, 80.0]), np.stack([starts, goals])))
-    waypoints, cert, step = run.sample_waypoints(problem, traj)
+    waypoints, cert, step = sampling.sample_waypoints(problem, traj)
     assert cert.ok, cert.violations
-    assert step == pytest.approx(traj.makespan * problem.n / run.DEFAULT_SAMPLE_POSITIONS)
+    assert step == pytest.approx(traj.makespan * problem.n / sampling.DEFAULT_SAMPLE_POSITIONS)
     rows = len(waypoints.times)
-    assert rows * problem.n <= run.DEFAULT_SAMPLE_POSITIONS + (traj.pieces + 2) * problem.n
-    assert run.default_sample_dt(traj) > run.DEFAULT_SAMPLE_DT
+    assert rows * problem.n <= sampling.DEFAULT_SAMPLE_POSITIONS + (traj.pieces + 2) * problem.n
+    assert sampling.default_sample_dt(traj) > sampling.DEFAULT_SAMPLE_DT
 
 
 def test_sample_dt_is_bounded() -> None:
@@ -178,7 +179,7 @@ def broken(fields: dict[str, Any]) -> dict[str, Any]:
 
 def validate(name: str, fields: dict[str, Any]) -> s.ValidationResponse:
     body = {"request": CASE[name].request, "plan": fields}
-    return run.validate(parse_model(body, s.ValidateRequest))
+    return validate_plan(parse_model(body, s.ValidateRequest))
 
 
 def test_validate_judges_the_trajectory() -> None:

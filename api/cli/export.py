@@ -11,7 +11,7 @@ from typing import Any
 from api.cli.io import load_json, write_text
 from api.contract import schemas as s
 from api.contract.convert import parse_model
-from api.pipeline import run
+from api.pipeline.export import export
 from planner.errors import InvalidInputError
 
 PLAN_FIELDS = ("times", "waypoints", "goals", "trajectory")
@@ -31,7 +31,7 @@ def cmd_export(args: argparse.Namespace) -> int:
         body["max_pieces"] = args.max_pieces
     if args.request is not None:
         body["request"] = load_json(args.request, "request")
-    out = run.export(parse_model(body, s.ExportRequest))
+    out = export(parse_model(body, s.ExportRequest))
     directory = Path(args.out)
     try:
         directory.mkdir(parents=True, exist_ok=True)

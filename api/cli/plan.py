@@ -13,6 +13,7 @@ from api.contract.convert import parse_model, parse_request
 from api.pipeline import run
 from api.pipeline.errors import EXIT_NOT_OK
 from api.pipeline.outcome import exit_code
+from api.pipeline.validate import validate
 from planner.errors import InvalidInputError
 
 
@@ -60,7 +61,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
             raise InvalidInputError(f"plan.{key}", "missing (a plan response carries it)")
     fields = {k: plan_doc.get(k) for k in ("times", "waypoints", "goals", "trajectory")}
     body = parse_model({"request": request, "plan": fields}, s.ValidateRequest)
-    report = run.validate(body)
+    report = validate(body)
     print(show(report))
     return 0 if report.ok and report.certificate.get("ok") else EXIT_NOT_OK
 

@@ -2,7 +2,7 @@
 Crazyswarm's ``uav_trajectory`` CSV per robot (:mod:`api.export.crazyswarm`), a sampled CSV of
 positions, velocities and accelerations (:mod:`api.export.samples`), or the contract's own
 trajectory object as JSON. Pure functions from a trajectory to text; no I/O here: the pipeline
-(:func:`api.pipeline.run.export`) parses, refits and warns, the CLI and the route write or send.
+(:func:`api.pipeline.export.export`) parses, refits and warns, the CLI and the route write or send.
 """
 
 from __future__ import annotations

@@ -7,11 +7,14 @@ a vehicle can fly, built from a certified linear plan and certified exactly in c
   parabolic corner blends, faster, kept only if certified (:func:`blend_plan`, blend.py);
   :func:`smooth_certified` the same with the trajectory's certificate, computed once.
 - :func:`certify_trajectory`: the independent check, without sampling (certify.py).
+- :func:`sample_waypoints`: waypoints through a trajectory that certify as a linear plan, the
+  step halved until they do (sampling.py).
 """
 
 from planner.smooth.blend import blend_plan
 from planner.smooth.certify import certify_trajectory
 from planner.smooth.construct import LAWS, QUINTIC, SEPTIC, TimeLaw, rest_to_rest_plan
+from planner.smooth.sampling import sample_waypoints
 from planner.smooth.smoothing import smooth_certified, smooth_plan
 from planner.smooth.trajectory import MAX_DEGREE, Trajectory
 
@@ -25,6 +28,7 @@ __all__ = [
     "rest_to_rest_plan",
     "Trajectory",
     "certify_trajectory",
+    "sample_waypoints",
     "smooth_certified",
     "smooth_plan",
 ]

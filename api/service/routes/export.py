@@ -8,7 +8,7 @@ from fastapi import APIRouter, Response
 from api.contract.encode import encode
 from api.contract.schemas import ExportRequest, ExportResponse
 from api.pipeline.errors import LimitExceededError
-from api.pipeline.run import export as export_plan
+from api.pipeline.export import export as export_plan
 from api.service.deps import PoolDep, SettingsDep
 from api.service.problems import PROBLEM_RESPONSES
 from api.service.settings import enforce_limits

@@ -7,7 +7,7 @@ from fastapi import APIRouter, Response
 from api.contract.encode import encode
 from api.contract.schemas import ValidateRequest, ValidationResponse
 from api.pipeline.errors import LimitExceededError
-from api.pipeline.run import validate as validate_plan
+from api.pipeline.validate import validate as validate_plan
 from api.service.deps import PoolDep, SettingsDep
 from api.service.problems import PROBLEM_RESPONSES
 from api.service.settings import enforce_limits
