@@ -16,6 +16,7 @@ from api.contract.convert import (
     trajectory_from_schema,
 )
 from api.pipeline import run
+from api.pipeline.validate import validate
 from planner.certificate import certify
 from planner.errors import InvalidInputError
 from planner.geometry import points_polygon_distance
@@ -85,7 +86,7 @@ def test_validate_judges_a_plan_against_the_margin_of_its_request() -> None:
             "trajectory": plain.trajectory.model_dump(),
         },
     }
-    report = run.validate(parse_model(body, s.ValidateRequest))
+    report = validate(parse_model(body, s.ValidateRequest))
     assert report.certificate is not None and not report.certificate["ok"]
     assert report.certificate["min_separation_over_2R"] >= 1.0  # the bodies themselves never touch
 
