@@ -49,3 +49,14 @@ class SolverError(PlannerError):
 
 class TimeLimitError(PlannerError):
     """The time limit ran out before any acceptable plan was found."""
+
+
+class UnavailableError(PlannerError):
+    """An optional part of the product is not installed; ``reason`` says how to get it."""
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+        super().__init__(reason)
+
+    def __reduce__(self) -> tuple[type, tuple[str]]:
+        return (type(self), (self.reason,))

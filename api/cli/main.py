@@ -16,10 +16,10 @@ import sys
 import warnings
 from importlib.metadata import PackageNotFoundError, version
 
-from api.cli import batch, export, plan, serve, sim, view
+from api.cli import batch, export, fly, plan, serve, sim, view
 from api.pipeline.errors import answer_for, field_of, internal_error, reason_of
 
-COMMAND_MODULES = (plan, sim, batch, serve, view, export)
+COMMAND_MODULES = (plan, sim, batch, serve, view, export, fly)
 
 #: Modules whose ``warnings.warn`` calls -v lets through: qpsolvers reports every OSQP status
 #: but "solved" as a UserWarning, and warns when it converts a matrix to sparse.

@@ -498,6 +498,69 @@ class ExportResponse(BaseModel):
     warnings: list[str] = []
 
 
+# --- /fly ----------------------------------------------------------------------------------
+
+
+class FlyRequest(Model):
+    """A smooth plan to fly on a quadrotor model (rotorpy, the optional extra ``flight``)."""
+
+    plan: PlanInput = Field(description="a plan response's times, waypoints, goals, trajectory")
+    request: TransformRequest | None = Field(
+        default=None,
+        description=(
+            "the plan's request: the robots' radius (and margin) and the obstacles; without it "
+            "`radius` is needed and there are no obstacles"
+        ),
+    )
+    radius: Annotated[Positive, Field(le=1e3)] | None = Field(
+        default=None, description="the robots' radius R (m) when there is no request"
+    )
+    vehicle: Annotated[str, Field(min_length=1, max_length=64)] = Field(
+        default="crazyflie", description="the vehicle model: 'crazyflie' (rotorpy's Crazyflie 2.x)"
+    )
+    altitude: Annotated[Positive, Field(le=100)] = Field(
+        default=1.0, description="the constant flight height (m)"
+    )
+
+
+class FlownRobot(BaseModel):
+    robot: int
+    max_tracking_error: float = Field(description="largest 3-D distance from the reference (m)")
+    final_tracking_error: float = Field(description="distance from the goal after settling (m)")
+    max_tilt_deg: float = Field(description="largest tilt of the body from vertical (degrees)")
+    saturated_fraction: float = Field(
+        description="fraction of steps at which some rotor command was outside its speed range"
+    )
+
+
+class FlightResponse(BaseModel):
+    """What the flown vehicles did. ``ok``: every pair kept 2R horizontally at every step (R
+    the body's radius, without the margin), every vehicle R from every obstacle, and every
+    vehicle ended within 5 cm of its goal."""
+
+    ok: bool
+    vehicle: str
+    radius: float = Field(description="the body's radius R (m)")
+    margin: float = Field(description="the margin the plan was made with (m)")
+    altitude: float = Field(description="m")
+    dt: float = Field(description="the simulation step (s)")
+    flown_s: float = Field(description="simulated time: the makespan plus settling (s)")
+    makespan: float = Field(description="s")
+    max_tracking_error: float = Field(description="m, over every vehicle and step")
+    per_robot: list[FlownRobot]
+    min_separation: float = Field(description="smallest horizontal distance of two vehicles (m)")
+    min_separation_over_2R: float
+    separation_pair: list[int] = Field(description="the two robots of min_separation")
+    separation_time: float = Field(description="when min_separation occurred (s)")
+    min_clearance: float | None = Field(description="smallest obstacle clearance (m); null: none")
+    recommended_margin: float = Field(
+        description="robot.margin (m) to plan with so that these vehicles keep 2R: "
+        "1.25 x max_tracking_error + 0.01, rounded up to the millimetre"
+    )
+    violations: list[str]
+    compute_time_s: float = Field(description="wall time of the flight simulation (s)")
+
+
 class HealthResponse(BaseModel):
     status: Literal["ok"] = "ok"
     pool_size: int

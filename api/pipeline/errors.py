@@ -26,6 +26,7 @@ from planner.errors import (
     PlannerError,
     SolverError,
     TimeLimitError,
+    UnavailableError,
 )
 
 log = logging.getLogger(__name__)
@@ -150,6 +151,9 @@ TABLE: dict[type[BaseException], Answer] = {
     ),
     UnsupportedMediaTypeError: Answer(
         415, "unsupported-media-type", "Unsupported media type", "invalid"
+    ),
+    UnavailableError: Answer(
+        501, "unavailable-extra", "Not installed on this server", "error"
     ),
     InternalError: Answer(
         500, "internal-error", "Internal server error", "error", exit_code=EXIT_NOT_OK

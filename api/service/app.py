@@ -29,7 +29,16 @@ from api.service.middleware import (
 )
 from api.service.openapi_doc import problem_only_openapi
 from api.service.problems import install_problem_handlers
-from api.service.routes import export, formations, jobs, meta, transform, validate, viewer
+from api.service.routes import (
+    export,
+    fly,
+    formations,
+    jobs,
+    meta,
+    transform,
+    validate,
+    viewer,
+)
 from api.service.settings import Settings, get_settings
 
 log = logging.getLogger(__name__)
@@ -95,7 +104,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_headers=["authorization", "content-type"],
         )
     install_problem_handlers(app)  # adds the outermost middleware: keep it last
-    for module in (transform, formations, validate, export, meta, jobs, viewer):
+    for module in (transform, formations, validate, export, fly, meta, jobs, viewer):
         app.include_router(module.router)
     app.openapi = problem_only_openapi(app, settings)  # type: ignore[method-assign]
     return app

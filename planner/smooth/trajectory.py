@@ -118,6 +118,11 @@ class Trajectory:
         """Accelerations (M, N, 2) m/s^2 at times ``t`` (M,) s."""
         return self._evaluate(t, 2)
 
+    def derivative(self, t: FloatArray, order: int) -> FloatArray:
+        """The ``order``-th time derivative (M, N, 2) at times ``t`` (M,) s: 0 positions, 1
+        velocities, 2 accelerations, 3 jerk (m/s^3), 4 snap (m/s^4); zero outside the plan."""
+        return self._evaluate(t, order)
+
     def sample_times(self, max_step: float) -> FloatArray:
         """Strictly increasing times (s): every breakpoint, and inside each piece the fewest
         uniform times that keep consecutive ones at most ``max_step`` s apart."""
