@@ -8,6 +8,7 @@ import numpy as np
 
 from api.contract import schemas as s
 from api.contract.convert import json_safe, trajectory_from_schema
+from api.pipeline.submitted import submitted_problem
 from planner.errors import InvalidInputError
 from planner.problem import Problem, RobotLimits
 from planner.smooth import Trajectory
@@ -21,14 +22,12 @@ UNUSED_LIMIT = 1.0
 def flight_problem(body: s.FlyRequest) -> tuple[Problem, Trajectory]:
     """The problem (starts, goals, radius and margin, obstacles) and trajectory of ``body``;
     InvalidInputError names the field."""
-    from api.pipeline.run import _checked_problem
-
     if body.plan.trajectory is None:
         raise InvalidInputError(
             "plan.trajectory", "missing: only a smooth plan (planner.smoothness 'smooth') flies"
         )
     if body.request is not None:
-        problem, _ = _checked_problem(body.request, body.plan)
+        problem, _ = submitted_problem(body.request, body.plan)
         return problem, trajectory_from_schema(body.plan.trajectory, problem.n)
     if body.radius is None:
         raise InvalidInputError(
