@@ -30,6 +30,7 @@ from api.service.middleware import (
 from api.service.openapi_doc import problem_only_openapi
 from api.service.problems import install_problem_handlers
 from api.service.routes import (
+    docs,
     export,
     fly,
     formations,
@@ -78,8 +79,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             manager.shutdown(timeout_s=settings.shutdown_grace_s)
             pool.shutdown()
 
-    # Docs served from the package's own copies of Swagger UI and ReDoc: no CDN, work offline.
+    # Docs from fastapi-offline's copies of Swagger UI and ReDoc (mounted by it), on pages of
+    # our own (api.service.routes.docs) that load nothing from outside the service.
     app = FastAPIOffline(
+        docs_url=None,
+        redoc_url=None,
         title="Formation planner",
         version=CONTRACT_VERSION,
         summary="Collision-free, certified transformations of robot swarm formations.",
@@ -104,7 +108,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_headers=["authorization", "content-type"],
         )
     install_problem_handlers(app)  # adds the outermost middleware: keep it last
-    for module in (transform, formations, validate, export, fly, meta, jobs, viewer):
+    for module in (transform, formations, validate, export, fly, meta, jobs, viewer, docs):
         app.include_router(module.router)
     app.openapi = problem_only_openapi(app, settings)  # type: ignore[method-assign]
     return app

@@ -9,8 +9,22 @@ from typing import Any
 
 from fastapi import FastAPI
 
+from api.service.middleware import OPEN_PATHS
 from api.service.problems import PROBLEM_JSON
 from api.service.settings import Settings
+
+#: The one security scheme: ``Authorization: Bearer <token>``, a token of FORMATION_API_TOKENS.
+BEARER_SCHEME = {
+    "bearer": {
+        "type": "http",
+        "scheme": "bearer",
+        "description": (
+            "One of the service's FORMATION_API_TOKENS. Required on every route but /healthz "
+            "and the documentation when the service has tokens; a service without tokens "
+            "accepts requests with or without it."
+        ),
+    }
+}
 
 
 def _enforced_limits(document: dict[str, Any], settings: Settings) -> None:
@@ -48,9 +62,27 @@ DOOR_ANSWERS = {
 BODY_ANSWERS = {"415": _problem("The body is not JSON (application/json)")}
 
 
+def _is_open(route: str) -> bool:
+    return any(route == p or route.startswith(p + "/") for p in OPEN_PATHS)
+
+
+def _security(document: dict[str, Any], settings: Settings) -> None:
+    """Declare the bearer scheme and put it on every guarded operation: required when this
+    service has tokens, else optional (``{}``, no authentication, is the other choice)."""
+    document.setdefault("components", {}).setdefault("securitySchemes", {}).update(BEARER_SCHEME)
+    requirement: list[dict[str, list[str]]] = [{"bearer": []}]
+    if not settings.tokens():
+        requirement.append({})
+    for route, path in document.get("paths", {}).items():
+        if _is_open(route):
+            continue
+        for operation in path.values():
+            operation["security"] = [dict(r) for r in requirement]
+
+
 def problem_only_openapi(app: FastAPI, settings: Settings) -> Callable[[], dict[str, Any]]:
     """``app.openapi`` with every error answer documented as problem+json only, the answers of
-    the middleware on every operation, and the limits of ``settings``."""
+    the middleware on every operation, the bearer scheme, and the limits of ``settings``."""
     build = app.openapi
     problem_ref = {"$ref": "#/components/schemas/ProblemDetails"}
 
@@ -78,6 +110,7 @@ def problem_only_openapi(app: FastAPI, settings: Settings) -> Callable[[], dict[
             for name in ("HTTPValidationError", "ValidationError"):
                 schemas.pop(name, None)
             _enforced_limits(document, settings)
+            _security(document, settings)
             app.openapi_schema = document
         return app.openapi_schema
 

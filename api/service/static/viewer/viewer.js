@@ -41,6 +41,7 @@
     view: { scale: 1, ox: 0, oy: 0, width: 0, height: 0, dpr: 1 },
     background: null, // offscreen canvas: grid, axes, obstacles, paths, marks
     lastFrame: 0,
+    token: "", // bearer token for the service (see setToken)
   };
 
   // ---------------------------------------------------------------- motion -------------------
@@ -392,11 +393,10 @@
     try {
       let response;
       try {
-        response = await fetch(transformUrl(), {
-          method: "POST",
-          headers: { "content-type": "application/json" },
-          body: JSON.stringify(request),
-        });
+        const headers = { "content-type": "application/json" };
+        const token = currentToken();
+        if (token) headers.authorization = "Bearer " + token;
+        response = await fetch(transformUrl(), { method: "POST", headers: headers, body: JSON.stringify(request) });
       } catch (err) {
         throw new Error("cannot reach the service at " + transformUrl() + ": " + err.message);
       }
@@ -407,6 +407,8 @@
       } catch (_) {
         body = null;
       }
+      if (response.status === 401)
+        throw new Error(problemText(response.status, body) + "\n" + (currentToken() ? "the token was refused: check it" : "this service needs a token: type it in the token field"));
       if (!response.ok) throw new Error(problemText(response.status, body));
       if (body === null) throw new Error("the service answered something that is not JSON");
       load(body, request);
@@ -414,6 +416,50 @@
     } finally {
       delete root.dataset.busy;
     }
+  }
+
+  // ---------------------------------------------------------------- token --------------------
+  // A bearer token for a service with FORMATION_API_TOKENS: typed into the page, kept in memory
+  // and in this tab's sessionStorage (gone when the tab closes), sent only as the Authorization
+  // header of POST /transform; never put in a URL or in localStorage.
+  const TOKEN_KEY = "formation-viewer-token";
+
+  function storage() {
+    try {
+      return window.sessionStorage;
+    } catch (_) {
+      return null; // e.g. storage disabled: the token stays in memory only
+    }
+  }
+
+  function currentToken() {
+    return state.token;
+  }
+
+  function setToken(token) {
+    state.token = String(token || "").trim();
+    const store = storage();
+    if (store) {
+      try {
+        if (state.token) store.setItem(TOKEN_KEY, state.token);
+        else store.removeItem(TOKEN_KEY);
+      } catch (_) {
+        // quota or privacy mode: memory only
+      }
+    }
+    if ($("token").value !== state.token) $("token").value = state.token;
+  }
+
+  function restoreToken() {
+    const store = storage();
+    let saved = "";
+    try {
+      saved = (store && store.getItem(TOKEN_KEY)) || "";
+    } catch (_) {
+      saved = "";
+    }
+    state.token = saved;
+    $("token").value = saved;
   }
 
   function transformUrl() {
@@ -853,6 +899,7 @@
       seek(Number(e.target.value));
     });
     $("speed").addEventListener("change", (e) => (state.speed = Number(e.target.value)));
+    $("token").addEventListener("input", (e) => setToken(e.target.value));
     $("radius").addEventListener("change", function (e) {
       const r = Number(e.target.value);
       if (!(r > 0) || !state.plan) return;
@@ -908,6 +955,7 @@
   };
 
   wire();
+  restoreToken();
   layout();
   draw();
   const embedded = $("formation-data");
