@@ -36,7 +36,7 @@ STAGES: dict[str, tuple[str, str]] = {
     "goals": ("planner/transformation.py", "resolve_goals"),
     "assignment": ("planner/assignment/__init__.py", "assign_goals"),
     "certificate": ("planner/certificate.py", "certify"),
-    "plan": ("planner/trajectory/base.py", "_run_one"),
+    "plan": ("planner/trajectory/auto.py", "_run_one"),
     "smooth": ("planner/smooth/smoothing.py", "smooth_certified"),
     "curve_cert": ("planner/smooth/certify.py", "certify_trajectory"),
     "validate": ("sim/integrator/exact.py", "simulate_trajectory"),

@@ -17,8 +17,12 @@ from typing import Literal
 import numpy as np
 
 from planner._types import FloatArray
+from planner.certificate import pair_min_distances
 from planner.errors import InfeasibleError, InvalidInputError, TimeLimitError
 from planner.formation import Formation, ellipse_positions
+from planner.geometry import closest_approach
+from planner.pattern_path import MacroscopicPath, PatternState
+from planner.problem import Plan
 from planner.validation import closest_pair, finite
 
 Angle = float | Literal["auto"]
@@ -29,56 +33,8 @@ OFFSET_SAMPLES = 360
 MAX_PATH_CHECKS = 24
 
 
-@dataclass(frozen=True)
-class PatternState:
-    """Primitives of the pattern at one instant: phi (rad), s_x, s_y (m)."""
-
-    phi: float
-    s_x: float
-    s_y: float
-
-
-@dataclass(frozen=True)
-class MacroscopicPath:
-    """A continuous path through the primitives: linear in ``(phi, s_x, s_y)`` between keyframes.
-
-    ``keyframes`` are the states at the phase boundaries (start, rotated, deflated, corrected).
-    """
-
-    n: int
-    theta: float
-    centroid: tuple[float, float]
-    keyframes: tuple[PatternState, ...]
-
-    @property
-    def phases(self) -> int:
-        return len(self.keyframes) - 1
-
-    def state_at(self, phase: int, u: float) -> PatternState:
-        a, b = self.keyframes[phase], self.keyframes[phase + 1]
-        return PatternState(
-            a.phi + u * (b.phi - a.phi), a.s_x + u * (b.s_x - a.s_x), a.s_y + u * (b.s_y - a.s_y)
-        )
-
-    def positions(self, state: PatternState) -> FloatArray:
-        """Robot positions (n, 2) m in ``state``."""
-        angles = state.phi + np.arange(self.n) * self.theta
-        return ellipse_positions(angles, state.s_x, state.s_y, self.centroid)
-
-    def sample_phase(self, phase: int, u: FloatArray) -> FloatArray:
-        """Positions (len(u), n, 2) at parameters ``u`` in [0, 1] of ``phase``."""
-        return np.stack([self.positions(self.state_at(phase, float(x))) for x in u])
-
-    @property
-    def goals(self) -> FloatArray:
-        return self.positions(self.keyframes[-1])
-
-
 def linear_min_separation(p0: FloatArray, p1: FloatArray, reach: float) -> float:
     """Smallest pair distance while every robot moves linearly from ``p0`` to ``p1`` ((N, 2))."""
-    from planner.certificate import pair_min_distances
-    from planner.problem import Plan
-
     d, _ = pair_min_distances(Plan(np.array([0.0, 1.0]), np.stack([p0, p1])), reach)
     return d
 
@@ -293,8 +249,6 @@ def deflation_collisions(n: int, offset: float, robot_radius: float, radius: flo
     f = Formation(n, radius, orientation=offset)
     p0 = f.positions()
     p1 = p0 * np.array([1.0, 0.0]) + np.array([0.0, f.centroid[1]])
-    from planner.geometry import closest_approach
-
     i, j = np.triu_indices(n, 1)
     d = closest_approach(p0[i] - p0[j], (p1[i] - p0[i]) - (p1[j] - p0[j]))
     return int(np.count_nonzero(d < 2.0 * robot_radius))

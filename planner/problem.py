@@ -10,7 +10,7 @@ import math
 import sys
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -18,11 +18,9 @@ from planner._types import FloatArray
 from planner.bounds import makespan_lower_bound
 from planner.errors import InvalidInputError
 from planner.geometry import points_polygon_distance
+from planner.pattern_path import MacroscopicPath
 from planner.polygon import convex_pieces, simple_polygon
 from planner.validation import as_points, check_separation, positive
-
-if TYPE_CHECKING:
-    from planner.macroscopic import MacroscopicPath
 
 #: How far (m) a pattern's path may end from the starts or goals it was built for (round-off).
 PATTERN_TOL = 1e-6
@@ -239,5 +237,5 @@ class PlanResult:
     solver: SolverInfo
     reason: str | None = None
     certificate: Any = None  # planner.certificate.Certificate
-    verdict: Any = None  # planner.trajectory.base.Verdict of the caller's acceptance check
+    verdict: Any = None  # planner.trajectory.options.Verdict of the caller's acceptance check
     extra: dict[str, Any] = field(default_factory=dict)

@@ -21,11 +21,12 @@ from planner.bounds import makespan_lower_bound, path_length_lower_bound
 from planner.cases import Case, classify
 from planner.errors import InvalidInputError
 from planner.formation import Formation
-from planner.macroscopic import Angle, MacroscopicPath, macroscopic_transform
+from planner.macroscopic import Angle, macroscopic_transform
 from planner.mobius import MapName, MobiusMap, MobiusResult, mobius_goals
+from planner.pattern_path import MacroscopicPath
 from planner.problem import Obstacle, PlanResult, Problem, RobotLimits
 from planner.trajectory import PlanOptions, plan_trajectory
-from planner.trajectory.base import AcceptFn
+from planner.trajectory.options import AcceptFn
 from planner.transforms import rotate, rotate_about_robot, translate
 from planner.validation import as_points, check_separation
 

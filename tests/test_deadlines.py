@@ -99,12 +99,12 @@ def test_certify_past_its_deadline_raises() -> None:
 
 
 def test_a_certificate_that_runs_out_of_time_is_a_time_limit_result(monkeypatch) -> None:
-    import planner.trajectory.base as base
+    import planner.trajectory.auto as auto
 
     def late(problem: Problem, plan: Plan, deadline: float | None = None) -> Any:
         raise TimeLimitError("the time limit ran out while certifying the plan (separation)")
 
-    monkeypatch.setattr(base, "certify", late)
+    monkeypatch.setattr(auto, "certify", late)
     problem = problems.crossing_pair()
     result = plan_trajectory(problem, "straight", PlanOptions(time_limit_s=5.0))
     assert result.status is Status.TIME_LIMIT

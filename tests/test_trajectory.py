@@ -228,7 +228,7 @@ def test_expired_deadline_is_time_limit(method: str) -> None:
 def test_a_planner_that_raises_gets_a_status(monkeypatch, raised: str, status: Status) -> None:
     from planner.errors import InfeasibleError, SolverError, TimeLimitError
     from planner.trajectory import PLANNERS
-    from planner.trajectory.base import PlannerEntry
+    from planner.trajectory.registry import PlannerEntry
 
     errors = {
         "time_limit": TimeLimitError("ran out while thinking; raise planner.time_limit_s"),
@@ -358,7 +358,7 @@ def parallel_problem() -> Problem:
 
 
 def test_auto_tries_the_next_planner_when_the_acceptance_check_rejects_a_plan() -> None:
-    from planner.trajectory.base import Verdict
+    from planner.trajectory.options import Verdict
 
     seen: list[tuple[Plan, float | None]] = []
 
@@ -382,7 +382,7 @@ def test_auto_tries_the_next_planner_when_the_acceptance_check_rejects_a_plan() 
 
 
 def test_a_named_planner_whose_plan_the_check_rejects_is_not_validated() -> None:
-    from planner.trajectory.base import Verdict
+    from planner.trajectory.options import Verdict
 
     def reject(problem: Problem, plan: Plan, deadline: float | None) -> Verdict:
         return Verdict("robots would wobble", report="details")
@@ -395,7 +395,7 @@ def test_a_named_planner_whose_plan_the_check_rejects_is_not_validated() -> None
 
 
 def test_auto_keeps_the_certified_plan_when_every_plan_is_rejected() -> None:
-    from planner.trajectory.base import Verdict
+    from planner.trajectory.options import Verdict
 
     def reject(problem: Problem, plan: Plan, deadline: float | None) -> Verdict:
         return Verdict("never good enough")
@@ -409,7 +409,7 @@ def test_auto_keeps_the_certified_plan_when_every_plan_is_rejected() -> None:
 
 def test_an_acceptance_check_out_of_time_is_time_limit() -> None:
     from planner.errors import TimeLimitError
-    from planner.trajectory.base import Verdict
+    from planner.trajectory.options import Verdict
 
     def slow(problem: Problem, plan: Plan, deadline: float | None) -> Verdict:
         return Verdict("ran out", status=Status.TIME_LIMIT)
@@ -423,7 +423,7 @@ def test_an_acceptance_check_out_of_time_is_time_limit() -> None:
 
 
 def test_a_refined_plan_the_check_rejects_leaves_the_first_plan() -> None:
-    from planner.trajectory.base import Verdict
+    from planner.trajectory.options import Verdict
 
     first: list[Plan] = []
 

@@ -4,7 +4,7 @@
 (:func:`smooth_check`, "smooth", the default): smooth it, certify the curve, sample waypoints
 that certify as a linear plan, track the curve.
 
-A check that rejects a candidate says why in its :class:`~planner.trajectory.base.Verdict`, so
+A check that rejects a candidate says why in its :class:`~planner.trajectory.options.Verdict`, so
 ``auto`` goes on to the next method; what it found is the verdict's ``report``.
 """
 
@@ -17,7 +17,7 @@ from planner.certificate import Certificate
 from planner.problem import Plan, Problem, Status
 from planner.smooth import Trajectory, smooth_certified
 from planner.smooth.sampling import sample_waypoints
-from planner.trajectory.base import AcceptFn, Verdict
+from planner.trajectory.options import AcceptFn, Verdict
 
 if TYPE_CHECKING:
     from sim.integrator import ValidationReport

@@ -1,33 +1,12 @@
-"""Trajectory planners behind one interface; see :mod:`planner.trajectory.base`."""
+"""Trajectory planners behind one interface: :mod:`.options` (what a planner is given, the
+verdict of the caller's check), :mod:`.registry` (``@register``, the planner modules) and
+:mod:`.auto` (``plan_trajectory``: certify every plan, the ``auto`` loop)."""
 
 from __future__ import annotations
 
-import importlib
-
-from planner.trajectory.base import (
-    PLANNERS,
-    PlanOptions,
-    available_methods,
-    plan_trajectory,
-    register,
-)
-
-#: Planner modules, imported on first use so that importing ``planner`` stays cheap.
-PLANNER_MODULES = (
-    "planner.trajectory.identity",
-    "planner.trajectory.pattern",
-    "planner.trajectory.straight",
-    "planner.trajectory.timing",
-    "planner.trajectory.lanes",
-    "planner.trajectory.scp",
-    "planner.trajectory.nlp",
-)
-
-
-def load_planners() -> None:
-    for name in PLANNER_MODULES:
-        importlib.import_module(name)
-
+from planner.trajectory.auto import plan_trajectory
+from planner.trajectory.options import PlanOptions
+from planner.trajectory.registry import PLANNERS, available_methods, load_planners, register
 
 __all__ = [
     "PLANNERS",

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from planner.geometry import closest_approach, point_segment_distance, segments_intersect
 from planner.problem import Plan, PlanResult, Problem, SolverInfo, Status
 from planner.trajectory._checks import infeasibility_reason
-from planner.trajectory.base import PlanOptions
+from planner.trajectory.options import PlanOptions
 
 
 def failed(

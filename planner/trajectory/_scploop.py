@@ -19,7 +19,7 @@ from planner.certificate import certify
 from planner.errors import SolverError, TimeLimitError
 from planner.problem import Plan, Problem
 from planner.trajectory._scpqp import QpOutcome
-from planner.trajectory.base import PlanOptions
+from planner.trajectory.options import PlanOptions
 
 log = logging.getLogger(__name__)
 

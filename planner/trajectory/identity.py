@@ -13,7 +13,8 @@ import numpy as np
 from planner.certificate import POS_TOL
 from planner.problem import PlanResult, Problem
 from planner.trajectory._common import finished, out_of_time, single_segment
-from planner.trajectory.base import PlanOptions, register
+from planner.trajectory.options import PlanOptions
+from planner.trajectory.registry import register
 
 METHOD = "identity"
 

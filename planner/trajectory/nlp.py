@@ -33,7 +33,8 @@ from planner.errors import SolverError, TimeLimitError
 from planner.problem import Plan, PlanResult, Problem, Status
 from planner.trajectory._common import failed, finished, out_of_time, precheck
 from planner.trajectory._scpqp import QpSettings, close_pairs, obstacle_halfplanes, solve_subproblem
-from planner.trajectory.base import PlanOptions, register
+from planner.trajectory.options import PlanOptions
+from planner.trajectory.registry import register
 from planner.trajectory.scp import choose_guess
 
 log = logging.getLogger(__name__)

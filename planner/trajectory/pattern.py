@@ -1,7 +1,7 @@
 """The ``formation`` planner: method 1's own path, the pattern moving as a whole through
 ``(phi, s_x, s_y)``.
 
-Each phase of a :class:`~planner.macroscopic.MacroscopicPath` is run rest to rest under a
+Each phase of a :class:`~planner.pattern_path.MacroscopicPath` is run rest to rest under a
 trapezoidal law in its parameter ``u``, with the rate and acceleration of ``u`` chosen from the
 largest robot speed factor ``|dp/du|`` and curvature ``|d2p/du2|`` so that every robot keeps its
 limits; the certificate has the last word and the law is slowed if it objects. The path comes
@@ -18,11 +18,12 @@ import numpy as np
 
 from planner.certificate import certify
 from planner.errors import InvalidInputError
-from planner.macroscopic import MacroscopicPath
+from planner.pattern_path import MacroscopicPath
 from planner.problem import Plan, PlanResult, Problem, SolverInfo, Status
 from planner.trajectory._common import finished, out_of_time, single_segment
-from planner.trajectory.base import PlanOptions, register
+from planner.trajectory.options import PlanOptions
 from planner.trajectory.profile import trapezoid_samples
+from planner.trajectory.registry import register
 
 METHOD = "formation"
 

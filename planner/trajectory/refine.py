@@ -19,7 +19,9 @@ import numpy as np
 from planner._types import FloatArray
 from planner.certificate import certify
 from planner.problem import Plan, PlanResult, Problem, Status
-from planner.trajectory.base import PlanOptions
+from planner.trajectory.options import PlanOptions
+from planner.trajectory.retime import retime
+from planner.trajectory.scp import METHOD, ScpSettings, run_scp
 
 log = logging.getLogger(__name__)
 
@@ -42,8 +44,6 @@ def resample(plan: Plan, steps: int) -> FloatArray:
 
 def refine_plan(problem: Problem, result: PlanResult, options: PlanOptions) -> PlanResult:
     """A shorter certified plan than ``result`` (an ok PlanResult) if SCP finds one in time."""
-    from planner.trajectory.scp import METHOD, ScpSettings, run_scp
-
     if result.plan is None or result.status is not Status.OK:
         return result
     if result.solver.method in OPTIMISED or options.remaining() <= 0:
@@ -82,8 +82,6 @@ def refine_plan(problem: Problem, result: PlanResult, options: PlanOptions) -> P
 def retime_result(problem: Problem, result: PlanResult, options: PlanOptions) -> PlanResult:
     """``result`` (an ok PlanResult) with its segments shortened, same waypoints, if that
     certifies and is shorter; the method becomes ``<method>+retime``."""
-    from planner.trajectory.retime import retime
-
     if result.plan is None:
         return result
     plan = retime(result.plan, problem.robot, deadline=options.deadline)

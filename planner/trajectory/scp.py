@@ -37,8 +37,9 @@ from planner.trajectory._common import (
 )
 from planner.trajectory._scploop import iterate
 from planner.trajectory._scpqp import QpOutcome, QpSettings, close_pairs, solve_subproblem
-from planner.trajectory.base import PlanOptions, register
+from planner.trajectory.options import PlanOptions
 from planner.trajectory.profile import trapezoid_progress
+from planner.trajectory.registry import register
 from planner.trajectory.symmetry import Symmetry, rotational_symmetry
 from planner.trajectory.symscp import plan_symmetric
 

@@ -9,8 +9,9 @@ import numpy as np
 
 from planner.problem import Plan, PlanResult, Problem, SolverInfo, Status
 from planner.trajectory._common import out_of_time
-from planner.trajectory.base import PlanOptions, register
+from planner.trajectory.options import PlanOptions
 from planner.trajectory.profile import trapezoid_samples
+from planner.trajectory.registry import register
 
 SAMPLES = 21
 

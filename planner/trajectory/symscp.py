@@ -26,7 +26,7 @@ from planner.problem import Plan, Problem
 from planner.trajectory._scploop import iterate
 from planner.trajectory._scpqp import QpOutcome, QpSettings
 from planner.trajectory._symqp import expand, separated, solve_symmetric_subproblem
-from planner.trajectory.base import PlanOptions
+from planner.trajectory.options import PlanOptions
 from planner.trajectory.roundabout import path_lengths, roundabout_guess
 from planner.trajectory.symmetry import Symmetry
 

@@ -31,8 +31,9 @@ from planner.trajectory._common import (
     out_of_time,
     precheck,
 )
-from planner.trajectory.base import PlanOptions, register
+from planner.trajectory.options import PlanOptions
 from planner.trajectory.profile import trapezoid_progress
+from planner.trajectory.registry import register
 
 log = logging.getLogger(__name__)
 

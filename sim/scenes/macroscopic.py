@@ -20,7 +20,7 @@ from typing import Any, Literal
 import numpy as np
 
 from planner.formation import Formation
-from planner.macroscopic import MacroscopicPath
+from planner.pattern_path import MacroscopicPath
 from planner.problem import Problem
 from planner.trajectory import PlanOptions, plan_trajectory
 from planner.transformation import (

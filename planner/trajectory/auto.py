@@ -1,113 +1,32 @@
-"""The narrow interface every trajectory planner implements, and the registry behind ``auto``.
+"""``plan_trajectory``: the one entry point to the planners, and the ``auto`` loop over them.
 
-A planner is a function ``(Problem, PlanOptions) -> PlanResult``, registered with a cost rank and,
-if it only suits some problems (the identity, method 1's own path), a ``why_not`` that says why
-it does not apply to a problem. It may return a plan that is not safe; :func:`plan_trajectory`
-certifies every plan, so no planner can mark its own work ``ok``. A planner watches
-``PlanOptions.remaining()`` and stops with a TIME_LIMIT result or :class:`TimeLimitError`; the
-certificate watches the same deadline.
+Any planner may return a plan that is not safe; every plan is certified here
+(:func:`planner.certificate.certify`), so no planner can mark its own work ``ok``. A planner
+watches ``PlanOptions.remaining()`` and stops with a TIME_LIMIT result or
+:class:`TimeLimitError`; the certificate watches the same deadline.
 
 A caller may add its own test of a certified plan (``PlanOptions.accept``; the service passes the
 closed-loop integrator, which ``planner`` must not import). A plan it rejects is NOT_VALIDATED
 and ``auto`` goes on to the next planner, so the first plan that is both certified and accepted
-wins; the check's report travels with the result as ``PlanResult.verdict``.
+wins; the check's report travels with the result as ``PlanResult.verdict``. With
+``PlanOptions.refine`` the winner is then shortened in the time left (:mod:`.refine`).
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, replace
-from typing import Any
+from dataclasses import replace
 
 from planner.certificate import certify
 from planner.errors import InvalidInputError, PlannerError, SolverError, TimeLimitError
-from planner.problem import Plan, PlanResult, Problem, SolverInfo, Status
+from planner.problem import PlanResult, Problem, SolverInfo, Status
 from planner.trajectory._checks import endpoint_obstacle_reason
+from planner.trajectory.options import PlanOptions, Verdict
+from planner.trajectory.refine import refine_plan
+from planner.trajectory.registry import PLANNERS, PlannerEntry, available_methods, load_planners
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class Verdict:
-    """What an acceptance check says of a certified plan.
-
-    ``reason`` is None if the plan is accepted, else why not, in words a user can act on;
-    ``report`` is whatever the caller wants back with the plan (the integrator's report, say);
-    ``status`` is what a rejected plan becomes: NOT_VALIDATED, or TIME_LIMIT when the check ran
-    out of time before it could judge.
-    """
-
-    reason: str | None = None
-    report: Any = None
-    status: Status = Status.NOT_VALIDATED
-
-    @property
-    def accepted(self) -> bool:
-        return self.reason is None
-
-
-#: ``accept(problem, plan, deadline)``: the caller's test of a certified plan; ``deadline`` is the
-#: ``time.monotonic()`` instant it should respect. None means accepted, with nothing to report.
-AcceptFn = Callable[[Problem, Plan, float | None], Verdict | None]
-
-
-@dataclass(frozen=True)
-class PlanOptions:
-    """Options common to every planner. ``deadline`` is a ``time.monotonic()`` instant."""
-
-    time_limit_s: float = 10.0
-    deadline: float | None = None
-    #: After the first certified plan, spend the remaining time shortening it (refine.py).
-    refine: bool = False
-    #: The caller's acceptance test of every certified plan (see the module docstring).
-    accept: AcceptFn | None = None
-
-    def with_deadline(self) -> PlanOptions:
-        if self.deadline is not None:
-            return self
-        return replace(self, deadline=time.monotonic() + self.time_limit_s)
-
-    def remaining(self) -> float:
-        """Seconds left before the deadline (the whole time limit if none is set)."""
-        if self.deadline is None:
-            return self.time_limit_s
-        return self.deadline - time.monotonic()
-
-
-PlannerFn = Callable[[Problem, PlanOptions], PlanResult]
-#: None if the planner applies to the problem, else why not, in words a user can act on.
-WhyNotFn = Callable[[Problem], str | None]
-
-
-def applies_always(problem: Problem) -> str | None:
-    return None
-
-
-@dataclass(frozen=True)
-class PlannerEntry:
-    name: str
-    fn: PlannerFn
-    cost_rank: int  # auto tries lower ranks first
-    description: str
-    why_not: WhyNotFn = applies_always
-
-
-PLANNERS: dict[str, PlannerEntry] = {}
-
-
-def register(
-    name: str, cost_rank: int, description: str, why_not: WhyNotFn = applies_always
-) -> Callable[[PlannerFn], PlannerFn]:
-    """Decorator adding a planner to the registry under ``name``; ``auto`` skips it where
-    ``why_not(problem)`` gives a reason, and naming it there raises InvalidInputError."""
-
-    def wrap(fn: PlannerFn) -> PlannerFn:
-        PLANNERS[name] = PlannerEntry(name, fn, cost_rank, description, why_not)
-        return fn
-
-    return wrap
 
 
 def _time_limit_result(
@@ -181,12 +100,6 @@ def _accepted(problem: Problem, result: PlanResult, options: PlanOptions) -> Pla
     return replace(result, status=verdict.status, reason=verdict.reason, verdict=verdict)
 
 
-def available_methods() -> list[str]:
-    """Every planner name, in the order ``auto`` tries them (skipping those whose ``why_not``
-    objects to the problem)."""
-    return [e.name for e in sorted(PLANNERS.values(), key=lambda e: e.cost_rank)]
-
-
 def plan_trajectory(
     problem: Problem, method: str = "auto", options: PlanOptions | None = None
 ) -> PlanResult:
@@ -195,8 +108,6 @@ def plan_trajectory(
     opts = (options or PlanOptions()).with_deadline()
     result = _plan_trajectory(problem, method, opts)
     if opts.refine and result.status is Status.OK:
-        from planner.trajectory.refine import refine_plan
-
         refined = refine_plan(problem, result, opts)
         if refined.plan is not result.plan:
             refined = _accepted(problem, replace(refined, verdict=None), opts)
@@ -215,8 +126,6 @@ def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> Pla
     apply, cheapest first; the first certified and accepted plan wins). Naming a planner that
     does not apply raises InvalidInputError; an infeasible instance never raises: the status
     says so."""
-    from planner.trajectory import load_planners
-
     load_planners()
     opts = (options or PlanOptions()).with_deadline()
     if method != "auto":
@@ -278,3 +187,6 @@ def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> Pla
     return replace(
         last, status=status, reason=reason, solver=replace(last.solver, attempts=tuple(attempts))
     )
+
+
+__all__ = ["plan_trajectory"]
