@@ -105,18 +105,18 @@ def run_ours(raw: str) -> tuple[dict[str, Any], FloatArray | None, FloatArray | 
     response = plan(request)
     body = encode(response)
     cpu = time.process_time() - c0
-    cert = response.certificate or {}
+    cert = response.certificate
     radius = request.robot.radius
-    sep = cert.get("min_separation")
+    sep = cert.min_separation if cert else None
     row: dict[str, Any] = {
         "status": response.status,
         "reason": response.reason,
         "method": response.solver.method if response.solver else None,
-        "makespan": response.metrics.get("makespan"),
-        "certified": bool(cert.get("ok")),
+        "makespan": response.metrics.makespan,
+        "certified": bool(cert and cert.ok),
         "min_sep_over_2R": sep / (2 * radius) if sep is not None else None,
-        "max_speed": cert.get("max_speed"),
-        "max_accel": cert.get("max_accel"),
+        "max_speed": cert.max_speed if cert else None,
+        "max_accel": cert.max_accel if cert else None,
         "cpu_s": cpu,
         "body_bytes": len(body),
     }

@@ -90,7 +90,7 @@ def measure(n: int, smoothness: str) -> dict[str, Any]:
     return {
         "n": n,
         "status": out.status,
-        "makespan": out.metrics.get("makespan"),
+        "makespan": out.metrics.makespan,
         "wall_s": wall1 - wall0,
         "cpu_s": cpu1 - cpu0,
         "body_bytes": len(body),

@@ -123,10 +123,10 @@ def smooth_failures(plan: Any) -> list[str]:
         out.append(f"status {plan.status}: {plan.reason}")
     if plan.trajectory is None:
         out.append("no trajectory")
-    validation = plan.validation or {}
-    if not validation.get("ok"):
-        out.append(f"validation not ok: {validation.get('violations')}")
-    error = validation.get("tracking_error")
+    validation = plan.validation
+    if validation is None or not validation.ok:
+        out.append(f"validation not ok: {validation.violations if validation else None}")
+    error = validation.tracking_error if validation else None
     if error is None or error >= TRACKING_TOL * R:
         out.append(f"tracking error {error} m >= {TRACKING_TOL:g} R")
     return out
@@ -142,14 +142,13 @@ def run_case(case: SmoothCase) -> dict[str, Any]:
         out = plan(request)
         row[f"{smoothness}_plan_time_s"] = time.perf_counter() - t0
         row[f"{smoothness}_status"] = out.status
-        row[f"{smoothness}_makespan"] = out.metrics.get("makespan")
+        row[f"{smoothness}_makespan"] = out.metrics.makespan
         if smoothness == "smooth":
-            validation = out.validation or {}
-            row["tracking_error"] = validation.get("tracking_error")
+            row["tracking_error"] = out.validation.tracking_error if out.validation else None
             row["method"] = out.solver.method if out.solver else None
             row["pieces"] = None if out.trajectory is None else len(out.trajectory.durations)
             row["degree"] = None if out.trajectory is None else out.trajectory.degree
-            row["linear_candidate_makespan"] = out.metrics.get("linear_makespan")
+            row["linear_candidate_makespan"] = out.metrics.linear_makespan
             row["failures"] = smooth_failures(out)
     return row
 

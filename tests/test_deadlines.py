@@ -142,4 +142,4 @@ def test_an_integrator_out_of_time_answers_time_limit_not_not_validated(monkeypa
     }
     out = run.plan(parse_request(data))
     assert out.status == "time_limit", out.reason
-    assert out.validation is not None and out.validation["timed_out"] is True
+    assert out.validation is not None and out.validation.timed_out is True

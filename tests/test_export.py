@@ -183,7 +183,7 @@ def test_more_pieces_than_a_crazyflie_holds_warns_and_refits() -> None:
     refit = export(doc, max_pieces=CRAZYFLIE_MAX_PIECES, request=request_of("corridor"))
     assert refit.refit and refit.warnings == []
     assert 2 <= refit.pieces <= CRAZYFLIE_MAX_PIECES
-    assert refit.certificate is not None and refit.certificate["ok"] is True
+    assert refit.certificate is not None and refit.certificate.ok is True
     robots = read_robots(refit.files)
     assert all(rows.shape[0] == refit.pieces for rows in robots)
     positions = [evaluate(rows)[1][:, :2] for rows in robots]

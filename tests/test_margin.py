@@ -63,16 +63,16 @@ def test_a_plan_with_a_margin_keeps_it_and_reports_both_separations() -> None:
     assert sep >= 2 * (R + MARGIN) * (1 - 1e-6)
     assert clear >= (R + MARGIN) * (1 - 1e-6)
     cert = kept.certificate
-    assert cert is not None and cert["ok"]
-    assert cert["radius"] == R and cert["margin"] == MARGIN
-    assert cert["min_separation_over_2R_margin"] >= 1 - 1e-6
-    assert cert["min_separation_over_2R"] == pytest.approx(cert["min_separation"] / (2 * R))
-    assert cert["min_separation_over_2R"] >= (R + MARGIN) / R * (1 - 1e-6)
-    assert cert["min_clearance_over_R_margin"] >= 1 - 1e-6
-    assert cert["linear"]["margin"] == MARGIN
+    assert cert is not None and cert.ok
+    assert cert.radius == R and cert.margin == MARGIN
+    assert cert.min_separation_over_2R_margin >= 1 - 1e-6
+    assert cert.min_separation_over_2R == pytest.approx(cert.min_separation / (2 * R))
+    assert cert.min_separation_over_2R >= (R + MARGIN) / R * (1 - 1e-6)
+    assert cert.min_clearance_over_R_margin >= 1 - 1e-6
+    assert cert.linear.margin == MARGIN
     base = plain.certificate
-    assert base is not None and base["margin"] == 0.0
-    assert base["min_separation_over_2R"] == base["min_separation_over_2R_margin"]
+    assert base is not None and base.margin == 0.0
+    assert base.min_separation_over_2R == base.min_separation_over_2R_margin
 
 
 def test_validate_judges_a_plan_against_the_margin_of_its_request() -> None:
@@ -87,8 +87,8 @@ def test_validate_judges_a_plan_against_the_margin_of_its_request() -> None:
         },
     }
     report = validate(parse_model(body, s.ValidateRequest))
-    assert report.certificate is not None and not report.certificate["ok"]
-    assert report.certificate["min_separation_over_2R"] >= 1.0  # the bodies themselves never touch
+    assert report.certificate is not None and not report.certificate.ok
+    assert report.certificate.min_separation_over_2R >= 1.0  # the bodies themselves never touch
 
 
 def test_margin_is_in_the_problem_and_refused_when_negative_or_too_large_for_the_starts() -> None:

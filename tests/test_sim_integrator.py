@@ -186,10 +186,10 @@ def test_slow_accelerations_settle_in_a_window_that_scales_with_the_limits(v, a,
 
     out = plan(parse_request(_two_robots_far(v, a, length)))
     assert out.status == "ok", out.reason
-    assert out.validation is not None and out.validation["ok"] is True
+    assert out.validation is not None and out.validation.ok is True
     # The window is the time to stop from the plan's fastest motion, plus the loop's settling.
-    plan_speed = out.validation["plan_max_speed"]
-    assert out.validation["settle_time"] == pytest.approx(plan_speed / a + 8.0 / math.sqrt(25.0))
+    plan_speed = out.validation.plan_max_speed
+    assert out.validation.settle_time == pytest.approx(plan_speed / a + 8.0 / math.sqrt(25.0))
 
 
 def test_the_pipeline_runs_the_integrator_once_for_the_winning_plan(monkeypatch):
@@ -206,7 +206,7 @@ def test_the_pipeline_runs_the_integrator_once_for_the_winning_plan(monkeypatch)
 
     monkeypatch.setattr(sim.integrator, "simulate_trajectory", counted)
     out = plan(parse_request(_two_robots_far(1.0, 2.0, 3.0)))
-    assert out.status == "ok" and out.validation["ok"] is True
+    assert out.status == "ok" and out.validation.ok is True
     assert len(calls) == 1
 
 

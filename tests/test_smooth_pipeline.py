@@ -66,11 +66,11 @@ def test_every_case_is_ok_with_a_certified_tracked_trajectory(case: SmoothCase) 
     traj = trajectory_of(plan)
     assert traj.n == case.n
     # The trajectory's own certificate and the integrator's report of tracking it.
-    assert plan.certificate is not None and plan.certificate["ok"] is True
-    assert plan.validation is not None and plan.validation["ok"] is True
-    assert plan.validation["tracking_error"] < TRACKING_TOL * R
-    assert plan.metrics["makespan"] == pytest.approx(traj.makespan)
-    assert plan.metrics["linear_makespan"] is not None
+    assert plan.certificate is not None and plan.certificate.ok is True
+    assert plan.validation is not None and plan.validation.ok is True
+    assert plan.validation.tracking_error < TRACKING_TOL * R
+    assert plan.metrics.makespan == pytest.approx(traj.makespan)
+    assert plan.metrics.linear_makespan is not None
     # C1 at every joint, checked here.
     edges = traj.times[1:-1]
     before, after = edges - 1e-12, edges
@@ -87,7 +87,7 @@ def test_every_case_is_ok_with_a_certified_tracked_trajectory(case: SmoothCase) 
     assert np.isin(np.round(traj.times, 9), np.round(times, 9)).all()
     problem = problem_from_request(parse_request(case.request))
     assert certify(problem, Plan(times, waypoints)).ok
-    assert plan.certificate["linear"]["ok"] is True
+    assert plan.certificate.linear.ok is True
 
 
 @pytest.mark.parametrize("smoothness", ["smooth", "linear"])
@@ -105,17 +105,18 @@ def test_linear_smoothness_is_todays_plan() -> None:
     name = "macroscopic_to_line"
     plan = planned(name, "linear")
     assert plan.status == "ok" and plan.trajectory is None
-    assert "linear" not in (plan.certificate or {})
-    assert "linear_makespan" not in plan.metrics
+    written = json.loads(plan.model_dump_json())
+    assert "linear" not in written["certificate"]
+    assert "linear_makespan" not in written["metrics"]
     request = parse_request(with_smoothness(CASE[name].request, "linear"))
     today = plan_transformation(request_from_schema(request)).result.plan
     assert today is not None
     np.testing.assert_allclose(plan.times or [], today.times)
     np.testing.assert_allclose(plan.waypoints or [], today.positions)
-    assert plan.metrics["makespan"] == pytest.approx(today.makespan)
+    assert plan.metrics.makespan == pytest.approx(today.makespan)
     # The smooth plan starts from that same linear candidate.
     smooth = planned(name)
-    assert smooth.metrics["linear_makespan"] == pytest.approx(today.makespan)
+    assert smooth.metrics.linear_makespan == pytest.approx(today.makespan)
 
 
 def test_sample_dt_resamples_the_curve() -> None:
@@ -126,10 +127,11 @@ def test_sample_dt_resamples_the_curve() -> None:
     times = np.asarray(fine.times)
     assert len(times) > len(coarse.times or [])
     assert np.diff(times).max() <= 0.01 + 1e-12
-    assert fine.details["smoothing"]["sample_dt"] <= 0.01
+    assert fine.details.smoothing is not None and fine.details.smoothing.sample_dt is not None
+    assert fine.details.smoothing.sample_dt <= 0.01
     assert np.isin(np.round(traj.times, 9), np.round(times, 9)).all()
     np.testing.assert_allclose(np.asarray(fine.waypoints), traj.evaluate(times), atol=1e-12)
-    assert fine.certificate is not None and fine.certificate["linear"]["ok"] is True
+    assert fine.certificate is not None and fine.certificate.linear.ok is True
 
 
 def test_the_default_sample_step_keeps_a_large_plans_waypoints_bounded() -> None:
@@ -186,14 +188,15 @@ def test_validate_judges_the_trajectory() -> None:
     name = "corridor_polygon"
     fields = plan_fields(planned(name))
     report = validate(name, fields)
-    assert report.ok and report.certificate["ok"] and report.certificate["linear"]["ok"]
+    assert report.ok and report.certificate.ok and report.certificate.linear.ok
     bad = validate(name, broken(fields))
-    assert bad.certificate["ok"] is False
-    assert any("speed" in v for v in bad.certificate["violations"])
+    assert bad.certificate.ok is False
+    assert any("speed" in v for v in bad.certificate.violations)
     assert not bad.ok and any("from the trajectory" in v for v in bad.violations)
     # Without the trajectory, today's check of the waypoints.
     linear = validate(name, {k: fields[k] for k in ("times", "waypoints", "goals")})
-    assert linear.ok and linear.certificate["ok"] and "linear" not in linear.certificate
+    assert linear.ok and linear.certificate.ok and linear.certificate.linear is None
+    assert "linear" not in json.loads(linear.model_dump_json())["certificate"]
 
 
 def test_validate_names_a_trajectory_of_the_wrong_size() -> None:

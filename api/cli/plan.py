@@ -37,7 +37,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if not getattr(args, "quiet", False):
             where = "stdout" if args.out == "-" else args.out
             print(
-                f"{out.status}: makespan {out.metrics.get('makespan')} s, wrote {where}",
+                f"{out.status}: makespan {out.metrics.makespan} s, wrote {where}",
                 file=message_stream(args.out),
             )
         if out.reason:
@@ -63,7 +63,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     body = parse_model({"request": request, "plan": fields}, s.ValidateRequest)
     report = validate(body)
     print(show(report))
-    return 0 if report.ok and report.certificate.get("ok") else EXIT_NOT_OK
+    return 0 if report.ok and report.certificate.ok else EXIT_NOT_OK
 
 
 def register(subparsers: Any) -> None:

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any, TypeVar
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ValidationError
@@ -32,6 +33,9 @@ from planner.transformation import (
     TransformationResult,
     resolve_goals,
 )
+
+if TYPE_CHECKING:
+    from sim.integrator import ValidationReport
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -264,48 +268,110 @@ def certificate_fields(certificate: Certificate, robot: RobotLimits) -> dict[str
     return out
 
 
+def certificate_schema(
+    certificate: Certificate, robot: RobotLimits, linear: Certificate | None = None
+) -> s.CertificateReport:
+    """The contract's certificate of a plan or trajectory (:func:`certificate_fields`);
+    ``linear`` is a smooth plan's waypoints' own certificate (``certificate.linear``)."""
+    fields = certificate_fields(certificate, robot)
+    if linear is not None:
+        fields["linear"] = certificate_schema(linear, robot)
+    return s.CertificateReport.model_validate(fields)
+
+
+def report_schema(report: ValidationReport) -> s.IntegratorReport:
+    """The contract's integrator report (``validation``)."""
+    return s.IntegratorReport.model_validate(json_safe(report.to_dict()))
+
+
+def validation_response(
+    report: ValidationReport, certificate: s.CertificateReport
+) -> s.ValidationResponse:
+    """The answer of ``POST /validate``: the integrator's report and the exact certificate."""
+    return s.ValidationResponse.model_validate(
+        {**json_safe(report.to_dict()), "certificate": certificate}
+    )
+
+
+def smoothing_details(
+    robot: RobotLimits,
+    *,
+    pieces: int | None = None,
+    degree: int | None = None,
+    sample_dt: float | None = None,
+    certificate: Certificate | None = None,
+    linear_certificate: Certificate | None = None,
+    report: ValidationReport | None = None,
+) -> s.SmoothingDetails:
+    """``details.smoothing``: how an ok smooth plan was made (``pieces``, ``degree``,
+    ``sample_dt``) or what the smooth check found for a candidate it rejected (certificates
+    reported for ``robot``)."""
+    return s.SmoothingDetails(
+        pieces=pieces,
+        degree=degree,
+        sample_dt=sample_dt,
+        certificate=None if certificate is None else certificate_schema(certificate, robot),
+        linear_certificate=(
+            None if linear_certificate is None else certificate_schema(linear_certificate, robot)
+        ),
+        validation=None if report is None else report_schema(report),
+    )
+
+
+def details_schema(
+    details: Mapping[str, Any], smoothing: s.SmoothingDetails | None = None
+) -> s.PlanDetails:
+    """``details``: what the target's method chose, and ``smoothing``."""
+    return s.PlanDetails.model_validate({**json_safe(dict(details)), "smoothing": smoothing})
+
+
+def metrics_schema(metrics: Mapping[str, float]) -> s.PlanMetrics:
+    """``metrics``: the lower bounds and the plan's numbers (non-finite ones left out)."""
+    return s.PlanMetrics.model_validate(json_safe(dict(metrics)))
+
+
 def _goals_fields(goals: Goals) -> dict[str, Any]:
     return {
         "case": int(goals.case),
         "goals": goals.goals.tolist(),
         "assignment": [int(i) for i in goals.assignment],
         "assignment_method": goals.assignment_method,
-        "details": json_safe(goals.details),
+        "details": details_schema(goals.details),
         "warnings": list(goals.warnings),
     }
 
 
 def goals_response(goals: Goals) -> s.PlanResponse:
     """The response of ``formation goals``: a plan without ``times`` and ``waypoints``."""
-    return s.PlanResponse(status="ok", **_goals_fields(goals))
+    return s.PlanResponse(status=s.PlanStatus.OK, **_goals_fields(goals))
 
 
 def plan_response(
     result: TransformationResult,
-    validation: dict[str, Any] | None = None,
+    report: ValidationReport | None = None,
     *,
     waypoints: Plan | None = None,
     **fields: Any,
 ) -> s.PlanResponse:
-    """The plan response of a planned request; ``validation`` is the integrator's report.
+    """The plan response of a planned request; ``report`` is the integrator's.
 
     ``waypoints`` replaces the result's own plan (a smooth plan's samples) and ``fields``
-    replace whole response fields (``trajectory``, ``certificate``, ...), so a response is
-    built, and its arrays converted, once."""
+    replace whole response fields with the contract's models (``trajectory``,
+    ``certificate``, ...), so a response is built, and its arrays converted, once."""
     res = result.result
     plan = res.plan if waypoints is None else waypoints
     out: dict[str, Any] = {
-        "status": res.status.value,
+        "status": s.PlanStatus(res.status.value),
         "reason": res.reason,
         **_goals_fields(result.goals),
         "times": None if plan is None else plan.times.tolist(),
         "waypoints": None if plan is None else plan.positions.tolist(),
-        "metrics": json_safe(result.metrics),
-        "validation": None if validation is None else json_safe(validation),
+        "metrics": metrics_schema(result.metrics),
+        "validation": None if report is None else report_schema(report),
         "certificate": (
             None
             if res.certificate is None
-            else certificate_fields(res.certificate, result.problem.robot)
+            else certificate_schema(res.certificate, result.problem.robot)
         ),
         "solver": s.SolverReport(
             method=res.solver.method,
@@ -316,9 +382,10 @@ def plan_response(
         ),
     }
     out.update(fields)
-    # Built here from typed planner results (arrays through tolist, numbers through json_safe),
-    # so it is constructed without re-validating thousands of floats (about 1 ms of a small
-    # request); the contract tests check every response against the published schema.
+    # Built here from typed planner results (arrays through tolist, the small reports as
+    # validated models), so the top level is constructed without re-validating thousands of
+    # floats (about 1 ms of a small request); the contract tests re-parse real responses
+    # against this model, every field of it.
     return s.PlanResponse.model_construct(**out)
 
 
@@ -370,4 +437,4 @@ def trajectory_from_schema(
 
 def failure_response(status: str, reason: str, field: str | None) -> s.PlanResponse:
     """The plan response of a request that has no plan: its status, why, and the field blamed."""
-    return s.PlanResponse(status=status, reason=reason, field=field)
+    return s.PlanResponse(status=s.PlanStatus(status), reason=reason, field=field)

@@ -7,13 +7,14 @@ error names the one field that is wrong instead of listing every alternative.
 
 from __future__ import annotations
 
+from enum import StrEnum
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
 
 from planner.validation import MAX_ROBOTS
 
-CONTRACT_VERSION = "1.0.0"
+CONTRACT_VERSION = "1.1.0"
 
 Coord = Annotated[float, Field(allow_inf_nan=False, ge=-1e6, le=1e6)]
 Point = Annotated[list[Coord], Field(min_length=2, max_length=2)]
@@ -250,36 +251,245 @@ class BatchLine(TransformRequest):
     ) = None
 
 
-class SolverReport(BaseModel):
-    method: str
+class Answer(BaseModel):
+    """A response model: unknown fields refused, so every field an answer carries is described
+    here (tests re-parse real answers against these models)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+class PlanStatus(StrEnum):
+    """The status of a plan or batch line (docs/contract.md, "Statuses"); only ``ok`` is safe
+    to execute."""
+
+    OK = "ok"
+    INFEASIBLE = "infeasible"
+    TIME_LIMIT = "time_limit"
+    SOLVER_ERROR = "solver_error"
+    NOT_CERTIFIED = "not_certified"
+    NOT_VALIDATED = "not_validated"
+    INVALID = "invalid"
+    ERROR = "error"
+
+
+#: A measured number: JSON has no infinity or NaN, so it is null when not finite (a clearance
+#: with no obstacle, an error of a plan of the wrong size, a diverged simulation).
+Measured = float | None
+
+
+def _measured(description: str) -> Any:
+    return Field(description=f"{description}; null when not finite")
+
+
+def _is_none(value: object) -> bool:
+    return value is None
+
+
+def _optional(description: str) -> Any:
+    """A field that is left out of the JSON (not written as null) when it does not apply."""
+    return Field(default=None, exclude_if=_is_none, description=description)
+
+
+class CertificateReport(Answer):
+    """The exact continuous-time check of a plan (``planner.certificate.certify``) or of a
+    trajectory (``planner.smooth.certify_trajectory``), judged against R + margin: ``ok`` only
+    when ``violations`` is empty. Distances in m, speeds in m/s, accelerations in m/s^2. For a
+    trajectory the speed, acceleration and clearance are sound bounds (docs/model.md
+    section 6.4)."""
+
+    ok: bool
+    min_separation: Measured = _measured("smallest distance between two robot centres")
+    min_clearance: Measured = _measured(
+        "smallest distance from a robot centre to an obstacle (null without obstacles)"
+    )
+    max_speed: Measured = _measured("largest speed")
+    max_accel: Measured = _measured("largest acceleration (rest before and after the plan)")
+    start_error: Measured = _measured("largest distance of a first position from its start")
+    goal_error: Measured = _measured("largest distance of a last position from its goal")
+    violations: list[str] = Field(description="what failed, in words; empty when ok")
+    radius: float = Field(description="the body's radius R (the request's robot.radius)")
+    margin: float = Field(description="the request's robot.margin; R + margin is what is kept")
+    min_separation_over_2R: Measured = _measured(
+        "min_separation / 2R: above 1, the bodies never touch"
+    )
+    min_separation_over_2R_margin: Measured = _measured(
+        "min_separation / 2(R + margin): what the plan is certified to keep, at least 1 when ok"
+    )
+    min_clearance_over_R: Measured = _measured("min_clearance / R (null without obstacles)")
+    min_clearance_over_R_margin: Measured = _measured(
+        "min_clearance / (R + margin) (null without obstacles)"
+    )
+    linear: CertificateReport | None = _optional(
+        "smooth plans: the returned waypoints' own certificate as a linear plan (absent "
+        "for a linear plan)"
+    )
+
+
+class IntegratorReport(Answer):
+    """The closed-loop integrator's report (``sim.integrator``, docs/model.md section 7):
+    ``ok`` only when ``violations`` is empty. Distances in m, speeds in m/s, accelerations in
+    m/s^2, times in s."""
+
+    ok: bool
+    tracking_error: Measured = _measured("largest distance of a tracked robot from its reference")
+    min_separation: Measured = _measured("smallest distance between two tracked robots")
+    reference_min_separation: Measured = _measured(
+        "smallest distance between two robots on the plan itself"
+    )
+    min_clearance: Measured = _measured(
+        "smallest distance from a tracked robot to an obstacle (null without obstacles)"
+    )
+    reference_min_clearance: Measured = _measured(
+        "smallest distance from the plan to an obstacle (null without obstacles)"
+    )
+    max_speed: Measured = _measured("largest tracked speed")
+    plan_max_speed: Measured = _measured("largest speed of the plan")
+    max_accel: Measured = _measured("largest commanded acceleration")
+    saturated_fraction: Measured = _measured(
+        "fraction of robot-time the command was at the acceleration limit"
+    )
+    arrived: bool = Field(description="every robot within tolerance of its goal after settling")
+    final_goal_error: Measured = _measured("largest distance from a goal after settling")
+    goal_error: Measured = _measured("largest distance of the plan's last position from its goal")
+    start_error: Measured = _measured(
+        "largest distance of the plan's first position from its start"
+    )
+    dt: float = Field(description="the control period (s)")
+    steps: int = Field(description="control intervals simulated")
+    settle_time: float = Field(description="time simulated after the plan ends (s)")
+    violations: list[str] = Field(description="what failed, in words; empty when ok")
+    timed_out: bool = Field(
+        default=False, description="the time limit ran out first: the report judges nothing"
+    )
+
+
+class SolverReport(Answer):
+    """Which planner produced the plan."""
+
+    method: str = Field(description="the planner (GET /version lists them)")
     iterations: int = 0
     solve_time_s: float = 0.0
-    solver_status: str | None = None
-    attempts: list[list[str]] = []
+    solver_status: str | None = Field(
+        default=None, description="the numerical solver's own status, when there is one"
+    )
+    attempts: list[Annotated[list[str], Field(min_length=2, max_length=2)]] = Field(
+        default=[], description="[planner, outcome] of every planner tried, in order"
+    )
+
+
+class PlanMetrics(Answer):
+    """Numbers of the plan: the lower bounds once there are goals, the rest once there is a
+    plan; a number that does not apply (or is not finite) is left out."""
+
+    makespan_lower_bound: Measured = _optional(
+        "no plan for this assignment is shorter (s, docs/model.md section 6)"
+    )
+    path_length_lower_bound: Measured = _optional(
+        "the sum of straight-line distances from starts to goals (m)"
+    )
+    makespan: Measured = _optional("the plan's duration (s; a smooth plan's curve's)")
+    path_length_sum: Measured = _optional("sum of the robots' path lengths along the waypoints (m)")
+    min_separation: Measured = _optional("the certificate's smallest separation (m)")
+    linear_makespan: Measured = _optional(
+        "smooth plans: the duration of the linear plan smoothed (s)"
+    )
+
+
+class SmoothingDetails(Answer):
+    """How a smooth plan was made (an ok plan), or what the smooth check found for the linear
+    candidate it rejected (a non-ok plan)."""
+
+    pieces: int | None = _optional("ok: pieces of the trajectory")
+    degree: int | None = _optional("ok: the trajectory's degree")
+    sample_dt: float | None = _optional("ok: the largest step between the sampled waypoints (s)")
+    certificate: CertificateReport | None = _optional(
+        "rejected: the smoothed trajectory's certificate"
+    )
+    linear_certificate: CertificateReport | None = _optional(
+        "rejected: the sampled waypoints' certificate"
+    )
+    validation: IntegratorReport | None = _optional(
+        "rejected: the integrator's report of tracking the trajectory"
+    )
+
+
+class PlanDetails(Answer):
+    """What the target's method chose (method 1, macroscopic; method 2, Möbius) and how a smooth
+    plan was made; a field is absent when it does not apply."""
+
+    rotation_deg: float | None = _optional("method 1: the rotation")
+    corrective_rotation_deg: float | None = _optional("method 1: the corrective rotation")
+    deflation_min_separation: Measured = _optional(
+        "method 1: smallest separation through the deflation (m)"
+    )
+    magnification: float | None = _optional("method 2: the magnification")
+    pole_rotation_deg: float | None = _optional("method 2: the rotation that puts the pole mid-gap")
+    local_scale: float | None = _optional("method 2: the frame's scale")
+    smoothing: SmoothingDetails | None = _optional("smooth requests: see SmoothingDetails")
 
 
 PLAN_EXAMPLE: dict[str, Any] = {
     "status": "ok",
     "reason": None,
-    "case": 3,
+    "case": 1,
     "goals": [[0.0, 2.0], [1.0, 2.0]],
     "assignment": [0, 1],
-    "times": [0.0, 0.1, 0.2],
-    "waypoints": [[[0.0, 0.0], [1.0, 0.0]], [[0.0, 0.1], [1.0, 0.1]], [[0.0, 0.2], [1.0, 0.2]]],
+    "assignment_method": "min_sum",
+    "times": [0.0, 1.25, 2.5],
+    "waypoints": [[[0.0, 0.0], [1.0, 0.0]], [[0.0, 1.0], [1.0, 1.0]], [[0.0, 2.0], [1.0, 2.0]]],
     "metrics": {
-        "makespan": 2.4,
+        "makespan_lower_bound": 2.5,
+        "path_length_lower_bound": 4.0,
+        "makespan": 2.5,
         "path_length_sum": 4.0,
         "min_separation": 1.0,
-        "makespan_lower_bound": 2.0,
     },
     "validation": {
         "ok": True,
+        "tracking_error": 0.0039,
         "min_separation": 1.0,
+        "reference_min_separation": 1.0,
+        "min_clearance": None,
+        "reference_min_clearance": None,
+        "max_speed": 1.0046,
+        "plan_max_speed": 1.0,
+        "max_accel": 2.0,
+        "saturated_fraction": 0.147,
+        "arrived": True,
+        "final_goal_error": 7.8e-07,
+        "goal_error": 0.0,
+        "start_error": 0.0,
+        "dt": 0.02,
+        "steps": 321,
+        "settle_time": 2.1,
+        "violations": [],
+        "timed_out": False,
+    },
+    "certificate": {
+        "ok": True,
+        "min_separation": 1.0,
+        "min_clearance": None,
         "max_speed": 1.0,
         "max_accel": 2.0,
-        "tracking_error": 0.001,
+        "start_error": 0.0,
+        "goal_error": 0.0,
+        "violations": [],
+        "radius": 0.1,
+        "margin": 0.0,
+        "min_separation_over_2R": 5.0,
+        "min_separation_over_2R_margin": 5.0,
+        "min_clearance_over_R": None,
+        "min_clearance_over_R_margin": None,
     },
-    "solver": {"method": "straight", "iterations": 1, "solve_time_s": 0.002},
+    "solver": {
+        "method": "straight",
+        "iterations": 1,
+        "solve_time_s": 0.0004,
+        "solver_status": None,
+        "attempts": [["straight", "ok"]],
+    },
+    "details": {},
+    "warnings": [],
 }
 
 
@@ -331,22 +541,28 @@ class TrajectorySpec(Model):
     ]
 
 
-class PlanResponse(BaseModel):
+class PlanResponse(Answer):
     """A plan (docs/contract.md); ``formation goals`` prints it without ``times`` and
     ``waypoints``."""
 
-    model_config = ConfigDict(json_schema_extra={"examples": [PLAN_EXAMPLE]})
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [PLAN_EXAMPLE]})
 
-    id: str | None = None
-    status: str
-    reason: str | None = None
+    id: str | None = Field(default=None, description="batch lines: the request's id")
+    status: PlanStatus
+    reason: str | None = Field(default=None, description="why a status is not ok, in words")
     field: str | None = Field(default=None, description="the request field a non-ok status blames")
-    case: int | None = None
-    goals: list[list[float]] | None = None
-    assignment: list[int] | None = None
-    assignment_method: str | None = None
-    times: list[float] | None = None
-    waypoints: list[list[list[float]]] | None = None
+    case: int | None = Field(
+        default=None, description="1 to 4 (docs/model.md section 2), 0 identity"
+    )
+    goals: list[list[float]] | None = Field(default=None, description="(N, 2) m")
+    assignment: list[int] | None = Field(
+        default=None, description="(N,): the target point robot i took"
+    )
+    assignment_method: str | None = Field(
+        default=None, description="the assignment rule used (keep, min_sum or bottleneck)"
+    )
+    times: list[float] | None = Field(default=None, description="(K+1,) s")
+    waypoints: list[list[list[float]]] | None = Field(default=None, description="(K+1, N, 2) m")
     trajectory: TrajectorySpec | None = Field(
         default=None,
         description=(
@@ -354,11 +570,15 @@ class PlanResponse(BaseModel):
             "which `waypoints` are sampled at `times`; `certificate` and `validation` judge them"
         ),
     )
-    metrics: dict[str, float | None] = {}
-    validation: dict[str, Any] | None = None
-    certificate: dict[str, Any] | None = None
+    metrics: PlanMetrics = Field(default_factory=PlanMetrics)
+    validation: IntegratorReport | None = Field(
+        default=None, description="the integrator's report of tracking the plan (or trajectory)"
+    )
+    certificate: CertificateReport | None = Field(
+        default=None, description="the exact check of the plan (a smooth plan's: its trajectory)"
+    )
     solver: SolverReport | None = None
-    details: dict[str, Any] = {}
+    details: PlanDetails = Field(default_factory=PlanDetails)
     queue_wait_s: float | None = Field(
         default=None, description="how long the request waited for a planning process (s)"
     )
@@ -403,15 +623,39 @@ class FormationResponse(BaseModel):
     secondary: FormationSecondary
 
 
+#: The fields of a plan answer that a plan to check may carry and that are not read.
+_NOT_READ = "a field of the plan answer (POST /transform), accepted as it is and not read"
+
+
 class PlanInput(Model):
     """A plan to check: ``times`` (K+1,) s, ``waypoints`` (K+1, N, 2) m, ``goals`` (N, 2) m
     (the last waypoint row when absent), and optionally the smooth ``trajectory`` they were
-    sampled from: then the trajectory itself is certified and tracked."""
+    sampled from: then the trajectory itself is certified and tracked.
+
+    A plan exactly as ``POST /transform`` answered it is accepted: its other fields (``status``,
+    ``certificate``, ...) are checked as the answer's and otherwise not read."""
 
     times: Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=2)]
     waypoints: Annotated[list[Annotated[list[Point], Field(min_length=2)]], Field(min_length=2)]
     goals: Annotated[list[Point], Field(min_length=2)] | None = None
     trajectory: TrajectorySpec | None = None
+    # The rest of a plan answer (PlanResponse), accepted and not read.
+    id: str | None = Field(default=None, description=_NOT_READ)
+    status: Annotated[PlanStatus, Field(strict=False)] | None = Field(
+        default=None, description=_NOT_READ
+    )
+    reason: str | None = Field(default=None, description=_NOT_READ)
+    field: str | None = Field(default=None, description=_NOT_READ)
+    case: int | None = Field(default=None, description=_NOT_READ)
+    assignment: list[int] | None = Field(default=None, description=_NOT_READ)
+    assignment_method: str | None = Field(default=None, description=_NOT_READ)
+    metrics: PlanMetrics | None = Field(default=None, description=_NOT_READ)
+    validation: IntegratorReport | None = Field(default=None, description=_NOT_READ)
+    certificate: CertificateReport | None = Field(default=None, description=_NOT_READ)
+    solver: SolverReport | None = Field(default=None, description=_NOT_READ)
+    details: PlanDetails | None = Field(default=None, description=_NOT_READ)
+    queue_wait_s: float | None = Field(default=None, description=_NOT_READ)
+    warnings: list[str] | None = Field(default=None, description=_NOT_READ)
 
 
 VALIDATE_EXAMPLE: dict[str, Any] = {
@@ -444,14 +688,11 @@ class ValidateRequest(Model):
     plan: PlanInput
 
 
-class ValidationResponse(BaseModel):
-    """The integrator's report (sim.integrator.ValidationReport) plus the exact certificate."""
+class ValidationResponse(IntegratorReport):
+    """The integrator's report of the plan (or of tracking its trajectory) and the exact
+    ``certificate`` (a trajectory's, with the waypoints' own as ``certificate.linear``)."""
 
-    model_config = ConfigDict(extra="allow")
-
-    ok: bool
-    violations: list[str] = []
-    certificate: dict[str, Any]
+    certificate: CertificateReport
 
 
 class ExportRequest(Model):
@@ -492,7 +733,7 @@ class ExportResponse(BaseModel):
     pieces: int = Field(description="pieces per robot in the files")
     makespan: float = Field(description="s")
     refit: bool = Field(description="whether the trajectory was refitted to max_pieces")
-    certificate: dict[str, Any] | None = Field(
+    certificate: CertificateReport | None = Field(
         default=None, description="the refitted trajectory's certificate (when refit)"
     )
     warnings: list[str] = []
@@ -575,23 +816,33 @@ class VersionResponse(BaseModel):
 # --- /jobs ---------------------------------------------------------------------------------
 
 
+class JobState(StrEnum):
+    """Where a job is: ``receiving`` (its requests are being stored), ``queued``, ``running``,
+    ``done`` (every request has a result line) or ``failed`` (it could not run)."""
+
+    RECEIVING = "receiving"
+    QUEUED = "queued"
+    RUNNING = "running"
+    DONE = "done"
+    FAILED = "failed"
+
+
 class JobCreated(BaseModel):
     """A queued job: poll ``GET /jobs/{id}``."""
 
     id: str
-    status: str
+    status: JobState
     total: int
 
 
 class JobStatus(BaseModel):
-    """Progress of a job: ``status`` queued, running, done or failed; ``counts`` per result
-    status so far."""
+    """Progress of a job: its ``status`` and ``counts`` per result status so far."""
 
     id: str
-    status: str
+    status: JobState
     total: int
     done: int
-    counts: dict[str, int]
+    counts: dict[PlanStatus, int] = Field(description="finished results per plan status")
     created: float
     updated: float
     error: str | None = None

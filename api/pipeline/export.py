@@ -4,10 +4,8 @@ in one format, refitted first to a piece limit when asked. The formats themselve
 
 from __future__ import annotations
 
-from typing import Any
-
 from api.contract import schemas as s
-from api.contract.convert import certificate_fields, trajectory_from_schema, trajectory_schema
+from api.contract.convert import certificate_schema, trajectory_from_schema, trajectory_schema
 from api.contract.encode import encode
 from api.pipeline.submitted import submitted_problem
 from planner.errors import InvalidInputError
@@ -34,7 +32,7 @@ def export(body: s.ExportRequest) -> s.ExportResponse:
         )
     trajectory = trajectory_from_schema(spec)
     refit = False
-    certificate: dict[str, Any] | None = None
+    certificate: s.CertificateReport | None = None
     if body.max_pieces is not None and trajectory.pieces > body.max_pieces:
         if body.request is None:
             raise InvalidInputError(
@@ -42,7 +40,7 @@ def export(body: s.ExportRequest) -> s.ExportResponse:
             )
         problem, waypoints = submitted_problem(body.request, body.plan)
         trajectory = refit_within(problem, waypoints, body.max_pieces)
-        certificate = certificate_fields(certify_trajectory(problem, trajectory), problem.robot)
+        certificate = certificate_schema(certify_trajectory(problem, trajectory), problem.robot)
         refit = True
     if body.format == "json":
         files = {"trajectory.json": encode(trajectory_schema(trajectory), indent=2) + "\n"}

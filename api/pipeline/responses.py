@@ -4,13 +4,13 @@ found: an accepted candidate (:func:`smooth_response`) or one the check rejected
 
 from __future__ import annotations
 
-from typing import Any
-
 from api.contract import schemas as s
 from api.contract.convert import (
-    certificate_fields,
-    json_safe,
+    certificate_schema,
+    details_schema,
+    metrics_schema,
     plan_response,
+    smoothing_details,
     trajectory_schema,
 )
 from api.pipeline.checks import SmoothOutcome
@@ -27,29 +27,24 @@ def smooth_response(result: TransformationResult, found: SmoothOutcome) -> s.Pla
     assert found.report is not None
     trajectory, waypoints = found.trajectory, found.waypoints
     robot = result.problem.robot
-    certificate = certificate_fields(found.certificate, robot)
-    certificate["linear"] = certificate_fields(found.linear_certificate, robot)
-    metrics = json_safe(result.metrics)
-    metrics.update(
-        makespan=trajectory.makespan,
-        linear_makespan=found.linear.makespan,
-        path_length_sum=float(waypoints.path_lengths.sum()),
-        min_separation=json_safe(found.certificate.min_separation),
-    )
-    details = json_safe(result.goals.details)
-    details["smoothing"] = {
-        "pieces": trajectory.pieces,
-        "degree": trajectory.degree,
-        "sample_dt": found.sample_dt,
+    metrics = {
+        **result.metrics,
+        "makespan": trajectory.makespan,
+        "linear_makespan": found.linear.makespan,
+        "path_length_sum": float(waypoints.path_lengths.sum()),
+        "min_separation": found.certificate.min_separation,
     }
+    smoothing = smoothing_details(
+        robot, pieces=trajectory.pieces, degree=trajectory.degree, sample_dt=found.sample_dt
+    )
     return plan_response(
         result,
-        found.report.to_dict(),
+        found.report,
         waypoints=waypoints,
         trajectory=trajectory_schema(trajectory),
-        certificate=certificate,
-        metrics=metrics,
-        details=details,
+        certificate=certificate_schema(found.certificate, robot, found.linear_certificate),
+        metrics=metrics_schema(metrics),
+        details=details_schema(result.goals.details, smoothing),
     )
 
 
@@ -63,17 +58,13 @@ def rejected_smooth_response(
 
     assert result.result.plan is not None
     report = simulate_plan(result.problem, result.result.plan, deadline=deadline)
-    out = plan_response(result, report.to_dict())
-    findings: dict[str, Any] = {}
-    if found.certificate is not None:
-        findings["certificate"] = found.certificate.to_dict()
-    if found.linear_certificate is not None:
-        findings["linear_certificate"] = found.linear_certificate.to_dict()
-    if found.report is not None:
-        findings["validation"] = found.report.to_dict()
-    details = dict(out.details)
-    details["smoothing"] = json_safe(findings)
-    return out.model_copy(update={"details": details})
+    smoothing = smoothing_details(
+        result.problem.robot,
+        certificate=found.certificate,
+        linear_certificate=found.linear_certificate,
+        report=found.report,
+    )
+    return plan_response(result, report, details=details_schema(result.goals.details, smoothing))
 
 
 __all__ = ["rejected_smooth_response", "smooth_response"]

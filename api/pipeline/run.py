@@ -67,7 +67,7 @@ def plan(request: s.TransformRequest) -> s.PlanResponse:
     else:
         # A plan the check never saw (it failed the certificate): its report still helps.
         report = found or simulate_plan(result.problem, linear, deadline=deadline)
-        out = plan_response(result, report.to_dict())
+        out = plan_response(result, report)
     if out.status != "ok":
         log.info("returning a %s plan: %s", out.status, out.reason)
     return out

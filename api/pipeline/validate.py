@@ -3,10 +3,12 @@ integrator's report and the exact certificate, on the curve when the plan has a 
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from api.contract import schemas as s
-from api.contract.convert import certificate_fields, json_safe, trajectory_from_schema
+from api.contract.convert import certificate_schema, trajectory_from_schema, validation_response
 from api.pipeline.submitted import submitted_problem
 from planner.certificate import certify
 from planner.smooth import certify_trajectory
@@ -26,25 +28,24 @@ def validate(body: s.ValidateRequest) -> s.ValidationResponse:
     from sim.integrator import simulate_plan, simulate_trajectory
 
     problem, waypoints = submitted_problem(body.request, body.plan)
+    robot = problem.robot
     if body.plan.trajectory is None:
-        report = json_safe(simulate_plan(problem, waypoints).to_dict())
-        report["certificate"] = certificate_fields(certify(problem, waypoints), problem.robot)
-        return s.ValidationResponse(**report)
+        report = simulate_plan(problem, waypoints)
+        return validation_response(report, certificate_schema(certify(problem, waypoints), robot))
     trajectory = trajectory_from_schema(body.plan.trajectory, problem.n)
-    report = json_safe(simulate_trajectory(problem, trajectory).to_dict())
+    report = simulate_trajectory(problem, trajectory)
     off = np.linalg.norm(trajectory.evaluate(waypoints.times) - waypoints.positions, axis=2)
     if float(off.max()) > ON_CURVE_TOL:
         k, i = (int(x) for x in np.unravel_index(int(np.argmax(off)), off.shape))
-        report["ok"] = False
-        report["violations"] = [
-            *report.get("violations", []),
+        far = (
             f"waypoint {k} of robot {i} is {float(off.max()):.3g} m from the trajectory at "
-            f"t = {waypoints.times[k]:.4g} s",
-        ]
-    certificate = certificate_fields(certify_trajectory(problem, trajectory), problem.robot)
-    certificate["linear"] = certificate_fields(certify(problem, waypoints), problem.robot)
-    report["certificate"] = certificate
-    return s.ValidationResponse(**report)
+            f"t = {waypoints.times[k]:.4g} s"
+        )
+        report = replace(report, ok=False, violations=(*report.violations, far))
+    certificate = certificate_schema(
+        certify_trajectory(problem, trajectory), robot, certify(problem, waypoints)
+    )
+    return validation_response(report, certificate)
 
 
 __all__ = ["ON_CURVE_TOL", "validate"]

@@ -152,10 +152,29 @@ def delete_job(job_id: str, manager: JobsDep) -> Response:
     return Response(status_code=204)
 
 
+class ResultLines(StreamingResponse):
+    """JSON lines (``application/x-ndjson``), so the document names no other body."""
+
+    media_type = NDJSON
+
+
 @router.get(
     "/{job_id}/results",
+    response_class=ResultLines,
     responses={
-        200: {"content": {NDJSON: {}}, "description": "One result line per finished request"},
+        200: {
+            "content": {
+                NDJSON: {
+                    "schema": {
+                        "type": "string",
+                        "description": "JSON lines, each a PlanResponse (with its id)",
+                    }
+                }
+            },
+            "description": (
+                "One result line per finished request: each line a PlanResponse with its `id`"
+            ),
+        },
         **_NOT_FOUND,
     },
     summary="The finished results of a job, as JSON lines",
@@ -165,6 +184,4 @@ def get_job_results(job_id: str, manager: JobsDep) -> Any:
     info = manager.info(job_id)
     if info is None:
         return _not_found(job_id)
-    return StreamingResponse(
-        manager.iter_results(job_id), media_type=NDJSON, headers={"X-Job-Status": info["status"]}
-    )
+    return ResultLines(manager.iter_results(job_id), headers={"X-Job-Status": info["status"]})
