@@ -4,6 +4,11 @@
 
     with Client("http://127.0.0.1:8000", token=None) as client:
         plan = client.transform(request)          # a TransformPlan; plan.waypoints is (K+1, N, 2)
+        report = client.validate(request, plan)   # the plan as it came back: checked again
+        files = client.export(plan, "crazyswarm")["files"]
+        job = client.submit_job([request, ...])   # a batch, planned in the background
+        client.wait_for_job(job["id"])
+        plans = client.job_results(job["id"])     # TransformPlans, each with its id
 
 :class:`Client` blocks, :class:`AsyncClient` has the same calls awaitable. ``token`` is sent as
 ``Authorization: Bearer <token>``. Failed connections are retried with backoff; nothing else is.
@@ -22,7 +27,7 @@ from formation_client._errors import (
     Unauthorized,
     error_from_response,
 )
-from formation_client._plan import TransformPlan
+from formation_client._plan import Trajectory, TransformPlan
 
 __all__ = [
     "DEFAULT_TIMEOUT",
@@ -32,6 +37,7 @@ __all__ = [
     "InvalidRequest",
     "LimitExceeded",
     "ServiceError",
+    "Trajectory",
     "TransformPlan",
     "Unauthorized",
     "error_from_response",

@@ -9,7 +9,7 @@ numbers.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -58,8 +58,31 @@ def formations_body(polygon: Any, params: Mapping[str, Any]) -> dict[str, Any]:
     return body
 
 
-def validate_body(request: Any, plan: Any) -> dict[str, Any]:
-    """``{"request": ..., "plan": ...}``; ``plan`` is a TransformPlan or a dict of the plan."""
+def plan_body(plan: Any) -> dict[str, Any]:
+    """A plan to send back: a TransformPlan as the service wrote it, or a dict of the plan."""
     if isinstance(plan, TransformPlan):
         plan = plan.to_json()
-    return {"request": _object(request, "the request"), "plan": _object(plan, "the plan")}
+    return _object(plan, "the plan")
+
+
+def validate_body(request: Any, plan: Any) -> dict[str, Any]:
+    """``{"request": ..., "plan": ...}``; ``plan`` is a TransformPlan or a dict of the plan."""
+    return {"request": _object(request, "the request"), "plan": plan_body(plan)}
+
+
+def export_body(plan: Any, format: str, request: Any, options: Mapping[str, Any]) -> dict[str, Any]:
+    """``{"plan": ..., "format": ..., ...}``: options left as None are left out (the
+    service's defaults), ``request`` only when given (``max_pieces`` needs it)."""
+    body: dict[str, Any] = {"plan": plan_body(plan), "format": format}
+    body.update({k: jsonable(v) for k, v in options.items() if v is not None})
+    if request is not None:
+        body["request"] = _object(request, "the request")
+    return body
+
+
+def job_body(requests: Iterable[Any]) -> dict[str, Any]:
+    """``{"requests": [...]}``: each a request (dict, dataclass or model), optionally with an
+    ``id``."""
+    if isinstance(requests, Mapping) or isinstance(requests, str | bytes):
+        raise TypeError("requests must be an iterable of requests (dicts, dataclasses or models)")
+    return {"requests": [_object(r, "a request") for r in requests]}

@@ -7,13 +7,22 @@ exponential backoff; nothing else is, since a POST that reached the server may h
 from __future__ import annotations
 
 import asyncio
+import json
 import logging
 import time
+from collections.abc import Iterable
 from typing import Any
+from urllib.parse import quote
 
 import httpx
 
-from formation_client._body import formations_body, request_body, validate_body
+from formation_client._body import (
+    export_body,
+    formations_body,
+    job_body,
+    request_body,
+    validate_body,
+)
 from formation_client._errors import error_from_response
 from formation_client._plan import TransformPlan
 
@@ -34,10 +43,42 @@ def _headers(token: str | None) -> dict[str, str]:
     return {"Authorization": f"Bearer {token}"}
 
 
-def _decode(response: httpx.Response) -> Any:
+def _checked(response: httpx.Response) -> httpx.Response:
     if response.status_code >= 400:
         raise error_from_response(response)
-    return response.json()
+    return response
+
+
+def _decode(response: httpx.Response) -> Any:
+    """The JSON of an answer; None for one without a body (204)."""
+    return response.json() if response.content else None
+
+
+def _job(job_id: str) -> str:
+    return "/jobs/" + quote(str(job_id), safe="")
+
+
+def _list_params(limit: int | None, cursor: str | None) -> dict[str, Any]:
+    return {k: v for k, v in (("limit", limit), ("cursor", cursor)) if v is not None}
+
+
+def _result_lines(response: httpx.Response) -> list[TransformPlan]:
+    """The plans of a job's JSON lines, in input order (each with its ``id``)."""
+    return [
+        TransformPlan.from_json(json.loads(line)) for line in response.text.splitlines() if line
+    ]
+
+
+#: Job states after which nothing changes.
+FINISHED = ("done", "failed")
+
+
+def _finished(status: dict[str, Any], job_id: str, deadline: float | None) -> bool:
+    if status["status"] in FINISHED:
+        return True
+    if deadline is not None and time.monotonic() > deadline:
+        raise TimeoutError(f"job {job_id} is still {status['status']} ({status['done']} done)")
+    return False
 
 
 def _retry_delay(method: str, path: str, exc: Exception, attempt: int, backoff_s: float) -> float:
@@ -70,17 +111,24 @@ class Client:
             base_url=base_url, headers=_headers(token), timeout=timeout, transport=transport
         )
 
-    def _send(self, method: str, path: str, body: Any = None) -> Any:
+    def _request(
+        self, method: str, path: str, body: Any = None, params: dict[str, Any] | None = None
+    ) -> httpx.Response:
         for attempt in range(self.retries + 1):
             try:
-                response = self._http.request(method, path, json=body)
+                response = self._http.request(method, path, json=body, params=params)
             except RETRYABLE as exc:
                 if attempt == self.retries:
                     raise
                 time.sleep(_retry_delay(method, path, exc, attempt, self.backoff_s))
                 continue
-            return _decode(response)
+            return _checked(response)
         raise AssertionError("unreachable")
+
+    def _send(
+        self, method: str, path: str, body: Any = None, params: dict[str, Any] | None = None
+    ) -> Any:
+        return _decode(self._request(method, path, body, params))
 
     def transform(self, request: Any, **fields: Any) -> TransformPlan:
         """``POST /transform`` of ``request`` (a dict of the contract, a dataclass or a model);
@@ -97,6 +145,55 @@ class Client:
         """``POST /validate``: the integrator's report (and ``certificate``) of ``plan``, a
         TransformPlan or a dict with times, waypoints and goals."""
         return self._send("POST", "/validate", validate_body(request, plan))  # type: ignore[no-any-return]
+
+    def export(
+        self,
+        plan: Any,
+        format: str = "crazyswarm",
+        *,
+        altitude: float | None = None,
+        dt: float | None = None,
+        max_pieces: int | None = None,
+        request: Any = None,
+    ) -> dict[str, Any]:
+        """``POST /export`` of a smooth ``plan`` (a TransformPlan or a dict of the plan):
+        ``{"format", "files": {name: text}, "pieces", "makespan", "refit", "certificate",
+        "warnings"}``. ``max_pieces`` refits within that many pieces and needs ``request``;
+        options left None are the service's defaults."""
+        options = {"altitude": altitude, "dt": dt, "max_pieces": max_pieces}
+        return self._send("POST", "/export", export_body(plan, format, request, options))  # type: ignore[no-any-return]
+
+    def submit_job(self, requests: Iterable[Any]) -> dict[str, Any]:
+        """``POST /jobs`` of ``requests`` (each may carry an ``id``): ``{"id", "status",
+        "total"}``, answered at once; the service plans them in the background."""
+        return self._send("POST", "/jobs", job_body(requests))  # type: ignore[no-any-return]
+
+    def job_status(self, job_id: str) -> dict[str, Any]:
+        """``GET /jobs/{id}``: ``status``, ``done`` of ``total``, ``counts`` per plan status."""
+        return self._send("GET", _job(job_id))  # type: ignore[no-any-return]
+
+    def list_jobs(self, limit: int | None = None, cursor: str | None = None) -> dict[str, Any]:
+        """``GET /jobs``: a page of jobs, newest first (``jobs``, ``next_cursor``)."""
+        return self._send("GET", "/jobs", params=_list_params(limit, cursor))  # type: ignore[no-any-return]
+
+    def job_results(self, job_id: str) -> list[TransformPlan]:
+        """``GET /jobs/{id}/results``: the plans finished so far, in input order, each with
+        its ``id``."""
+        return _result_lines(self._request("GET", _job(job_id) + "/results"))
+
+    def cancel_job(self, job_id: str) -> None:
+        """``DELETE /jobs/{id}``: cancel the job and delete it with its results."""
+        self._request("DELETE", _job(job_id))
+
+    def wait_for_job(
+        self, job_id: str, timeout_s: float | None = None, poll_s: float = 0.5
+    ) -> dict[str, Any]:
+        """Poll ``job_status`` every ``poll_s`` until the job is done or failed; its last
+        status. Raises TimeoutError after ``timeout_s``."""
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while not _finished(status := self.job_status(job_id), job_id, deadline):
+            time.sleep(poll_s)
+        return status
 
     def health(self) -> dict[str, Any]:
         """``GET /healthz``."""
@@ -135,17 +232,24 @@ class AsyncClient:
             base_url=base_url, headers=_headers(token), timeout=timeout, transport=transport
         )
 
-    async def _send(self, method: str, path: str, body: Any = None) -> Any:
+    async def _request(
+        self, method: str, path: str, body: Any = None, params: dict[str, Any] | None = None
+    ) -> httpx.Response:
         for attempt in range(self.retries + 1):
             try:
-                response = await self._http.request(method, path, json=body)
+                response = await self._http.request(method, path, json=body, params=params)
             except RETRYABLE as exc:
                 if attempt == self.retries:
                     raise
                 await asyncio.sleep(_retry_delay(method, path, exc, attempt, self.backoff_s))
                 continue
-            return _decode(response)
+            return _checked(response)
         raise AssertionError("unreachable")
+
+    async def _send(
+        self, method: str, path: str, body: Any = None, params: dict[str, Any] | None = None
+    ) -> Any:
+        return _decode(await self._request(method, path, body, params))
 
     async def transform(self, request: Any, **fields: Any) -> TransformPlan:
         body = request_body(request, fields)
@@ -156,6 +260,46 @@ class AsyncClient:
 
     async def validate(self, request: Any, plan: Any) -> dict[str, Any]:
         return await self._send("POST", "/validate", validate_body(request, plan))  # type: ignore[no-any-return]
+
+    async def export(
+        self,
+        plan: Any,
+        format: str = "crazyswarm",
+        *,
+        altitude: float | None = None,
+        dt: float | None = None,
+        max_pieces: int | None = None,
+        request: Any = None,
+    ) -> dict[str, Any]:
+        options = {"altitude": altitude, "dt": dt, "max_pieces": max_pieces}
+        body = export_body(plan, format, request, options)
+        return await self._send("POST", "/export", body)  # type: ignore[no-any-return]
+
+    async def submit_job(self, requests: Iterable[Any]) -> dict[str, Any]:
+        return await self._send("POST", "/jobs", job_body(requests))  # type: ignore[no-any-return]
+
+    async def job_status(self, job_id: str) -> dict[str, Any]:
+        return await self._send("GET", _job(job_id))  # type: ignore[no-any-return]
+
+    async def list_jobs(
+        self, limit: int | None = None, cursor: str | None = None
+    ) -> dict[str, Any]:
+        params = _list_params(limit, cursor)
+        return await self._send("GET", "/jobs", params=params)  # type: ignore[no-any-return]
+
+    async def job_results(self, job_id: str) -> list[TransformPlan]:
+        return _result_lines(await self._request("GET", _job(job_id) + "/results"))
+
+    async def cancel_job(self, job_id: str) -> None:
+        await self._request("DELETE", _job(job_id))
+
+    async def wait_for_job(
+        self, job_id: str, timeout_s: float | None = None, poll_s: float = 0.5
+    ) -> dict[str, Any]:
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while not _finished(status := await self.job_status(job_id), job_id, deadline):
+            await asyncio.sleep(poll_s)
+        return status
 
     async def health(self) -> dict[str, Any]:
         return await self._send("GET", "/healthz")  # type: ignore[no-any-return]

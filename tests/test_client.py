@@ -3,24 +3,26 @@
 from __future__ import annotations
 
 import asyncio
+import json
 from collections.abc import Iterator
 
 import httpx
 import numpy as np
 import pytest
 
-from api.contract.schemas import TransformRequest
+from api.contract.schemas import CONTRACT_VERSION, TransformRequest
 from formation_client import (
     AsyncClient,
     Client,
     InvalidRequest,
     LimitExceeded,
     ServiceError,
+    Trajectory,
     TransformPlan,
     Unauthorized,
 )
 from planner.formation import Formation
-from tests.requests import POLYGON_TO_LINE, request
+from tests.requests import EXPLICIT, POLYGON_TO_LINE, request
 from tests.servers import running_server
 
 #: A corridor of 0.15 m between two walls for robots of 2R = 0.2 m: a few seconds of trying.
@@ -31,11 +33,15 @@ SLOW["obstacles"] = [
     {"polygon": [[-0.5, 0.075], [0.5, 0.075], [0.5, 5], [-0.5, 5]]},
     {"polygon": [[-0.5, -5], [0.5, -5], [0.5, -0.075], [-0.5, -0.075]]},
 ]
+LINEAR = {**EXPLICIT, "planner": {**EXPLICIT["planner"], "smoothness": "linear"}}
+#: Goals inside an obstacle: a status, not an error.
+INFEASIBLE = {**EXPLICIT, "obstacles": [{"polygon": [[-1, 1.5], [2, 1.5], [2, 3], [-1, 3]]}]}
 
 
 @pytest.fixture(scope="module")
-def base_url() -> Iterator[str]:
-    with running_server(pool_size="2", max_time_limit_s="60") as url:
+def base_url(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    jobs = tmp_path_factory.mktemp("jobs")
+    with running_server(pool_size="2", max_time_limit_s="60", jobs_dir=str(jobs)) as url:
         yield url
 
 
@@ -89,7 +95,119 @@ def test_formations_validate_health_version(client: Client) -> None:
     report = client.validate(POLYGON_TO_LINE, plan)
     assert report["ok"] is True and report["certificate"]["ok"] is True
     assert client.health()["status"] == "ok"
-    assert client.version()["contract_version"] == "1.0.0"
+    assert client.version()["contract_version"] == CONTRACT_VERSION
+
+
+@pytest.mark.parametrize("name", ["smooth", "linear", "infeasible"])
+def test_a_plan_survives_to_json_and_from_json(base_url: str, name: str) -> None:
+    """The JSON /transform answered survives TransformPlan unchanged, every field of it, and a
+    plan equals itself through to_json and from_json."""
+    body = {"smooth": POLYGON_TO_LINE, "linear": LINEAR, "infeasible": INFEASIBLE}[name]
+    answer = httpx.post(base_url + "/transform", json=body, timeout=120).json()
+    plan = TransformPlan.from_json(answer)
+    assert plan.to_json() == answer
+    assert TransformPlan.from_json(plan.to_json()) == plan
+    assert plan == TransformPlan.from_json(json.loads(json.dumps(plan.to_json())))
+    assert plan.warnings == tuple(answer["warnings"])
+    if name == "smooth":
+        assert isinstance(plan.trajectory, Trajectory)
+        assert plan.trajectory.n == 6 and plan.trajectory.makespan == pytest.approx(
+            plan.metrics["makespan"]
+        )
+        # The waypoints are samples of the curves the plan carries.
+        np.testing.assert_allclose(plan.trajectory.positions(plan.times), plan.waypoints, atol=1e-9)
+        assert plan.certificate["ok"] is True and plan.certificate["linear"]["ok"] is True
+    elif name == "linear":
+        assert plan.trajectory is None and plan.certificate["ok"] is True
+        assert "linear" not in plan.certificate
+    else:
+        assert plan.status == "infeasible" and not plan.ok and plan.certificate == {}
+        assert plan.times.shape == (0,) and plan.waypoints.shape == (0, 0, 2)
+    changed = TransformPlan.from_json({**answer, "reason": "edited"})
+    assert changed != plan
+
+
+def test_validate_and_export_take_the_plan_as_it_came(client: Client) -> None:
+    plan = client.transform(POLYGON_TO_LINE)
+    assert plan.trajectory is not None
+    report = client.validate(POLYGON_TO_LINE, plan)
+    assert report["ok"] is True and report["certificate"]["linear"]["ok"] is True
+    crazyswarm = client.export(plan)
+    assert crazyswarm["format"] == "crazyswarm" and not crazyswarm["refit"]
+    assert sorted(crazyswarm["files"]) == [f"robot_{i:03d}.csv" for i in range(6)]
+    as_json = client.export(plan, "json")
+    assert json.loads(as_json["files"]["trajectory.json"]) == plan.trajectory.to_json()
+    samples = client.export(plan, "csv", dt=0.5)["files"]["samples.csv"]
+    rows = samples.strip().splitlines()[1:]
+    times = sorted({float(row.split(",")[0]) for row in rows})
+    assert len(rows) == 6 * len(times) and times[0] == 0.0
+    assert times[-1] == pytest.approx(plan.trajectory.makespan)
+    assert max(np.diff(times)) <= 0.5 + 1e-9
+    with pytest.raises(InvalidRequest) as info:
+        client.export(plan, max_pieces=1)  # a refit needs the request
+    assert info.value.errors[0]["field"] == "request"
+    linear = client.transform(LINEAR)
+    with pytest.raises(InvalidRequest, match="plan.trajectory"):
+        client.export(linear)
+
+
+def test_a_job_through_the_client(client: Client) -> None:
+    job = client.submit_job(
+        [{**POLYGON_TO_LINE, "id": "line"}, {**LINEAR, "id": "pair"}, {**INFEASIBLE, "id": "wall"}]
+    )
+    assert job["status"] == "queued" and job["total"] == 3
+    status = client.wait_for_job(job["id"], timeout_s=120, poll_s=0.2)
+    assert status["status"] == "done" and status["done"] == 3
+    assert status["counts"] == {"ok": 2, "infeasible": 1}
+    plans = client.job_results(job["id"])
+    assert [p.id for p in plans] == ["line", "pair", "wall"]
+    assert [p.status for p in plans] == ["ok", "ok", "infeasible"]
+    assert plans[0].trajectory is not None and plans[1].trajectory is None
+    assert client.validate(POLYGON_TO_LINE, plans[0])["ok"] is True
+    page = client.list_jobs(limit=1)
+    assert [j["id"] for j in page["jobs"]] == [job["id"]]
+    client.cancel_job(job["id"])
+    with pytest.raises(ServiceError) as info:
+        client.job_status(job["id"])
+    assert info.value.status_code == 404
+    assert job["id"] not in [j["id"] for j in client.list_jobs()["jobs"]]
+
+
+def test_a_running_job_is_cancelled(client: Client) -> None:
+    job = client.submit_job([SLOW, SLOW])
+    client.cancel_job(job["id"])
+    with pytest.raises(ServiceError) as info:
+        client.job_results(job["id"])
+    assert info.value.status_code == 404
+    with pytest.raises(TimeoutError):
+        other = client.submit_job([SLOW])
+        try:
+            client.wait_for_job(other["id"], timeout_s=0.2, poll_s=0.05)
+        finally:
+            client.cancel_job(other["id"])
+
+
+def test_the_async_client_does_the_same(base_url: str) -> None:
+    async def scenario() -> None:
+        async with AsyncClient(base_url) as ac:
+            plan = await ac.transform(POLYGON_TO_LINE)
+            report = await ac.validate(POLYGON_TO_LINE, plan)
+            exported = await ac.export(plan, "json")
+            job = await ac.submit_job([{**LINEAR, "id": "one"}])
+            status = await ac.wait_for_job(job["id"], timeout_s=120, poll_s=0.2)
+            plans = await ac.job_results(job["id"])
+            listed = await ac.list_jobs(limit=5)
+            await ac.cancel_job(job["id"])
+            with pytest.raises(ServiceError) as info:
+                await ac.job_status(job["id"])
+        assert report["ok"] is True and report["certificate"]["ok"] is True
+        assert plan.trajectory is not None
+        assert json.loads(exported["files"]["trajectory.json"]) == plan.trajectory.to_json()
+        assert status["status"] == "done" and [p.id for p in plans] == ["one"]
+        assert plans[0].ok and job["id"] in [j["id"] for j in listed["jobs"]]
+        assert info.value.status_code == 404
+
+    asyncio.run(scenario())
 
 
 def test_concurrent_plans_and_a_prompt_healthz(base_url: str) -> None:
