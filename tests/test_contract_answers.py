@@ -27,6 +27,7 @@ from api.contract.convert import (
 from api.jobs.store import JOB_STATES
 from api.pipeline import run
 from api.pipeline.errors import TABLE
+from api.pipeline.validate import validate
 from planner.certificate import certify
 from planner.problem import Plan, Problem, RobotLimits, Status
 from planner.smooth import certify_trajectory, rest_to_rest_plan
@@ -180,7 +181,7 @@ def test_validate_and_goals_answers_re_parse() -> None:
         {"request": POLYGON_TO_LINE, "plan": json.loads(plan.model_dump_json())},
         s.ValidateRequest,
     )
-    report = reparsed(run.validate(body))
+    report = reparsed(validate(body))
     assert isinstance(report, s.ValidationResponse)
     assert report.ok and report.certificate.ok
     assert report.certificate.linear is not None and report.certificate.linear.ok
