@@ -79,6 +79,7 @@ def started_server(*, cli: bool = False, **settings: str) -> Iterator[Server]:
         cmd = [
             sys.executable, "-m", "uvicorn", "api.service.app:create_app", "--factory",
             "--host", "127.0.0.1", "--port", str(port),
+            "--http", "api.service.protocol:GuardedProtocol",
         ]  # fmt: skip
     process = subprocess.Popen(cmd, cwd=ROOT, env=env)
     url = f"http://127.0.0.1:{port}"

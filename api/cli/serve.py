@@ -27,6 +27,8 @@ def is_loopback(host: str) -> bool:
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from api.service.protocol import GuardedProtocol
+
     settings = get_settings()
     if not is_loopback(args.host) and not settings.tokens() and not args.insecure:
         raise InvalidInputError(
@@ -40,6 +42,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         host=args.host,
         port=args.port,
         workers=args.workers,
+        # Connection, header and body limits uvicorn lacks (api.service.protocol).
+        http=GuardedProtocol,
         timeout_graceful_shutdown=max(1, round(settings.shutdown_grace_s)),
     )
     return 0

@@ -95,10 +95,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.settings = settings
-    # Added innermost first: a request meets access, then the in-flight bound, media type, size.
+    # Added innermost first: a request meets access, media type, the body's size (read whole),
+    # then the in-flight bound: a slot is taken only once the body has arrived.
+    app.add_middleware(InFlightMiddleware, limit=settings.max_in_flight)
     app.add_middleware(BodyLimitMiddleware, settings=settings)
     app.add_middleware(MediaTypeMiddleware)
-    app.add_middleware(InFlightMiddleware, limit=settings.max_in_flight)
     app.add_middleware(AccessMiddleware, tokens=settings.tokens())
     if settings.origins():
         app.add_middleware(

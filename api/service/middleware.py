@@ -19,11 +19,25 @@ from api.service.settings import Settings
 
 class BodyLimitMiddleware:
     """Answer 413 for a body past ``max_body_bytes``: the declared Content-Length first, then the
-    bytes actually received (a chunked body has no Content-Length)."""
+    bytes actually received (a chunked body has no Content-Length).
+
+    Bodies held at once, over every request of the process, are bounded by
+    ``max_buffered_body_bytes``: a body is counted from its first byte (its whole declared length
+    at once) until its request is answered, and one that would go past the budget is 503 with
+    Retry-After. A client that disconnects mid-body is dropped here: the route never runs.
+    """
 
     def __init__(self, app: ASGIApp, settings: Settings) -> None:
         self.app = app
         self.limit = settings.max_body_bytes
+        self.budget = settings.max_buffered_body_bytes
+        self.held = 0
+
+    def _reserve(self, size: int) -> bool:
+        if self.held + size > self.budget:
+            return False
+        self.held += size
+        return True
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -31,34 +45,57 @@ class BodyLimitMiddleware:
             return
         headers = dict(scope.get("headers") or [])
         declared = headers.get(b"content-length")
-        if declared is not None and declared.isdigit() and int(declared) > self.limit:
-            await self._too_large(scope, receive, send, int(declared))
+        expected = int(declared) if declared is not None and declared.isdigit() else None
+        if expected is not None and expected > self.limit:
+            await self._too_large(scope, receive, send, expected)
             return
-        chunks: list[bytes] = []
-        size = 0
-        more = True
-        while more:
-            message = await receive()
-            if message["type"] != "http.request":
-                break
-            chunk = message.get("body", b"")
-            size += len(chunk)
-            if size > self.limit:
-                await self._too_large(scope, receive, send, size, at_least=True)
-                return
-            chunks.append(chunk)
-            more = message.get("more_body", False)
-        body = b"".join(chunks)
-        replayed = False
+        reserved = 0
+        try:
+            if expected:
+                if not self._reserve(expected):
+                    await self._busy(scope, receive, send)
+                    return
+                reserved = expected
+            chunks: list[bytes] = []
+            size = 0
+            more = True
+            while more:
+                message = await receive()
+                if message["type"] != "http.request":
+                    return  # the client went away before its body was whole: nothing to answer
+                chunk = message.get("body", b"")
+                size += len(chunk)
+                if size > self.limit:
+                    await self._too_large(scope, receive, send, size, at_least=True)
+                    return
+                if size > reserved:
+                    if not self._reserve(size - reserved):
+                        await self._busy(scope, receive, send)
+                        return
+                    reserved = size
+                chunks.append(chunk)
+                more = message.get("more_body", False)
+            body = b"".join(chunks)
+            del chunks
+            replayed = False
 
-        async def replay() -> Message:
-            nonlocal replayed
-            if not replayed:
-                replayed = True
-                return {"type": "http.request", "body": body, "more_body": False}
-            return await receive()
+            async def replay() -> Message:
+                nonlocal replayed
+                if not replayed:
+                    replayed = True
+                    return {"type": "http.request", "body": body, "more_body": False}
+                return await receive()
 
-        await self.app(scope, replay, send)
+            await self.app(scope, replay, send)
+        finally:
+            self.held -= reserved
+
+    async def _busy(self, scope: Scope, receive: Receive, send: Send) -> None:
+        reason = (
+            f"{self.held} bytes of bodies are being received or answered "
+            f"(FORMATION_MAX_BUFFERED_BODY_BYTES = {self.budget})"
+        )
+        await problem_for(PoolUnavailableError(reason))(scope, receive, send)
 
     async def _too_large(
         self, scope: Scope, receive: Receive, send: Send, size: int, at_least: bool = False
@@ -140,7 +177,9 @@ class MediaTypeMiddleware:
 
 class InFlightMiddleware:
     """At most ``limit`` requests answered at once (the open paths aside), so memory stays
-    bounded under load: past it, 503 with Retry-After at once, before the body is read."""
+    bounded under load: past it, 503 with Retry-After at once. A request takes its slot only
+    once its body is whole (this middleware runs inside :class:`BodyLimitMiddleware`), so clients
+    that never finish a body hold no slot."""
 
     def __init__(self, app: ASGIApp, limit: int) -> None:
         self.app = app

@@ -49,6 +49,24 @@ class Settings(BaseSettings):
     max_in_flight: int = Field(
         default=64, ge=1, description="requests being answered at once; past it 503 Retry-After"
     )
+    # Slow or oversized clients (issue 23): read by the HTTP protocol and the body middleware.
+    max_connections: int = Field(
+        default=256, ge=1, description="open connections at once; past it 503 Retry-After"
+    )
+    max_header_bytes: int = Field(
+        default=64 * 1024, ge=1024, description="largest request line and headers (B); then 431"
+    )
+    header_timeout_s: float = Field(
+        default=10.0, gt=0, description="time for the request line and headers to arrive (s)"
+    )
+    body_timeout_s: float = Field(
+        default=30.0, gt=0, description="time for a body to arrive after its headers (s); 408"
+    )
+    max_buffered_body_bytes: int = Field(
+        default=64 * 1024 * 1024,
+        ge=1024,
+        description="bodies held at once over all requests (B); past it 503 Retry-After",
+    )
     shutdown_grace_s: float = Field(
         default=10.0, ge=0, description="on SIGTERM, how long work in flight may take to finish"
     )
