@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
+from api.pipeline.answer_size import check_sample_dt, max_answer_positions
 from planner.certificate import Certificate
 from planner.problem import Plan, Problem, Status
 from planner.smooth import Trajectory, smooth_certified
@@ -73,7 +74,10 @@ def smooth_check(sample_dt: float | None = None) -> AcceptFn:
         found = SmoothOutcome(plan, trajectory, cert)
         if not cert.ok:
             return Verdict("the smooth plan did not certify: " + "; ".join(cert.violations), found)
-        waypoints, linear_cert, step = sample_waypoints(problem, trajectory, sample_dt, deadline)
+        check_sample_dt(trajectory, sample_dt)  # the answer's size, before it is sampled
+        waypoints, linear_cert, step = sample_waypoints(
+            problem, trajectory, sample_dt, deadline, max_answer_positions()
+        )
         found = replace(found, waypoints=waypoints, linear_certificate=linear_cert, sample_dt=step)
         if not linear_cert.ok:
             return Verdict(

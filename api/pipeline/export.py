@@ -7,6 +7,7 @@ from __future__ import annotations
 from api.contract import schemas as s
 from api.contract.convert import certificate_schema, trajectory_from_schema, trajectory_schema
 from api.contract.encode import encode
+from api.pipeline.answer_size import check_export_dt
 from api.pipeline.submitted import submitted_problem
 from planner.errors import InvalidInputError
 from planner.smooth import certify_trajectory
@@ -45,6 +46,8 @@ def export(body: s.ExportRequest) -> s.ExportResponse:
     if body.format == "json":
         files = {"trajectory.json": encode(trajectory_schema(trajectory), indent=2) + "\n"}
     else:
+        if body.format == "csv":
+            check_export_dt(trajectory, body.dt)  # the answer's size, before it is sampled
         options = ExportOptions(altitude=body.altitude, dt=body.dt)
         files = EXPORTERS[body.format](trajectory, options)
     warnings = []

@@ -14,6 +14,7 @@ from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from api.contract.schemas import TransformRequest, robot_count
+from api.pipeline.answer_size import DEFAULT_MAX_ANSWER_POSITIONS
 from api.pipeline.errors import LimitExceededError
 
 
@@ -33,6 +34,14 @@ class Settings(BaseSettings):
         default=60.0, gt=0, description="longest planner.time_limit_s a request may ask for (s)"
     )
     max_body_bytes: int = Field(default=5 * 1024 * 1024, ge=1024, description="largest body (B)")
+    # Read where the answer is made (api.pipeline.answer_size, also in the CLI); listed here so
+    # the service's settings say it.
+    max_answer_positions: int = Field(
+        default=DEFAULT_MAX_ANSWER_POSITIONS,
+        ge=1000,
+        description="robot positions (rows x robots) one answer may sample: a smooth plan's "
+        "waypoints, /export's samples.csv",
+    )
     pool_size: int = Field(
         default_factory=_cpu_count, ge=1, description="planning processes per server worker"
     )

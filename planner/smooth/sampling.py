@@ -31,11 +31,17 @@ def default_sample_dt(trajectory: Trajectory) -> float:
     return max(DEFAULT_SAMPLE_DT, trajectory.makespan / max(1.0, rows))
 
 
+def sample_positions(trajectory: Trajectory, step: float) -> int:
+    """Robot positions (rows x robots) :meth:`Trajectory.sample_times` at ``step`` samples."""
+    return (int(np.ceil(trajectory.durations / step).sum()) + 1) * trajectory.n
+
+
 def sample_waypoints(
     problem: Problem,
     trajectory: Trajectory,
     max_step: float | None = None,
     deadline: float | None = None,
+    max_positions: int | None = None,
 ) -> tuple[Plan, Certificate, float]:
     """Waypoints ``(K+1, N, 2)`` m through ``trajectory`` at every breakpoint and at most
     ``max_step`` s apart (default :func:`default_sample_dt`), the step halved until they certify
@@ -44,12 +50,16 @@ def sample_waypoints(
     Rest-to-rest pieces certify at any step (their chords stay on the linear plan's own joint
     path); blends cut corners, and a chord of a piece with |a| <= a_max strays at most
     ``a_max dt**2 / 8`` from it, so they certify once that is inside the blends' margin.
-    Returns the plan, its certificate (not ok if no step certified) and the step used (s)."""
+    Halving stops before the samples would pass ``max_positions`` (rows x robots), so the
+    answer stays bounded. Returns the plan, its certificate (not ok if no step certified) and
+    the step used (s)."""
     step = default_sample_dt(trajectory) if max_step is None else float(max_step)
     for attempt in range(SAMPLE_HALVINGS + 1):
         waypoints = _pinned(problem, trajectory.sample(trajectory.sample_times(step)))
         cert = certify(problem, waypoints, deadline)
         if cert.ok or attempt == SAMPLE_HALVINGS:
+            break
+        if max_positions is not None and sample_positions(trajectory, step / 2.0) > max_positions:
             break
         step /= 2.0
     return waypoints, cert, step
