@@ -707,8 +707,34 @@ class ExportRequest(Model):
             "samples.csv (t, robot, x, y, vx, vy, ax, ay every dt); 'json': trajectory.json"
         ),
     )
-    altitude: Annotated[float, Field(ge=-1e3, le=1e3, allow_inf_nan=False)] = Field(
-        default=1.0, description="crazyswarm: the constant z (m)"
+    altitude: Annotated[Positive, Field(le=1e3)] = Field(
+        default=1.0, description="crazyswarm: the plan's constant height z (m), > 0"
+    )
+    takeoff: Annotated[Positive, Field(le=1e3)] | None = Field(
+        default=None,
+        description=(
+            "crazyswarm: start every file with a vertical climb above the robot's start from "
+            "this height (m, > 0, below altitude: where the firmware's takeoff leaves it) to "
+            "the altitude; needs `request`"
+        ),
+    )
+    land: bool = Field(
+        default=False,
+        description=(
+            "crazyswarm: end every file with a vertical descent above the robot's goal to the "
+            "take-off height (0.1 m without one); needs `request`"
+        ),
+    )
+    relative: bool = Field(
+        default=False,
+        description=(
+            "crazyswarm: coordinates relative to each robot's first point (for "
+            "startTrajectory(relative=True)) instead of absolute (relative=False)"
+        ),
+    )
+    force: bool = Field(
+        default=False,
+        description="export even a plan that is not ok or does not certify for `request`",
     )
     dt: Annotated[float, Field(ge=1e-3, le=60, allow_inf_nan=False)] = Field(
         default=0.1, description="csv: the sampling step (s)"
@@ -731,10 +757,14 @@ class ExportResponse(BaseModel):
     format: str
     files: dict[str, str] = Field(description="file name -> its text")
     pieces: int = Field(description="pieces per robot in the files")
-    makespan: float = Field(description="s")
+    makespan: float = Field(description="the plan's makespan (s)")
+    duration: float = Field(
+        description="how long every file flies (s): the climb, the plan and the descent"
+    )
     refit: bool = Field(description="whether the trajectory was refitted to max_pieces")
     certificate: CertificateReport | None = Field(
-        default=None, description="the refitted trajectory's certificate (when refit)"
+        default=None,
+        description="the exported trajectory's certificate for `request` (when one is given)",
     )
     warnings: list[str] = []
 

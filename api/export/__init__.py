@@ -1,35 +1,26 @@
-"""Export of a smooth plan (:class:`planner.smooth.Trajectory`) to files other tools read:
-Crazyswarm's ``uav_trajectory`` CSV per robot (:mod:`api.export.crazyswarm`), a sampled CSV of
-positions, velocities and accelerations (:mod:`api.export.samples`), or the contract's own
-trajectory object as JSON. Pure functions from a trajectory to text; no I/O here: the pipeline
-(:func:`api.pipeline.export.export`) parses, refits and warns, the CLI and the route write or send.
+"""Export of a smooth plan (:class:`planner.smooth.Trajectory`) to files other tools read, one
+module per format, each registered in :data:`FORMATS` (:mod:`api.export.base`): Crazyswarm's
+``uav_trajectory`` CSV per robot (:mod:`api.export.crazyswarm`), a sampled CSV of positions,
+velocities and accelerations (:mod:`api.export.samples`), the contract's own trajectory object
+as JSON (:mod:`api.export.json_`). Pure functions from a trajectory to text; no I/O here: the
+pipeline (:func:`api.pipeline.export.export`) parses, certifies, refits and warns, the CLI and
+the route write or send.
+
+A new format: a module here with one ``@register_format`` writer, its import below, its name in
+``ExportRequest.format`` (api/contract/schemas.py) and a line in docs/contract.md.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from api.export import crazyswarm, json_, samples
+from api.export.base import FORMATS, ExportFormat, ExportOptions, register_format
 
-from api.export.crazyswarm import crazyswarm_files
-from api.export.samples import samples_files
-from planner.smooth import Trajectory
-
-
-@dataclass(frozen=True)
-class ExportOptions:
-    """``altitude`` m (Crazyswarm's constant z), ``dt`` s (the sampled CSV's step)."""
-
-    altitude: float = 1.0
-    dt: float = 0.1
-
-
-Exporter = Callable[[Trajectory, ExportOptions], dict[str, str]]
-
-#: Format name -> the files (name -> text) it writes; ``json`` is added by the pipeline, which
-#: owns the contract's encoding of a trajectory.
-EXPORTERS: dict[str, Exporter] = {
-    "crazyswarm": lambda trajectory, options: crazyswarm_files(trajectory, options.altitude),
-    "csv": lambda trajectory, options: samples_files(trajectory, options.dt),
-}
-
-__all__ = ["EXPORTERS", "ExportOptions", "Exporter"]
+__all__ = [
+    "FORMATS",
+    "ExportFormat",
+    "ExportOptions",
+    "crazyswarm",
+    "json_",
+    "register_format",
+    "samples",
+]

@@ -11,6 +11,18 @@ Older copies of ``loadcsv`` call ``np.loadtxt`` without ``ndmin=2``, so a file o
 as a flat array and fails; a one-piece trajectory is therefore written as two pieces (the same
 polynomial re-expanded about its midpoint, the same curve).
 
+Coordinates are absolute (the plan's own frame, metres): fly them with
+``startTrajectory(..., relative=False)``; Crazyswarm's default ``relative=True`` shifts the
+trajectory to start where the vehicle is. With ``relative`` every file is written relative to
+its own first point instead (it starts at (0, 0, 0)), for ``relative=True``.
+
+Take-off and landing (``ExportOptions.takeoff``, ``land``): a first row that climbs vertically
+above the robot's start from the take-off height to the altitude, and a last row that descends
+vertically above its goal back to it (or to :data:`LAND_HEIGHT`), each a rest-to-rest quintic in
+z no faster than the vertical limits. All robots climb at once, from their starts, and descend
+at once, at their goals: their horizontal distances stay those of the starts and goals, which
+the plan keeps at least 2R apart (the pipeline checks), so neither can collide.
+
 The onboard limit: the Crazyflie firmware keeps uploaded trajectories in
 ``TRAJECTORY_MEMORY_SIZE 4096`` bytes ("4k allows us to store 31 poly4d pieces",
 bitcraze/crazyflie-firmware ``src/modules/src/crtp_commander_high_level.c``), and a piece is a
@@ -24,6 +36,7 @@ from math import comb
 
 import numpy as np
 
+from api.export.base import ExportOptions, register_format
 from planner._types import FloatArray
 from planner.errors import InvalidInputError
 from planner.smooth import MAX_DEGREE, Trajectory
@@ -34,6 +47,8 @@ POLY4D_BYTES = 4 * (MAX_DEGREE + 1) * 4 + 4
 #: The most pieces one Crazyflie holds: 31.
 CRAZYFLIE_MAX_PIECES = TRAJECTORY_MEMORY_BYTES // POLY4D_BYTES
 
+#: Height (m) a landing descends to without a take-off height: the firmware's ``land`` ends it.
+LAND_HEIGHT = 0.1
 AXES = ("x", "y", "z", "yaw")
 HEADER = ",".join(["Duration"] + [f"{a}^{k}" for a in AXES for k in range(MAX_DEGREE + 1)])
 
@@ -79,25 +94,101 @@ def piece_rows(trajectory: Trajectory, robot: int, altitude: float) -> FloatArra
     return np.column_stack([trajectory.durations, c[:, 0], c[:, 1], z, yaw])
 
 
+def vertical_duration(height: float, speed: float, accel: float) -> float:
+    """The shortest rest-to-rest quintic over ``height`` m within ``speed`` m/s and ``accel``
+    m/s^2 (its peak speed is 15/8 h/T, its peak acceleration 10/sqrt(3) h/T^2)."""
+    h = abs(height)
+    return max(15.0 / 8.0 * h / speed, (10.0 / np.sqrt(3.0) * h / accel) ** 0.5)
+
+
+def vertical_time(options: ExportOptions) -> float:
+    """Seconds the take-off and the landing of ``options`` add to every file (0 without)."""
+    total = 0.0
+    if options.takeoff is not None:
+        total += vertical_duration(
+            options.altitude - options.takeoff, options.vertical_speed, options.vertical_accel
+        )
+    if options.land:
+        bottom = options.takeoff if options.takeoff is not None else LAND_HEIGHT
+        total += vertical_duration(
+            options.altitude - bottom, options.vertical_speed, options.vertical_accel
+        )
+    return total
+
+
+def vertical_row(xy: FloatArray, z0: float, z1: float, options: ExportOptions) -> FloatArray:
+    """One row (33,): hover above ``xy`` (2,) while z goes from ``z0`` to ``z1`` m."""
+    duration = vertical_duration(z1 - z0, options.vertical_speed, options.vertical_accel)
+    row = np.zeros(1 + 4 * (MAX_DEGREE + 1))
+    k = MAX_DEGREE + 1
+    row[0] = duration
+    row[1], row[1 + k] = xy
+    h = z1 - z0
+    row[1 + 2 * k : 1 + 2 * k + 6] = [z0, 0.0, 0.0, 10 * h / duration**3, -15 * h / duration**4,
+                                      6 * h / duration**5]  # fmt: skip
+    return row
+
+
+def robot_rows(trajectory: Trajectory, robot: int, options: ExportOptions) -> FloatArray:
+    """Rows (P', 33) of one robot: the take-off, the plan's pieces, the landing (as asked),
+    absolute, or relative to the first row's starting point."""
+    rows = piece_rows(trajectory, robot, options.altitude)
+    ends = trajectory.evaluate(trajectory.times[[0, -1]])[:, robot]  # (2, 2): start, goal
+    if options.takeoff is not None:
+        rows = np.vstack([vertical_row(ends[0], options.takeoff, options.altitude, options), rows])
+    if options.land:
+        bottom = options.takeoff if options.takeoff is not None else LAND_HEIGHT
+        rows = np.vstack([rows, vertical_row(ends[1], options.altitude, bottom, options)])
+    if options.relative:
+        k = MAX_DEGREE + 1
+        first = rows[0, [1, 1 + k, 1 + 2 * k]].copy()  # every row's x^0, y^0, z^0 minus these
+        rows[:, [1, 1 + k, 1 + 2 * k]] -= first
+    return rows
+
+
 def crazyswarm_csv(trajectory: Trajectory, robot: int, altitude: float = 1.0) -> str:
     """The ``uav_trajectory`` CSV text of one robot (header, then one row per piece); numbers
     in ``repr`` precision, so the file holds the coefficients exactly."""
-    rows = piece_rows(trajectory, robot, altitude)
+    return _csv(piece_rows(trajectory, robot, altitude))
+
+
+def _csv(rows: FloatArray) -> str:
     lines = [HEADER] + [",".join(repr(float(v)) for v in row) for row in rows]
     return "\n".join(lines) + "\n"
 
 
-def crazyswarm_files(trajectory: Trajectory, altitude: float = 1.0) -> dict[str, str]:
+def piece_count(trajectory: Trajectory, options: ExportOptions) -> int:
+    """Pieces (rows) per robot in the files."""
+    extra = int(options.takeoff is not None) + int(options.land)
+    return at_least_two_pieces(trajectory).pieces + extra
+
+
+def crazyswarm_files(
+    trajectory: Trajectory, options: ExportOptions | None = None
+) -> dict[str, str]:
     """One CSV per robot, ``robot_000.csv`` ... in robot (start) order; at least two rows each
     (see the module docstring)."""
+    opts = options or ExportOptions()
     flyable = at_least_two_pieces(trajectory)
-    return {file_name(i, flyable.n): crazyswarm_csv(flyable, i, altitude) for i in range(flyable.n)}
+    return {file_name(i, flyable.n): _csv(robot_rows(flyable, i, opts)) for i in range(flyable.n)}
 
 
-def piece_count_warning(trajectory: Trajectory, limit: int = CRAZYFLIE_MAX_PIECES) -> str | None:
+register_format(
+    "crazyswarm",
+    "one uav_trajectory CSV per robot (robot_000.csv, ...)",
+    ("robot_*.csv",),
+    vertical=True,
+    pieces=piece_count,
+    piece_limit=CRAZYFLIE_MAX_PIECES,
+)(crazyswarm_files)
+
+
+def piece_count_warning(
+    trajectory: Trajectory, limit: int = CRAZYFLIE_MAX_PIECES, options: ExportOptions | None = None
+) -> str | None:
     """Why the files will not fit a Crazyflie, or None: every robot has the trajectory's pieces
-    (all robots share the breakpoints)."""
-    pieces = at_least_two_pieces(trajectory).pieces
+    (all robots share the breakpoints), plus a take-off and a landing when asked."""
+    pieces = piece_count(trajectory, options or ExportOptions())
     if pieces <= limit:
         return None
     return (

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from api.export.base import ExportOptions, register_format
 from planner._types import FloatArray
 from planner.errors import InvalidInputError
 from planner.smooth import Trajectory
@@ -47,5 +48,8 @@ def samples_csv(trajectory: Trajectory, dt: float) -> str:
     return "\n".join(lines) + "\n"
 
 
-def samples_files(trajectory: Trajectory, dt: float) -> dict[str, str]:
-    return {FILE_NAME: samples_csv(trajectory, dt)}
+@register_format(
+    "csv", "samples.csv: t, robot, x, y, vx, vy, ax, ay every dt", (FILE_NAME,), sampled=True
+)
+def samples_files(trajectory: Trajectory, options: ExportOptions) -> dict[str, str]:
+    return {FILE_NAME: samples_csv(trajectory, options.dt)}
