@@ -153,16 +153,51 @@ def inflated_width(
     )
 
 
+#: A target pattern wider than this many times the start's diameter is worth a warning: flattening
+#: a regular n-gon squeezes the robots near the line's ends (their gaps shrink as 1/n^2 of s_x),
+#: so keeping 2R there inflates s_x as n^2 (an 18.8 m line from a 2 m polygon at n = 17,
+#: R = 0.1 m; 3.7 km from 16.6 m at n = 200), and the plan takes as long as the widest move.
+LINE_WARNING_RATIO = 5.0
+
+
+def length_text(metres: float) -> str:
+    """``metres`` in words for a warning: ``18.8 m``, ``3.71 km``."""
+    return f"{metres / 1000:.3g} km" if metres >= 1000 else f"{metres:.3g} m"
+
+
 @dataclass(frozen=True)
 class MacroscopicResult:
     path: MacroscopicPath
     rotation: float  # alpha (rad)
     corrective_rotation: float  # beta (rad)
     min_separation: float  # smallest pair distance along the deflation phase (m)
+    #: What the user should know about this valid result, in words (see long_pattern_warning).
+    warnings: tuple[str, ...] = ()
 
     @property
     def goals(self) -> FloatArray:
         return self.path.goals
+
+
+def long_pattern_warning(
+    formation: Formation, target: tuple[float, float], robot_radius: float
+) -> str | None:
+    """A warning when the target pattern (shaping radii ``target``, m) is wider than
+    :data:`LINE_WARNING_RATIO` times the start's diameter, else None."""
+    start = 2.0 * max(formation.shaping_radii)
+    width = 2.0 * max(target)
+    if start <= 0 or width <= LINE_WARNING_RATIO * start:
+        return None
+    n = formation.n
+    shape = "line" if min(target) == 0.0 else "pattern"
+    even = (n - 1) * 2.0 * robot_radius * (1.0 + AUTO_MARGIN)
+    return (
+        f"method 1's {shape} is {length_text(width)} long, {width / start:.1f} times the start's "
+        f"diameter ({length_text(start)}), more than {LINE_WARNING_RATIO:g} times: flattening "
+        f"a regular {n}-gon squeezes the robots at its ends, so the plan takes long; explicit "
+        f"target points (an evenly spaced line of {n} robots {2 * (1 + AUTO_MARGIN):g}R apart "
+        f"is {length_text(even)}) or a deflation short of a line (s_y > 0) give a shorter one"
+    )
 
 
 def macroscopic_transform(
@@ -219,7 +254,8 @@ def macroscopic_transform(
         beta = finite(corrective_rotation, "target.macroscopic.corrective_rotation")
     keyframes = (k0, k1, k2, PatternState(k2.phi + beta, s_x1, s_y1))
     path = MacroscopicPath(formation.n, theta, formation.centroid, keyframes)
-    return MacroscopicResult(path, alpha, beta, d)
+    warning = long_pattern_warning(formation, (s_x1, s_y1), robot_radius)
+    return MacroscopicResult(path, alpha, beta, d, () if warning is None else (warning,))
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -141,6 +141,35 @@ def _spread_warnings(goals: FloatArray) -> tuple[str, ...]:
     )
 
 
+#: A plan longer than this (s) is worth a warning, whatever the method: ten minutes is long for
+#: a swarm to change formation, and usually means a target far larger than the start.
+LONG_PLAN_S = 600.0
+
+
+def long_plan_warning(makespan: float, lower_bound: float | None = None) -> str | None:
+    """A warning when a plan's ``makespan`` (s) is beyond :data:`LONG_PLAN_S`, with the least
+    time any plan could take (``lower_bound``, s) when known; else None."""
+    if not makespan > LONG_PLAN_S:
+        return None
+    least = ""
+    if lower_bound is not None and math.isfinite(lower_bound):
+        least = f"; no plan of these goals at these limits takes less than {lower_bound:.0f} s"
+    return (
+        f"the plan takes {makespan:.0f} s ({makespan / 60:.0f} min), more than "
+        f"{LONG_PLAN_S:.0f} s{least}: goals closer to the start (a smaller target) or a higher "
+        "robot.max_speed make it shorter"
+    )
+
+
+def with_warnings(result: TransformationResult, *warnings: str | None) -> TransformationResult:
+    """``result`` whose goals also carry ``warnings`` (None entries skipped)."""
+    extra = tuple(w for w in warnings if w)
+    if not extra:
+        return result
+    goals = replace(result.goals, warnings=result.goals.warnings + extra)
+    return replace(result, goals=goals)
+
+
 def _target_points(req: TransformationRequest, deadline: float | None) -> _TargetPoints:
     """Target points in the method's own order, details, and what the method made them from."""
     p = req.start
@@ -175,7 +204,7 @@ def _target_points(req: TransformationRequest, deadline: float | None) -> _Targe
             "corrective_rotation_deg": math.degrees(res.corrective_rotation),
             "deflation_min_separation": res.min_separation,
         }
-        return _TargetPoints(res.goals, details, path=res.path)
+        return _TargetPoints(res.goals, details, path=res.path, warnings=res.warnings)
     if isinstance(t, MobiusTarget):
         m = mobius_goals(
             p,

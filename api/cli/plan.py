@@ -17,8 +17,17 @@ from api.pipeline.validate import validate
 from planner.errors import InvalidInputError
 
 
+def print_warnings(out: s.PlanResponse, args: argparse.Namespace) -> None:
+    """A plan's warnings on stderr, one ``warning: ...`` line each (none with -q)."""
+    if getattr(args, "quiet", False):
+        return
+    for warning in out.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+
+
 def cmd_goals(args: argparse.Namespace) -> int:
     out = run.goals(parse_request(load_json(args.file)))
+    print_warnings(out, args)
     if args.json:
         print(show(out, exclude={"times", "waypoints"}))
     else:
@@ -44,6 +53,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             print(out.reason, file=sys.stderr)
     else:
         print(text)
+    print_warnings(out, args)
     return exit_code(out)
 
 

@@ -26,7 +26,12 @@ from api.pipeline.outcome import outcome_for
 from api.pipeline.responses import rejected_smooth_response, smooth_response
 from planner.errors import InfeasibleError, SolverError, TimeLimitError
 from planner.problem import Status
-from planner.transformation import plan_transformation, resolve_goals
+from planner.transformation import (
+    long_plan_warning,
+    plan_transformation,
+    resolve_goals,
+    with_warnings,
+)
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +65,16 @@ def plan(request: s.TransformRequest) -> s.PlanResponse:
         return plan_response(result)
     verdict = result.result.verdict
     found = verdict.report if verdict is not None else None
+    # The makespan answered: the smooth curve's when it is the plan, else the linear plan's.
+    makespan = linear.makespan
+    if (
+        isinstance(found, SmoothOutcome)
+        and result.result.status is Status.OK
+        and found.trajectory is not None
+    ):
+        makespan = found.trajectory.makespan
+    lower = result.metrics.get("makespan_lower_bound")
+    result = with_warnings(result, long_plan_warning(makespan, lower))
     if isinstance(found, SmoothOutcome):
         if result.result.status is Status.OK:
             return smooth_response(result, found)
