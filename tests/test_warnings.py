@@ -58,7 +58,8 @@ def test_method_1_is_quiet_for_a_line_not_much_longer_than_the_start() -> None:
 def test_a_plan_longer_than_ten_minutes_is_warned_of() -> None:
     plan = run.plan(parse_request(FAR))
     assert plan.status == "ok"
-    makespan = plan.metrics["makespan"]
+    makespan = plan.metrics.makespan
+    assert makespan is not None
     assert makespan > LONG_PLAN_S
     (warning,) = plan.warnings
     assert f"{makespan:.0f} s" in warning and f"{makespan / 60:.0f} min" in warning
@@ -98,7 +99,8 @@ def test_formation_plan_prints_the_warnings_on_stderr(tmp_path: Path) -> None:
 def test_the_n_200_line_of_3_7_km_and_58_min_is_warned_of_twice(tmp_path: Path) -> None:
     """The issue's example: method 1 flattens 200 robots to a line kilometres long, and the plan
     takes most of an hour; both are said on stderr."""
-    shown = formation("plan", write(tmp_path, line_request(200, 8.28)))
+    request = {**line_request(200, 8.28), "planner": {"time_limit_s": 120.0}}  # ~15 s alone
+    shown = formation("plan", write(tmp_path, request))
     assert shown.returncode == 0, shown.stderr
     plan = json.loads(shown.stdout)
     assert plan["status"] == "ok"

@@ -65,16 +65,12 @@ def plan(request: s.TransformRequest) -> s.PlanResponse:
         return plan_response(result)
     verdict = result.result.verdict
     found = verdict.report if verdict is not None else None
-    # The makespan answered: the smooth curve's when it is the plan, else the linear plan's.
-    makespan = linear.makespan
-    if (
-        isinstance(found, SmoothOutcome)
-        and result.result.status is Status.OK
-        and found.trajectory is not None
-    ):
-        makespan = found.trajectory.makespan
-    lower = result.metrics.get("makespan_lower_bound")
-    result = with_warnings(result, long_plan_warning(makespan, lower))
+    if result.result.status is Status.OK:
+        # The makespan answered: the smooth curve's when it is the plan, else the linear plan's.
+        smooth_curve = found.trajectory if isinstance(found, SmoothOutcome) else None
+        makespan = linear.makespan if smooth_curve is None else smooth_curve.makespan
+        lower = result.metrics.get("makespan_lower_bound")
+        result = with_warnings(result, long_plan_warning(makespan, lower))
     if isinstance(found, SmoothOutcome):
         if result.result.status is Status.OK:
             return smooth_response(result, found)
