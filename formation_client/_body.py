@@ -80,6 +80,16 @@ def export_body(plan: Any, format: str, request: Any, options: Mapping[str, Any]
     return body
 
 
+def fly_body(plan: Any, request: Any, options: Mapping[str, Any]) -> dict[str, Any]:
+    """``{"plan": ..., "request": ..., ...}`` for ``POST /fly``: options left as None are the
+    service's defaults, ``request`` only when given (without it ``radius`` is needed)."""
+    body: dict[str, Any] = {"plan": plan_body(plan)}
+    body.update({k: jsonable(v) for k, v in options.items() if v is not None})
+    if request is not None:
+        body["request"] = _object(request, "the request")
+    return body
+
+
 def job_body(requests: Iterable[Any]) -> dict[str, Any]:
     """``{"requests": [...]}``: each a request (dict, dataclass or model), optionally with an
     ``id``."""

@@ -18,6 +18,7 @@ import httpx
 
 from formation_client._body import (
     export_body,
+    fly_body,
     formations_body,
     job_body,
     request_body,
@@ -163,6 +164,22 @@ class Client:
         options = {"altitude": altitude, "dt": dt, "max_pieces": max_pieces}
         return self._send("POST", "/export", export_body(plan, format, request, options))  # type: ignore[no-any-return]
 
+    def fly(
+        self,
+        plan: Any,
+        request: Any = None,
+        *,
+        radius: float | None = None,
+        vehicle: str | None = None,
+        altitude: float | None = None,
+    ) -> dict[str, Any]:
+        """``POST /fly``: a smooth ``plan`` flown on a quadrotor model (a service with the
+        ``flight`` extra; else a 501 ServiceError): tracking errors, the flown separation and
+        ``recommended_margin``. ``request`` gives the radius, margin and obstacles; without it
+        pass ``radius``."""
+        options = {"radius": radius, "vehicle": vehicle, "altitude": altitude}
+        return self._send("POST", "/fly", fly_body(plan, request, options))  # type: ignore[no-any-return]
+
     def submit_job(self, requests: Iterable[Any]) -> dict[str, Any]:
         """``POST /jobs`` of ``requests`` (each may carry an ``id``): ``{"id", "status",
         "total"}``, answered at once; the service plans them in the background."""
@@ -274,6 +291,19 @@ class AsyncClient:
         options = {"altitude": altitude, "dt": dt, "max_pieces": max_pieces}
         body = export_body(plan, format, request, options)
         return await self._send("POST", "/export", body)  # type: ignore[no-any-return]
+
+    async def fly(
+        self,
+        plan: Any,
+        request: Any = None,
+        *,
+        radius: float | None = None,
+        vehicle: str | None = None,
+        altitude: float | None = None,
+    ) -> dict[str, Any]:
+        options = {"radius": radius, "vehicle": vehicle, "altitude": altitude}
+        body = fly_body(plan, request, options)
+        return await self._send("POST", "/fly", body)  # type: ignore[no-any-return]
 
     async def submit_job(self, requests: Iterable[Any]) -> dict[str, Any]:
         return await self._send("POST", "/jobs", job_body(requests))  # type: ignore[no-any-return]

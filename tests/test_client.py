@@ -151,6 +151,31 @@ def test_validate_and_export_take_the_plan_as_it_came(client: Client) -> None:
         client.export(linear)
 
 
+#: Two robots side by side, 1 m forward: a plan of about 2 s, quick to fly.
+PAIR = request(
+    {"points": [[0.0, 0.0], [0.6, 0.0]]}, {"points": [[0.0, 1.0], [0.6, 1.0]]}, assignment="keep"
+)
+
+
+def test_a_plan_flies_through_the_client(base_url: str) -> None:
+    pytest.importorskip("rotorpy")
+
+    async def scenario() -> dict:
+        async with AsyncClient(base_url) as ac:
+            return await ac.fly(await ac.transform(PAIR), PAIR)
+
+    with Client(base_url) as client:
+        plan = client.transform(PAIR)
+        flown = client.fly(plan, PAIR, altitude=1.5)
+        with pytest.raises(InvalidRequest) as info:
+            client.fly(plan)  # neither the request nor a radius
+        assert info.value.errors[0]["field"] == "request"
+    assert flown["ok"] is True and flown["vehicle"] == "crazyflie" and flown["altitude"] == 1.5
+    assert [r["robot"] for r in flown["per_robot"]] == [0, 1]
+    assert flown["min_separation"] >= 2 * 0.1 and flown["recommended_margin"] > 0
+    assert asyncio.run(scenario())["ok"] is True
+
+
 def test_a_job_through_the_client(client: Client) -> None:
     job = client.submit_job(
         [{**POLYGON_TO_LINE, "id": "line"}, {**LINEAR, "id": "pair"}, {**INFEASIBLE, "id": "wall"}]
