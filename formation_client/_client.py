@@ -148,20 +148,13 @@ class Client:
         return self._send("POST", "/validate", validate_body(request, plan))  # type: ignore[no-any-return]
 
     def export(
-        self,
-        plan: Any,
-        format: str = "crazyswarm",
-        *,
-        altitude: float | None = None,
-        dt: float | None = None,
-        max_pieces: int | None = None,
-        request: Any = None,
+        self, plan: Any, format: str = "crazyswarm", *, request: Any = None, **options: Any
     ) -> dict[str, Any]:
         """``POST /export`` of a smooth ``plan`` (a TransformPlan or a dict of the plan):
         ``{"format", "files": {name: text}, "pieces", "makespan", "refit", "certificate",
-        "warnings"}``. ``max_pieces`` refits within that many pieces and needs ``request``;
-        options left None are the service's defaults."""
-        options = {"altitude": altitude, "dt": dt, "max_pieces": max_pieces}
+        "warnings"}``. ``options`` are the request's other fields (``altitude=``, ``dt=``,
+        ``max_pieces=``, ``takeoff=``, ``land=``, ...; see ExportRequest in openapi.json), those
+        left None the service's defaults; ``max_pieces`` and ``takeoff`` need ``request``."""
         return self._send("POST", "/export", export_body(plan, format, request, options))  # type: ignore[no-any-return]
 
     def fly(
@@ -279,16 +272,8 @@ class AsyncClient:
         return await self._send("POST", "/validate", validate_body(request, plan))  # type: ignore[no-any-return]
 
     async def export(
-        self,
-        plan: Any,
-        format: str = "crazyswarm",
-        *,
-        altitude: float | None = None,
-        dt: float | None = None,
-        max_pieces: int | None = None,
-        request: Any = None,
+        self, plan: Any, format: str = "crazyswarm", *, request: Any = None, **options: Any
     ) -> dict[str, Any]:
-        options = {"altitude": altitude, "dt": dt, "max_pieces": max_pieces}
         body = export_body(plan, format, request, options)
         return await self._send("POST", "/export", body)  # type: ignore[no-any-return]
 

@@ -135,6 +135,9 @@ def test_validate_and_export_take_the_plan_as_it_came(client: Client) -> None:
     crazyswarm = client.export(plan)
     assert crazyswarm["format"] == "crazyswarm" and not crazyswarm["refit"]
     assert sorted(crazyswarm["files"]) == [f"robot_{i:03d}.csv" for i in range(6)]
+    fleet = client.export(plan, request=POLYGON_TO_LINE, takeoff=0.3, land=True)
+    assert sorted(fleet["files"]) == sorted(crazyswarm["files"])
+    assert fleet["pieces"] > crazyswarm["pieces"]  # the climb and the descent
     as_json = client.export(plan, "json")
     assert json.loads(as_json["files"]["trajectory.json"]) == plan.trajectory.to_json()
     samples = client.export(plan, "csv", dt=0.5)["files"]["samples.csv"]
