@@ -6,7 +6,8 @@ convex pieces the planners use), speeds and accelerations (docs/model.md section
 before the first and after the last segment) stay within the limits, and the plan starts at the
 starts and ends at the goals. On each segment only the pairs whose swept boxes overlap get the
 exact closest-approach test (:func:`~planner.geometry.swept_box_pairs`), so the pair search costs
-what the pairs that can meet cost, not what the longest move does.
+what the pairs that can meet cost, not what the longest move does. A distance may fall short of
+2R or R only by the round-off of the coordinates involved (:mod:`planner.roundoff`), never more.
 
 Given a deadline, :func:`certify` watches it between segments and obstacle chunks and raises
 :class:`~planner.errors.TimeLimitError` once it has passed: a check that did not finish never
@@ -30,9 +31,12 @@ from planner.geometry import (
     swept_box_pairs,
 )
 from planner.problem import Plan, Problem
+from planner.roundoff import clearance_floor, coordinate_scale, separation_floor
 from planner.validation import smallest_distance
 
-#: Relative slack on limits and distances, to absorb floating-point round-off only.
+#: Relative slack on the speed and acceleration limits, to absorb floating-point round-off only.
+#: Distances get none of it: a separation or clearance may fall short of 2R or R only by the
+#: round-off of the coordinates involved (:mod:`planner.roundoff`).
 REL_TOL = 1e-6
 POS_TOL = 1e-6
 #: Segment-edge pairs measured at once in the obstacle check (bounds temporary memory).
@@ -228,13 +232,15 @@ def certify(problem: Problem, plan: Plan, deadline: float | None = None) -> Cert
             check_deadline(deadline, "separation")
             reach = min(reach, smallest_distance(plan.positions[k : k + ROWS_PER_CHECK]))
         sep, worst = pair_min_distances(plan, reach * (1.0 + 1e-9), deadline)
-    if sep < 2.0 * r * (1.0 - REL_TOL):
+    scale = coordinate_scale(plan.positions, radius=r)
+    if sep < separation_floor(r, scale):
         k, i, j = worst if worst else (-1, -1, -1)
         violations.append(
-            f"robots {i} and {j} come {sep:.4g} m apart (< 2R = {2 * r:.4g} m) on segment {k}"
+            f"robots {i} and {j} come {sep:.10g} m apart (< 2R = {2 * r:.10g} m) on segment {k}"
         )
     clearance = obstacle_clearance(plan, problem, deadline)
-    if clearance < r * (1.0 - REL_TOL):
+    vertices = [o.vertices for o in problem.obstacles]
+    if clearance < clearance_floor(r, coordinate_scale(plan.positions, *vertices, radius=r)):
         violations.append(f"a robot comes {clearance:.4g} m from an obstacle (< R = {r:.4g} m)")
     speeds = np.linalg.norm(segment_velocities(plan), axis=2)
     vmax = float(speeds.max()) if speeds.size else 0.0

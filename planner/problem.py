@@ -20,6 +20,7 @@ from planner.errors import InvalidInputError
 from planner.geometry import points_polygon_distance
 from planner.pattern_path import MacroscopicPath
 from planner.polygon import convex_pieces, simple_polygon
+from planner.roundoff import clearance_floor, coordinate_scale
 from planner.validation import as_points, check_separation, positive
 
 #: How far (m) a pattern's path may end from the starts or goals it was built for (round-off).
@@ -153,7 +154,8 @@ def check_starts_clear(starts: FloatArray, radius: float, obstacles: tuple[Obsta
         lo, hi = o.vertices.min(axis=0) - radius, o.vertices.max(axis=0) + radius
         near = np.flatnonzero(np.all((starts >= lo) & (starts <= hi), axis=1))
         d = points_polygon_distance(starts[near], o.vertices)
-        bad = np.flatnonzero(d < radius * (1.0 - 1e-9))
+        floor = clearance_floor(radius, coordinate_scale(starts, o.vertices, radius=radius))
+        bad = np.flatnonzero(d < floor)
         if bad.size:
             i, dist = int(near[bad[0]]), float(d[bad[0]])
             where = "inside" if dist == 0.0 else f"{dist:.4g} m from"

@@ -12,6 +12,7 @@ from scipy.spatial import cKDTree
 from planner._types import FloatArray
 from planner.errors import InvalidInputError
 from planner.geometry import pair_indices
+from planner.roundoff import coordinate_scale, separation_floor
 
 #: Largest swarm the core accepts; the service may configure a smaller limit.
 MAX_ROBOTS = 5000
@@ -91,9 +92,10 @@ def smallest_distance(rows: FloatArray) -> float:
 
 
 def check_separation(points: FloatArray, radius: float, field: str) -> None:
-    """Raise unless every pair of (N, 2) ``points`` is at least ``2 * radius`` apart."""
+    """Raise unless every pair of (N, 2) ``points`` is at least ``2 * radius`` apart, to the
+    round-off the certificate allows (:func:`planner.roundoff.separation_floor`)."""
     d, i, j = closest_pair(points)
-    if d < 2.0 * radius * (1.0 - 1e-9):
+    if d < separation_floor(radius, coordinate_scale(points, radius=radius)):
         raise InvalidInputError(
             field,
             f"robots {i} and {j} are {d:.6g} m apart, closer than 2R = {2 * radius:.6g} m",

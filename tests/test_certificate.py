@@ -7,8 +7,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.certificate import accelerations, certify
-from planner.problem import Plan, Problem
+from planner.certificate import accelerations, certify, pair_min_distances
+from planner.errors import InvalidInputError
+from planner.problem import Obstacle, Plan, Problem, RobotLimits
+from planner.roundoff import coordinate_scale, roundoff, separation_floor
+from planner.smooth import certify_trajectory, rest_to_rest_plan
 from tests.problems import ROBOT, crossing_pair, rectangle
 
 
@@ -225,3 +228,97 @@ def test_windows_of_short_segments_find_the_all_pairs_minimum(monkeypatch):
     brute = (float(d[m]), (m // len(i), int(i[m % len(i)]), int(j[m % len(i)])))
     got = certificate.pair_min_distances(plan, brute[0] * 1.5)
     assert got[0] == pytest.approx(brute[0], abs=1e-12) and got[1] == brute[1]
+
+
+# --- 2R exactly: only round-off of the coordinates involved is forgiven ------------------------
+
+#: The shortfall issue 22 found in an `ok` plan: 5.1e-7 m at R = 0.3 m (relative 8.6e-7).
+SHORTFALL = 8.6e-7
+
+
+def _passing_pair(radius: float, gap: float, x0: float = 0.0) -> tuple[Problem, Plan]:
+    """Two robots passing each other on parallel lines ``gap`` m apart, far from the origin by
+    ``x0`` m: the closest approach is ``gap``, mid-segment."""
+    robot = RobotLimits(radius=radius, max_speed=1e6, max_accel=1e9)
+    s = np.array([[x0 - 10 * radius, 0.0], [x0 + 10 * radius, gap]])
+    g = np.array([[x0 + 10 * radius, 0.0], [x0 - 10 * radius, gap]])
+    problem = Problem.build(s, g, robot)
+    return problem, Plan(times=np.array([0.0, 1.0]), positions=np.stack([s, g]))
+
+
+@pytest.mark.parametrize("radius", [0.3, 1000.0])
+def test_a_planners_shortfall_below_2r_is_rejected(radius: float) -> None:
+    # At R = 1000 m the old relative slack of 1e-6 let 2 mm of overlap through.
+    problem, plan = _passing_pair(radius, 2 * radius * (1 - SHORTFALL))
+    cert = certify(problem, plan)
+    assert not cert.ok
+    assert any("robots 0 and 1" in v for v in cert.violations)
+    smooth = certify_trajectory(problem, rest_to_rest_plan(problem, plan))
+    assert not smooth.ok
+    assert any("robots 0 and 1" in v for v in smooth.violations)
+
+
+@pytest.mark.parametrize("x0", [0.0, 1.0e4])
+def test_exactly_2r_is_accepted_far_from_the_origin(x0: float) -> None:
+    # 0.6 m is not a float: the computed gap rounds, by a few ulps of the coordinates.
+    problem, plan = _passing_pair(0.3, 0.6, x0)
+    assert certify(problem, plan).ok
+    assert certify_trajectory(problem, rest_to_rest_plan(problem, plan)).ok
+    # And a shortfall just above the round-off bound is not forgiven, even there.
+    scale = coordinate_scale(plan.positions, radius=0.3)
+    problem, plan = _passing_pair(0.3, 0.6 - 4 * roundoff(scale), x0)
+    assert not certify(problem, plan).ok
+
+
+def test_obstacle_clearance_below_r_is_rejected() -> None:
+    r = 1000.0
+    robot = RobotLimits(radius=r, max_speed=1e6, max_accel=1e9)
+    y = r * (1 - SHORTFALL)  # the wall's lower edge: 0.86 mm closer than R to the first robot
+    wall = Obstacle.from_points([[-100.0, y], [100.0, y], [100.0, 3 * r], [-100.0, 3 * r]])
+    s = np.array([[-5e3, 0.0], [-5e3, -5 * r]])
+    g = np.array([[5e3, 0.0], [5e3, -5 * r]])
+    problem = Problem.build(s, g, robot, (wall,))
+    cert = certify(problem, Plan(times=np.array([0.0, 1.0]), positions=np.stack([s, g])))
+    assert not cert.ok
+    assert any("obstacle" in v for v in cert.violations)
+
+
+def test_starts_closer_than_2r_by_more_than_round_off_are_refused() -> None:
+    with pytest.raises(InvalidInputError, match="closer than 2R"):
+        Problem.build([[0.0, 0.0], [0.6 * (1 - 1e-10), 0.0]], [[0.0, 2.0], [1.0, 2.0]], _R03)
+    # One ulp short of 0.6 (as 1.8 - 1.2 is) is round-off, and accepted.
+    Problem.build([[1.2, 0.0], [1.7999999999999998, 0.0]], [[0.0, 2.0], [1.0, 2.0]], _R03)
+
+
+_R03 = RobotLimits(radius=0.3, max_speed=0.5, max_accel=2.0)
+
+#: Issue 22's request (coordinates as it gives them): NLP answered `ok` 5.1e-7 m inside 2R.
+ISSUE_22_REQUEST = {
+    "start": {"points": [[0, 0], [0.6, 0], [1.2, 0], [1.7999999999999998, 0], [2.4, 0], [3, 0]]},
+    "target": {"mobius": {"map": "line_to_circle", "margin": 0.01}},
+    "robot": {"radius": 0.3, "max_speed": 0.5, "max_accel": 2.0},
+    "planner": {"assignment": "keep", "method": "nlp", "time_limit_s": 30.0},
+    "obstacles": [
+        {"polygon": [[-1.2802, -5.3549], [-1.1802, -5.3549], [-1.1802, 0.4194], [-1.2802, 0.4194]]}
+    ],
+}
+
+
+def test_issue_22_nlp_plan_keeps_2r_to_round_off() -> None:
+    from api.contract.convert import parse_request
+    from api.pipeline import run
+
+    answer = run.plan(parse_request(ISSUE_22_REQUEST))
+    assert answer.status == "ok", answer.reason
+    scale = coordinate_scale(np.asarray(answer.waypoints), radius=0.3)
+    problem = Problem.build(
+        np.asarray(answer.waypoints[0]),
+        np.asarray(answer.goals),
+        _R03,
+        (Obstacle.from_points(ISSUE_22_REQUEST["obstacles"][0]["polygon"]),),  # type: ignore[index]
+    )
+    # Independently: the answer's waypoints, linear in between, keep 2R to round-off.
+    plan = Plan(times=np.asarray(answer.times), positions=np.asarray(answer.waypoints))
+    sep, _ = pair_min_distances(plan, 0.6)
+    assert sep >= separation_floor(0.3, scale)
+    assert certify(problem, plan).ok

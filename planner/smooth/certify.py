@@ -14,7 +14,8 @@ It trusts nothing about how the trajectory was made. ``ok`` only if every check 
    a true distance, so the reported minimum is never above the true one by more than the root's
    round-off (second order, the derivative vanishes there). Pairs are pruned per piece by the
    bounding boxes of their Bézier control points (the curve lies in their hull), so the cost
-   follows the pairs that can come within 2R. Must be at least ``2R (1 - REL_TOL)``.
+   follows the pairs that can come within 2R. Must be at least 2R less the round-off of the
+   control points' coordinates (:func:`planner.roundoff.separation_floor`).
 3. **Obstacles, sound.** A piece lies in the convex hull of its control points. The distance from
    that hull to a simple polygon (convex or not) is measured exactly: 0 if the polygon's first
    vertex lies inside the hull (fan triangles), else the smallest distance from the segments
@@ -22,7 +23,8 @@ It trusts nothing about how the trajectory was made. ``ok`` only if every check 
    (:func:`planner.geometry.segment_polygon_distance`). Where that is below R the piece is split
    at u = 1/2 (de Casteljau) and both halves retried, ``OBSTACLE_DEPTH`` times. For a piece that
    moves on a straight segment (the baseline construction) the hull is that segment, so the
-   bound is the exact clearance. ``min_clearance`` is this lower bound.
+   bound is the exact clearance. ``min_clearance`` is this lower bound; it must be at least R
+   less the round-off of the coordinates (:func:`planner.roundoff.clearance_floor`).
 4. **Speed and acceleration, sound.** The derivative of a Bézier piece is a Bézier curve with
    control points ``d (b_{k+1} - b_k) / T``, and the norm is convex, so the largest control-point
    norm bounds the speed; likewise the acceleration. Where the bound exceeds the limit the
@@ -48,6 +50,7 @@ from planner.certificate import POS_TOL, REL_TOL, Certificate
 from planner.errors import TimeLimitError
 from planner.geometry import pair_indices, points_polygon_distance, segment_polygon_distance
 from planner.problem import Problem
+from planner.roundoff import clearance_floor, coordinate_scale, separation_floor
 from planner.smooth.bezier import derivative_points, monomial_to_bernstein, split_half
 from planner.smooth.trajectory import Trajectory
 from planner.validation import smallest_distance
@@ -129,8 +132,12 @@ def min_squared_distance(d: FloatArray) -> tuple[FloatArray, FloatArray]:
         polished = np.clip(polished - np.where(np.isfinite(step), step, 0.0), 0.0, 1.0)
     m = d.shape[0]
     u = np.concatenate([np.zeros((m, 1)), np.ones((m, 1)), roots, polished], axis=1)
-    values = _horner(f, np.nan_to_num(u, nan=0.0))
-    values = np.where(np.isnan(u), np.inf, np.maximum(values, 0.0))
+    # Each candidate measured on d(u) itself, not on |d|^2's expanded coefficients: the
+    # expansion cancels to the square of the motion, the direct value rounds by a few ulps of
+    # the coordinates (planner.roundoff).
+    uu = np.nan_to_num(u, nan=0.0)
+    values = _horner(d[:, 0], uu) ** 2 + _horner(d[:, 1], uu) ** 2
+    values = np.where(np.isnan(u), np.inf, values)
     at = np.argmin(values, axis=1)
     rows = np.arange(m)
     return values[rows, at], np.nan_to_num(u, nan=0.0)[rows, at]
@@ -336,7 +343,10 @@ def piece_clearances(
             cp,
             partial(hull_polygon_distance, vertices=o.vertices),
             partial(_end_distances, vertices=o.vertices),
-            problem.robot.radius * (1.0 - REL_TOL),
+            clearance_floor(
+                problem.robot.radius,
+                coordinate_scale(cp, o.vertices, radius=problem.robot.radius),
+            ),
             False,
             OBSTACLE_DEPTH,
             deadline,
@@ -430,18 +440,19 @@ def certify_trajectory(
         # larger than the closest pair at any breakpoint, so that distance bounds the search.
         reach = smallest_distance(trajectory.evaluate(trajectory.times))
         sep, worst, when = pair_min_distance(trajectory, reach * (1.0 + 1e-9), deadline)
-    if sep < 2.0 * r * (1.0 - REL_TOL):
+    cp = trajectory.control_points()  # (P, N, d+1, 2)
+    if sep < separation_floor(r, coordinate_scale(cp, radius=r)):
         k, i, j = worst if worst else (-1, -1, -1)
         violations.append(
-            f"robots {i} and {j} come {sep:.4g} m apart (< 2R = {2 * r:.4g} m) on piece {k} "
+            f"robots {i} and {j} come {sep:.10g} m apart (< 2R = {2 * r:.10g} m) on piece {k} "
             f"at t = {when:.4g} s"
         )
 
     clearance = obstacle_clearance_bound(problem, trajectory, deadline)
-    if clearance < r * (1.0 - REL_TOL):
+    vertices = [o.vertices for o in problem.obstacles]
+    if clearance < clearance_floor(r, coordinate_scale(cp, *vertices, radius=r)):
         violations.append(f"a robot may come {clearance:.4g} m from an obstacle (< R = {r:.4g} m)")
 
-    cp = trajectory.control_points()  # (P, N, d+1, 2)
     t = trajectory.durations[:, None, None, None]
     rows = trajectory.pieces * trajectory.n
     vel = derivative_points(cp) / t if trajectory.degree >= 1 else np.zeros((rows, 0, 2))

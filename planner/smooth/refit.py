@@ -17,7 +17,6 @@ from __future__ import annotations
 import numpy as np
 
 from planner.certificate import (
-    REL_TOL,
     certify,
     check_deadline,
     obstacle_clearance,
@@ -25,6 +24,7 @@ from planner.certificate import (
 )
 from planner.errors import InfeasibleError, InvalidInputError
 from planner.problem import Plan, Problem
+from planner.roundoff import clearance_floor, coordinate_scale, separation_floor
 from planner.smooth.certify import certify_trajectory
 from planner.smooth.construct import QUINTIC, TimeLaw, rest_to_rest_plan
 from planner.smooth.trajectory import Trajectory
@@ -35,9 +35,11 @@ def _segment_safe(problem: Problem, a: np.ndarray, b: np.ndarray) -> bool:
     r = problem.robot.radius
     seg = Plan(times=np.array([0.0, 1.0]), positions=np.stack([a, b]))
     sep, _ = pair_min_distances(seg, 2.0 * r)
-    if sep < 2.0 * r * (1.0 - REL_TOL):
+    if sep < separation_floor(r, coordinate_scale(seg.positions, radius=r)):
         return False
-    return obstacle_clearance(seg, problem) >= r * (1.0 - REL_TOL)
+    vertices = [o.vertices for o in problem.obstacles]
+    scale = coordinate_scale(seg.positions, *vertices, radius=r)
+    return obstacle_clearance(seg, problem) >= clearance_floor(r, scale)
 
 
 def simplified_rows(problem: Problem, plan: Plan, deadline: float | None = None) -> list[int]:

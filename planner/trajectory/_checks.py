@@ -20,6 +20,7 @@ from scipy import ndimage
 
 from planner.geometry import points_polygon_distance
 from planner.problem import Problem
+from planner.roundoff import clearance_floor, coordinate_scale
 
 log = logging.getLogger(__name__)
 
@@ -42,7 +43,8 @@ def endpoint_obstacle_reason(problem: Problem) -> str | None:
             near = np.flatnonzero(_near_box(pts, obstacle.vertices, r))
             d = np.full(pts.shape[0], np.inf)
             d[near] = points_polygon_distance(pts[near], obstacle.vertices)
-            bad = np.flatnonzero(d < r * (1.0 - 1e-9))
+            floor = clearance_floor(r, coordinate_scale(pts, obstacle.vertices, radius=r))
+            bad = np.flatnonzero(d < floor)
             if bad.size:
                 i = int(bad[0])
                 return (

@@ -280,8 +280,11 @@ def separation_rhs(
     margin: float,
 ) -> NDArray[Any]:
     """The separation ``n . (p_i - p_j)`` demanded of each pair (segment ``kp``, robots ``ip``,
-    ``jp``): ``2R (1 + margin)``, but on a segment touching the fixed start or goal never more
-    than that fixed end provides (nor less than 2R)."""
+    ``jp``) at the segment's free ends: ``2R (1 + margin)``, but on a segment touching the fixed
+    start or goal no more than ``(1 + margin / 10)`` times what that fixed end provides (nor
+    less than 2R times that): the segment keeps the smaller of its two ends, so a pair that
+    starts touching may end its first segment no closer than it began, with a margin OSQP's
+    tolerance cannot eat."""
     k_steps = x_prev.shape[0] - 1
     rhs = np.full(kp.size, 2.0 * radius * (1.0 + margin))
     for end, fixed_k in ((0, 0), (1, k_steps)):
@@ -291,7 +294,8 @@ def separation_rhs(
             dfix = np.einsum(
                 "md,md->m", normals[at], x_prev[kk[at], ip[at]] - x_prev[kk[at], jp[at]]
             )
-            rhs[at] = np.minimum(rhs[at], np.maximum(dfix, 2.0 * radius))
+            floor = np.maximum(dfix, 2.0 * radius) * (1.0 + 0.1 * margin)
+            rhs[at] = np.minimum(rhs[at], floor)
     return rhs
 
 

@@ -27,9 +27,9 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from planner.certificate import REL_TOL as CERT_REL_TOL
 from planner.geometry import closest_approach
 from planner.problem import Problem
+from planner.roundoff import coordinate_scale, separation_floor
 from planner.trajectory._scpqp import (
     QpOutcome,
     QpSettings,
@@ -46,9 +46,9 @@ from planner.trajectory.symmetry import Symmetry, rotate
 def separated(problem: Problem, sym: Symmetry, x: NDArray[Any]) -> bool:
     """Whether every pair of the symmetric waypoints ``x`` (K+1, N, 2) keeps 2R in continuous
     time, to the certificate's round-off slack: a cheap screen before the full certificate."""
-    sep = 2.0 * problem.robot.radius
-    _, _, _, d = rep_pairs(sym, x, sep)
-    return bool(d.size == 0 or d.min() >= sep * (1.0 - CERT_REL_TOL))
+    r = problem.robot.radius
+    _, _, _, d = rep_pairs(sym, x, 2.0 * r)
+    return bool(d.size == 0 or d.min() >= separation_floor(r, coordinate_scale(x, radius=r)))
 
 
 def expand(sym: Symmetry, y: NDArray[Any]) -> NDArray[Any]:
