@@ -121,15 +121,49 @@ def test_a_line_that_fails_at_run_time_is_a_result(client: TestClient) -> None:
     assert last["status"] == "invalid" and last["field"] == "target" and last["reason"]
 
 
+def test_a_job_goes_on_past_invalid_lines_and_records_them(client: TestClient) -> None:
+    # Issue 22: one invalid line used to refuse the whole job (422); formation batch records it
+    # as that line's result and goes on, and so does a job now.
+    good = [json.dumps(r) for r in requests_for_job(3)]
+    lines = [
+        good[0],
+        "not json",
+        json.dumps({"start": {"polygon": {"n": 1, "radius": 1}}, "target": {}}),
+        good[1],
+        json.dumps({"id": "big", "start": {"polygon": {"n": 1001, "radius": 500}},
+                    "target": {"elementary": {"rotate_deg": 90}}}),
+        good[2],
+    ]  # fmt: skip
+    resp = client.post(
+        "/jobs", content="\n".join(lines), headers={"content-type": "application/x-ndjson"}
+    )
+    assert resp.status_code == 202, resp.text
+    info = wait_done(client, resp.json()["id"])
+    assert info["status"] == "done" and info["counts"] == {"invalid": 3, "ok": 3}
+    out = {r["id"]: r for r in result_lines(client, resp.json()["id"])}
+    assert list(out) == ["1", "2", "3", "4", "big", "6"]
+    assert out["2"]["status"] == "invalid" and out["2"]["field"] == "line"
+    assert out["3"]["status"] == "invalid" and out["3"]["field"] == "start.polygon.n"
+    assert out["big"]["status"] == "invalid" and "FORMATION_MAX_ROBOTS" in out["big"]["reason"]
+    assert all(out[k]["status"] == "ok" for k in ("1", "4", "6"))
+
+
+def test_a_job_of_only_invalid_requests_is_done_at_once(client: TestClient) -> None:
+    bad = {"start": {"polygon": {"n": 1, "radius": 1}}, "target": {}}
+    resp = client.post("/jobs", json={"requests": [bad, bad]})
+    assert resp.status_code == 202, resp.text
+    info = wait_done(client, resp.json()["id"])
+    assert info["counts"] == {"invalid": 2} and info["done"] == 2
+    assert [r["field"] for r in result_lines(client, resp.json()["id"])] == ["start.polygon.n"] * 2
+
+
 @pytest.mark.parametrize(
     ("body", "headers", "status", "field"),
     [
-        ({"requests": [{"start": {"polygon": {"n": 1, "radius": 1}}, "target": {}}]}, {}, 422,
-         "requests[0].start.polygon.n"),
         ({"requests": []}, {}, 422, "requests"),
         ({"jobs": []}, {}, 422, "body"),
         ('{"requests": [', {"content-type": "application/json"}, 400, "body"),
-        ("not json\n", {"content-type": "application/x-ndjson"}, 400, "body"),
+        ("\n\n", {"content-type": "application/x-ndjson"}, 422, "body"),
         ({"requests": [{"id": "a", **requests_for_job(1)[0]}] * 2}, {}, 422, "requests[1].id"),
         ({"requests": requests_for_job(21)}, {}, 413, "requests"),
     ],

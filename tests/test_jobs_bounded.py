@@ -157,17 +157,15 @@ def test_past_max_queued_requests_is_429_and_a_job_too_big_for_the_queue_413(
         assert too_big.status_code == 413 and too_big.json()["errors"][0]["field"] == "requests"
 
 
-def test_an_invalid_request_late_in_the_body_stores_nothing(tmp_path: Path) -> None:
+def test_a_refused_body_stores_nothing(tmp_path: Path) -> None:
     pool = GatedPool(open_gate=False)
     jobs_dir = tmp_path / "jobs"
     with manager_on(jobs_dir, pool, max_queued_jobs=1) as manager:
         client = TestClient(make_app(manager))
         body = rotations(450)  # more than one insert batch is stored before the bad one
-        body[440]["robot"] = {"radius": -1}
+        body[3]["id"] = body[440]["id"] = "twice"  # a repeated id refuses the whole job
         resp = post(client, body)
-        assert resp.status_code == 422 and resp.json()["errors"][0]["field"].startswith(
-            "requests[440].robot"
-        )
+        assert resp.status_code == 422 and resp.json()["errors"][0]["field"] == "requests[440].id"
         with sqlite3.connect(jobs_dir / "jobs.sqlite") as conn:
             assert conn.execute("SELECT COUNT(*) FROM job_items").fetchone()[0] == 0
             assert conn.execute("SELECT COUNT(*) FROM jobs").fetchone()[0] == 0

@@ -2,24 +2,27 @@
 it is parsed (in batches) instead of holding the whole job in memory.
 
 The body is counted first (and refused past the per-job limit before anything is parsed); then
-:func:`job_items` yields one :class:`~api.jobs.lines.BatchItem` per request, raising
-InvalidInputError (naming the line and field) or MalformedBodyError at the first bad one. The
-rules are those of :func:`api.jobs.lines.parse_requests`: any invalid request refuses the job.
+:func:`job_items` yields one :class:`~api.jobs.lines.BatchItem` per request. A request that is not
+valid (or past one of the service's limits) does not refuse the job: its item carries the
+``invalid`` outcome, recorded as that line's result, as ``formation batch`` does. Only a body
+that is not a job at all (not JSON, not ``{"requests": [...]}``, no requests, too many) or a
+repeated id refuses it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
-from typing import Any
+from dataclasses import replace
 
 from api.contract.convert import NOT_UTF8, decode_json
-from api.jobs.lines import NDJSON, BatchItem, Check, parse_requests
+from api.jobs.lines import NDJSON, BatchItem, Check, parse_item, parse_line
 from api.pipeline.errors import LimitExceededError, MalformedBodyError
+from api.pipeline.outcome import outcome_for
 from planner.errors import InvalidInputError
 
 
-def _values(body: bytes, content_type: str) -> tuple[int, Iterator[tuple[int, Any]], str]:
-    """(count, lazily decoded ``(line_no, value)`` pairs, label format) of a body."""
+def _values(body: bytes, content_type: str) -> tuple[int, Iterator[BatchItem], str]:
+    """(count, lazily parsed items, label format) of a body."""
     try:
         text = body.decode("utf-8")
     except UnicodeDecodeError:
@@ -29,12 +32,8 @@ def _values(body: bytes, content_type: str) -> tuple[int, Iterator[tuple[int, An
         count = sum(1 for line in lines if line.strip())
         if not count:
             raise InvalidInputError("body", "no requests (every line is blank)")
-        pairs = (
-            (n, decode_json(line, "body", f"line {n} is "))
-            for n, line in enumerate(lines, start=1)
-            if line.strip()
-        )
-        return count, pairs, "line {n}"
+        parsed = (parse_line(line, n) for n, line in enumerate(lines, start=1) if line.strip())
+        return count, parsed, "line {n}"
     data = decode_json(text)
     if not isinstance(data, dict) or set(data) != {"requests"}:
         raise InvalidInputError("body", 'must be an object {"requests": [...]} and nothing else')
@@ -42,11 +41,11 @@ def _values(body: bytes, content_type: str) -> tuple[int, Iterator[tuple[int, An
     if not isinstance(requests, list) or not requests:
         raise InvalidInputError("requests", "must be a non-empty list of requests")
 
-    def consume() -> Iterator[tuple[int, Any]]:
-        # Each decoded request is dropped from the list once it is handed out.
+    def consume() -> Iterator[BatchItem]:
+        # Each decoded request is dropped from the list once it is parsed.
         for n in range(1, len(requests) + 1):
             value, requests[n - 1] = requests[n - 1], None
-            yield n, value
+            yield parse_item(value, n)
 
     return len(requests), consume(), "requests[{m}]"
 
@@ -54,11 +53,13 @@ def _values(body: bytes, content_type: str) -> tuple[int, Iterator[tuple[int, An
 def job_items(
     body: bytes, content_type: str, limit: int, check: Check | None = None
 ) -> tuple[int, Iterator[BatchItem]]:
-    """The number of requests in a job body and an iterator of its validated items.
+    """The number of requests in a job body and an iterator of its items, each a valid request
+    or the outcome of an invalid one (``check(request, prefix)`` raising for a valid request
+    makes its item invalid too).
 
     Raises at once MalformedBodyError (not JSON), InvalidInputError (no requests, wrong shape) or
-    LimitExceededError (past ``limit`` requests); the iterator raises InvalidInputError for the
-    first invalid request or repeated id, naming it, and ``check(request, prefix)`` may raise.
+    LimitExceededError (past ``limit`` requests); the iterator raises InvalidInputError for a
+    repeated id, naming it.
     """
     count, values, label_format = _values(body, content_type)
     if count > limit:
@@ -69,14 +70,19 @@ def job_items(
 
     def items() -> Iterator[BatchItem]:
         first: dict[str, int] = {}
-        for n, value in values:
-            (item,) = parse_requests([(n, value)], label, check)
+        for item in values:
+            n = item.line_no
             if item.id in first:
                 raise InvalidInputError(
                     f"{label(n)}.id",
                     f"duplicate id {item.id!r} (already used by {label(first[item.id])})",
                 )
             first[item.id] = n
+            if check is not None and item.request is not None:
+                try:
+                    check(item.request, "")
+                except (InvalidInputError, LimitExceededError) as exc:
+                    item = replace(item, request=None, invalid=outcome_for(exc))
             yield item
 
     return count, items()

@@ -2,9 +2,9 @@
 request an item carrying its parsed :class:`~api.contract.schemas.TransformRequest`.
 
 A line that is not a valid request is not an error of the whole batch: its item carries the
-``invalid`` outcome instead of a request (the CLI writes it as that line's result). The service is
-strict (:func:`parse_requests`, fed by :mod:`api.jobs.intake`): any invalid request refuses the
-job, naming the line and field.
+``invalid`` outcome instead of a request (written as that line's result), in ``formation batch``
+and in ``POST /jobs`` (:mod:`api.jobs.intake`) alike. :func:`parse_requests` is the strict form
+(any invalid request raises, naming the line and field) for callers that want all or nothing.
 """
 
 from __future__ import annotations

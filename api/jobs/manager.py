@@ -16,7 +16,7 @@ from typing import Any
 
 from api.contract import schemas as s
 from api.jobs.lines import BatchItem
-from api.jobs.runners import Pool, PoolRunner
+from api.jobs.runners import Pool, PoolRunner, result_line
 from api.jobs.scheduler import Scheduler
 from api.jobs.store import JobItem, JobStore
 
@@ -46,9 +46,8 @@ class JobLimits:
 
 def _stored(request: s.TransformRequest | None) -> str:
     """The durable text of a parsed request, every default filled in, so a job resumed after an
-    upgrade plans what was acknowledged."""
-    assert request is not None
-    return request.model_dump_json()
+    upgrade plans what was acknowledged; ``null`` for an input that is not a valid request."""
+    return "null" if request is None else request.model_dump_json()
 
 
 class JobManager:
@@ -88,11 +87,12 @@ class JobManager:
         return self.limits.max_requests
 
     def submit(self, items: Iterable[BatchItem], total: int | None = None) -> str:
-        """Store a queued job with these valid items and return its id; the scheduler runs it.
+        """Store a queued job with these items and return its id; the scheduler runs it. An item
+        that is not a valid request is stored with its ``invalid`` result at once.
 
         ``items`` may be a lazy iterator (``total`` is then its length, needed up front to check
         the queue limits): they are written in batches as they come, and if the iterator raises
-        (an invalid request), the job is deleted and the exception goes on. Raises QueueFullError
+        (a repeated id), the job is deleted and the exception goes on. Raises QueueFullError
         when the queue is full, before anything is stored.
         """
         if total is None:
@@ -104,13 +104,18 @@ class JobManager:
         )
         try:
             batch: list[JobItem] = []
+            answered: list[tuple[JobItem, s.PlanResponse]] = []
             for it in items:
-                batch.append(JobItem(it.line_no, it.id, it.input_hash, _stored(it.request)))
-                if len(batch) >= INSERT_BATCH:
-                    self.store.add_items(job_id, batch)
-                    batch = []
-            if batch:
-                self.store.add_items(job_id, batch)
+                row = JobItem(it.line_no, it.id, it.input_hash, _stored(it.request))
+                if it.invalid is not None:
+                    answered.append((row, result_line(it.id, it.invalid)))
+                else:
+                    batch.append(row)
+                if len(batch) + len(answered) >= INSERT_BATCH:
+                    self.store.add_items(job_id, batch, answered)
+                    batch, answered = [], []
+            if batch or answered:
+                self.store.add_items(job_id, batch, answered)
             stored = self.store.open(job_id)
         except BaseException:
             self.store.delete(job_id)

@@ -183,7 +183,8 @@ _UNFINISHED = "('receiving', 'queued', 'running')"
 
 @dataclass(frozen=True)
 class JobItem:
-    """One stored input of a job: ``request`` is the (validated) request's JSON text."""
+    """One stored input of a job: ``request`` is the (validated) request's JSON text, or
+    ``null`` for an input that is not a valid request (stored answered, never planned)."""
 
     line_no: int
     id: str
@@ -338,8 +339,15 @@ class JobStore:
             conn.execute("COMMIT")
         return job_id
 
-    def add_items(self, job_id: str, items: Iterable[JobItem]) -> None:
-        """Store a batch of a receiving job's inputs, in one transaction."""
+    def add_items(
+        self,
+        job_id: str,
+        items: Iterable[JobItem],
+        answered: Iterable[tuple[JobItem, PlanResponse]] = (),
+    ) -> None:
+        """Store a batch of a receiving job's inputs, in one transaction; ``answered`` inputs
+        (those that are not valid requests) are stored done, with their result line."""
+        answered = list(answered)
         with connect(self.path) as conn:
             conn.execute("BEGIN IMMEDIATE")
             conn.executemany(
@@ -347,19 +355,46 @@ class JobStore:
                 "VALUES (?, ?, ?, ?, ?)",
                 [(job_id, it.line_no, it.id, it.input_hash, it.request) for it in items],
             )
+            conn.executemany(
+                "INSERT INTO job_items (job_id, line_no, id, input_hash, request, done) "
+                "VALUES (?, ?, ?, ?, ?, 1)",
+                [(job_id, it.line_no, it.id, it.input_hash, it.request) for it, _ in answered],
+            )
+            conn.executemany(
+                "INSERT INTO job_results (job_id, id, input_hash, line_no, result, status) "
+                "VALUES (?, ?, ?, ?, ?, ?)",
+                [
+                    (job_id, it.id, it.input_hash, it.line_no, encode(res), res.status)
+                    for it, res in answered
+                ],
+            )
+            if answered:
+                conn.execute(
+                    "UPDATE jobs SET done = done + ? WHERE id = ?", (len(answered), job_id)
+                )
             conn.execute("COMMIT")
 
     def open(self, job_id: str) -> int:
-        """A received job becomes ``queued`` (schedulers see it now); return its item count."""
+        """A received job becomes ``queued`` (schedulers see it now), or ``done`` if every input
+        is already answered; return its item count."""
         with connect(self.path) as conn:
             conn.execute("BEGIN IMMEDIATE")
-            (total,) = conn.execute(
-                "SELECT COUNT(*) FROM job_items WHERE job_id = ?", (job_id,)
+            total, pending = conn.execute(
+                "SELECT COUNT(*), COALESCE(SUM(1 - done), 0) FROM job_items WHERE job_id = ?",
+                (job_id,),
             ).fetchone()
-            conn.execute(
-                "UPDATE jobs SET status = 'queued', total = ?, updated = ? WHERE id = ?",
-                (total, time.time(), job_id),
-            )
+            now = time.time()
+            if pending:
+                conn.execute(
+                    "UPDATE jobs SET status = 'queued', total = ?, updated = ? WHERE id = ?",
+                    (total, now, job_id),
+                )
+            else:
+                conn.execute(
+                    "UPDATE jobs SET status = 'done', total = ?, updated = ?, finished = ? "
+                    "WHERE id = ?",
+                    (total, now, now, job_id),
+                )
             conn.execute("COMMIT")
         return int(total)
 
