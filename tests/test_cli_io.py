@@ -5,11 +5,15 @@ the bytes), an unreachable scheduler is one line and exit 2, no NaN or Infinity 
 
 from __future__ import annotations
 
+import http.server
+import io
 import json
 import os
 import socket
+import socketserver
 import subprocess
 import sys
+import tarfile
 import threading
 import time
 from importlib.metadata import version
@@ -142,6 +146,59 @@ def test_plan_and_batch_write_through_a_fifo(tmp_path: Path) -> None:
     assert fifo.is_fifo() and (tmp_path / "in.jsonl.sqlite").exists()
 
 
+def formation_bytes(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[bytes]:
+    env = {k: v for k, v in os.environ.items() if k != "FORMATION_DASK_SCHEDULER"}
+    env["PYTHONPATH"] = str(ROOT)
+    return subprocess.run(
+        [sys.executable, "-m", "api.cli", *args],
+        capture_output=True,
+        timeout=timeout,
+        cwd=ROOT,
+        env=env,
+    )
+
+
+@pytest.fixture(scope="module")
+def smooth_plan(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A plan of ROTATE_CENTROID as `formation plan --out` writes it, and its request."""
+    where = tmp_path_factory.mktemp("plan")
+    req = write(where / "req.json", rq.ROTATE_CENTROID)
+    plan = where / "plan.json"
+    assert formation("plan", str(req), "--out", str(plan), "-q").returncode == 0
+    return plan, req
+
+
+@pytest.mark.parametrize(("gif", "magic"), [(False, b"\x89PNG\r\n\x1a\n"), (True, b"GIF8")])
+def test_plot_out_dash_is_stdout(smooth_plan: tuple[Path, Path], gif: bool, magic: bytes) -> None:
+    # Issue 22 item 6: `formation plot --out -` did not write to stdout.
+    plan, req = smooth_plan
+    extra = ["--gif", "--frames", "2"] if gif else []
+    out = formation_bytes("plot", str(plan), "--request", str(req), "--out", "-", *extra)
+    assert out.returncode == 0, out.stderr.decode()
+    assert out.stdout.startswith(magic)
+    assert b"wrote -" in out.stderr  # the message moved out of the way of the image
+
+
+def test_export_out_dash_is_stdout(smooth_plan: tuple[Path, Path], tmp_path: Path) -> None:
+    plan, _ = smooth_plan
+    # One file (csv, json): the file itself, byte for byte what --out DIR writes.
+    for fmt, name in (("csv", "samples.csv"), ("json", "trajectory.json")):
+        out = formation_bytes("export", str(plan), "--format", fmt, "--out", "-")
+        assert out.returncode == 0, out.stderr.decode()
+        assert b"to stdout" in out.stderr
+        on_disk = formation("export", str(plan), "--format", fmt, "--out", str(tmp_path / fmt))
+        assert on_disk.returncode == 0, on_disk.stderr
+        assert out.stdout == (tmp_path / fmt / name).read_bytes()
+    # Several files (one per robot): a tar archive of them.
+    out = formation_bytes("export", str(plan), "--format", "crazyswarm", "--out", "-")
+    assert out.returncode == 0, out.stderr.decode()
+    with tarfile.open(fileobj=io.BytesIO(out.stdout)) as tar:
+        names = tar.getnames()
+        assert len(names) == 5
+        first = tar.extractfile(sorted(names)[0])
+        assert first is not None and first.read().startswith(b"Duration")
+
+
 def closed_port() -> int:
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
@@ -161,6 +218,73 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_10_s(tmp_path: P
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and address in lines[0] and lines[0].startswith("error: --scheduler")
     assert not (tmp_path / "out.jsonl").exists()
+
+
+class _Silent(socketserver.BaseRequestHandler):
+    def handle(self) -> None:  # accepts and never says a word
+        time.sleep(30)
+
+
+class _Http(http.server.BaseHTTPRequestHandler):
+    def do_GET(self) -> None:  # noqa: N802 - the stdlib's name
+        self.send_response(200)
+        self.end_headers()
+
+    def log_message(self, *args: Any) -> None:
+        pass
+
+
+@pytest.mark.parametrize(
+    ("handler", "why"),
+    [(_Silent, "no handshake within 10 s"), (_Http, "no handshake within 10 s")],
+    ids=["silent", "http"],
+)
+def test_a_port_that_is_not_a_dask_scheduler_is_one_line_and_exit_2(
+    tmp_path: Path, handler: type[socketserver.BaseRequestHandler], why: str
+) -> None:
+    # Issue 22 item 7: a silent listener hung the batch for 12.5 min, the service's own port gave
+    # a traceback ("Unable to allocate 3.07 EiB"). Now a Dask handshake within 10 s, or exit 2.
+    server = socketserver.ThreadingTCPServer(("127.0.0.1", 0), handler)
+    server.daemon_threads = True
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        inp = batch_input(tmp_path / "in.jsonl")
+        address = f"tcp://127.0.0.1:{server.server_address[1]}"
+        out = formation(
+            "batch", str(inp), "--out", str(tmp_path / "out.jsonl"), "--scheduler", address,
+            timeout=60,
+        )  # fmt: skip
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert lines[0].startswith("error: --scheduler") and address in lines[0] and why in lines[0]
+    assert not (tmp_path / "out.jsonl").exists()
+
+
+def test_a_port_that_sends_garbage_is_not_a_dask_scheduler(tmp_path: Path) -> None:
+    class Garbage(socketserver.BaseRequestHandler):
+        def handle(self) -> None:  # an HTTP reply, unasked: the 3.07 EiB frame of issue 22
+            self.request.sendall(b"HTTP/1.1 400 Bad Request\r\n\r\n")
+
+    server = socketserver.ThreadingTCPServer(("127.0.0.1", 0), Garbage)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        address = f"tcp://127.0.0.1:{server.server_address[1]}"
+        out = formation(
+            "batch", str(batch_input(tmp_path / "in.jsonl")), "--out", "-", "--scheduler", address,
+            timeout=60,
+        )  # fmt: skip
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        f"error: --scheduler: {address} is not a Dask scheduler (what it sent is not a Dask "
+        "handshake)"
+    ]
 
 
 def test_validate_output_has_no_nan_or_infinity(tmp_path: Path) -> None:

@@ -1,15 +1,21 @@
 """``formation batch IN.jsonl --out OUT.jsonl``: plan every line, resumably.
 
 The work is :func:`api.jobs.batch.run_batch`; this module only reads the arguments, and checks
-that a Dask scheduler answers before anything starts (one line naming the address, not a
-traceback half a minute later).
+that a Dask scheduler answers before anything starts: a Dask server speaks first, sending its
+handshake (one length-prefixed msgpack frame) as soon as it accepts, so the check connects, reads
+that frame within :data:`SCHEDULER_HANDSHAKE_S` and decodes it; a closed port, a listener that
+never answers, an HTTP server or anything else is one line naming the address and exit 2, not a
+hang or a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
 import socket
+import struct
 import sys
+import time
 from typing import Any
 from urllib.parse import urlsplit
 
@@ -18,13 +24,40 @@ from api.jobs.batch import run_batch
 from api.jobs.runners import SCHEDULER_ENV, DaskRunner, make_runner
 from planner.errors import InvalidInputError
 
-#: How long the scheduler may take to accept a connection before the batch is refused.
-SCHEDULER_CONNECT_S = 5.0
+#: How long the scheduler may take to accept a connection and send its handshake.
+SCHEDULER_HANDSHAKE_S = 10.0
+#: Largest handshake frame believed (a real one is about 60 bytes).
+HANDSHAKE_MAX_BYTES = 1 << 16
 
 
-def check_scheduler(address: str, timeout_s: float = SCHEDULER_CONNECT_S) -> None:
-    """Raise InvalidInputError naming ``--scheduler`` unless something accepts a TCP connection
-    at ``address`` (``tcp://HOST:PORT`` or ``HOST:PORT``) within ``timeout_s``. Other schemes
+def _read_exactly(sock: socket.socket, n: int, deadline: float) -> bytes:
+    buf = b""
+    while len(buf) < n:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError
+        sock.settimeout(left)
+        chunk = sock.recv(n - len(buf))
+        if not chunk:
+            raise ConnectionError("closed the connection")
+        buf += chunk
+    return buf
+
+
+def _handshake(frame: bytes) -> Any:
+    """The message of a Dask handshake frame (raises on anything else)."""
+    from distributed.comm.utils import from_frames
+    from distributed.protocol.utils import unpack_frames
+
+    frames, more = unpack_frames(frame, partial=True)
+    if more:
+        raise ValueError("a handshake is one frame")
+    return asyncio.run(from_frames(frames))
+
+
+def check_scheduler(address: str, timeout_s: float = SCHEDULER_HANDSHAKE_S) -> None:
+    """Raise InvalidInputError naming ``--scheduler`` unless a Dask server at ``address``
+    (``tcp://HOST:PORT`` or ``HOST:PORT``) sends its handshake within ``timeout_s``. Other schemes
     (tls://, ws://, ...) are left to Dask."""
     parts = urlsplit(address if "://" in address else f"tcp://{address}")
     if parts.scheme != "tcp":
@@ -35,13 +68,29 @@ def check_scheduler(address: str, timeout_s: float = SCHEDULER_CONNECT_S) -> Non
         host, port = None, None
     if not host or port is None:
         raise InvalidInputError("--scheduler", f"{address!r} is not tcp://HOST:PORT")
+    deadline = time.monotonic() + timeout_s
     try:
-        socket.create_connection((host, port), timeout=timeout_s).close()
-    except OSError as exc:
-        why = "timed out" if isinstance(exc, TimeoutError) else exc.strerror or str(exc)
+        with socket.create_connection((host, port), timeout=timeout_s) as sock:
+            (size,) = struct.unpack("<Q", _read_exactly(sock, 8, deadline))
+            if not 0 < size <= HANDSHAKE_MAX_BYTES:
+                raise ValueError(size)
+            message = _handshake(_read_exactly(sock, size, deadline))
+    except TimeoutError:
         raise InvalidInputError(
-            "--scheduler", f"no Dask scheduler answers at {address} ({why})"
+            "--scheduler",
+            f"no Dask scheduler answers at {address} (no handshake within {timeout_s:g} s)",
         ) from None
+    except OSError as exc:
+        raise InvalidInputError(
+            "--scheduler", f"no Dask scheduler answers at {address} ({exc.strerror or exc})"
+        ) from None
+    except Exception:  # noqa: BLE001 - whatever it sent, it is not a Dask handshake
+        message = None
+    if not (isinstance(message, dict) and "pickle-protocol" in message):
+        raise InvalidInputError(
+            "--scheduler",
+            f"{address} is not a Dask scheduler (what it sent is not a Dask handshake)",
+        )
 
 
 def cmd_batch(args: argparse.Namespace) -> int:

@@ -13,10 +13,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from api.cli.io import load_json, write_text
+from api.cli.io import load_json, message_stream, write_text
 from api.contract import schemas as s
 from api.contract.convert import parse_model
 from api.export import FORMATS
+from api.outfile import is_stdio, output_directory
 from api.pipeline.export import FORCE_HINT, export
 from planner.errors import InvalidInputError
 
@@ -63,24 +64,22 @@ def cmd_export(args: argparse.Namespace) -> int:
     if args.request is not None:
         body["request"] = load_json(args.request, "request")
     out = export(parse_model(body, s.ExportRequest))
-    directory = Path(args.out)
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InvalidInputError("out", f"cannot create {directory}: {exc.strerror}") from None
-    removed = stale_files(directory, set(out.files))
-    for path in removed:
-        path.unlink()
-    for name, text in out.files.items():
-        write_text(str(directory / name), text)
+    with output_directory(args.out, "out") as directory:
+        removed = [] if is_stdio(args.out) else stale_files(directory, set(out.files))
+        for path in removed:
+            path.unlink()
+        for name, text in out.files.items():
+            write_text(str(directory / name), text)
     for warning in out.warnings:
         print(f"warning: {warning}", file=sys.stderr)
     if not getattr(args, "quiet", False):
         refit = " (refitted)" if out.refit else ""
         gone = f", removed {len(removed)} older file(s)" if removed else ""
+        where = "stdout" if is_stdio(args.out) else args.out
         print(
-            f"wrote {len(out.files)} {args.format} file(s) to {directory}: {out.pieces} pieces"
-            f"{refit}, makespan {out.makespan:.6g} s, {out.duration:.6g} s in all{gone}"
+            f"wrote {len(out.files)} {args.format} file(s) to {where}: {out.pieces} pieces"
+            f"{refit}, makespan {out.makespan:.6g} s, {out.duration:.6g} s in all{gone}",
+            file=message_stream(args.out),
         )
     return 0
 
@@ -97,7 +96,12 @@ def register(subparsers: Any) -> None:
         help="; ".join(f"{f.name}: {f.description}" for f in FORMATS.values())
         + " (default crazyswarm)",
     )
-    p.add_argument("--out", required=True, help="directory to write the files into")
+    p.add_argument(
+        "--out",
+        required=True,
+        help="directory to write the files into (- for stdout: the file itself when there is "
+        "one, as for csv and json, else a tar archive of them)",
+    )
     p.add_argument(
         "--altitude",
         type=float,

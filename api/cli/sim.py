@@ -12,8 +12,10 @@ import json
 import math
 import shutil
 import sys
-from pathlib import Path
 from typing import Any
+
+from api.cli.io import message_stream
+from api.outfile import is_stdio, output_directory
 
 EXIT_OK = 0
 EXIT_NOT_OK = 1
@@ -29,14 +31,18 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser("simulate", help="run one of the paper's simulation scenes")
     p.add_argument("scene", choices=SCENES)
     p.add_argument("--n", type=int, default=None, help="number of robots (scene default if unset)")
-    p.add_argument("--out", default="sim_out", help="output directory")
+    p.add_argument(
+        "--out", default="sim_out", help="output directory (- for stdout: a tar archive)"
+    )
     p.add_argument("--max-steps", type=int, default=None, help="step cap (scene default if unset)")
     p.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
     p.set_defaults(func=cmd_simulate)
 
     p = subparsers.add_parser("study", help="run a study from the paper (fig5)")
     p.add_argument("study", choices=("fig5",))
-    p.add_argument("--out", default="fig5_out", help="output directory")
+    p.add_argument(
+        "--out", default="fig5_out", help="output directory (- for stdout: a tar archive)"
+    )
     p.add_argument("--n-min", type=int, default=3)
     p.add_argument("--n-max", type=int, default=25)
     p.add_argument("--robot-radius", type=float, default=0.05, help="robot radius R (m)")
@@ -83,22 +89,22 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         except UncertifiedPlanError as exc:
             print(f"error: {args.scene}: {exc}", file=sys.stderr)
             return EXIT_NOT_OK
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "run.json").write_text(json.dumps(result.to_dict(), indent=1))
-    plot_scene(result, out / "paths.png")
-    written = [out / "run.json", out / "paths.png"]
-    if not args.no_gif:
-        animate_scene(result, out / "run.gif")
-        written.append(out / "run.gif")
+    names = ["run.json", "paths.png"] + ([] if args.no_gif else ["run.gif"])
+    with output_directory(args.out) as out:
+        (out / "run.json").write_text(json.dumps(result.to_dict(), indent=1))
+        plot_scene(result, out / "paths.png")
+        if not args.no_gif:
+            animate_scene(result, out / "run.gif")
+    messages = message_stream(args.out)
     print(
         f"{args.scene} n={n}: time {result.time_taken:.2f} s "
         f"({'reached' if result.completed else 'step cap'}), min separation "
         f"{result.min_separation:.3f} m (2R = {2 * result.radius:.3f}), wall clearance "
-        f"{result.min_wall_clearance:.3f} m, passed through a wall: {result.passed_through_wall}"
+        f"{result.min_wall_clearance:.3f} m, passed through a wall: {result.passed_through_wall}",
+        file=messages,
     )
-    for path in written:
-        print(f"wrote {path}")
+    where = "stdout (a tar archive)" if is_stdio(args.out) else args.out
+    print(f"wrote {', '.join(names)} to {where}", file=messages)
     return EXIT_OK
 
 
@@ -141,8 +147,10 @@ def cmd_study(args: argparse.Namespace) -> int:
         except UncertifiedPlanError as exc:
             print(f"error: fig5: {exc}", file=sys.stderr)
             return EXIT_NOT_OK
-    json_path, png_path = write_fig5(result, args.out)
-    print(result.table())
-    print(f"wrote {json_path}")
-    print(f"wrote {png_path}")
+    with output_directory(args.out) as out:
+        json_path, png_path = write_fig5(result, out)
+    messages = message_stream(args.out)
+    print(result.table(), file=messages)
+    where = "stdout (a tar archive)" if is_stdio(args.out) else args.out
+    print(f"wrote {json_path.name}, {png_path.name} to {where}", file=messages)
     return EXIT_OK

@@ -11,11 +11,13 @@ R, in metres, so R comes from the request (``--request``, which also gives the o
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from api.cli.io import load_json, message_stream, write_text
 from api.contract import schemas as s
 from api.contract.convert import parse_request
+from api.outfile import is_stdio, output_file
 from planner.errors import InvalidInputError
 
 
@@ -95,12 +97,14 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     if not 2 <= args.frames <= 200:
         raise InvalidInputError("frames", f"must be between 2 and 200, got {args.frames}")
-    if args.gif:
-        animate_plan(plan, radius, args.out, walls=walls, title=title, frames=args.frames)
-    else:
-        plot_plan_paths(plan, radius, args.out, walls=walls, title=title)
+    suffix = ".gif" if args.gif else (Path(args.out).suffix or ".png")
+    with output_file(args.out, suffix if is_stdio(args.out) else "") as path:
+        if args.gif:
+            animate_plan(plan, radius, path, walls=walls, title=title, frames=args.frames)
+        else:
+            plot_plan_paths(plan, radius, path, walls=walls, title=title)
     if not getattr(args, "quiet", False):
-        print(f"wrote {args.out}")
+        print(f"wrote {args.out}", file=message_stream(args.out))
     return 0
 
 
@@ -120,7 +124,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("plan", help="plan response JSON (formation plan --out), - for stdin")
     p.add_argument("--request", help="its request JSON: the robots' radius and the obstacles")
     p.add_argument("--radius", type=float, help="robot radius R (m); overrides the request's")
-    p.add_argument("--out", required=True, help="the PNG (or GIF) file to write")
+    p.add_argument("--out", required=True, help="the PNG (or GIF) file to write (- for stdout)")
     p.add_argument("--gif", action="store_true", help="an animated GIF instead of a still")
     p.add_argument("--frames", type=int, default=60, help="GIF frames (2 to 200)")
     p.add_argument("--title", help="the figure's title")
