@@ -260,6 +260,38 @@ def test_sigkill_halfway_then_restart_loses_and_repeats_nothing(
     assert by_id(results) == by_id(reference["results"])
 
 
+@pytest.mark.parametrize("after_s", [0.3, 1.5, 3.0])
+def test_ctrl_c_in_the_first_seconds_is_one_line_and_130_and_the_rerun_resumes(
+    batch_input: tuple[Path, list[str]], reference: dict[str, Any], tmp_path: Path, after_s: float
+) -> None:
+    # Issue 22 item 10: Ctrl-C in the first seconds printed about 86 lines of tracebacks (the
+    # command's imports, and planning processes still starting). A terminal's Ctrl-C is SIGINT
+    # to the whole foreground process group: the batch, its pool and their workers.
+    inp, lines = batch_input
+    out = tmp_path / "out.jsonl"
+    cmd = batch_command(inp, out, "--workers", "2")
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, env=_clean_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        start_new_session=True,  # its own group, as a shell gives a foreground job
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
+    time.sleep(after_s)
+    os.killpg(proc.pid, signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    if proc.returncode == 0:
+        pytest.skip("the batch finished before the interrupt")  # a very fast machine
+    assert stderr.decode().splitlines() == ["interrupted"]
+    assert proc.returncode == 130
+    assert stdout == b""
+    assert not out.exists()
+    # Resuming is as it was: the same command finishes the rest, with the same results.
+    again = run_cli(*cmd, env=_clean_env())
+    assert again.returncode == 0, again.stderr
+    results = read_results(out)
+    assert [r["id"] for r in results] == line_ids(lines)
+    assert by_id(results) == by_id(reference["results"])
+
+
 def test_same_plans_on_a_dask_cluster(
     batch_input: tuple[Path, list[str]], reference: dict[str, Any], tmp_path: Path
 ) -> None:

@@ -280,6 +280,11 @@ def test_an_omitted_time_limit_is_clamped_like_transform_does(manager: JobManage
         too_long = client.post(
             "/jobs", json={"requests": [{**request, "planner": {"time_limit_s": 10.0}}]}
         )
+        # Past the limit is that line's invalid result (the job goes on), not a refused job.
+        assert too_long.status_code == 202
+        wait_done(client, too_long.json()["id"])
+        (line,) = result_lines(client, too_long.json()["id"])
     stored = manager.store.items(job_id)
     assert json.loads(stored[0].request)["planner"]["time_limit_s"] == 3.0
-    assert too_long.status_code == 413
+    assert line["status"] == "invalid" and line["field"] == "planner.time_limit_s"
+    assert "FORMATION_MAX_TIME_LIMIT_S" in line["reason"]

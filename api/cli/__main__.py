@@ -2,6 +2,10 @@
 
 import sys
 
-from api.cli.main import main
+try:
+    from api.cli.main import main
+except KeyboardInterrupt:  # Ctrl-C before the command even started: still one line and 130
+    print("interrupted", file=sys.stderr)
+    sys.exit(130)
 
 sys.exit(main())

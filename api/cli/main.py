@@ -5,6 +5,12 @@ Bad input exits with status 2 and one line on stderr naming the field; it never 
 ``-v`` and ``-q`` work before or after the command. Without ``-v`` the solvers' own chatter (OSQP
 statuses that qpsolvers reports as warnings, here and in the planning processes) is silenced: a
 plan's status and reason already say what happened.
+
+Ctrl-C (SIGINT) is one line, ``interrupted``, and exit code 130, at any moment: this module imports
+only the standard library at the top, so the command's own imports (numpy, the planners, seconds
+on a cold start) run inside :func:`main`'s handler; once interrupted, further SIGINTs are ignored
+while the planning processes are stopped. The planning processes themselves never see it
+(:class:`api.pipeline.pool.PlanningPool`).
 """
 
 from __future__ import annotations
@@ -12,14 +18,22 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import signal
 import sys
 import warnings
 from importlib.metadata import PackageNotFoundError, version
+from types import ModuleType
 
-from api.cli import batch, export, fly, plan, serve, sim, view
-from api.pipeline.errors import answer_for, field_of, internal_error, reason_of
+#: Exit code of a command stopped by SIGINT (128 + 2, as shells report it).
+EXIT_INTERRUPTED = 130
 
-COMMAND_MODULES = (plan, sim, batch, serve, view, export, fly)
+
+def command_modules() -> tuple[ModuleType, ...]:
+    """The modules that add the commands, in help order (imported here, not at the top)."""
+    from api.cli import batch, export, fly, plan, serve, sim, view
+
+    return (plan, sim, batch, serve, view, export, fly)
+
 
 #: Modules whose ``warnings.warn`` calls -v lets through: qpsolvers reports every OSQP status
 #: but "solved" as a UserWarning, and warns when it converts a matrix to sparse.
@@ -62,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"formation {package_version()}")
     _add_verbosity(parser, False)
     sub = parser.add_subparsers(dest="command", required=True)
-    for module in COMMAND_MODULES:
+    for module in command_modules():
         module.register(sub)
     for command in sub.choices.values():
         # SUPPRESS: a command's own -v/-q only sets the flag when given, so it never resets
@@ -83,6 +97,24 @@ def silence_solvers() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command of ``argv`` (default ``sys.argv[1:]``); returns its exit code."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        return interrupted()
+
+
+def interrupted() -> int:
+    """Report a Ctrl-C in one line and return its exit code; later ones are ignored, so the
+    cleanup that follows (stopping planning processes, exiting) is not interrupted again."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    print("interrupted", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
+def _main(argv: list[str] | None) -> int:
+    from api.pipeline.errors import answer_for, field_of, internal_error, reason_of
+
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.verbose and args.quiet:
@@ -93,9 +125,6 @@ def main(argv: list[str] | None = None) -> int:
         silence_solvers()
     try:
         return int(args.func(args))
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:
         # The reader went away (e.g. `| head`): stop quietly, as Unix tools do.
         devnull = os.open(os.devnull, os.O_WRONLY)

@@ -21,6 +21,7 @@ import gc
 import logging
 import multiprocessing
 import os
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -102,6 +103,19 @@ class PlanningPool:
         self._pool = ProcessPool(
             max_workers=size, initializer=_init_worker, context=multiprocessing.get_context("spawn")
         )
+        if threading.current_thread() is threading.main_thread():
+            self._start_ignoring_sigint()
+
+    def _start_ignoring_sigint(self) -> None:
+        """Start the workers now with SIGINT ignored, so they inherit that: Ctrl-C reaches the
+        whole foreground process group, and a worker still importing (before pebble's worker
+        loop ignores SIGINT itself) would print a KeyboardInterrupt traceback of its own. The
+        parent alone answers a Ctrl-C (and then stops them)."""
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            self._pool.schedule(_noop)  # the first call starts every worker, in this thread
+        finally:
+            signal.signal(signal.SIGINT, signal.SIG_DFL if previous is None else previous)
 
     def warm_up(self, wait_s: float | None = None) -> None:
         """Start every worker now; with ``wait_s``, wait (at most that long) until they answer."""
