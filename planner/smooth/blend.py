@@ -31,7 +31,7 @@ from planner._types import FloatArray, IndexArray
 from planner.certificate import Certificate, segment_velocities
 from planner.problem import Plan, Problem
 from planner.smooth.certify import certify_trajectory, piece_clearances, piece_separations
-from planner.smooth.trajectory import Trajectory
+from planner.smooth.trajectory import Trajectory, merge_pieces
 
 log = logging.getLogger(__name__)
 
@@ -142,6 +142,8 @@ def certified_blend(
         return None
     if not np.array_equal(good, built):  # else the last round's blends are these
         traj = _blends(problem, plan, good)[0]
+    # Straight stretches between blends are one polynomial: merged losslessly, then certified.
+    traj = merge_pieces(traj)
     cert = certify_trajectory(problem, traj, deadline)
     if not cert.ok:
         log.debug("blends rejected: %s", "; ".join(cert.violations))

@@ -5,25 +5,45 @@
 - ``blend`` (:func:`planner.smooth.blend.blend_plan`): parabolic corner blends, C1, faster;
   accepted only when :func:`planner.smooth.certify_trajectory` passes it.
 
-``auto`` builds both (blends shrunk where they come too close, see
-:func:`planner.smooth.blend.certified_blend`) and returns the shorter, ``stop`` unless the blends
-certify.
+- ``optimise`` (:func:`planner.smooth.optimise.optimise_curve`): the flown curve optimised
+  directly, C2 and of degree 5, warm-started from the linear plan; certified by its search.
+
+``auto`` builds ``stop`` and ``blend`` (blends shrunk where they come too close, see
+:func:`planner.smooth.blend.certified_blend`) and keeps the shorter, ``stop`` unless the blends
+certify. Then, unless the problem has method 1's own path (``Problem.pattern``: its plan keeps
+the pattern's shape, which only ``stop`` and ``blend`` follow), if that curve is more than
+``OPTIMISE_GAIN`` times the linear plan's makespan, it runs the optimiser on a share of the time
+left (``OPTIMISE_SHARE`` of it, at most ``OPTIMISE_BUDGET_S`` without a deadline) and keeps its
+curve if it certifies and is shorter.
 """
 
 from __future__ import annotations
 
+import logging
+import time
 from collections.abc import Callable
 from typing import Literal
 
 from planner.certificate import Certificate
-from planner.errors import InvalidInputError
+from planner.errors import InfeasibleError, InvalidInputError
 from planner.problem import Plan, Problem
 from planner.smooth.blend import blend_plan, certified_blend
 from planner.smooth.certify import certify_trajectory
 from planner.smooth.construct import QUINTIC, TimeLaw, rest_to_rest_plan
+from planner.smooth.optimise import optimise_curve
 from planner.smooth.trajectory import Trajectory
 
-Method = Literal["auto", "stop", "blend"]
+log = logging.getLogger(__name__)
+
+Method = Literal["auto", "stop", "blend", "optimise"]
+
+#: ``auto`` optimises the curve only when its construction is longer than this times the linear
+#: plan's makespan (the issue's target is 1.05; below it the construction is good enough).
+OPTIMISE_GAIN = 1.05
+#: The share of the time left before the deadline the optimiser may use (the rest is for
+#: sampling, certifying and tracking the curve), and its budget when there is no deadline.
+OPTIMISE_SHARE = 0.4
+OPTIMISE_BUDGET_S = 5.0
 
 CONSTRUCTIONS: dict[str, Callable[[Problem, Plan, TimeLaw], Trajectory]] = {
     "stop": lambda problem, plan, law: rest_to_rest_plan(problem, plan, law),
@@ -44,6 +64,11 @@ def smooth_plan(
     as built (certify it); ``auto`` certifies blends itself (before ``deadline``, a
     ``time.monotonic()`` instant; past it :class:`planner.errors.TimeLimitError`) and keeps them
     only if they certify and are shorter than ``stop``."""
+    if method == "optimise":
+        found = optimise_curve(problem, plan, _optimise_deadline(deadline))
+        if found is None:
+            raise InfeasibleError("smoothing", "the curve optimiser found no certified curve")
+        return found.trajectory
     if method != "auto":
         if method not in CONSTRUCTIONS:
             raise InvalidInputError("method", f"unknown smoothing {method!r}")
@@ -58,9 +83,31 @@ def _auto(
     else the rest-to-rest plan (safe by construction, not certified here: None)."""
     stop = rest_to_rest_plan(problem, plan, law)
     blended = certified_blend(problem, plan, deadline)
+    best: tuple[Trajectory, Certificate | None] = (stop, None)
     if blended is not None and blended[0].makespan < stop.makespan:
-        return blended
-    return stop, None
+        best = blended
+    if problem.pattern is not None or best[0].makespan <= OPTIMISE_GAIN * plan.makespan:
+        return best
+    found = optimise_curve(problem, plan, _optimise_deadline(deadline), longest=best[0].makespan)
+    if found is not None and found.trajectory.makespan < best[0].makespan:
+        log.debug(
+            "auto: optimised curve %.3f s over %.3f s (%d solves, %.2f s)",
+            found.trajectory.makespan,
+            best[0].makespan,
+            found.solves,
+            found.solve_time_s,
+        )
+        return found.trajectory, found.certificate
+    return best
+
+
+def _optimise_deadline(deadline: float | None) -> float:
+    """The optimiser's own deadline: :data:`OPTIMISE_SHARE` of the time left before
+    ``deadline``, or :data:`OPTIMISE_BUDGET_S` from now without one."""
+    now = time.monotonic()
+    if deadline is None:
+        return now + OPTIMISE_BUDGET_S
+    return now + OPTIMISE_SHARE * max(0.0, deadline - now)
 
 
 def smooth_certified(

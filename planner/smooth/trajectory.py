@@ -10,6 +10,7 @@ y^0..y^7, ascending; :meth:`Trajectory.padded_coefficients` pads lower degrees w
 from __future__ import annotations
 
 from dataclasses import dataclass
+from math import comb
 
 import numpy as np
 
@@ -20,6 +21,10 @@ from planner.smooth.bezier import control_points, monomial_coefficients
 
 #: Highest degree a piece may have (Crazyswarm's format holds x^0..x^7).
 MAX_DEGREE = 7
+#: Two pieces merge when the later one is the earlier one continued to within this fraction of
+#: the plan's size (max(1 m, largest coordinate)), coefficient by coefficient (see
+#: :func:`merge_pieces`).
+MERGE_TOL = 1e-12
 
 
 @dataclass(frozen=True)
@@ -166,3 +171,43 @@ class Trajectory:
             raise InvalidInputError("degree", f"must be at least {self.degree}")
         pad = degree - self.degree
         return np.pad(self.coefficients, ((0, 0), (0, 0), (0, 0), (0, pad)))
+
+
+def _shifted(coefficients: FloatArray, shift: FloatArray) -> FloatArray:
+    """Monomial coefficients (..., d+1) of ``q(tau) = p(tau + shift)`` (Taylor shift);
+    ``shift`` broadcasts against ``coefficients[..., 0]``."""
+    d = coefficients.shape[-1] - 1
+    out = np.zeros_like(coefficients)
+    for m in range(d + 1):
+        for k in range(m, d + 1):
+            out[..., m] += comb(k, m) * coefficients[..., k] * shift ** (k - m)
+    return out
+
+
+def merge_pieces(trajectory: Trajectory, tol: float = MERGE_TOL) -> Trajectory:
+    """``trajectory`` with every run of pieces that continue each other merged into one piece.
+
+    Piece p+1 continues piece p when, for every robot, piece p's polynomial shifted to start
+    at piece p's end (Taylor shift by its duration) has piece p+1's coefficients: compared as
+    ``|a_k - b_k| T**k`` (the k-th term's size over the later piece, T its duration) within
+    ``tol`` times the plan's size. A merged piece is the first piece's polynomial over the
+    summed duration, so the curve moves by at most about ``(d + 1) tol`` times the size per
+    merged joint (lossless to round-off); the breakpoints stay shared by all robots."""
+    c = trajectory.coefficients
+    if trajectory.pieces < 2:
+        return trajectory
+    scale = max(1.0, float(np.abs(c[:, :, :, 0]).max()))
+    powers = np.arange(trajectory.degree + 1)
+    keep_c = [c[0]]
+    keep_t = [float(trajectory.durations[0])]
+    for p in range(1, trajectory.pieces):
+        cont = _shifted(keep_c[-1], np.asarray(keep_t[-1]))
+        size = np.abs(cont - c[p]) * float(trajectory.durations[p]) ** powers
+        if float(size.max()) <= tol * scale:
+            keep_t[-1] += float(trajectory.durations[p])
+        else:
+            keep_c.append(c[p])
+            keep_t.append(float(trajectory.durations[p]))
+    if len(keep_t) == trajectory.pieces:
+        return trajectory
+    return Trajectory(np.array(keep_t), np.stack(keep_c), trajectory.start_time)

@@ -1,0 +1,763 @@
+"""The flown curve, optimised: per robot a C2 piecewise Bézier curve found by a sequence of
+convex QPs (docs/model.md, "The flown curve, optimised").
+
+Variables. P pieces of equal duration h = T / P share their breakpoints across the N robots;
+robot i on piece p is a Bézier curve of degree d >= 5 with control points c[p, i, 0..d]. With
+equal durations, C2 at a joint fixes the first three control points of a piece from the last
+three of the one before:
+
+    c[p+1, 0] = c[p, d],   c[p+1, 1] = 2 c[p, d] - c[p, d-1],
+    c[p+1, 2] = c[p, d-2] - 4 c[p, d-1] + 4 c[p, d],
+
+and rest at the ends fixes c[0, 0..2] at the start and c[P-1, d-2..d] at the goal. So the free
+variables are z = c[p, i, 3..d] (P N (d - 2) points), every control point is a fixed sparse
+linear image of z (``c = E z + e``), and every curve this module emits is C2 exactly, whatever
+the solver's accuracy. Per iteration one slack s >= 0 per separation or obstacle group.
+
+Objective. The integral of the squared jerk over every piece (a quadratic form in the control
+points through the Gram matrix of the Bernstein basis), scaled by a_max^2 / h^2, plus a proximal
+term ``|z - z_prev|^2 / R^2`` and ``slack_weight * s / R``.
+
+Constraints, all linear in z (the previous iterate fixes every direction):
+- trust region: every coordinate of z within ``trust * R`` of the previous iterate (bounds);
+- speed: the hodograph's control points ``(d / h) (c[k+1] - c[k])`` inside a regular
+  ``sides``-gon inscribed in the disc of radius ``limit_margin * v_max``, one vertex along that
+  control point's previous direction; acceleration likewise with
+  ``(d (d-1) / h^2) (c[k+2] - 2 c[k+1] + c[k])`` and ``a_max``;
+- separation: for every pair (i, j) and piece p that can come within 2R after the step, a unit
+  n from the previous iterate (the direction of the point of the convex hull of the relative
+  control points ``c[p,i,k] - c[p,j,k]`` closest to the origin, the line that separates them
+  best) and ``n . (c[p,i,k] - c[p,j,k]) + s >= 2R (1 + sep_margin)`` for every k;
+- obstacles: for every robot, piece and convex part of an obstacle it can reach, a line from
+  the separating axes of the control points and the part and
+  ``n . c[p,i,k] + s >= max_v n . v + R (1 + obstacle_margin)`` for every k.
+
+Why a slack-free solution is safe in continuous time: on a piece, p_i(t) - p_j(t) is a Bézier
+curve whose control points are the differences of the two robots' control points, so it lies in
+their convex hull, which lies in the half-plane ``n . x >= 2R``: the pair is at least 2R apart
+for the whole piece. A robot's curve lies in the hull of its control points, which lies on the
+far side of a line R from the obstacle part. The derivative of a Bézier curve is a Bézier curve
+with the hodograph's control points, so it lies in their hull, inside the polygon, inside the
+limit disc. The pairs left out cannot come within 2R: the trust region keeps every control point
+of the step within a known distance of the previous one, so a pair whose control-point boxes,
+grown by that distance, stay 2R apart cannot touch (a k-d tree over the boxes finds the rest).
+Whatever the argument, a curve is used only if :func:`planner.smooth.certify_trajectory` passes it.
+
+Search. Warm start from the certified linear plan (its motion time-scaled to the horizon, the
+separating lines from the hull of its relative positions in each piece's window); the horizon
+starts at the linear plan's makespan (at least the rest-to-rest bound), grows by ``growth`` while
+no curve certifies, and is then bisected between the shortest certified and the longest failed
+horizon, each horizon warm-started from the best certified curve (same control points, so the
+same paths: only the limits change). The best certified curve is kept (anytime); past the
+deadline :class:`planner.errors.TimeLimitError`, caught by :func:`optimise_curve`, which returns
+the best so far.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+import warnings
+from dataclasses import dataclass
+from functools import lru_cache
+from math import comb
+from typing import Any
+
+import numpy as np
+import qpsolvers
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from planner._types import FloatArray
+from planner.bounds import makespan_lower_bound
+from planner.certificate import Certificate
+from planner.errors import SolverError, TimeLimitError
+from planner.problem import Plan, Problem
+from planner.smooth.certify import certify_trajectory
+from planner.smooth.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class CurveSettings:
+    """The curve optimiser's knobs (dimensionless unless stated)."""
+
+    degree: int = 5
+    piece_s: float = 0.25  # pieces aim at this duration (s) ...
+    min_pieces: int = 4
+    max_pieces: int = 30  # ... and are never more than this (a Crazyflie holds 31)
+    sides: int = 8  # the limit polygons' sides
+    limit_margin: float = 0.995  # limit polygons inscribed in this fraction of the discs
+    sep_margin: float = 1e-2  # separation demanded: 2R (1 + sep_margin)
+    obstacle_margin: float = 1e-2
+    trust: float = 2.0  # trust region: z moves at most trust * R per coordinate and step
+    proximal: float = 1.0  # weight of |z - z_prev|^2 / R^2
+    jerk_weight: float = 1e-3
+    slack_weight: float = 1e4  # per unit of a row's own scale
+    slack_tol: float = 1e-9  # a step whose largest excess (relative) is below this is usable
+    iterations: int = 6  # SCP iterations per horizon
+    growth: float = 1.12
+    max_growths: int = 6
+    bisections: int = 5
+    bisect_tol: float = 0.01  # stop bisecting when the bracket is this fraction of the horizon
+    eps: float = 1e-3  # OSQP tolerances (every row is scaled to its own bound: relative)
+    rho: float = 1.0  # OSQP's initial step
+    max_iter: int = 4000
+
+
+@dataclass(frozen=True)
+class CurveResult:
+    """The best certified curve and its certificate, and what the search tried: horizons (s)
+    and whether each certified, QP solves, wall time (s)."""
+
+    trajectory: Trajectory
+    certificate: Certificate
+    horizons: tuple[tuple[float, bool], ...]
+    solves: int
+    solve_time_s: float
+
+
+# --- the linear map from free variables to control points ------------------------------------
+
+
+@lru_cache(maxsize=8)
+def _joint_rows(degree: int) -> tuple[tuple[tuple[int, float], ...], ...]:
+    """For control points 0, 1, 2 of a piece, their expression in the previous piece's last
+    three control points (index into d-2, d-1, d) under C2 with equal durations."""
+    return (
+        ((2, 1.0),),
+        ((2, 2.0), (1, -1.0)),
+        ((0, 1.0), (1, -4.0), (2, 4.0)),
+    )
+
+
+def _free_index(p: Any, i: Any, m: Any, c: Any, n: int, free: int) -> Any:
+    return ((p * n + i) * free + m) * 2 + c
+
+
+def _cp_index(p: Any, i: Any, k: Any, c: Any, n: int, d: int) -> Any:
+    return ((p * n + i) * (d + 1) + k) * 2 + c
+
+
+def control_map(
+    pieces: int, n: int, degree: int, starts: FloatArray, goals: FloatArray
+) -> tuple[sp.csr_matrix, FloatArray]:
+    """``(E, e)`` with control points ``c = E z + e`` flattened as (P, N, d+1, 2), for the free
+    variables z (P, N, d-2, 2) (see the module docstring). The goal's points are constants of
+    the last piece; z's entries there are unused (fixed by bounds at the goal)."""
+    d, free = degree, degree - 2
+    size = pieces * n * (d + 1) * 2
+    rows: list[NDArray[Any]] = []
+    cols: list[NDArray[Any]] = []
+    vals: list[NDArray[Any]] = []
+    const = np.zeros(size)
+    grid = np.meshgrid(np.arange(pieces), np.arange(n), np.arange(2), indexing="ij")
+    pp, ii, cc = (g.ravel() for g in grid)
+    for m in range(free):  # c[p, 3+m] = z[p, m]
+        rows.append(_cp_index(pp, ii, 3 + m, cc, n, d))
+        cols.append(_free_index(pp, ii, m, cc, n, free))
+        vals.append(np.ones(pp.size))
+    first = pp == 0
+    for k in range(3):
+        const[_cp_index(pp[first], ii[first], k, cc[first], n, d)] = starts[ii[first], cc[first]]
+    later = ~first
+    for k, terms in enumerate(_joint_rows(d)):
+        for src, coeff in terms:
+            # the previous piece's control point d-2+src is z[p-1, d-2+src-3]
+            rows.append(_cp_index(pp[later], ii[later], k, cc[later], n, d))
+            cols.append(_free_index(pp[later] - 1, ii[later], d - 5 + src, cc[later], n, free))
+            vals.append(np.full(int(later.sum()), coeff))
+    e = sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(size, pieces * n * free * 2),
+    )
+    return e, const
+
+
+def free_bounds(
+    z_prev: FloatArray, goals: FloatArray, trust: float
+) -> tuple[FloatArray, FloatArray]:
+    """Bounds on z (P, N, d-2, 2): within ``trust`` of ``z_prev``, the last piece at the
+    goals."""
+    lo = z_prev - trust
+    hi = z_prev + trust
+    lo[-1] = goals[:, None, :]
+    hi[-1] = goals[:, None, :]
+    return lo.reshape(-1), hi.reshape(-1)
+
+
+# --- geometry --------------------------------------------------------------------------------
+
+
+def hull_min_norm(points: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """For point sets (M, K, 2): the point of each set's convex hull closest to the origin
+    (M, 2) and whether the origin lies outside the hull (M,)."""
+    m, k, _ = points.shape
+    a_idx, b_idx = np.triu_indices(k, 1)
+    a, b = points[:, a_idx], points[:, b_idx]  # (M, S, 2)
+    ab = b - a
+    den = np.einsum("msd,msd->ms", ab, ab)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(den > 0, -np.einsum("msd,msd->ms", a, ab) / den, 0.0)
+    q = a + np.clip(t, 0.0, 1.0)[..., None] * ab
+    cand = np.concatenate([points, q], axis=1)
+    norms = np.einsum("mcd,mcd->mc", cand, cand)
+    best = cand[np.arange(m), np.argmin(norms, axis=1)]
+    w2 = np.einsum("md,md->m", best, best)
+    support = np.einsum("mkd,md->mk", points, best).min(axis=1)
+    outside = (w2 > 1e-18) & (support >= w2 * (1.0 - 1e-9) - 1e-15)
+    return best, outside
+
+
+def _unit(v: FloatArray, fallback: FloatArray) -> FloatArray:
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = v / norm
+    return np.where(norm > 1e-12, u, fallback)
+
+
+def separating_normals(rel: FloatArray) -> FloatArray:
+    """Unit normals n (M, 2) for relative point sets (M, K, 2) with n . x as large as possible
+    over the set's minimum: the direction of the hull's closest point to the origin; where the
+    hull holds the origin, the direction of the set's mean (then its perpendicular, then x)."""
+    best, outside = hull_min_norm(rel)
+    mean = rel.mean(axis=1)
+    span = rel[:, -1] - rel[:, 0]
+    perp = np.stack([-span[:, 1], span[:, 0]], axis=1)
+    fallback = _unit(perp, np.array([[1.0, 0.0]]))
+    fallback = _unit(mean, fallback)
+    return np.where(outside[:, None], _unit(best, fallback), fallback)
+
+
+def obstacle_lines(points: FloatArray, vertices: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """A line ``n . x = c`` with the convex polygon (V, 2) on ``n . x <= c`` for each point set
+    (M, K, 2), chosen among the polygon's edge normals and the directions from each polygon
+    vertex to each point as the one that leaves the set farthest off: normals (M, 2), c (M,).
+    Sound for any polygon (c is a maximum over its vertices)."""
+    m = points.shape[0]
+    e = np.roll(vertices, -1, axis=0) - vertices
+    edge_n = _unit(np.stack([e[:, 1], -e[:, 0]], axis=1), np.array([[1.0, 0.0]]))
+    if _signed_area(vertices) < 0:
+        edge_n = -edge_n
+    to_points = points[:, :, None, :] - vertices[None, None]  # (M, K, V, 2)
+    cands = np.concatenate(
+        [
+            np.broadcast_to(edge_n[None], (m, *edge_n.shape)),
+            _unit(to_points.reshape(m, -1, 2), np.array([[1.0, 0.0]])),
+        ],
+        axis=1,
+    )  # (M, C, 2)
+    reach = np.einsum("mkd,mcd->mck", points, cands).min(axis=2)
+    top = np.einsum("vd,mcd->mcv", vertices, cands).max(axis=2)
+    best = np.argmax(reach - top, axis=1)
+    rows = np.arange(m)
+    return cands[rows, best], top[rows, best]
+
+
+def _signed_area(v: FloatArray) -> float:
+    x, y = v[:, 0], v[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+# --- the QP ----------------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=8)
+def _bernstein_gram(m: int) -> FloatArray:
+    """Gram matrix of the degree-m Bernstein basis on [0, 1]."""
+    g = np.empty((m + 1, m + 1))
+    for j in range(m + 1):
+        for k in range(m + 1):
+            g[j, k] = comb(m, j) * comb(m, k) / ((2 * m + 1) * comb(2 * m, j + k))
+    return g
+
+
+def _difference(d: int, order: int) -> FloatArray:
+    """(d+1-order, d+1) matrix of the order-th forward difference of control points."""
+    out = np.eye(d + 1)
+    for _ in range(order):
+        out = out[1:] - out[:-1]
+    return out
+
+
+def jerk_form(pieces: int, n: int, d: int, h: float) -> sp.csr_matrix:
+    """Q with x^T Q x = sum over pieces and robots of the integral of |jerk|^2 (s), for control
+    points x flattened as (P, N, d+1, 2)."""
+    dd = _difference(d, 3) * (d * (d - 1) * (d - 2) / h**3)
+    local = h * dd.T @ _bernstein_gram(d - 3) @ dd  # (d+1, d+1) per coordinate
+    block = np.kron(local, np.eye(2))
+    return sp.block_diag([sp.csr_matrix(block)] * (pieces * n), format="csr")
+
+
+def _polygon(prev: FloatArray, sides: int, bound: float) -> tuple[FloatArray, float]:
+    """Edge normals (M, sides, 2) of regular polygons inscribed in the disc of radius ``bound``
+    with a vertex along each of ``prev`` (M, 2) (x where ~0), and the edges' offset."""
+    ang0 = np.arctan2(prev[:, 1], prev[:, 0])
+    ang0 = np.where(np.linalg.norm(prev, axis=1) > 1e-12, ang0, 0.0)
+    ang = ang0[:, None] + math.pi / sides + 2.0 * math.pi * np.arange(sides)[None] / sides
+    return np.stack([np.cos(ang), np.sin(ang)], axis=2), bound * math.cos(math.pi / sides)
+
+
+def _limit_rows(
+    cp_prev: FloatArray, order: int, bound: float, sides: int, travel: FloatArray
+) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]:
+    """Rows (row, col, value, rhs, group) in control-point columns keeping the ``order``-th
+    difference of every piece's control points (scaled to the derivative by the caller's ``bound``, which
+    is the limit in units of that difference) in the polygon along the previous iterate; the
+    group of a row is its piece and robot, ``p * N + i``."""
+    pieces, n, k1, _ = cp_prev.shape
+    d = k1 - 1
+    diff = _difference(d, order)  # (q, d+1)
+    q = diff.shape[0]
+    prev = np.einsum("qk,pnkc->pnqc", diff, cp_prev).reshape(-1, 2)
+    fallback = np.broadcast_to(travel[None, :, None, :], (pieces, n, q, 2)).reshape(-1, 2)
+    prev = np.where(np.linalg.norm(prev, axis=1, keepdims=True) > 1e-9 * bound, prev, fallback)
+    normals, rhs = _polygon(prev, sides, bound)  # (M, S, 2)
+    grid = np.meshgrid(np.arange(pieces), np.arange(n), np.arange(q), indexing="ij")
+    pp, ii, qq = (g.ravel() for g in grid)
+    m = pp.size
+    row = np.arange(m * sides).reshape(m, sides)
+    rows, cols, vals = [], [], []
+    for k in range(d + 1):
+        w = diff[qq, k]  # (M,)
+        nz = w != 0
+        if not nz.any():
+            continue
+        for c in (0, 1):
+            rows.append(row[nz].ravel())
+            cols.append(np.repeat(_cp_index(pp[nz], ii[nz], k, c, n, d), sides))
+            vals.append((w[nz, None] * normals[nz, :, c]).ravel())
+    return (
+        np.concatenate(rows),
+        np.concatenate(cols),
+        np.concatenate(vals),
+        np.full(m * sides, rhs),
+        np.repeat(pp * n + ii, sides),
+    )
+
+
+def candidate_pairs(
+    cp_prev: FloatArray, grow: float, reach: float
+) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any]]:
+    """(piece, i, j) of the pairs whose control-point boxes (of ``cp_prev`` (P, N, K, 2), grown
+    by ``grow`` m on every side) come within ``reach``."""
+    pieces, n = cp_prev.shape[:2]
+    lo = cp_prev.min(axis=2) - grow
+    hi = cp_prev.max(axis=2) + grow
+    out_p, out_i, out_j = [], [], []
+    for p in range(pieces):
+        centre, half = 0.5 * (lo[p] + hi[p]), 0.5 * (hi[p] - lo[p])
+        if n <= 40:
+            pairs = np.stack(np.triu_indices(n, 1), axis=1)
+        else:
+            radius = reach + 2.0 * float(np.linalg.norm(half, axis=1).max())
+            pairs = cKDTree(centre).query_pairs(radius, output_type="ndarray")
+            if len(pairs) == 0:
+                continue
+        i, j = pairs[:, 0], pairs[:, 1]
+        gap = np.maximum(0.0, np.maximum(lo[p, i] - hi[p, j], lo[p, j] - hi[p, i]))
+        keep = np.linalg.norm(gap, axis=1) < reach
+        out_p.append(np.full(int(keep.sum()), p))
+        out_i.append(i[keep])
+        out_j.append(j[keep])
+    if not out_p:
+        e = np.zeros(0, dtype=int)
+        return e, e, e
+    return np.concatenate(out_p), np.concatenate(out_i), np.concatenate(out_j)
+
+
+def _osqp(
+    P: sp.csc_matrix,
+    q: FloatArray,
+    G: sp.csc_matrix,
+    h: FloatArray,
+    lb: FloatArray,
+    ub: FloatArray,
+    init: FloatArray,
+    settings: CurveSettings,
+    time_limit: float,
+) -> Any:
+    """OSQP through qpsolvers on ``min x'Px/2 + q'x, Gx <= h, lb <= x <= ub`` from ``init``."""
+    return qpsolvers.solve_problem(
+        qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub),
+        solver="osqp",
+        initvals=init,
+        eps_abs=settings.eps,
+        eps_rel=settings.eps,
+        polishing=False,
+        rho=settings.rho,
+        raise_error=False,
+        max_iter=settings.max_iter,
+        time_limit=max(time_limit, 1e-3),
+        verbose=False,
+    )
+
+
+@dataclass(frozen=True)
+class _Step:
+    z: FloatArray  # (P, N, d-2, 2)
+    max_slack: float
+    status: str
+    pairs: int
+
+
+def _solve_step(
+    problem: Problem,
+    z_prev: FloatArray,
+    cp_ref: FloatArray,
+    horizon: float,
+    settings: CurveSettings,
+    e_map: sp.csr_matrix,
+    e_const: FloatArray,
+    time_limit: float,
+) -> _Step:
+    """One convex QP around ``z_prev`` (P, N, d-2, 2) at horizon ``horizon`` (s): directions and
+    pairs taken from the control points ``cp_ref`` (P, N, d+1, 2), which are ``z_prev``'s or,
+    on the first step, the warm start's. Raises SolverError when OSQP has no usable point."""
+    pieces, n, free, _ = z_prev.shape
+    d = free + 2
+    r = problem.robot.radius
+    h = horizon / pieces
+    lim = problem.robot
+    rho = settings.trust * r
+    nz = z_prev.size
+    cp_prev = (e_map @ z_prev.reshape(-1) + e_const).reshape(pieces, n, d + 1, 2)
+
+    rows: list[NDArray[Any]] = []
+    cols: list[NDArray[Any]] = []
+    vals: list[NDArray[Any]] = []
+    rhs: list[NDArray[Any]] = []
+    slack_cols: list[NDArray[Any]] = []  # per row, the slack it may use (-1: none)
+    tols: list[NDArray[Any]] = []  # per row, the violation (m) a usable step may show
+    top = 0
+
+    def add(rr: Any, cc: Any, vv: Any, hh: Any, slack: Any, tol: float, scale: float) -> None:
+        """Rows ``vv x <= hh`` (+ the slack ``slack`` per row, -1 for none), divided by
+        ``scale`` (m) so that every row's residual is relative; a usable step exceeds none by
+        more than ``tol`` (m)."""
+        nonlocal top
+        rows.append(rr + top)
+        cols.append(cc)
+        vals.append(vv / scale)
+        rhs.append(hh / scale)
+        slack_cols.append(np.full(hh.size, -1) if slack is None else slack)
+        tols.append(np.full(hh.size, tol / scale))
+        top += hh.size
+
+    travel = _unit(problem.goals - problem.starts, np.array([[1.0, 0.0]]))
+    vel_bound = settings.limit_margin * lim.max_speed * h / d
+    acc_bound = settings.limit_margin * lim.max_accel * h * h / (d * (d - 1))
+    # Limits: one slack per piece and robot (in metres of control-point differences), so that
+    # every QP is feasible from any warm start; a usable step needs none of it.
+    slack_limit = 0.2 * (1.0 - settings.limit_margin)
+    n_slack = pieces * n
+    for order, bound in ((1, vel_bound), (2, acc_bound)):
+        rr, cc, vv, hh, group = _limit_rows(cp_prev, order, bound, settings.sides, travel)
+        add(rr, cc, vv, hh, group, slack_limit * bound, bound)
+
+    # Trust region on the control points fixed by the joints (the others are z, bounded):
+    # every control point moves at most rho per coordinate, so at most rho sqrt(2).
+    grid = np.meshgrid(
+        np.arange(1, pieces), np.arange(n), np.arange(3), np.arange(2), indexing="ij"
+    )
+    tp, ti, tk, tc = (g.ravel() for g in grid)
+    if tp.size:
+        tcol = _cp_index(tp, ti, tk, tc, n, d)
+        here = cp_prev[tp, ti, tk, tc]
+        tr = np.arange(tp.size)
+        add(tr, tcol, np.ones(tp.size), here + rho, None, rho, rho)
+        add(tr, tcol, -np.ones(tp.size), rho - here, None, rho, rho)
+    grow = rho * math.sqrt(2.0)
+    sep = 2.0 * r * (1.0 + settings.sep_margin)
+    sep_tol = 0.2 * settings.sep_margin * 2.0 * r
+    kp, ip, jp = candidate_pairs(cp_ref, grow, sep)
+    if kp.size:
+        rel = cp_ref[kp, ip] - cp_ref[kp, jp]  # (M, d+1, 2)
+        normals = separating_normals(rel)
+        m = kp.size
+        demand = np.full(m, sep)
+        # A pair whose fixed start or goal points are closer than the margin asks only that.
+        for piece, ks in ((0, range(3)), (pieces - 1, range(d - 2, d + 1))):
+            at = kp == piece
+            if at.any():
+                fixed = np.einsum("mkc,mc->mk", rel[at][:, list(ks)], normals[at]).min(axis=1)
+                demand[at] = np.minimum(demand[at], np.maximum(fixed, 2.0 * r))
+        slack = n_slack + np.arange(m)
+        for k in range(d + 1):
+            rr = np.arange(m)
+            add(
+                np.concatenate([rr, rr, rr, rr]),
+                np.concatenate(
+                    [
+                        _cp_index(kp, ip, k, 0, n, d),
+                        _cp_index(kp, ip, k, 1, n, d),
+                        _cp_index(kp, jp, k, 0, n, d),
+                        _cp_index(kp, jp, k, 1, n, d),
+                    ]
+                ),
+                np.concatenate([-normals[:, 0], -normals[:, 1], normals[:, 0], normals[:, 1]]),
+                -demand,
+                slack,
+                sep_tol,
+                2.0 * r,
+            )
+        n_slack += m
+
+    obstacle_tol = 0.2 * settings.obstacle_margin * r
+    for part in (p for o in problem.obstacles for p in o.convex_parts):
+        flat = cp_ref.reshape(pieces * n, -1, 2)
+        lo = flat.min(axis=1) - grow
+        hi = flat.max(axis=1) + grow
+        plo, phi = part.min(axis=0), part.max(axis=0)
+        gap = np.maximum(0.0, np.maximum(lo - phi, plo - hi))
+        near = np.flatnonzero(np.linalg.norm(gap, axis=1) < r * (1.0 + settings.obstacle_margin))
+        if near.size == 0:
+            continue
+        nrm, c = obstacle_lines(flat[near], part)
+        pp, ii = np.divmod(near, n)
+        demand = c + r * (1.0 + settings.obstacle_margin)
+        # Fixed start or goal points closer than the margin: ask only what they have.
+        for piece, ks in ((0, range(3)), (pieces - 1, range(d - 2, d + 1))):
+            at = pp == piece
+            if at.any():
+                have = np.einsum("mkc,mc->mk", flat[near][at][:, list(ks)], nrm[at]).min(axis=1)
+                demand[at] = np.minimum(demand[at], np.maximum(have, c[at] + r))
+        slack = n_slack + np.arange(near.size)
+        n_slack += near.size
+        for k in range(d + 1):
+            rr = np.arange(near.size)
+            add(
+                np.concatenate([rr, rr]),
+                np.concatenate([_cp_index(pp, ii, k, 0, n, d), _cp_index(pp, ii, k, 1, n, d)]),
+                np.concatenate([-nrm[:, 0], -nrm[:, 1]]),
+                -demand,
+                slack,
+                obstacle_tol,
+                r,
+            )
+
+    h_cp = np.concatenate(rhs)
+    g_cp = sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(top, e_map.shape[0]),
+    )
+    g_z = (g_cp @ e_map).tocsc()
+    h_z = h_cp - g_cp @ e_const
+    srow = np.concatenate(slack_cols)
+    with_slack = np.flatnonzero(srow >= 0)
+    g_s = sp.csc_matrix(
+        (-np.ones(with_slack.size), (with_slack, srow[with_slack])), shape=(top, n_slack)
+    )
+    G = sp.hstack([g_z, g_s], format="csc")
+
+    # Objective: jerk (scaled by a_max^2 / h^2 to be dimensionless per piece), proximal, slack.
+    q_cp = jerk_form(pieces, n, d, h) * (
+        settings.jerk_weight * h * h / (lim.max_accel**2 * horizon)
+    )
+    q_z = (e_map.T @ q_cp @ e_map).tocsc()
+    lin_z = e_map.T @ (q_cp @ e_const)
+    w_prox = settings.proximal / r**2
+    zp = z_prev.reshape(-1)
+    P = sp.block_diag(
+        [2.0 * q_z + 2.0 * w_prox * sp.eye(nz), sp.csc_matrix((n_slack, n_slack))], format="csc"
+    )
+    q = np.concatenate([2.0 * lin_z - 2.0 * w_prox * zp, np.full(n_slack, settings.slack_weight)])
+    lo_z, hi_z = free_bounds(z_prev.copy(), problem.goals, rho)
+    lb = np.concatenate([lo_z, np.zeros(n_slack)])
+    ub = np.concatenate([hi_z, np.full(n_slack, np.inf)])
+    init = np.concatenate([np.clip(zp, lo_z, hi_z), np.zeros(n_slack)])
+    with warnings.catch_warnings():
+        # qpsolvers warns on every unfinished OSQP run; the status is logged and judged below.
+        warnings.simplefilter("ignore", UserWarning)
+        sol = _osqp(P, q, G, h_z, lb, ub, init, settings, time_limit)
+    info = sol.extras.get("info") if sol.extras else None
+    status = str(getattr(info, "status", "unknown"))
+    log.debug(
+        "curve QP: %d variables, %d rows, %d OSQP iterations, %s",
+        P.shape[0],
+        G.shape[0],
+        int(getattr(info, "iter", 0)),
+        status,
+    )
+    if sol.x is None or not np.all(np.isfinite(sol.x)) or "infeasible" in status:
+        raise SolverError("osqp", status, f"OSQP returned no usable point (status {status!r})")
+    x = np.asarray(sol.x)
+    z = np.clip(x[:nz], lo_z, hi_z).reshape(z_prev.shape)
+    # The slack a row really needs at z (OSQP's own slacks are only as exact as its tolerance).
+    need = G[:, :nz] @ z.reshape(-1) - h_z - np.concatenate(tols)
+    worst = float(need.max()) if need.size else 0.0
+    if log.isEnabledFor(logging.DEBUG):
+        lim_rows = srow < pieces * n
+        lim_rows &= srow >= 0
+        log.debug(
+            "curve excess: limits %.3g, separation/obstacles %.3g",
+            float(need[lim_rows].max()) if lim_rows.any() else 0.0,
+            float(need[srow >= pieces * n].max()) if (srow >= pieces * n).any() else 0.0,
+        )
+    return _Step(z, max(0.0, worst), status, int(kp.size))
+
+
+# --- warm start and search -------------------------------------------------------------------
+
+
+def _positions_at(plan: Plan, t: FloatArray) -> FloatArray:
+    """The linear plan's positions (M, N, 2) at times ``t`` (M,), at rest outside it."""
+    times = plan.times
+    tc = np.clip(t, times[0], times[-1])
+    k = np.clip(np.searchsorted(times, tc, side="right") - 1, 0, times.size - 2)
+    f = ((tc - times[k]) / (times[k + 1] - times[k]))[:, None, None]
+    return (1.0 - f) * plan.positions[k] + f * plan.positions[k + 1]
+
+
+def warm_start(plan: Plan, pieces: int, degree: int) -> tuple[FloatArray, FloatArray]:
+    """Free variables z (P, N, d-2, 2) and reference control points (P, N, d+1, 2) from the
+    linear ``plan``, time-scaled to P pieces: every control point at the plan's position at
+    its Greville time, and the first and last three at the starts and goals. The reference's
+    relative points span the hull of the pair's relative motion in each piece's window (the
+    window's waypoints are added as extra points for the separating lines)."""
+    t0, t1 = float(plan.times[0]), float(plan.times[-1])
+    d = degree
+    u = (np.arange(pieces)[:, None] + np.arange(d + 1)[None] / d) / pieces  # (P, d+1)
+    pos = _positions_at(plan, t0 + u.ravel() * (t1 - t0)).reshape(pieces, d + 1, -1, 2)
+    cp = np.swapaxes(pos, 1, 2).copy()  # (P, N, d+1, 2)
+    cp[0, :, :3] = plan.positions[0][:, None]
+    cp[-1, :, d - 2 :] = plan.positions[-1][:, None]
+    return cp[:, :, 3:].copy(), cp
+
+
+def window_points(plan: Plan, pieces: int, extra: int) -> FloatArray:
+    """The linear plan's positions (P, N, extra+1, 2) at ``extra + 1`` uniform times over each
+    piece's window and at every waypoint inside it (the hull of a window's relative motion)."""
+    t0, t1 = float(plan.times[0]), float(plan.times[-1])
+    edges = t0 + (t1 - t0) * np.arange(pieces + 1) / pieces
+    out = []
+    for p in range(pieces):
+        t = np.linspace(edges[p], edges[p + 1], extra + 1)
+        inside = plan.times[(plan.times > edges[p]) & (plan.times < edges[p + 1])]
+        t = np.sort(np.concatenate([t, inside]))
+        idx = np.linspace(0, t.size - 1, extra + 1).round().astype(int)
+        # Keep at most extra + 1 points: the window ends and evenly chosen times between.
+        out.append(np.swapaxes(_positions_at(plan, t[idx]), 0, 1))
+    return np.stack(out)
+
+
+def piece_count(horizon: float, settings: CurveSettings) -> int:
+    """Pieces for a horizon (s): about ``piece_s`` each, within [min_pieces, max_pieces]."""
+    want = math.ceil(horizon / settings.piece_s - 1e-9)
+    return int(min(settings.max_pieces, max(settings.min_pieces, want)))
+
+
+def _deadline_check(deadline: float | None) -> None:
+    if deadline is not None and time.monotonic() > deadline:
+        raise TimeLimitError("the time limit ran out while optimising the curve")
+
+
+def _curve(z: FloatArray, e_map: sp.csr_matrix, e_const: FloatArray, horizon: float) -> Trajectory:
+    pieces, n, free, _ = z.shape
+    cp = (e_map @ z.reshape(-1) + e_const).reshape(pieces, n, free + 3, 2)
+    return Trajectory.from_control_points(np.full(pieces, horizon / pieces), cp)
+
+
+def optimise_curve(
+    problem: Problem,
+    plan: Plan,
+    deadline: float | None = None,
+    settings: CurveSettings = CurveSettings(),
+    longest: float | None = None,
+) -> CurveResult | None:
+    """The shortest certified C2 curve the search finds from the certified linear ``plan``
+    (times (K+1,), positions (K+1, N, 2)), or None if none certified in time. ``longest`` (s)
+    caps the horizons tried (a curve already in hand, say). Never runs past ``deadline``
+    (``time.monotonic()``): the best curve found by then is returned."""
+    start = time.perf_counter()
+    lim = problem.robot
+    n = problem.n
+    d = settings.degree
+    lower = float(makespan_lower_bound(problem.starts, problem.goals, lim.max_speed, lim.max_accel))
+    if lower <= 0.0:
+        return None
+    first = max(plan.makespan, lower * 1.02)
+    cap = math.inf if longest is None else longest
+    if first >= cap:
+        first = max(lower * 1.02, 0.5 * (lower + cap))
+    pieces = piece_count(first, settings)
+    e_map, e_const = control_map(pieces, n, d, problem.starts, problem.goals)
+    z0, cp0 = warm_start(plan, pieces, d)
+    windows = window_points(plan, pieces, d)
+    # The reference for the first lines: the warm start's points plus the window's motion.
+    cp_first = np.concatenate([cp0, windows], axis=2)
+
+    best: tuple[Trajectory, Certificate] | None = None
+    best_z: FloatArray | None = None
+    tried: list[tuple[float, bool]] = []
+    solves = 0
+
+    def attempt(horizon: float, z_init: FloatArray, ref: FloatArray | None) -> FloatArray | None:
+        """SCP at one horizon; the certified z or None. Records the best curve."""
+        nonlocal best, best_z, solves
+        z = z_init
+        for it in range(settings.iterations):
+            _deadline_check(deadline)
+            left = math.inf if deadline is None else deadline - time.monotonic()
+            cp_ref = (
+                ref
+                if (it == 0 and ref is not None)
+                else ((e_map @ z.reshape(-1) + e_const).reshape(pieces, n, d + 1, 2))
+            )
+            step = _solve_step(problem, z, cp_ref, horizon, settings, e_map, e_const, left)
+            solves += 1
+            z = step.z
+            log.debug(
+                "curve T=%.3f it=%d slack=%.3g status=%s pairs=%d",
+                horizon,
+                it,
+                step.max_slack,
+                step.status,
+                step.pairs,
+            )
+            if step.max_slack <= settings.slack_tol:
+                traj = _curve(z, e_map, e_const, horizon)
+                cert = certify_trajectory(problem, traj, deadline)
+                if cert.ok:
+                    if best is None or traj.makespan < best[0].makespan:
+                        best, best_z = (traj, cert), z
+                    return z
+                log.debug("curve T=%.3f not certified: %s", horizon, cert.violations)
+        return None
+
+    fail = lower
+    try:
+        horizon = first
+        ok = attempt(horizon, z0, cp_first) is not None
+        tried.append((horizon, ok))
+        z_last = z0
+        growths = 0
+        while not ok and growths < settings.max_growths:
+            fail = horizon
+            horizon *= settings.growth
+            if horizon >= cap:
+                break
+            growths += 1
+            ok = attempt(horizon, z_last, cp_first) is not None
+            tried.append((horizon, ok))
+        for _ in range(settings.bisections):
+            if best is None or best_z is None:
+                break
+            hi = best[0].makespan
+            if hi - fail <= settings.bisect_tol * hi:
+                break
+            horizon = 0.5 * (fail + hi) if fail > lower else max(lower * 1.01, 0.5 * (lower + hi))
+            ok = attempt(horizon, best_z, None) is not None
+            tried.append((horizon, ok))
+            if not ok:
+                fail = horizon
+    except TimeLimitError:
+        log.debug("curve search stopped by the deadline after %d solves", solves)
+    except SolverError as exc:
+        log.debug("curve search stopped: %s", exc)
+    if best is None:
+        return None
+    return CurveResult(best[0], best[1], tuple(tried), solves, time.perf_counter() - start)

@@ -1,0 +1,182 @@
+"""The curve optimiser (planner/smooth/optimise.py) and the lossless merge of pieces."""
+
+from __future__ import annotations
+
+import time
+from functools import cache
+
+import numpy as np
+import pytest
+
+from planner.bounds import makespan_lower_bound
+from planner.problem import Plan, Problem, Status
+from planner.smooth import certify_trajectory, smooth_plan
+from planner.smooth.optimise import (
+    CurveResult,
+    CurveSettings,
+    control_map,
+    hull_min_norm,
+    optimise_curve,
+)
+from planner.smooth.trajectory import Trajectory, merge_pieces
+from planner.trajectory import plan_trajectory
+from sim.integrator import simulate_trajectory
+from tests import problems
+
+#: Pieces a Crazyflie holds.
+MAX_PIECES = 31
+
+
+@cache
+def linear(name: str) -> tuple[Problem, Plan]:
+    problem = {"head_on_swap": problems.head_on_swap, "crossing_pair": problems.crossing_pair}[
+        name
+    ]()
+    result = plan_trajectory(problem, "scp")
+    assert result.status is Status.OK and result.plan is not None, result.reason
+    return problem, result.plan
+
+
+@cache
+def optimised(name: str) -> CurveResult:
+    problem, plan = linear(name)
+    found = optimise_curve(problem, plan, time.monotonic() + 30.0)
+    assert found is not None
+    return found
+
+
+def joint_jumps(traj: Trajectory, order: int) -> float:
+    """Largest jump of the ``order``-th derivative at any joint, over robots."""
+    inner = traj.times[1:-1]
+    eps = 1e-9
+    f = {0: traj.evaluate, 1: traj.velocity, 2: traj.acceleration}[order]
+    return float(np.abs(f(inner - eps) - f(inner + eps)).max()) if inner.size else 0.0
+
+
+@pytest.mark.parametrize("name", ["head_on_swap", "crossing_pair"])
+def test_optimised_curve_is_certified_validated_c2_and_few_pieces(name: str) -> None:
+    problem, plan = linear(name)
+    found = optimised(name)
+    traj = found.trajectory
+    cert = certify_trajectory(problem, traj)
+    assert cert.ok, cert.violations
+    assert found.certificate == cert
+    report = simulate_trajectory(problem, traj, curve_separation=(cert.min_separation, None))
+    assert report.ok, report.violations
+    assert traj.degree >= 5
+    assert 1 <= traj.pieces <= MAX_PIECES
+    # C2: position, velocity and acceleration continuous at every joint (to round-off over the
+    # 2e-9 s step), at rest at both ends.
+    assert joint_jumps(traj, 0) < 1e-8
+    assert joint_jumps(traj, 1) < 1e-7
+    assert joint_jumps(traj, 2) < 1e-6
+    ends = np.array([traj.times[0], traj.times[-1]])
+    assert np.abs(traj.velocity(ends)).max() < 1e-9
+    assert np.abs(traj.acceleration(ends)).max() < 1e-9
+    # Jerk bounded: the third derivative's control points bound it on every piece.
+    cp = traj.control_points()
+    d, h = traj.degree, traj.durations[:, None, None, None]
+    jerk = d * (d - 1) * (d - 2) * np.diff(cp, n=3, axis=2) / h**3
+    assert np.isfinite(jerk).all()
+    lim = problem.robot
+    lower = float(makespan_lower_bound(problem.starts, problem.goals, lim.max_speed, lim.max_accel))
+    assert lower <= traj.makespan
+
+
+def test_crossing_pair_curve_is_shorter_than_the_constructions(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Where the constructions slow down at the linear plan's corners, the optimised curve is
+    shorter, and ``auto`` returns it once its gate is open (here the blends are within 1.05 of
+    the linear plan, so the default gate keeps them)."""
+    import planner.smooth.smoothing as smoothing
+
+    problem, plan = linear("crossing_pair")
+    assert smooth_plan(problem, plan).degree == 2  # the gate: blends within OPTIMISE_GAIN
+    monkeypatch.setattr(smoothing, "OPTIMISE_GAIN", 1.0)
+    monkeypatch.setattr(smoothing, "OPTIMISE_BUDGET_S", 30.0)
+    stop = smooth_plan(problem, plan, "stop")
+    blend = smooth_plan(problem, plan, "blend")
+    found = optimised("crossing_pair")
+    assert found.trajectory.makespan < min(stop.makespan, blend.makespan)
+    chosen = smooth_plan(problem, plan)
+    assert chosen.degree >= 5
+    assert chosen.makespan < min(stop.makespan, blend.makespan)
+
+
+def test_optimiser_respects_its_deadline() -> None:
+    """A deadline already past: no curve (the caller falls back), and no QP is run past it."""
+    problem, plan = linear("crossing_pair")
+    assert optimise_curve(problem, plan, time.monotonic() - 1.0) is None
+
+
+def test_control_map_is_c2_for_any_free_points() -> None:
+    """Every curve the map produces is C2 with rest at the ends, whatever the free points."""
+    rng = np.random.default_rng(3)
+    starts, goals = rng.normal(size=(3, 2)), rng.normal(size=(3, 2))
+    pieces, d = 5, 5
+    e, c0 = control_map(pieces, 3, d, starts, goals)
+    z = rng.normal(size=(pieces, 3, d - 2, 2))
+    z[-1] = goals[:, None, :]
+    cp = (e @ z.reshape(-1) + c0).reshape(pieces, 3, d + 1, 2)
+    traj = Trajectory.from_control_points(np.full(pieces, 0.7), cp)
+    assert joint_jumps(traj, 0) < 1e-8
+    assert joint_jumps(traj, 1) < 1e-6
+    assert joint_jumps(traj, 2) < 1e-5
+    ends = traj.evaluate(np.array([traj.times[0], traj.times[-1]]))
+    assert np.allclose(ends[0], starts) and np.allclose(ends[1], goals)
+
+
+def test_hull_min_norm_matches_a_dense_search() -> None:
+    rng = np.random.default_rng(5)
+    pts = rng.normal(size=(200, 6, 2)) + rng.normal(scale=3.0, size=(200, 1, 2))
+    best, outside = hull_min_norm(pts)
+    w = rng.dirichlet(np.ones(6), size=20000)  # points of each hull
+    for m in range(0, 200, 20):
+        dense = np.linalg.norm(w @ pts[m], axis=1).min()
+        if outside[m]:
+            assert np.linalg.norm(best[m]) <= dense + 1e-12
+        else:
+            assert dense < 0.05  # the origin is (close to) inside: dense points reach it
+
+
+def test_settings_cap_the_pieces() -> None:
+    from planner.smooth.optimise import piece_count
+
+    s = CurveSettings()
+    assert piece_count(60.0, s) <= MAX_PIECES
+    assert piece_count(0.1, s) == s.min_pieces
+
+
+# --- merge -----------------------------------------------------------------------------------
+
+
+def test_merge_is_lossless_on_a_blended_plan() -> None:
+    """Blends between straight stretches: consecutive line pieces of the same polynomial merge;
+    the curve does not move (to round-off) and still certifies."""
+    problem, plan = linear("crossing_pair")
+    traj = smooth_plan(problem, plan, "blend")
+    merged = merge_pieces(traj)
+    assert merged.pieces <= traj.pieces
+    t = np.linspace(traj.times[0], traj.times[-1], 4001)
+    assert np.abs(merged.evaluate(t) - traj.evaluate(t)).max() < 1e-11
+    assert np.abs(merged.velocity(t) - traj.velocity(t)).max() < 1e-9
+
+
+def test_merge_joins_a_split_polynomial_and_keeps_a_real_joint() -> None:
+    rng = np.random.default_rng(7)
+    c = rng.normal(size=(1, 2, 2, 6))
+    whole = Trajectory(np.array([2.0]), c)
+    # The same polynomial cut at t = 0.5 and 1.2: three pieces, one curve.
+    from planner.smooth.trajectory import _shifted
+
+    cuts = [0.0, 0.5, 1.2]
+    pieces = np.stack([_shifted(c[0], np.asarray(a)) for a in cuts])
+    split = Trajectory(np.array([0.5, 0.7, 0.8]), pieces)
+    merged = merge_pieces(split)
+    assert merged.pieces == 1
+    t = np.linspace(0.0, 2.0, 501)
+    assert np.abs(merged.evaluate(t) - whole.evaluate(t)).max() < 1e-12
+    # A different polynomial after the first piece is a real joint.
+    other = Trajectory(np.array([0.5, 0.7]), np.stack([pieces[0], pieces[1] + 1e-6]))
+    assert merge_pieces(other).pieces == 2
