@@ -46,11 +46,14 @@ def optimised(name: str) -> CurveResult:
 
 
 def joint_jumps(traj: Trajectory, order: int) -> float:
-    """Largest jump of the ``order``-th derivative at any joint, over robots."""
-    inner = traj.times[1:-1]
-    eps = 1e-9
-    f = {0: traj.evaluate, 1: traj.velocity, 2: traj.acceleration}[order]
-    return float(np.abs(f(inner - eps) - f(inner + eps)).max()) if inner.size else 0.0
+    """Largest jump of the ``order``-th derivative at any joint, over robots: each piece's own
+    polynomial at its end against the next piece's at its start."""
+    if traj.pieces < 2:
+        return 0.0
+    c = traj.derivative_coefficients(order)  # (P, N, 2, d+1)
+    t = traj.durations[:-1, None, None, None] ** np.arange(c.shape[3])
+    end = (c[:-1] * t).sum(axis=3)
+    return float(np.abs(end - c[1:, :, :, 0]).max())
 
 
 @pytest.mark.parametrize("name", ["head_on_swap", "crossing_pair"])
@@ -65,11 +68,11 @@ def test_optimised_curve_is_certified_validated_c2_and_few_pieces(name: str) -> 
     assert report.ok, report.violations
     assert traj.degree >= 5
     assert 1 <= traj.pieces <= MAX_PIECES
-    # C2: position, velocity and acceleration continuous at every joint (to round-off over the
-    # 2e-9 s step), at rest at both ends.
-    assert joint_jumps(traj, 0) < 1e-8
-    assert joint_jumps(traj, 1) < 1e-7
-    assert joint_jumps(traj, 2) < 1e-6
+    # C2: position, velocity and acceleration continuous at every joint (to round-off), at
+    # rest at both ends.
+    assert joint_jumps(traj, 0) < 1e-12
+    assert joint_jumps(traj, 1) < 1e-10
+    assert joint_jumps(traj, 2) < 1e-8
     ends = np.array([traj.times[0], traj.times[-1]])
     assert np.abs(traj.velocity(ends)).max() < 1e-9
     assert np.abs(traj.acceleration(ends)).max() < 1e-9
@@ -120,9 +123,9 @@ def test_control_map_is_c2_for_any_free_points() -> None:
     z[-1] = goals[:, None, :]
     cp = (e @ z.reshape(-1) + c0).reshape(pieces, 3, d + 1, 2)
     traj = Trajectory.from_control_points(np.full(pieces, 0.7), cp)
-    assert joint_jumps(traj, 0) < 1e-8
-    assert joint_jumps(traj, 1) < 1e-6
-    assert joint_jumps(traj, 2) < 1e-5
+    assert joint_jumps(traj, 0) < 1e-10
+    assert joint_jumps(traj, 1) < 1e-8
+    assert joint_jumps(traj, 2) < 1e-6
     ends = traj.evaluate(np.array([traj.times[0], traj.times[-1]]))
     assert np.allclose(ends[0], starts) and np.allclose(ends[1], goals)
 

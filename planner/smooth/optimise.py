@@ -305,9 +305,9 @@ def _limit_rows(
     cp_prev: FloatArray, order: int, bound: float, sides: int, travel: FloatArray
 ) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]:
     """Rows (row, col, value, rhs, group) in control-point columns keeping the ``order``-th
-    difference of every piece's control points (scaled to the derivative by the caller's ``bound``, which
-    is the limit in units of that difference) in the polygon along the previous iterate; the
-    group of a row is its piece and robot, ``p * N + i``."""
+    difference of every piece's control points inside the polygon of radius ``bound`` (the
+    limit in units of that difference) along the previous iterate; a row's group is its piece
+    and robot, ``p * N + i``."""
     pieces, n, k1, _ = cp_prev.shape
     d = k1 - 1
     diff = _difference(d, order)  # (q, d+1)
@@ -399,7 +399,8 @@ def _osqp(
 @dataclass(frozen=True)
 class _Step:
     z: FloatArray  # (P, N, d-2, 2)
-    max_slack: float
+    limit_excess: float  # largest relative excess of a speed or acceleration row (<= 0: none)
+    safety_excess: float  # likewise of a separation or obstacle row
     status: str
     pairs: int
 
@@ -588,16 +589,15 @@ def _solve_step(
     z = np.clip(x[:nz], lo_z, hi_z).reshape(z_prev.shape)
     # The slack a row really needs at z (OSQP's own slacks are only as exact as its tolerance).
     need = G[:, :nz] @ z.reshape(-1) - h_z - np.concatenate(tols)
-    worst = float(need.max()) if need.size else 0.0
-    if log.isEnabledFor(logging.DEBUG):
-        lim_rows = srow < pieces * n
-        lim_rows &= srow >= 0
-        log.debug(
-            "curve excess: limits %.3g, separation/obstacles %.3g",
-            float(need[lim_rows].max()) if lim_rows.any() else 0.0,
-            float(need[srow >= pieces * n].max()) if (srow >= pieces * n).any() else 0.0,
-        )
-    return _Step(z, max(0.0, worst), status, int(kp.size))
+    limit_rows = (srow >= 0) & (srow < pieces * n)
+    safety_rows = srow >= pieces * n
+    return _Step(
+        z,
+        float(need[limit_rows].max()) if limit_rows.any() else 0.0,
+        float(need[safety_rows].max()) if safety_rows.any() else 0.0,
+        status,
+        int(kp.size),
+    )
 
 
 # --- warm start and search -------------------------------------------------------------------
@@ -661,6 +661,23 @@ def _curve(z: FloatArray, e_map: sp.csr_matrix, e_const: FloatArray, horizon: fl
     return Trajectory.from_control_points(np.full(pieces, horizon / pieces), cp)
 
 
+def retimed(trajectory: Trajectory, max_speed: float, max_accel: float) -> Trajectory:
+    """``trajectory`` slowed uniformly (durations times lambda >= 1, the same control points)
+    until the bounds of its hodographs' control points are within the limits: the same paths,
+    velocities over lambda, accelerations over lambda^2."""
+    cp = trajectory.control_points()
+    d = trajectory.degree
+    h = trajectory.durations[:, None, None, None]
+    vel = d * np.diff(cp, axis=2) / h
+    acc = d * (d - 1) * np.diff(cp, n=2, axis=2) / h**2
+    vmax = float(np.linalg.norm(vel, axis=3).max())
+    amax = float(np.linalg.norm(acc, axis=3).max())
+    scale = max(1.0, vmax / max_speed, math.sqrt(amax / max_accel)) * (1.0 + 1e-9)
+    if scale <= 1.0 + 2e-9:
+        return trajectory
+    return Trajectory.from_control_points(trajectory.durations * scale, cp, trajectory.start_time)
+
+
 def optimise_curve(
     problem: Problem,
     plan: Plan,
@@ -695,10 +712,23 @@ def optimise_curve(
     tried: list[tuple[float, bool]] = []
     solves = 0
 
-    def attempt(horizon: float, z_init: FloatArray, ref: FloatArray | None) -> FloatArray | None:
-        """SCP at one horizon; the certified z or None. Records the best curve."""
-        nonlocal best, best_z, solves
-        z = z_init
+    def consider(z: FloatArray, horizon: float) -> None:
+        """Keep the curve of ``z`` (safe at any horizon), retimed to its limits, if shorter
+        than the best and certified."""
+        nonlocal best, best_z
+        traj = retimed(_curve(z, e_map, e_const, horizon), lim.max_speed, lim.max_accel)
+        if best is not None and traj.makespan >= best[0].makespan:
+            return
+        cert = certify_trajectory(problem, traj, deadline)
+        if cert.ok:
+            best, best_z = (traj, cert), z
+        else:
+            log.debug("curve T=%.3f not certified: %s", traj.makespan, cert.violations)
+
+    def attempt(horizon: float, z: FloatArray, ref: FloatArray | None) -> tuple[FloatArray, bool]:
+        """SCP at one horizon from ``z``: the last iterate, and whether one met the limits at
+        this horizon. Every safe iterate is considered (retimed) as a curve."""
+        nonlocal solves
         for it in range(settings.iterations):
             _deadline_check(deadline)
             left = math.inf if deadline is None else deadline - time.monotonic()
@@ -711,49 +741,39 @@ def optimise_curve(
             solves += 1
             z = step.z
             log.debug(
-                "curve T=%.3f it=%d slack=%.3g status=%s pairs=%d",
+                "curve T=%.3f it=%d excess limits %.3g safety %.3g status=%s pairs=%d",
                 horizon,
                 it,
-                step.max_slack,
+                step.limit_excess,
+                step.safety_excess,
                 step.status,
                 step.pairs,
             )
-            if step.max_slack <= settings.slack_tol:
-                traj = _curve(z, e_map, e_const, horizon)
-                cert = certify_trajectory(problem, traj, deadline)
-                if cert.ok:
-                    if best is None or traj.makespan < best[0].makespan:
-                        best, best_z = (traj, cert), z
-                    return z
-                log.debug("curve T=%.3f not certified: %s", horizon, cert.violations)
-        return None
+            if step.safety_excess <= settings.slack_tol:
+                consider(z, horizon)
+                if step.limit_excess <= settings.slack_tol:
+                    return z, True
+        return z, False
 
     fail = lower
     try:
-        horizon = first
-        ok = attempt(horizon, z0, cp_first) is not None
-        tried.append((horizon, ok))
-        z_last = z0
-        growths = 0
-        while not ok and growths < settings.max_growths:
-            fail = horizon
-            horizon *= settings.growth
-            if horizon >= cap:
-                break
-            growths += 1
-            ok = attempt(horizon, z_last, cp_first) is not None
-            tried.append((horizon, ok))
-        for _ in range(settings.bisections):
+        horizon, z_start, ref = first, z0, cp_first
+        for _ in range(settings.max_growths + settings.bisections):
+            z_end, feasible = attempt(horizon, z_start, ref)
+            tried.append((horizon, feasible))
+            if not feasible:
+                fail = max(fail, horizon)
             if best is None or best_z is None:
-                break
+                horizon *= settings.growth
+                if horizon >= cap:
+                    break
+                z_start, ref = z_end, cp_first
+                continue
             hi = best[0].makespan
             if hi - fail <= settings.bisect_tol * hi:
                 break
-            horizon = 0.5 * (fail + hi) if fail > lower else max(lower * 1.01, 0.5 * (lower + hi))
-            ok = attempt(horizon, best_z, None) is not None
-            tried.append((horizon, ok))
-            if not ok:
-                fail = horizon
+            horizon = 0.5 * (fail + hi)
+            z_start, ref = best_z, None
     except TimeLimitError:
         log.debug("curve search stopped by the deadline after %d solves", solves)
     except SolverError as exc:
