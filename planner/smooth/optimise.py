@@ -757,7 +757,8 @@ def optimise_curve(
 
     fail = lower
     try:
-        horizon, z_start, ref = first, z0, cp_first
+        horizon, z_start = first, z0
+        ref: FloatArray | None = cp_first
         for _ in range(settings.max_growths + settings.bisections):
             z_end, feasible = attempt(horizon, z_start, ref)
             tried.append((horizon, feasible))
