@@ -181,7 +181,8 @@ def test_more_pieces_than_a_crazyflie_holds_warns_and_refits() -> None:
     assert not out.refit and len(out.warnings) == 1
     assert f"{CRAZYFLIE_MAX_PIECES}" in out.warnings[0] and "max_pieces" in out.warnings[0]
     refit = export(doc, max_pieces=CRAZYFLIE_MAX_PIECES, request=request_of("corridor"))
-    assert refit.refit and refit.warnings == []
+    assert refit.refit and len(refit.warnings) in (1, 2)  # a merge first, then the refit
+    assert "refitted" in refit.warnings[-1] and "stopping at each corner" in refit.warnings[-1]
     assert 2 <= refit.pieces <= CRAZYFLIE_MAX_PIECES
     assert refit.certificate is not None and refit.certificate.ok is True
     robots = read_robots(refit.files)
@@ -195,6 +196,30 @@ def test_more_pieces_than_a_crazyflie_holds_warns_and_refits() -> None:
     for rows in robots:
         assert np.linalg.norm(evaluate(rows, 1)[1][:, :2], axis=1).max() <= V_MAX * (1 + REL)
         assert np.linalg.norm(evaluate(rows, 2)[1][:, :2], axis=1).max() <= A_MAX * (1 + REL)
+
+
+def test_max_pieces_merges_losslessly_before_any_refit() -> None:
+    """A trajectory whose pieces continue each other fits once merged: no refit, the same
+    curve, and a warning that says so."""
+    from api.contract.convert import trajectory_schema
+    from planner.smooth.trajectory import _shifted
+
+    rng = np.random.default_rng(2)
+    c = rng.normal(scale=0.1, size=(2, 2, 6))
+    c[1, :, 0] += 1.0
+    pieces = np.stack([_shifted(c, np.asarray(a)) for a in (0.0, 0.5, 1.0)])
+    split = Trajectory(np.array([0.5, 0.5, 0.5]), pieces)
+    times = split.times
+    doc = {
+        "times": times.tolist(),
+        "waypoints": split.evaluate(times).tolist(),
+        "trajectory": trajectory_schema(split).model_dump(),
+    }
+    out = export_plan(
+        parse_model({"plan": doc, "format": "json", "max_pieces": 1}, s.ExportRequest)
+    )
+    assert not out.refit and out.pieces == 1
+    assert "merged 3 pieces into 1" in out.warnings[0]
 
 
 def test_a_refit_that_cannot_fit_says_so() -> None:
@@ -300,7 +325,9 @@ def test_cli_export_crazyswarm_csv_and_json(tmp_path: Path) -> None:
         "export", str(plan), "--out", str(fitted), "--max-pieces", "31", "--request", str(request)
     )
     assert done.returncode == 0, done.stderr
-    assert "warning:" not in done.stderr and "refitted" in done.stdout
+    assert "refitted" in done.stdout
+    # The refit says what it changed: the path (straight stretches) and the makespan.
+    assert "warning: refitted from" in done.stderr and "makespan" in done.stderr
     assert all(loadcsv(f.read_text()).shape[0] <= 31 for f in fitted.glob("*.csv"))
 
     done = cli("export", str(plan), "--format", "csv", "--out", str(tmp_path / "s"), "--dt", "0.1")

@@ -22,6 +22,7 @@ from api.pipeline.submitted import submitted_problem
 from planner.errors import InvalidInputError
 from planner.problem import Problem
 from planner.smooth import Trajectory, certify_trajectory
+from planner.smooth.trajectory import merge_pieces
 from planner.validation import check_separation
 
 FORCE_HINT = "pass force (--force) to export it anyway"
@@ -67,10 +68,11 @@ def export(body: s.ExportRequest) -> s.ExportResponse:
     """The files of ``body.plan``'s trajectory in ``body.format`` (see the module docstring),
     with a warning when it has more pieces than a Crazyflie holds.
 
-    With ``max_pieces`` a trajectory with more pieces is refitted first
-    (:func:`planner.smooth.refit.refit_within`: the plan's certified waypoints simplified,
-    certified, smoothed rest to rest and certified again), against ``body.request``'s limits
-    and obstacles. Raises InvalidInputError (no trajectory, no request where one is needed, a
+    With ``max_pieces`` a trajectory with more pieces first has its pieces that continue each
+    other merged (:func:`planner.smooth.trajectory.merge_pieces`, lossless); if that is still
+    too many it is refitted (:func:`planner.smooth.refit.refit_within`: the plan's certified
+    waypoints simplified, certified, smoothed rest to rest and certified again), against
+    ``body.request``'s limits and obstacles. A warning says what either changed. Raises InvalidInputError (no trajectory, no request where one is needed, a
     plan refused) or InfeasibleError (field ``max_pieces``: it cannot fit)."""
     from planner.smooth.refit import refit_within
 
@@ -90,6 +92,14 @@ def export(body: s.ExportRequest) -> s.ExportResponse:
     refit = False
     certificate: s.CertificateReport | None = None
     vertical = body.takeoff is not None or body.land
+    if body.max_pieces is not None and trajectory.pieces > body.max_pieces:
+        merged = merge_pieces(trajectory)
+        if merged.pieces < trajectory.pieces:
+            warnings.append(
+                f"merged {trajectory.pieces} pieces into {merged.pieces} that continue each "
+                "other exactly (the curve is unchanged)"
+            )
+            trajectory = merged
     too_many = body.max_pieces is not None and trajectory.pieces > body.max_pieces
     if body.request is None and (vertical or too_many):
         need = "max_pieces" if too_many else "takeoff and land"
@@ -99,8 +109,15 @@ def export(body: s.ExportRequest) -> s.ExportResponse:
     if body.request is not None:
         problem, waypoints = submitted_problem(body.request, body.plan)
         if body.max_pieces is not None and too_many:
+            before = trajectory
             trajectory = refit_within(problem, waypoints, body.max_pieces)
             refit = True
+            warnings.append(
+                f"refitted from {before.pieces} pieces to {trajectory.pieces}: the path is the "
+                f"plan's waypoints simplified to {trajectory.pieces} straight stretches, "
+                f"stopping at each corner (makespan {before.makespan:.3f} s -> "
+                f"{trajectory.makespan:.3f} s)"
+            )
         cert = certify_trajectory(problem, trajectory)
         certificate = certificate_schema(cert, problem.robot)
         why = "the trajectory does not certify for the request: " + "; ".join(cert.violations)

@@ -105,7 +105,7 @@ class CurveSettings:
     bisect_tol: float = 0.01  # stop bisecting when the bracket is this fraction of the horizon
     eps: float = 1e-3  # OSQP tolerances (every row is scaled to its own bound: relative)
     rho: float = 1.0  # OSQP's initial step
-    max_iter: int = 4000
+    max_iter: int = 1000  # an unfinished point is still judged on its true excess
 
 
 @dataclass(frozen=True)
