@@ -95,14 +95,16 @@ def test_crossing_pair_curve_is_shorter_than_the_constructions(
     import planner.smooth.smoothing as smoothing
 
     problem, plan = linear("crossing_pair")
-    assert smooth_plan(problem, plan).degree == 2  # the gate: blends within OPTIMISE_GAIN
+    later = time.monotonic() + 60.0
+    # The gate: blends within OPTIMISE_GAIN of the linear plan, and no deadline at all.
+    assert smooth_plan(problem, plan, deadline=later).degree == 2
     monkeypatch.setattr(smoothing, "OPTIMISE_GAIN", 1.0)
-    monkeypatch.setattr(smoothing, "OPTIMISE_BUDGET_S", 30.0)
+    assert smooth_plan(problem, plan).degree == 2
     stop = smooth_plan(problem, plan, "stop")
     blend = smooth_plan(problem, plan, "blend")
     found = optimised("crossing_pair")
     assert found.trajectory.makespan < min(stop.makespan, blend.makespan)
-    chosen = smooth_plan(problem, plan)
+    chosen = smooth_plan(problem, plan, deadline=time.monotonic() + 60.0)
     assert chosen.degree >= 5
     assert chosen.makespan < min(stop.makespan, blend.makespan)
 

@@ -10,11 +10,12 @@
 
 ``auto`` builds ``stop`` and ``blend`` (blends shrunk where they come too close, see
 :func:`planner.smooth.blend.certified_blend`) and keeps the shorter, ``stop`` unless the blends
-certify. Then, unless the problem has method 1's own path (``Problem.pattern``: its plan keeps
-the pattern's shape, which only ``stop`` and ``blend`` follow), if that curve is more than
-``OPTIMISE_GAIN`` times the linear plan's makespan, it runs the optimiser on a share of the time
-left (``OPTIMISE_SHARE`` of it, at most ``OPTIMISE_BUDGET_S`` without a deadline) and keeps its
-curve if it certifies and is shorter.
+certify. Then, given a deadline (the pipeline always gives one; without it ``auto`` is the
+deterministic choice of the two constructions), unless the problem has method 1's own path
+(``Problem.pattern``: its plan keeps the pattern's shape, which only ``stop`` and ``blend``
+follow), if that curve is more than ``OPTIMISE_GAIN`` times the linear plan's makespan, it runs
+the optimiser on ``OPTIMISE_SHARE`` of the time left and keeps its curve if it certifies and is
+shorter. ``optimise`` alone runs it until the deadline, or ``OPTIMISE_BUDGET_S`` without one.
 """
 
 from __future__ import annotations
@@ -40,8 +41,8 @@ Method = Literal["auto", "stop", "blend", "optimise"]
 #: ``auto`` optimises the curve only when its construction is longer than this times the linear
 #: plan's makespan (the issue's target is 1.05; below it the construction is good enough).
 OPTIMISE_GAIN = 1.05
-#: The share of the time left before the deadline the optimiser may use (the rest is for
-#: sampling, certifying and tracking the curve), and its budget when there is no deadline.
+#: The share of the time left before the deadline ``auto`` lets the optimiser use (the rest is
+#: for sampling, certifying and tracking the curve), and ``optimise``'s budget without one.
 OPTIMISE_SHARE = 0.4
 OPTIMISE_BUDGET_S = 5.0
 
@@ -65,7 +66,8 @@ def smooth_plan(
     ``time.monotonic()`` instant; past it :class:`planner.errors.TimeLimitError`) and keeps them
     only if they certify and are shorter than ``stop``."""
     if method == "optimise":
-        found = optimise_curve(problem, plan, _optimise_deadline(deadline))
+        limit = time.monotonic() + OPTIMISE_BUDGET_S if deadline is None else deadline
+        found = optimise_curve(problem, plan, limit)
         if found is None:
             raise InfeasibleError("smoothing", "the curve optimiser found no certified curve")
         return found.trajectory
@@ -86,7 +88,11 @@ def _auto(
     best: tuple[Trajectory, Certificate | None] = (stop, None)
     if blended is not None and blended[0].makespan < stop.makespan:
         best = blended
-    if problem.pattern is not None or best[0].makespan <= OPTIMISE_GAIN * plan.makespan:
+    if (
+        deadline is None
+        or problem.pattern is not None
+        or best[0].makespan <= OPTIMISE_GAIN * plan.makespan
+    ):
         return best
     found = optimise_curve(problem, plan, _optimise_deadline(deadline), longest=best[0].makespan)
     if found is not None and found.trajectory.makespan < best[0].makespan:
@@ -101,12 +107,9 @@ def _auto(
     return best
 
 
-def _optimise_deadline(deadline: float | None) -> float:
-    """The optimiser's own deadline: :data:`OPTIMISE_SHARE` of the time left before
-    ``deadline``, or :data:`OPTIMISE_BUDGET_S` from now without one."""
+def _optimise_deadline(deadline: float) -> float:
+    """The optimiser's own deadline in ``auto``: :data:`OPTIMISE_SHARE` of the time left."""
     now = time.monotonic()
-    if deadline is None:
-        return now + OPTIMISE_BUDGET_S
     return now + OPTIMISE_SHARE * max(0.0, deadline - now)
 
 
