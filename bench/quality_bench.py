@@ -114,6 +114,11 @@ def all_cases(sizes: set[int] | None, names: set[str] | None) -> list[tuple[str,
     return out
 
 
+def s_value(status: Any) -> str:
+    """A response status as its JSON string."""
+    return str(getattr(status, "value", status))
+
+
 def run_one(raw: dict[str, Any], smoothness: str) -> tuple[dict[str, Any], Any]:
     body = json.loads(json.dumps(raw))
     body["planner"]["smoothness"] = smoothness
@@ -121,15 +126,16 @@ def run_one(raw: dict[str, Any], smoothness: str) -> tuple[dict[str, Any], Any]:
     t0 = time.perf_counter()
     response = plan(request)
     wall = time.perf_counter() - t0
-    smoothing = (response.details or {}).get("smoothing", {})
+    smoothing = response.details.smoothing
+    curve = response.trajectory is not None and smoothing is not None
     row = {
-        "status": response.status,
+        "status": s_value(response.status),
         "reason": response.reason,
         "method": response.solver.method if response.solver else None,
-        "makespan": response.metrics.get("makespan") if response.status == "ok" else None,
-        "linear_makespan": response.metrics.get("linear_makespan"),
-        "pieces": smoothing.get("pieces") if response.trajectory is not None else None,
-        "degree": smoothing.get("degree") if response.trajectory is not None else None,
+        "makespan": response.metrics.makespan if s_value(response.status) == "ok" else None,
+        "linear_makespan": response.metrics.linear_makespan,
+        "pieces": smoothing.pieces if curve and smoothing is not None else None,
+        "degree": smoothing.degree if curve and smoothing is not None else None,
         "plan_s": wall,
     }
     return row, response
@@ -176,8 +182,8 @@ HEADER = (
 
 def format_row(r: dict[str, Any]) -> str:
     s, lin, o = r["smooth"], r["linear"], r.get("orca") or {}
-    sm = s["makespan"] if s["status"] == "ok" else None
-    lm = lin["makespan"] if lin["status"] == "ok" else None
+    sm = s["makespan"]
+    lm = lin["makespan"]
     return (
         f"{r['case']:<13} {_f(r.get('n'), 'd', 4)} {_f(r.get('d_over_v'), '.2f', 6)} "
         f"{_f(sm, '.3f', 8) if sm is not None else s['status'][:8]:>8} "

@@ -72,8 +72,9 @@ def export(body: s.ExportRequest) -> s.ExportResponse:
     other merged (:func:`planner.smooth.trajectory.merge_pieces`, lossless); if that is still
     too many it is refitted (:func:`planner.smooth.refit.refit_within`: the plan's certified
     waypoints simplified, certified, smoothed rest to rest and certified again), against
-    ``body.request``'s limits and obstacles. A warning says what either changed. Raises InvalidInputError (no trajectory, no request where one is needed, a
-    plan refused) or InfeasibleError (field ``max_pieces``: it cannot fit)."""
+    ``body.request``'s limits and obstacles. A warning says what either changed. Raises
+    InvalidInputError (no trajectory, no request where one is needed, a plan refused) or
+    InfeasibleError (field ``max_pieces``: it cannot fit)."""
     from planner.smooth.refit import refit_within
 
     spec = body.plan.trajectory
