@@ -35,6 +35,7 @@ from planner.formation import Formation
 from planner.problem import Plan, Problem, RobotLimits
 from planner.trajectory import PlanOptions, plan_trajectory
 from planner.transformation import MobiusTarget, TransformationRequest, plan_transformation
+from tests.stepping_reference import simulate_stepping
 
 ROBOT = RobotLimits(radius=0.1, max_speed=1.0, max_accel=2.0)
 SMALL: dict[str, Any] = {
@@ -230,7 +231,7 @@ def main() -> None:
     rows.append(
         _row(
             "polygon10->line smooth",
-            lambda: si._simulate_stepping(problem, waypoints),
+            lambda: simulate_stepping(problem, waypoints),
             lambda: si.simulate_trajectory(problem, trajectory),
             args.repeat,
         )
@@ -238,7 +239,7 @@ def main() -> None:
     rows.append(
         _row(
             "polygon10->line linear",
-            lambda: si._simulate_stepping(lin_problem, linear),
+            lambda: simulate_stepping(lin_problem, linear),
             lambda: si.simulate_plan_exact(lin_problem, linear),
             args.repeat,
         )
@@ -247,7 +248,7 @@ def main() -> None:
     rows.append(
         _row(
             "antipodal50 linear",
-            lambda: si._simulate_stepping(problem, swap),
+            lambda: simulate_stepping(problem, swap),
             lambda: si.simulate_plan_exact(problem, swap),
             max(1, args.repeat // 2),
         )
@@ -257,12 +258,12 @@ def main() -> None:
         rows.append(
             _row(
                 "mobius1000 linear",
-                lambda: si._simulate_stepping(problem, big),
+                lambda: simulate_stepping(problem, big),
                 lambda: si.simulate_plan_exact(problem, big),
                 1,
             )
         )
-    shares["linear_stepping"] = _share(_small("linear"), args.repeat, si._simulate_stepping)
+    shares["linear_stepping"] = _share(_small("linear"), args.repeat, simulate_stepping)
     print(
         f"\n{'case':26} {'step wall':>10} {'step cpu':>10} {'exact wall':>10} {'exact cpu':>10}  ok"
     )

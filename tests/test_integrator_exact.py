@@ -11,9 +11,10 @@ from planner.problem import Obstacle, Plan, Problem, RobotLimits
 from planner.smooth import certify_trajectory, smooth_plan
 from planner.trajectory import PlanOptions, plan_trajectory
 from planner.trajectory.profile import trapezoid_samples
-from sim.integrator import _simulate_stepping, simulate_trajectory
 from sim.integrator import simulate_plan_exact as simulate_plan
-from sim.integrator.tracking import particular, propagator
+from sim.integrator import simulate_trajectory
+from sim.integrator.propagation import particular, propagator
+from tests.stepping_reference import simulate_stepping
 
 ROBOT = RobotLimits(radius=0.1, max_speed=1.0, max_accel=2.0)
 
@@ -48,7 +49,7 @@ def _plans() -> list[tuple[str, Problem, Plan]]:
 @pytest.mark.parametrize("name", ["parallel", "antipodal8", "spread"])
 def test_exact_and_stepping_agree_on_tracking_error_and_separation(name: str) -> None:
     _, problem, plan = next(p for p in _plans() if p[0] == name)
-    old = _simulate_stepping(problem, plan, dt=1e-3)  # fine steps: Euler's own error is small
+    old = simulate_stepping(problem, plan, dt=1e-3)  # fine steps: Euler's own error is small
     new = simulate_plan(problem, plan)
     assert new.ok == old.ok
     assert new.tracking_error == pytest.approx(old.tracking_error, rel=0.15, abs=1e-4)
@@ -66,7 +67,7 @@ def test_a_saturating_plan_agrees_with_fine_stepping(name: str) -> None:
     # At 0.6 x max_accel the command saturates on 28-51 % of robot-time: most of the motion
     # goes through the vectorised fallback (stepped at 0.1 / sqrt(kp), exact in between).
     _, problem, plan = next(p for p in _plans() if p[0] == name)
-    old = _simulate_stepping(problem, plan, dt=1e-3, accel_factor=0.6)
+    old = simulate_stepping(problem, plan, dt=1e-3, accel_factor=0.6)
     new = simulate_plan(problem, plan, accel_factor=0.6)
     assert new.saturated_fraction > 0.2
     assert new.ok == old.ok
@@ -145,7 +146,7 @@ def test_a_concave_obstacle_is_judged_by_the_polygon_not_its_hull() -> None:
     report = simulate_plan(problem, plan)
     assert report.ok, report.violations
     assert report.reference_min_clearance == pytest.approx(0.5, abs=1e-9)
-    old = _simulate_stepping(problem, plan)
+    old = simulate_stepping(problem, plan)
     assert old.ok and old.reference_min_clearance == pytest.approx(0.5, abs=1e-9)
 
 
@@ -254,7 +255,7 @@ def test_a_swap_at_exactly_2r_passes_when_pairs_deviate_alike() -> None:
 
     problem, plan = _antipodal(50)
     new = simulate_plan(problem, plan)
-    old = _simulate_stepping(problem, plan, dt=1e-3)
+    old = simulate_stepping(problem, plan, dt=1e-3)
     assert old.ok and new.ok, new.violations
     assert new.min_separation == pytest.approx(old.min_separation, abs=5e-3)
 
@@ -262,27 +263,23 @@ def test_a_swap_at_exactly_2r_passes_when_pairs_deviate_alike() -> None:
 def test_the_template_bounds_hold_on_a_fine_grid() -> None:
     # The free response's command and the error p + h, bounded from the template: never below
     # their values on a grid 100 times finer, and within a few per cent of them.
-    from sim.integrator.tracking import (
-        _command_rem,
-        _command_template,
-        _template_sup,
-        _templates,
-    )
+    from sim.integrator.bounds import command_rem, command_template, template_sup
+    from sim.integrator.propagation import templates
 
     kp, kd = 25.0, 10.0
     rng = np.random.default_rng(7)
     lengths = np.array([0.05, 0.16, 0.7, 3.0, 844.0] * 8)
     h0, h1 = rng.normal(size=(lengths.size, 2)), 5.0 * rng.normal(size=(lengths.size, 2))
-    sig = np.sort(_templates(lengths, kp), axis=1)
+    sig = np.sort(templates(lengths, kp), axis=1)
     big_e = propagator(sig, kp, kd)
     cmd = kp * big_e[..., 0, :] + kd * big_e[..., 1, :]
-    quad, chord, rem = _command_template(sig, big_e, cmd)
+    quad, chord, rem = command_template(sig, big_e, cmd)
     w0 = kp * h0 + kd * h1
     w1 = kp * h1 - kd * w0
-    top_w, bound_w = _template_sup(quad, w0, w1, _command_rem(rem, w0, w1))
+    top_w, bound_w = template_sup(quad, w0, w1, command_rem(rem, w0, w1))
     p = rng.normal(size=(lengths.size, 2, 2)) * [1.0, 0.01]
     p_t = p[:, None, :, 0] + p[:, None, :, 1] * sig[..., None]
-    top_e, bound_e = _template_sup(quad, h0, h1, chord * bound_w[:, None], p_t)
+    top_e, bound_e = template_sup(quad, h0, h1, chord * bound_w[:, None], p_t)
     for r, length in enumerate(lengths):
         t = np.concatenate([np.linspace(0.0, min(length, 10.0), 20001), [length]])
         e = propagator(t, kp, kd)
@@ -303,7 +300,7 @@ def test_the_small_mobius_linear_plan_steps_only_where_it_saturates() -> None:
 
     problem, plan = _captured(_small("linear"))["plan"]
     new = simulate_plan(problem, plan)
-    old = _simulate_stepping(problem, plan, dt=1e-3)
+    old = simulate_stepping(problem, plan, dt=1e-3)
     assert new.ok and old.ok
     assert new.steps - (2 * (len(plan.times) - 1) + 1) <= 3 * 20  # three stepped windows
     assert new.saturated_fraction == pytest.approx(old.saturated_fraction, abs=2e-3)

@@ -9,7 +9,8 @@ import pytest
 
 from planner.problem import Obstacle, Plan, Problem, RobotLimits
 from planner.trajectory.profile import trapezoid_samples
-from sim.integrator import min_pair_distance, simulate_plan
+from sim.integrator import simulate_plan
+from tests.stepping_reference import min_pair_distance
 
 ROBOT = RobotLimits(radius=0.1, max_speed=1.0, max_accel=2.0)
 
@@ -155,13 +156,13 @@ def test_a_plan_too_long_to_simulate_stably_is_not_ok_for_the_stepping_reference
     # Two robots 1 m apart take 1e300 s to move 1 m: within every limit, but no stable step
     # exists for 20 000 steps; the stepping reference must say so rather than call it ok. The
     # exact integrator (simulate_plan) validates it: its cost does not depend on the duration.
-    from sim.integrator import _simulate_stepping
+    from tests.stepping_reference import simulate_stepping
 
     s = np.array([[0.0, 0.0], [1.0, 0.0]])
     g = s + [0.0, 1.0]
     problem = Problem.build(s, g, RobotLimits(0.1, 1.0, 2.0))
     plan = Plan(np.array([0.0, 1e300]), np.stack([s, g]))
-    report = _simulate_stepping(problem, plan)
+    report = simulate_stepping(problem, plan)
     assert not report.ok
     assert any("too long to simulate" in v for v in report.violations)
     exact = simulate_plan(problem, plan)

@@ -23,7 +23,9 @@ from numpy.typing import NDArray
 from planner._types import FloatArray, IndexArray
 from planner.geometry import closest_approach, segment_polygon_distance
 from planner.problem import Obstacle
-from sim.integrator.tracking import SUP_MARGIN, Tracking, propagator
+from sim.integrator.bounds import SUP_MARGIN
+from sim.integrator.propagation import propagator
+from sim.integrator.record import Tracking
 
 #: Swarms up to this size check every pair of every segment directly.
 ALL_PAIRS_MAX_N = 60

@@ -2,7 +2,7 @@
 :func:`simulate_trajectory` (a smooth :class:`planner.smooth.Trajectory`).
 
 Both write the reference and its feedforward as polynomials on consecutive intervals
-(:class:`sim.integrator.tracking.PolyReference`), let :func:`sim.integrator.tracking.track` carry
+(:class:`sim.integrator.propagation.PolyReference`), let :func:`sim.integrator.tracking.track` carry
 every robot's tracking error exactly from interval to interval (stepping finely only where the
 command may saturate), and judge the result with the tolerance policy of docs/model.md section
 7.1 (:mod:`sim.integrator.report`). The work is a fixed amount per interval and robot, so it does
@@ -28,6 +28,7 @@ from planner.errors import TimeLimitError
 from planner.problem import Plan, Problem
 from planner.smooth.certify import min_squared_distance, piece_clearances
 from planner.smooth.trajectory import Trajectory
+from sim.integrator.bounds import SAT_TOL
 from sim.integrator.checks import (
     ALL_PAIRS_MAX_N,
     box_pairs,
@@ -36,15 +37,11 @@ from sim.integrator.checks import (
     tracked_clearances,
     tracked_separation,
 )
+from sim.integrator.fallback import FALLBACK_STEP
+from sim.integrator.propagation import PolyReference, derivative
+from sim.integrator.record import Tracking
 from sim.integrator.report import REF_TOL, TRACK_TOL, ValidationReport
-from sim.integrator.tracking import (
-    FALLBACK_STEP,
-    SAT_TOL,
-    PolyReference,
-    Tracking,
-    derivative,
-    track,
-)
+from sim.integrator.tracking import track
 
 logger = logging.getLogger(__name__)
 

@@ -1,6 +1,6 @@
 """The integrator's report and its tolerance policy (docs/model.md section 7.1), shared by the
-exact per-segment validation (:mod:`sim.integrator.exact`) and the stepping reference
-(:mod:`sim.integrator.stepping`)."""
+exact per-segment validation (:mod:`sim.integrator.exact`) and the tests' stepping reference
+(``tests/stepping_reference.py``)."""
 
 from __future__ import annotations
 

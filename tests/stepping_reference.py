@@ -1,14 +1,11 @@
-"""Closed-loop validation of a plan: every robot a double integrator tracking the waypoints.
+"""The fine time-stepping integrator, kept as the tests' and the integrator benchmark's independent
+reference for the product's exact one (:mod:`sim.integrator.exact`); it ships in no package.
 
-This is the simulation check of docs/model.md section 7, independent of the certificate: it
-integrates ``x'' = sat(a_ff + kp*(r - x) + kd*(v_ref - v))`` for each robot at a step much finer
-than the waypoints and measures what a real (acceleration-limited) robot would do. Written as a
-cascade, ``kp*(r - x) = kd * (kp/kd)*(r - x)`` is a velocity correction; once the position error
-is so large that the command saturates (beyond ``a / (kp/kd)^2``), that correction is capped at
-the speed from which ``a`` can still brake over the error, ``sqrt(2 a |r - x|)`` (continuous and
-smooth at the switch). Below the switch this is exactly the PD law; above it, a plain saturated
-PD loop would overshoot by metres and ring for minutes when ``a`` is small, which says more about
-the controller than about the plan. It checks two things:
+It runs docs/model.md section 7's simulation check, independent of the certificate: it
+integrates ``x'' = sat(a_ff + c(r - x) + kd*(v_ref - v))`` for each robot at a step much finer
+than the waypoints, with the product's own position term ``c``
+(:func:`sim.integrator.law.position_correction`), and measures what a real
+(acceleration-limited) robot would do. It checks two things:
 
 * the **reference** itself (the plan's piecewise-linear motion), sampled at the fine step *and* at
   every waypoint time, so that between two consecutive samples motion is exactly linear and the
@@ -50,6 +47,7 @@ from planner.geometry import (
     segment_polygon_distance,
 )
 from planner.problem import Obstacle, Plan, Problem
+from sim.integrator.law import plan_reference, position_correction
 from sim.integrator.report import REF_TOL, TRACK_TOL, ValidationReport
 
 logger = logging.getLogger(__name__)
@@ -65,26 +63,6 @@ STABLE_STEP = 0.5
 CHUNK = 64
 #: Swarms up to this size check every pair; larger ones prune with a k-d tree per chunk.
 ALL_PAIRS_MAX_N = 60
-
-
-def plan_reference(plan: Plan, t: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """A plan's own motion (linear between waypoints, at rest before and after it): positions
-    (M, N, 2) m and segment velocities (M, N, 2) m/s at times ``t`` (M,) s."""
-    times = plan.times
-    pos = plan.positions
-    seg = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
-    t0 = times[seg]
-    dur = times[seg + 1] - t0
-    vel = (pos[seg + 1] - pos[seg]) / dur[:, None, None]
-    tau = np.clip(t - t0, 0.0, dur)
-    ref = pos[seg] + tau[:, None, None] * vel
-    after = t >= times[-1]
-    ref[after] = pos[-1]
-    vel[after] = 0.0
-    before = t <= times[0]
-    ref[before] = pos[0]
-    vel[before] = 0.0
-    return ref, vel
 
 
 def _candidate_pairs(x: FloatArray) -> NDArray[np.intp]:
@@ -184,26 +162,6 @@ def _smooth_feedforward(plan: Plan, t: FloatArray) -> tuple[FloatArray, FloatArr
     return vel, slope
 
 
-def position_correction(error: FloatArray, kp: float, kd: float, a_lim: float) -> FloatArray:
-    """The position term of the command, (N, 2) m/s^2, for position errors ``error`` (N, 2) m.
-
-    ``kp * error`` while ``|error| <= a_lim / g^2`` with ``g = kp / kd``; beyond that ``kd`` times
-    the braking-limited velocity correction ``sqrt(2 a_lim (|error| - a_lim / (2 g^2)))`` along
-    the error, which meets ``g |error|`` with the same value and slope at the switch.
-    """
-    if kd <= 0.0 or a_lim <= 0.0:
-        return kp * error
-    gain = kp / kd
-    switch = a_lim / gain**2
-    norm = np.linalg.norm(error, axis=1)
-    far = norm > switch
-    out = kp * error
-    if far.any():
-        speed = np.sqrt(2.0 * a_lim * (norm[far] - 0.5 * switch))
-        out[far] = (kd * speed / norm[far])[:, None] * error[far]
-    return out
-
-
 def _sample_times(plan: Plan, dt: float, t_end: float) -> FloatArray:
     """The fine grid plus every waypoint time, so motion is linear between samples."""
     t0 = float(plan.times[0])
@@ -212,7 +170,7 @@ def _sample_times(plan: Plan, dt: float, t_end: float) -> FloatArray:
     return np.unique(np.concatenate([grid, plan.times]))
 
 
-def _simulate_stepping(
+def simulate_stepping(
     problem: Problem,
     plan: Plan,
     *,
@@ -407,5 +365,5 @@ def _simulate_stepping(
         violations=tuple(violations),
         timed_out=timed_out,
     )
-    logger.debug("_simulate_stepping: %d robots, %d steps, ok=%s", n, steps, report.ok)
+    logger.debug("simulate_stepping: %d robots, %d steps, ok=%s", n, steps, report.ok)
     return report
