@@ -2,6 +2,10 @@
 cluster (:class:`DaskRunner`) when one machine is not enough. Both run
 :func:`api.pipeline.run.plan_line` (which never raises) and yield ``(key, PlanResponse)`` as each
 request finishes, in any order.
+
+On the pool, the requests in flight and the retry of a request whose worker died are
+:class:`InFlight`'s, which the service's job scheduler (:mod:`api.jobs.scheduler`) uses too: one
+retry loop for every batch.
 """
 
 from __future__ import annotations
@@ -11,8 +15,9 @@ import logging
 import os
 import threading
 import uuid
-from collections.abc import Callable, Iterator, Sequence
-from typing import Protocol, TypeVar
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any, Generic, Protocol, TypeVar
 
 from pebble import ProcessExpired
 
@@ -87,6 +92,80 @@ def result_of(
         return outcome_for(exc)
 
 
+T = TypeVar("T")
+
+
+@dataclass
+class _Call(Generic[T]):
+    tag: T
+    request: s.TransformRequest
+    tries: int = 0
+
+
+class InFlight(Generic[T]):
+    """The batch requests in flight on a pool, each with its caller's ``tag``: the one retry
+    loop of both batch engines (``formation batch``'s :class:`PoolRunner` and the service's
+    :class:`~api.jobs.scheduler.Scheduler`).
+
+    :meth:`finished` turns the futures that are done into ``(tag, result line)``: a request whose
+    worker died is submitted again, up to :data:`MAX_RETRIES` times, before it is given up as an
+    ``error`` line (:func:`result_of`). Thread-safe: another thread may :meth:`cancel`.
+    """
+
+    def __init__(self, pool: Pool, label: Callable[[T], str] = repr) -> None:
+        self.pool = pool
+        self.label = label
+        self._calls: dict[cf.Future[s.PlanResponse], _Call[T]] = {}
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._calls)
+
+    def futures(self) -> set[cf.Future[s.PlanResponse]]:
+        """The futures in flight now (to wait on)."""
+        with self._lock:
+            return set(self._calls)
+
+    def submit(self, tag: T, request: s.TransformRequest) -> None:
+        self._submit(_Call(tag, request))
+
+    def _submit(self, call: _Call[T]) -> None:
+        future = submit_line(self.pool, call.request)
+        with self._lock:
+            self._calls[future] = call
+
+    def finished(self, done: Iterable[cf.Future[Any]]) -> list[tuple[T, s.PlanResponse]]:
+        """The result lines of those of ``done`` that are this one's and were not cancelled,
+        each with its tag; a request whose worker died is resubmitted instead (until its last
+        try)."""
+        out: list[tuple[T, s.PlanResponse]] = []
+        for future in done:
+            with self._lock:
+                call = self._calls.pop(future, None)
+            if call is None or future.cancelled():
+                continue  # not one of ours (a wake-up), or cancelled
+            result = result_of(future, call.request, last_try=call.tries >= MAX_RETRIES)
+            if result is None:
+                call.tries += 1
+                log.warning(
+                    "a worker died; retrying %s (try %d)", self.label(call.tag), call.tries + 1
+                )
+                self._submit(call)
+                continue
+            out.append((call.tag, result))
+        return out
+
+    def cancel(self, which: Callable[[T], bool] | None = None) -> int:
+        """Cancel the calls whose tag ``which`` picks (every call without it; a running one
+        stops its worker) and forget them. Returns how many were cancelled."""
+        with self._lock:
+            picked = [f for f, call in self._calls.items() if which is None or which(call.tag)]
+            for future in picked:
+                del self._calls[future]
+        return sum(future.cancel() for future in picked)
+
+
 class PoolRunner:
     """Runs requests on a :class:`PlanningPool`: the service's own, or one of its own for the
     CLI (``owns`` the pool then, and closes it)."""
@@ -100,47 +179,32 @@ class PoolRunner:
     def local(cls, workers: int | None = None) -> PoolRunner:
         return cls(PlanningPool(max(1, workers or os.cpu_count() or 1)), owns=True)
 
-    def _submit(self, request: s.TransformRequest) -> cf.Future[s.PlanResponse]:
-        return submit_line(self.pool, request)
-
     def run(
         self, jobs: Sequence[Job[K]], stop: threading.Event | None = None
     ) -> Iterator[tuple[K, s.PlanResponse]]:
-        tries = dict.fromkeys(range(len(jobs)), 0)
         waiting = iter(range(len(jobs)))
-        futures: dict[cf.Future[s.PlanResponse], int] = {}
+        calls: InFlight[int] = InFlight(self.pool, label=lambda n: repr(jobs[n][0]))
 
         def top_up() -> None:
             # A window of a few calls per worker, not the whole batch: other callers of the
             # pool (the service's requests, other jobs) get a worker between this job's calls.
-            while len(futures) < self.window:
+            while len(calls) < self.window:
                 n = next(waiting, None)
                 if n is None:
                     return
-                futures[self._submit(jobs[n][1])] = n
+                calls.submit(n, jobs[n][1])
 
         top_up()
         try:
-            while futures:
-                done, _ = cf.wait(futures, timeout=0.5, return_when=cf.FIRST_COMPLETED)
+            while len(calls):
+                done, _ = cf.wait(calls.futures(), timeout=0.5, return_when=cf.FIRST_COMPLETED)
                 if stop is not None and stop.is_set():
                     return
-                for future in done:
-                    n = futures.pop(future)
-                    key, request = jobs[n]
-                    if future.cancelled():
-                        continue
-                    result = result_of(future, request, last_try=tries[n] >= MAX_RETRIES)
-                    if result is None:
-                        tries[n] += 1
-                        log.warning("a worker died; retrying %r (try %d)", key, tries[n] + 1)
-                        futures[self._submit(request)] = n
-                        continue
-                    yield key, result
+                for n, result in calls.finished(done):
+                    yield jobs[n][0], result
                 top_up()
         finally:
-            for future in futures:
-                future.cancel()
+            calls.cancel()
 
     def close(self) -> None:
         if self.owns:
@@ -198,6 +262,7 @@ __all__ = [
     "MAX_RETRIES",
     "SCHEDULER_ENV",
     "DaskRunner",
+    "InFlight",
     "Pool",
     "PoolRunner",
     "Runner",

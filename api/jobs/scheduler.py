@@ -25,12 +25,11 @@ import socket
 import threading
 import time
 import uuid
-from dataclasses import dataclass
 from typing import Any
 
 from api.contract import schemas as s
 from api.contract.convert import parse_request_json
-from api.jobs.runners import MAX_RETRIES, Pool, result_line, result_of, submit_line
+from api.jobs.runners import InFlight, Pool, result_line
 from api.jobs.store import ClaimedItem, JobStore
 from api.pipeline.outcome import outcome_for
 
@@ -40,13 +39,8 @@ log = logging.getLogger(__name__)
 POLL_S = 0.5
 
 
-@dataclass
-class _Call:
-    """A request in flight: its claim, its parsed request, and how often its worker died."""
-
-    claim: ClaimedItem
-    request: s.TransformRequest
-    tries: int = 0
+def _describe(claim: ClaimedItem) -> str:
+    return f"job {claim.job_id} line {claim.item.line_no}"
 
 
 def new_owner() -> str:
@@ -76,7 +70,7 @@ class Scheduler:
         self.lease_s = lease_s
         self.ttl_s = ttl_s
         self.owner = new_owner()
-        self._calls: dict[cf.Future[s.PlanResponse], _Call] = {}
+        self._calls: InFlight[ClaimedItem] = InFlight(pool, label=_describe)
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._wake: cf.Future[None] = cf.Future()
@@ -106,9 +100,7 @@ class Scheduler:
 
     def cancel_job(self, job_id: str) -> int:
         """Cancel this server's calls of a (deleted) job; a running one stops its worker."""
-        with self._lock:
-            futures = [f for f, call in self._calls.items() if call.claim.job_id == job_id]
-        return sum(f.cancel() for f in futures)
+        return self._calls.cancel(lambda claim: claim.job_id == job_id)
 
     def stop(self, timeout_s: float | None = 30.0) -> None:
         """Stop: cancel the calls in flight and give their claims back (another server, or this
@@ -155,39 +147,22 @@ class Scheduler:
                 self._record(claim, outcome_for(exc))
                 continue
             try:
-                self._submit(_Call(claim, request))
+                self._calls.submit(claim, request)
             except BaseException:
                 # Not in flight, so not renewed: give the rest back rather than hold them.
                 rest = [(c.job_id, c.item.line_no) for c in claims[n:]]
                 self.store.release(self.owner, rest)
                 raise
 
-    def _submit(self, call: _Call) -> None:
-        future = submit_line(self.pool, call.request)
-        with self._lock:
-            self._calls[future] = call
-
     def _collect(self, timeout_s: float) -> None:
         with self._lock:
             if self._wake.done():
                 self._wake = cf.Future()
-            waiting: set[cf.Future[Any]] = {self._wake, *self._calls}
+            waiting: set[cf.Future[Any]] = {self._wake, *self._calls.futures()}
         done, _ = cf.wait(waiting, timeout=timeout_s, return_when=cf.FIRST_COMPLETED)
-        for future in done:
-            with self._lock:
-                call = self._calls.pop(future, None)
-            if call is None or future.cancelled():
-                continue  # the wake-up, or a call of a deleted job
-            result = result_of(future, call.request, last_try=call.tries >= MAX_RETRIES)
-            if result is None:
-                call.tries += 1
-                log.warning(
-                    "a worker died; retrying job %s line %d (try %d)",
-                    call.claim.job_id, call.claim.item.line_no, call.tries + 1,
-                )  # fmt: skip
-                self._submit(call)
-                continue
-            self._record(call.claim, result)
+        # The wake-up and a call of a deleted job are not in flight any more: no result.
+        for claim, result in self._calls.finished(done):
+            self._record(claim, result)
 
     def _record(self, claim: ClaimedItem, result: s.PlanResponse) -> None:
         line = result_line(claim.item.id, result)
@@ -198,14 +173,8 @@ class Scheduler:
 
     def _renew(self) -> None:
         held = self.store.renew(self.owner, self.lease_s)
-        with self._lock:
-            lost = [
-                f
-                for f, call in self._calls.items()
-                if (call.claim.job_id, call.claim.item.line_no) not in held
-            ]
-        for future in lost:  # its job was deleted (by another server, or its claim expired)
-            future.cancel()
+        # A claim not held any more: its job was deleted (by another server), or it expired.
+        self._calls.cancel(lambda claim: (claim.job_id, claim.item.line_no) not in held)
 
     def _expire(self) -> None:
         for job_id in self.store.expired(self.ttl_s):
@@ -213,11 +182,7 @@ class Scheduler:
                 log.info("job %s expired and was deleted", job_id)
 
     def _drain(self) -> None:
-        with self._lock:
-            futures = list(self._calls)
-            self._calls.clear()
-        for future in futures:
-            future.cancel()
+        self._calls.cancel()
         released = self.store.release(self.owner)
         if released:
             log.info("job scheduler stopped; %d claimed request(s) given back", released)
