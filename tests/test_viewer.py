@@ -321,3 +321,115 @@ def test_frame_time_at_n_1000_is_measured(page: Any) -> None:
         f"of 100, rasterised), {fps:.0f} frames/s while playing; load {load_ms:.0f} ms "
         "(separation sampled at 241 times)"
     )
+
+
+#: Method 2's exact circle-to-line map at n = 200: a line about 3 km long of robots 0.1 m wide.
+LONG_LINE: dict[str, Any] = {
+    "start": {"polygon": {"n": 200, "radius": 4.14}},
+    "target": {"mobius": {"map": "circle_to_line", "variant": "exact"}},
+    "robot": {"radius": 0.05, "max_speed": 1.0, "max_accel": 2.0},
+    "planner": {"time_limit_s": 60.0},
+}
+
+
+def test_the_plan_warnings_are_listed(page: Any) -> None:
+    plan = {
+        "status": "ok",
+        "times": [0.0, 1.0],
+        "waypoints": [[[0, 0], [1, 0]], [[0, 1], [1, 1]]],
+        "warnings": ["the line is long", "the plan takes long"],
+    }
+    page.evaluate("(p) => window.formationViewer.load(p, null)", plan)
+    assert page.evaluate("window.formationViewer.warnings()") == plan["warnings"]
+    items = page.locator("#warnings li")
+    assert items.count() == 2 and items.nth(0).is_visible()
+    assert "the line is long" in items.nth(0).inner_text()
+    page.evaluate("(p) => window.formationViewer.load(p, null)", {**plan, "warnings": []})
+    assert page.evaluate("window.formationViewer.warnings()") == []
+    assert not page.locator("#warnings").is_visible()
+
+
+def test_a_planned_request_with_a_warning_says_so(page: Any) -> None:
+    request = {**REQUEST, "start": {"polygon": {"n": 17, "radius": 1.0}}}
+    request["robot"] = {**REQUEST["robot"], "radius": 0.05}
+    page.fill("#source", json.dumps(request))
+    page.click("#go")
+    page.wait_for_function("document.documentElement.dataset.status !== ''", timeout=120_000)
+    assert "1 warning" in page.evaluate("window.formationViewer.message()")
+    (warning,) = page.evaluate("window.formationViewer.warnings()")
+    assert "Möbius line" in warning
+    assert warning == page.evaluate("window.formationViewer.plan()")["warnings"][0]
+
+
+def test_wheel_zooms_about_the_cursor_drag_pans_double_click_fits(page: Any, server: str) -> None:
+    plan = plan_of(server, APART)
+    page.evaluate("([p, r]) => window.formationViewer.load(p, r)", [plan, APART])
+    page.evaluate("(t) => window.formationViewer.seek(t)", plan["times"][-1])
+    fit = page.evaluate("window.formationViewer.scale()")
+    box = page.locator("#scene").bounding_box()
+    x, y = page.evaluate("window.formationViewer.toPixel(4.5, 3.0)")  # robot 2
+    # The cursor sits on whole CSS pixels of the page: the world point under it is the anchor.
+    cursor = (round(box["x"] + x), round(box["y"] + y))
+    anchor = (cursor[0] - box["x"], cursor[1] - box["y"])
+    view = page.evaluate("window.formationViewer.view()")
+    world = ((anchor[0] - view["ox"]) / fit, (view["oy"] - anchor[1]) / fit)
+    page.mouse.move(*cursor)
+    page.mouse.wheel(0, -300)
+    page.wait_for_function(f"window.formationViewer.scale() > {fit * 1.5}")
+    zoomed = page.evaluate("window.formationViewer.scale()")
+    assert zoomed == pytest.approx(fit * np.exp(0.6), rel=1e-6)
+    # The point under the cursor stays under it; robot 2, beside it, stays within a pixel.
+    got = page.evaluate("([x, y]) => window.formationViewer.toPixel(x, y)", list(world))
+    assert np.allclose(got, anchor, atol=1e-6)
+    x, y = page.evaluate("window.formationViewer.toPixel(4.5, 3.0)")
+
+    page.mouse.down()
+    page.mouse.move(cursor[0] - 80, cursor[1] + 40, steps=5)
+    page.mouse.up()
+    moved = page.evaluate("window.formationViewer.toPixel(4.5, 3.0)")
+    assert np.allclose(moved, [x - 80, y + 40], atol=0.5)
+    assert page.evaluate("window.formationViewer.scale()") == zoomed  # panning keeps the zoom
+    # The disc is drawn at the zoomed true radius where the robot now is.
+    assert page.evaluate("window.formationViewer.robotPixelRadius()") == pytest.approx(
+        0.25 * zoomed
+    )
+
+    page.mouse.dblclick(box["x"] + 100, box["y"] + 100)
+    page.wait_for_function(f"window.formationViewer.scale() === {fit}")
+    fitted = page.evaluate("window.formationViewer.view()")
+    assert (fitted["ox"], fitted["oy"]) == (view["ox"], view["oy"])
+
+
+def test_a_long_line_is_drawn_visibly_and_labelled_when_zoomed(page: Any, server: str) -> None:
+    plan = plan_of(server, LONG_LINE)
+    span = np.ptp(np.asarray(plan["goals"])[:, 0])
+    assert span > 2000  # metres: the plan's extent dwarfs the robots
+    page.evaluate("([p, r]) => window.formationViewer.load(p, r)", [plan, LONG_LINE])
+    page.evaluate("(t) => window.formationViewer.seek(t)", plan["times"][-1])
+    viewer = "window.formationViewer"
+    true_radius = 0.05 * page.evaluate(f"{viewer}.scale()")
+    assert true_radius < 0.05  # px: invisible at its true size
+    assert page.evaluate(f"{viewer}.robotPixelRadius()") == 2.0  # drawn 4 px wide
+    assert "enlarged" in page.inner_text("#zoom-note")
+    assert page.evaluate(f"{viewer}.labels()") == []  # 200 labels on a 1 px line: none
+
+    # Zoom in on robot 100 until the discs are wide: its label is drawn, far ones are not.
+    gx, gy = plan["goals"][100]
+    x, y = page.evaluate(f"{viewer}.toPixel({gx}, {gy})")
+    for _ in range(40):
+        if page.evaluate(f"{viewer}.robotPixelRadius()") >= 12:
+            break
+        page.evaluate(f"{viewer}.zoom(2, [{x}, {y}])")
+    assert page.evaluate(f"{viewer}.robotPixelRadius()") >= 12
+    assert page.evaluate(f"{viewer}.robotPixelRadius()") == pytest.approx(
+        0.05 * page.evaluate(f"{viewer}.scale()")
+    )
+    labelled = page.evaluate(f"{viewer}.labels()")
+    assert 100 in labelled and 0 < len(labelled) < 200
+    assert np.allclose(page.evaluate(f"{viewer}.toPixel({gx}, {gy})"), [x, y], atol=0.5)
+
+    page.evaluate(f"{viewer}.setLabels('off')")
+    assert page.evaluate(f"{viewer}.labels()") == []
+    page.evaluate(f"{viewer}.fit()")
+    page.evaluate(f"{viewer}.setLabels('on')")
+    assert page.evaluate(f"{viewer}.labels()") == list(range(200))

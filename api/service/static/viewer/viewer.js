@@ -6,9 +6,17 @@
  * own: linear between the waypoints (K+1, N, 2) at `times` (K+1,), or, when the plan carries a
  * `trajectory` (piecewise polynomials, see parseTrajectory), those polynomials by Horner's rule.
  *
+ * The view fits the whole plan; the wheel zooms about the cursor, a drag pans, a double-click
+ * (or "fit", or the 0 key) fits again. Robots are never drawn smaller than MIN_ROBOT_PX across
+ * (a note says so when that enlarges them), and their indices are drawn once the discs are
+ * LABEL_MIN_PX wide (labels "auto"), always ("on") or never ("off"). The plan's warnings are
+ * listed above the summary.
+ *
  * For machines: the root element carries data-robots, data-makespan and data-status, and
  * window.formationViewer offers load(plan, request), seek(t), positions(), scale(), toPixel(x, y),
- * closestPair() and frameTime(frames).
+ * closestPair(), frameTime(frames), and for the view zoom(factor, [x, y]), pan(dx, dy), fit(),
+ * view(), setLabels(mode), labels() (the indices drawn in the last frame), robotPixelRadius()
+ * and warnings().
  */
 (function () {
   "use strict";
@@ -19,6 +27,14 @@
   const MARGIN = { left: 54, right: 14, top: 14, bottom: 36 }; // CSS px around the world
   const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"];
   const CLOSEST = "#d62728";
+  // Smallest disc drawn (px across): a robot of 1 mm in a 3 km scene is still seen.
+  const MIN_ROBOT_PX = 4;
+  // Labels "auto": drawn once a disc is this wide on screen (px), at most MAX_LABELS of them.
+  const LABEL_MIN_PX = 18;
+  const MAX_LABELS = 1500;
+  // Zoom range, relative to the view that fits the whole plan.
+  const ZOOM_MIN = 0.25;
+  const ZOOM_MAX = 1e6;
 
   const $ = (id) => document.getElementById(id);
   const root = document.documentElement;
@@ -39,6 +55,12 @@
     closest: null, // {i, j, distance}
     separation: null, // {times, min}
     view: { scale: 1, ox: 0, oy: 0, width: 0, height: 0, dpr: 1 },
+    fit: { scale: 1, cx: 0, cy: 0 }, // the view of the whole plan (layout)
+    camera: { k: 1, cx: null, cy: null }, // zoom relative to fit and the world point at the centre
+    labelMode: "auto",
+    labelled: [], // robot indices labelled in the last frame
+    rows: null, // motion.paths(), computed once per plan
+    redraw: 0, // requestAnimationFrame id of a pending background rebuild
     background: null, // offscreen canvas: grid, axes, obstacles, paths, marks
     lastFrame: 0,
     token: "", // bearer token for the service (see setToken)
@@ -308,6 +330,8 @@
     state.pos = new Float64Array(2 * n);
     state.order = Array.from({ length: n }, (_, i) => i);
     state.separation = motion && n >= 2 ? sampleSeparation(motion, n) : null;
+    state.rows = motion ? motion.paths() : null;
+    state.camera = { k: 1, cx: null, cy: null };
     state.playing = false;
     const scrub = $("scrub");
     scrub.min = String(motion ? motion.t0 : 0);
@@ -317,6 +341,7 @@
     root.dataset.status = String(plan.status || (motion ? "unknown" : ""));
     root.dataset.motion = motion ? motion.kind : "none";
     renderSummary();
+    renderWarnings(plan.warnings);
     layout();
     seek(motion ? motion.t0 : 0);
     if (!motion) setMessage("the plan has no motion (status " + plan.status + (plan.reason ? ": " + plan.reason : "") + ")", "error");
@@ -358,6 +383,19 @@
       if (row[2]) dd.className = row[2];
       dl.append(dt, dd);
     });
+  }
+
+  /** The plan's warnings (strings, or objects with a message), one item each. */
+  function renderWarnings(warnings) {
+    const list = $("warnings");
+    list.textContent = "";
+    if (!Array.isArray(warnings)) return;
+    for (const w of warnings) {
+      const text = typeof w === "string" ? w : w && typeof w === "object" && w.message ? String(w.message) : JSON.stringify(w);
+      const li = document.createElement("li");
+      li.textContent = "\u26a0 " + text;
+      list.append(li);
+    }
   }
 
   /** What a JSON document is: {plan, request}, from a plan, a request, or both. */
@@ -412,7 +450,9 @@
       if (!response.ok) throw new Error(problemText(response.status, body));
       if (body === null) throw new Error("the service answered something that is not JSON");
       load(body, request);
-      if (state.motion) setMessage("planned: " + body.status + (body.reason ? " (" + body.reason + ")" : ""), body.status === "ok" ? "info" : "error");
+      const count = Array.isArray(body.warnings) ? body.warnings.length : 0;
+      const warned = count ? "; " + count + " warning" + (count > 1 ? "s" : "") + ", listed beside the scene" : "";
+      if (state.motion) setMessage("planned: " + body.status + (body.reason ? " (" + body.reason + ")" : "") + warned, body.status === "ok" ? "info" : "error");
     } finally {
       delete root.dataset.busy;
     }
@@ -509,15 +549,92 @@
     const b = bounds();
     const sx = (width - MARGIN.left - MARGIN.right) / (b.x1 - b.x0);
     const sy = (height - MARGIN.top - MARGIN.bottom) / (b.y1 - b.y0);
-    v.scale = Math.max(1e-9, Math.min(sx, sy));
-    const cx = (b.x0 + b.x1) / 2;
-    const cy = (b.y0 + b.y1) / 2;
-    v.ox = MARGIN.left + (width - MARGIN.left - MARGIN.right) / 2 - cx * v.scale;
-    v.oy = MARGIN.top + (height - MARGIN.top - MARGIN.bottom) / 2 + cy * v.scale;
+    state.fit = { scale: Math.max(1e-9, Math.min(sx, sy)), cx: (b.x0 + b.x1) / 2, cy: (b.y0 + b.y1) / 2 };
+    applyCamera();
     buildBackground();
     const sep = $("separation");
     sep.width = Math.round(sep.clientWidth * dpr);
     sep.height = Math.round(sep.clientHeight * dpr);
+  }
+
+  // ---------------------------------------------------------------- view ---------------------
+
+  function centrePx() {
+    const v = state.view;
+    return [MARGIN.left + (v.width - MARGIN.left - MARGIN.right) / 2, MARGIN.top + (v.height - MARGIN.top - MARGIN.bottom) / 2];
+  }
+
+  /** The view's scale and origin from the fit and the camera (zoom k, world centre). */
+  function applyCamera() {
+    const v = state.view;
+    const cam = state.camera;
+    const cx = cam.cx === null ? state.fit.cx : cam.cx;
+    const cy = cam.cy === null ? state.fit.cy : cam.cy;
+    const c = centrePx();
+    v.scale = state.fit.scale * cam.k;
+    v.ox = c[0] - cx * v.scale;
+    v.oy = c[1] + cy * v.scale;
+    const r = state.radius * v.scale;
+    let note = cam.k === 1 && cam.cx === null ? "" : "zoom \u00d7" + (cam.k < 10 ? cam.k.toFixed(2) : cam.k.toPrecision(3));
+    if (state.motion && 2 * r < MIN_ROBOT_PX) note += (note ? "; " : "") + "robots enlarged to " + MIN_ROBOT_PX + " px (true size " + (2 * r).toFixed(2) + " px)";
+    $("zoom-note").textContent = note;
+  }
+
+  /** Keep the camera as the view is now (after a zoom or pan moved the origin). */
+  function keepCamera(k) {
+    const v = state.view;
+    const c = centrePx();
+    state.camera = { k: k, cx: (c[0] - v.ox) / v.scale, cy: (v.oy - c[1]) / v.scale };
+    applyCamera();
+    scheduleRedraw();
+  }
+
+  /** Zoom by `factor` about the pixel (x, y) (CSS px in the canvas; default its centre). */
+  function zoom(factor, at) {
+    const v = state.view;
+    const c = centrePx();
+    const x = at ? Number(at[0]) : c[0];
+    const y = at ? Number(at[1]) : c[1];
+    const k = Math.min(ZOOM_MAX, Math.max(ZOOM_MIN, state.camera.k * Number(factor)));
+    if (!Number.isFinite(k)) return state.camera.k;
+    const wx = (x - v.ox) / v.scale;
+    const wy = (v.oy - y) / v.scale;
+    v.scale = state.fit.scale * k;
+    v.ox = x - wx * v.scale;
+    v.oy = y + wy * v.scale;
+    keepCamera(k);
+    return k;
+  }
+
+  /** Move the scene by (dx, dy) CSS px. */
+  function pan(dx, dy) {
+    state.view.ox += Number(dx) || 0;
+    state.view.oy += Number(dy) || 0;
+    keepCamera(state.camera.k);
+  }
+
+  function fitView() {
+    state.camera = { k: 1, cx: null, cy: null };
+    applyCamera();
+    scheduleRedraw();
+  }
+
+  /** Rebuild the background and draw, once per animation frame however many events came. */
+  function scheduleRedraw() {
+    if (state.redraw) return;
+    state.redraw = requestAnimationFrame(function () {
+      state.redraw = 0;
+      redrawNow();
+    });
+  }
+
+  function redrawNow() {
+    if (state.redraw) {
+      cancelAnimationFrame(state.redraw);
+      state.redraw = 0;
+    }
+    buildBackground();
+    seek(state.t);
   }
 
   function bounds() {
@@ -531,7 +648,7 @@
       if (y < y0) y0 = y;
       if (y > y1) y1 = y;
     }
-    if (state.motion) for (const row of state.motion.paths()) for (let m = 0; m < row.length; m += 2) add(row[m], row[m + 1]);
+    if (state.rows) for (const row of state.rows) for (let m = 0; m < row.length; m += 2) add(row[m], row[m + 1]);
     if (state.goals) for (let m = 0; m < state.goals.length; m += 2) add(state.goals[m], state.goals[m + 1]);
     for (const poly of state.obstacles) for (const p of poly) add(p[0], p[1]);
     if (!Number.isFinite(x0)) return { x0: -1, x1: 1, y0: -1, y1: 1 };
@@ -605,6 +722,8 @@
     ctx.textBaseline = "middle";
     ctx.fillText("y [m]", 0, 0);
     ctx.restore();
+    // The world inside the axes only (a zoomed scene would cover the tick labels).
+    clipToPlot(ctx);
     // Obstacles, filled.
     ctx.fillStyle = "rgba(110, 110, 110, 0.85)";
     ctx.strokeStyle = "#404040";
@@ -615,24 +734,34 @@
       ctx.fill();
       ctx.stroke();
     }
-    if (!state.motion) return;
+    if (!state.motion) return ctx.restore();
     const n = state.n;
-    const rows = state.motion.paths();
-    // Paths, one stroke per colour.
+    const rows = state.rows;
+    // Paths, one stroke per colour; steps under half a pixel are merged (zoomed-out scenes).
     ctx.lineWidth = n > 200 ? 0.5 : 1;
     ctx.globalAlpha = n > 200 ? 0.35 : 0.55;
     for (let c = 0; c < COLOURS.length; c++) {
       ctx.strokeStyle = COLOURS[c];
       ctx.beginPath();
       for (let i = c; i < n; i += COLOURS.length) {
-        ctx.moveTo(px(rows[0][2 * i]), py(rows[0][2 * i + 1]));
-        for (let k = 1; k < rows.length; k++) ctx.lineTo(px(rows[k][2 * i]), py(rows[k][2 * i + 1]));
+        let X = px(rows[0][2 * i]);
+        let Y = py(rows[0][2 * i + 1]);
+        ctx.moveTo(X, Y);
+        const last = rows.length - 1;
+        for (let k = 1; k <= last; k++) {
+          const x = px(rows[k][2 * i]);
+          const y = py(rows[k][2 * i + 1]);
+          if (k < last && Math.abs(x - X) + Math.abs(y - Y) < 0.5) continue;
+          ctx.lineTo(x, y);
+          X = x;
+          Y = y;
+        }
       }
       ctx.stroke();
     }
     ctx.globalAlpha = 1;
-    // Start marks: hollow discs of the true radius; goal marks: crosses.
-    const r = state.radius * v.scale;
+    // Start marks: hollow discs of the true radius (at least MIN_ROBOT_PX across); goal marks: crosses.
+    const r = Math.max(state.radius * v.scale, MIN_ROBOT_PX / 2);
     ctx.strokeStyle = "#7aa6d8";
     ctx.lineWidth = 1;
     ctx.beginPath();
@@ -641,7 +770,7 @@
       const X = px(start[2 * i]);
       const Y = py(start[2 * i + 1]);
       ctx.moveTo(X + r, Y);
-      ctx.arc(X, Y, Math.max(r, 0.75), 0, 2 * Math.PI);
+      ctx.arc(X, Y, r, 0, 2 * Math.PI);
     }
     ctx.stroke();
     const goals = state.goals || rows[rows.length - 1];
@@ -657,6 +786,15 @@
       ctx.lineTo(X + g, Y - g);
     }
     ctx.stroke();
+    ctx.restore();
+  }
+
+  function clipToPlot(ctx) {
+    const v = state.view;
+    ctx.save();
+    ctx.beginPath();
+    ctx.rect(MARGIN.left, MARGIN.top, v.width - MARGIN.left - MARGIN.right, v.height - MARGIN.top - MARGIN.bottom);
+    ctx.clip();
   }
 
   function draw() {
@@ -669,7 +807,8 @@
     const n = state.n;
     const pos = state.pos;
     if (state.motion && n > 0) {
-      const r = Math.max(state.radius * v.scale, 0.75);
+      clipToPlot(ctx);
+      const r = robotPixelRadius();
       const stroke = r > 3;
       ctx.lineWidth = 1;
       ctx.strokeStyle = "rgba(0, 0, 0, 0.6)";
@@ -713,9 +852,43 @@
         }
         ctx.stroke();
       }
-    }
+      drawLabels(ctx, r);
+      ctx.restore();
+    } else state.labelled = [];
     drawSeparation();
     state.lastFrame = performance.now() - started;
+  }
+
+  /** The radius (CSS px) robots are drawn with: the true one, or MIN_ROBOT_PX / 2 at least. */
+  function robotPixelRadius() {
+    return Math.max(state.radius * state.view.scale, MIN_ROBOT_PX / 2);
+  }
+
+  /** Each visible robot's index on (or beside) its disc, per the labels mode. */
+  function drawLabels(ctx, r) {
+    const v = state.view;
+    const show = state.labelMode === "on" || (state.labelMode === "auto" && 2 * r >= LABEL_MIN_PX);
+    state.labelled = [];
+    if (!show) return;
+    const pos = state.pos;
+    const inside = 2 * r >= 16; // the index fits on the disc; else beside it
+    ctx.font = (inside ? Math.min(14, Math.max(10, r * 0.8)) : 10) + "px system-ui, sans-serif";
+    ctx.textAlign = inside ? "center" : "left";
+    ctx.textBaseline = "middle";
+    ctx.lineJoin = "round";
+    ctx.lineWidth = 3;
+    ctx.strokeStyle = "rgba(255, 255, 255, 0.9)"; // a halo for labels beside the disc
+    ctx.fillStyle = "#111";
+    for (let i = 0; i < state.n && state.labelled.length < MAX_LABELS; i++) {
+      const X = px(pos[2 * i]);
+      const Y = py(pos[2 * i + 1]);
+      if (X < MARGIN.left - r || X > v.width - MARGIN.right + r || Y < MARGIN.top - r || Y > v.height - MARGIN.bottom + r) continue;
+      const tx = inside ? X : X + r + 2;
+      const ty = inside ? Y : Y - r - 2;
+      if (!inside) ctx.strokeText(String(i), tx, ty);
+      ctx.fillText(String(i), tx, ty);
+      state.labelled.push(i);
+    }
   }
 
   function drawSeparation() {
@@ -900,6 +1073,7 @@
     });
     $("speed").addEventListener("change", (e) => (state.speed = Number(e.target.value)));
     $("token").addEventListener("input", (e) => setToken(e.target.value));
+    wireView();
     $("radius").addEventListener("change", function (e) {
       const r = Number(e.target.value);
       if (!(r > 0) || !state.plan) return;
@@ -922,6 +1096,60 @@
         seek(state.t);
       }).observe($("scene"));
     else window.addEventListener("resize", () => (layout(), seek(state.t)));
+  }
+
+  /** Wheel zooms about the cursor, a drag pans, a double-click fits; "fit" and "labels" too. */
+  function wireView() {
+    const canvas = $("scene");
+    canvas.addEventListener(
+      "wheel",
+      function (e) {
+        e.preventDefault();
+        const unit = e.deltaMode === 1 ? 16 : e.deltaMode === 2 ? 400 : 1; // lines, pages
+        const factor = Math.exp(-Math.max(-600, Math.min(600, e.deltaY * unit)) * 0.002);
+        const box = canvas.getBoundingClientRect();
+        zoom(factor, [e.clientX - box.left, e.clientY - box.top]);
+      },
+      { passive: false }
+    );
+    let drag = null;
+    canvas.addEventListener("pointerdown", function (e) {
+      if (e.button !== 0) return;
+      drag = { x: e.clientX, y: e.clientY, id: e.pointerId };
+      canvas.setPointerCapture(e.pointerId);
+      canvas.classList.add("panning");
+    });
+    canvas.addEventListener("pointermove", function (e) {
+      if (!drag || e.pointerId !== drag.id) return;
+      const dx = e.clientX - drag.x;
+      const dy = e.clientY - drag.y;
+      drag.x = e.clientX;
+      drag.y = e.clientY;
+      if (dx || dy) pan(dx, dy);
+    });
+    function end(e) {
+      if (!drag || e.pointerId !== drag.id) return;
+      drag = null;
+      canvas.classList.remove("panning");
+    }
+    canvas.addEventListener("pointerup", end);
+    canvas.addEventListener("pointercancel", end);
+    canvas.addEventListener("dblclick", fitView);
+    $("fit").addEventListener("click", fitView);
+    $("labels").addEventListener("change", (e) => setLabels(e.target.value));
+    document.addEventListener("keydown", function (e) {
+      if (e.target !== document.body) return;
+      if (e.key === "+" || e.key === "=") zoom(1.5);
+      else if (e.key === "-") zoom(1 / 1.5);
+      else if (e.key === "0") fitView();
+    });
+  }
+
+  function setLabels(mode) {
+    if (mode !== "auto" && mode !== "on" && mode !== "off") throw new Error("labels: auto, on or off");
+    state.labelMode = mode;
+    $("labels").value = mode;
+    seek(state.t);
   }
 
   window.formationViewer = {
@@ -952,6 +1180,24 @@
     measureFps: measureFps,
     lastFrameTime: () => state.lastFrame,
     accept: (docs) => accept(docs).catch(report),
+    zoom: function (factor, at) {
+      const k = zoom(factor, at);
+      redrawNow();
+      return k;
+    },
+    pan: function (dx, dy) {
+      pan(dx, dy);
+      redrawNow();
+    },
+    fit: function () {
+      fitView();
+      redrawNow();
+    },
+    view: () => ({ scale: state.view.scale, zoom: state.camera.k, fitScale: state.fit.scale, ox: state.view.ox, oy: state.view.oy, width: state.view.width, height: state.view.height }),
+    setLabels: setLabels,
+    labels: () => state.labelled.slice(),
+    robotPixelRadius: robotPixelRadius,
+    warnings: () => Array.from($("warnings").children, (li) => li.textContent.replace(/^\u26a0 /, "")),
   };
 
   wire();
