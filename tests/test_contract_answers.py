@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 import json
+import time
 from collections.abc import Iterator
 from functools import cache
 from typing import Any
@@ -263,8 +264,9 @@ def test_plan_input_takes_every_field_of_a_plan_answer() -> None:
 
 
 @pytest.fixture(scope="module")
-def base_url() -> Iterator[str]:
-    with running_server(pool_size="1", max_time_limit_s="60") as url:
+def base_url(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    jobs = tmp_path_factory.mktemp("jobs")
+    with running_server(pool_size="1", max_time_limit_s="60", jobs_dir=str(jobs)) as url:
         yield url
 
 
@@ -289,3 +291,36 @@ def test_validate_and_export_accept_a_transform_answer_as_it_is(base_url: str) -
         refused = http.post("/validate", json={"request": POLYGON_TO_LINE, "plan": typo})
         assert refused.status_code == 422
         assert refused.json()["errors"][0]["field"] == "plan.trajectroy"
+
+
+def test_job_answers_and_result_lines_re_parse(base_url: str) -> None:
+    """A job's answers (created, status, list) and every result line, through a real server,
+    parse as their models; the statuses are the enums' and the lines are typed plans."""
+    lines = [{**linear(EXPLICIT), "id": "pair"}, {**INFEASIBLE, "id": "wall"}]
+    with httpx.Client(base_url=base_url, timeout=120) as http:
+        created = http.post("/jobs", json={"requests": lines})
+        assert created.status_code == 202
+        job = s.JobCreated.model_validate_json(created.text)
+        assert job.status is s.JobState.QUEUED and job.total == 2
+        deadline = time.monotonic() + 120
+        while (
+            status := s.JobStatus.model_validate_json(http.get(f"/jobs/{job.id}").text)
+        ).status not in (
+            s.JobState.DONE,
+            s.JobState.FAILED,
+        ):
+            assert time.monotonic() < deadline, status
+            time.sleep(0.2)
+        assert status.status is s.JobState.DONE
+        assert status.counts == {s.PlanStatus.OK: 1, s.PlanStatus.INFEASIBLE: 1}
+        listed = s.JobList.model_validate_json(http.get("/jobs").text)
+        assert job.id in [j.id for j in listed.jobs]
+        results = http.get(f"/jobs/{job.id}/results")
+        assert results.headers["content-type"].startswith("application/x-ndjson")
+        plans = [s.PlanResponse.model_validate_json(line) for line in results.text.splitlines()]
+        assert [(p.id, p.status) for p in plans] == [
+            ("pair", s.PlanStatus.OK),
+            ("wall", s.PlanStatus.INFEASIBLE),
+        ]
+        assert plans[0].certificate is not None and plans[0].validation is not None
+        assert http.delete(f"/jobs/{job.id}").status_code == 204
