@@ -22,6 +22,7 @@ import pytest
 from api.contract import schemas as s
 from api.contract.convert import parse_model, parse_request, trajectory_from_schema
 from api.pipeline import run
+from formation_client import Client
 from planner.errors import InvalidInputError
 from planner.problem import Obstacle, Problem, RobotLimits
 from planner.smooth import Trajectory
@@ -207,6 +208,12 @@ def test_post_fly_flies_one_plan_in_the_pool_and_refuses_past_the_time_limit() -
         assert report["recommended_margin"] >= 1.25 * report["max_tracking_error"] + 0.01 - 1e-9
         missing = httpx.post(url + "/fly", json={"plan": plan_fields(planned())}, timeout=60)
         assert missing.status_code == 422 and "request" in missing.text
+        with Client(url, timeout=120) as client:  # the plan exactly as /transform answered it
+            plan = client.transform(REQUEST)
+            flown = client.fly(plan, REQUEST)
+            assert flown["ok"] and flown["vehicle"] == "crazyflie"
+            files = client.export(plan, takeoff=0.3, land=True, request=REQUEST)["files"]
+            assert sorted(files) == ["robot_000.csv", "robot_001.csv"]
     with running_server(pool_size="1", validate_time_limit_s="0.2") as url:
         out = httpx.post(url + "/fly", json=body, timeout=120)
         assert out.status_code == 413 and "FORMATION_VALIDATE_TIME_LIMIT_S" in out.text
