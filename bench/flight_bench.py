@@ -34,6 +34,7 @@ from api.outfile import write_text
 from api.pipeline import run
 from bench.run import machine
 from bench.smooth_bench import R, SmoothCase, antipodal_swap, corridor, mobius_line, random_exchange
+from planner.errors import InvalidInputError
 from planner.problem import Problem
 from sim.flight import fly
 
@@ -65,6 +66,9 @@ def on_circle(request: dict[str, Any], radius: float) -> dict[str, Any]:
 
 
 CASES = (
+    # The smooth bench's own swap (1 m circle, neighbours 0.31 m apart): at margin 0 only, as
+    # no margin above 0.056 m fits its starts (the next row says so).
+    SmoothCase("antipodal_swap_1m", 20, antipodal_swap(20)),
     # The circles of 2 m leave neighbours 0.63 m (n = 20) and 0.73 m (n = 17) apart: on the
     # smooth bench's 1 m circles no margin above 0.056 m and 0.083 m fits the starts.
     SmoothCase("antipodal_swap", 20, on_circle(antipodal_swap(20), 2.0)),
@@ -74,6 +78,8 @@ CASES = (
 )
 #: Margins tried after the first flight: its recommendation, then (if needed) the next one's.
 MAX_ROUNDS = 3
+#: The cores the "30 robots, 10 s plan" projection assumes (this machine's).
+WORKERS_TARGET = 2
 
 
 def with_margin(request: dict[str, Any], margin: float) -> dict[str, Any]:
@@ -86,7 +92,11 @@ def fly_case(case: SmoothCase, margin: float, workers: int) -> dict[str, Any]:
     """Plan ``case`` at ``margin`` and fly the plan: one row."""
     request = with_margin(case.request, margin)
     started = time.perf_counter()
-    plan = run.plan(parse_request(request))
+    try:
+        plan = run.plan(parse_request(request))
+    except InvalidInputError as exc:  # the margin does not fit the starts or goals
+        return {"case": case.name, "n": case.n, "margin": margin, "status": "invalid",
+                "makespan": None, "plan_s": 0.0, "flight": None, "reason": str(exc)}  # fmt: skip
     plan_s = time.perf_counter() - started
     row: dict[str, Any] = {
         "case": case.name,
@@ -109,6 +119,9 @@ def fly_case(case: SmoothCase, margin: float, workers: int) -> dict[str, Any]:
         "flown_clearance_over_R": report.min_clearance / R,
         "recommended_margin": report.recommended_margin,
         "fly_s": report.compute_time_s,
+        "fly_cpu_s": report.compute_cpu_s,
+        # CPU s per vehicle-second flown: a 30-robot, 10 s plan (12 s flown) costs 360 times it.
+        "cpu_per_vehicle_s": report.compute_cpu_s / (case.n * report.flown_s),
         "flown_s": report.flown_s,
         "flight": json_safe(report.to_dict()),
     }
@@ -123,16 +136,20 @@ def run_case(case: SmoothCase, workers: int) -> list[dict[str, Any]]:
         margin = max(last["recommended_margin"], 1.25 * last["margin"])
         rows.append(fly_case(case, round(margin, 3), workers))
     print(table(rows, header=False), file=sys.stderr, flush=True)
+    for r in rows:
+        if r.get("reason"):
+            print(f"  {r['case']} at margin {r['margin']:g}: {r['reason']}", file=sys.stderr)
     return rows
 
 
 def _fmt(value: Any, spec: str) -> str:
-    return "-" if value is None else format(value, spec)
+    width = int(spec.split(".")[0])
+    return f"{'-':>{width}}" if value is None else format(value, spec)
 
 
 HEADER = (
     f"{'case':<22} {'n':>3} {'margin m':>8} {'status':>7} {'T s':>6} {'track m':>8} "
-    f"{'sep/2R':>7} {'clr/R':>6} {'flown':>6} {'plan s':>7} {'fly s':>6}"
+    f"{'sep/2R':>7} {'clr/R':>6} {'flown':>6} {'plan s':>7} {'fly s':>6} {'cpu s':>6}"
 )
 
 
@@ -146,9 +163,35 @@ def table(rows: list[dict[str, Any]], header: bool = True) -> str:
             f"{_fmt(r.get('flown_separation_over_2R'), '7.3f')} "
             f"{'-' if clear is None or not np.isfinite(clear) else format(clear, '6.2f'):>6} "
             f"{('ok' if r.get('ok') else 'NOT') if 'ok' in r else '-':>6} "
-            f"{r['plan_s']:>7.1f} {_fmt(r.get('fly_s'), '6.1f')}"
+            f"{r['plan_s']:>7.1f} {_fmt(r.get('fly_s'), '6.1f')} {_fmt(r.get('fly_cpu_s'), '6.1f')}"
         )
     return "\n".join(lines)
+
+
+def summary(rows: list[dict[str, Any]]) -> list[str]:
+    """Per case: the margin it flew ok at, and what that margin cost in makespan."""
+    lines = []
+    for name in dict.fromkeys(r["case"] for r in rows):
+        mine = [r for r in rows if r["case"] == name and r["status"] == "ok"]
+        first, last = mine[0] if mine else None, mine[-1] if mine else None
+        if first is None or last is None or last is first:
+            lines.append(f"{name}: flown at margin 0 only")
+            continue
+        cost = last["makespan"] / first["makespan"] - 1.0
+        verdict = "ok" if last.get("ok") else "NOT ok"
+        lines.append(
+            f"{name}: margin {last['margin']:.3f} m flies {verdict}; makespan "
+            f"{first['makespan']:.2f} -> {last['makespan']:.2f} s ({100 * cost:+.1f} %)"
+        )
+    rates = [r["cpu_per_vehicle_s"] for r in rows if r.get("cpu_per_vehicle_s")]
+    if rates:
+        rate = float(np.median(rates))
+        lines.append(
+            f"flight CPU: median {1000 * rate:.0f} ms per vehicle-second flown; a 30-robot, 10 s "
+            f"plan (12 s flown) is {360 * rate:.0f} CPU s, {360 * rate / WORKERS_TARGET:.0f} s "
+            f"wall on {WORKERS_TARGET} idle cores"
+        )
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -161,11 +204,12 @@ def main(argv: list[str] | None = None) -> int:
     print(HEADER, file=sys.stderr)
     rows = [row for case in chosen for row in run_case(case, args.workers)]
     to_stdout = args.out == "-"
-    print(table(rows), file=sys.stderr if to_stdout else sys.stdout)
+    lines = summary(rows)
+    print(table(rows) + "\n" + "\n".join(lines), file=sys.stderr if to_stdout else sys.stdout)
     if args.out:
-        doc = {"machine": machine(), "workers": args.workers, "cases": rows}
+        doc = {"machine": machine(), "workers": args.workers, "summary": lines, "cases": rows}
         write_text(args.out, json.dumps(json_safe(doc), indent=2) + "\n")
-    final = {r["case"]: r for r in rows}  # each case's last row: at its recommended margin
+    final = {r["case"]: r for r in rows if r["status"] != "invalid"}  # at the margin it needs
     return 0 if all(r.get("ok") and r["margin"] > 0 for r in final.values()) else 1
 
 

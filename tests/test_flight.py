@@ -90,6 +90,7 @@ def test_a_short_plan_flies_ok_and_the_report_is_the_tracks_own() -> None:
     assert all(0.0 <= r.saturated_fraction <= 1.0 for r in report.per_robot)
     assert report.min_separation >= 2 * R and report.separation_pair == (0, 1)
     assert report.recommended_margin == recommended_margin(report.max_tracking_error)
+    assert report.compute_cpu_s > 0.0
     assert report.recommended_margin >= 1.25 * report.max_tracking_error + 0.01 - 1e-12
     # Flying robot 0 alone (one process) gives the same track: vehicles do not interact.
     times = np.arange(0, int(round(report.flown_s / report.dt)) + 1) * report.dt

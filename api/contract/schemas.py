@@ -830,6 +830,9 @@ class FlightResponse(BaseModel):
     )
     violations: list[str]
     compute_time_s: float = Field(description="wall time of the flight simulation (s)")
+    compute_cpu_s: float = Field(
+        description="CPU time of flying the vehicles, summed over the processes (s)"
+    )
 
 
 class HealthResponse(BaseModel):

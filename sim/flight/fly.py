@@ -25,6 +25,7 @@ import multiprocessing
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -113,10 +114,14 @@ def fly_vehicle(
     return positions, tilt, saturated
 
 
-def _one(
-    job: tuple[str, Trajectory, FloatArray, float],
-) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-    return fly_vehicle(*job)
+Flown = tuple[FloatArray, FloatArray, NDArray[np.bool_]]
+
+
+def _one(job: tuple[str, Trajectory, FloatArray, float]) -> tuple[Flown, float]:
+    """:func:`fly_vehicle` of ``job`` and the CPU seconds it took (in whichever process)."""
+    started = time.process_time()
+    flown = fly_vehicle(*job)
+    return flown, time.process_time() - started
 
 
 def _pool_context() -> multiprocessing.context.BaseContext:
@@ -165,25 +170,29 @@ def fly(
                              trajectory.start_time), times, altitude)
         for i in range(n)
     ]  # fmt: skip
-    flown: list[tuple[FloatArray, FloatArray, NDArray[np.bool_]] | None] = [None] * n
+    flown: list[Flown | None] = [None] * n
+    cpu = 0.0
     if workers == 1 or n == 1:
         for i, job in enumerate(jobs):
-            flown[i] = _one(job)
+            flown[i], seconds = _one(job)
+            cpu += seconds
             if progress is not None:
                 progress(i + 1, n)
     else:
         with ProcessPoolExecutor(min(workers, n), mp_context=_pool_context()) as pool:
             futures = {pool.submit(_one, job): i for i, job in enumerate(jobs)}
             for done, future in enumerate(as_completed(futures), start=1):
-                flown[futures[future]] = future.result()
+                flown[futures[future]], seconds = future.result()
+                cpu += seconds
                 if progress is not None:
                     progress(done, n)
     positions = np.stack([f[0] for f in flown if f is not None], axis=1)  # (M, N, 3)
     tilts = np.stack([f[1] for f in flown if f is not None], axis=1)
     saturated = np.stack([f[2] for f in flown if f is not None], axis=1)
-    return judge(
+    report = judge(
         problem, trajectory, vehicle, times, altitude, positions, tilts, saturated, started
     )
+    return replace(report, compute_cpu_s=cpu)
 
 
 def judge(

@@ -57,7 +57,9 @@ class FlightReport:
     obstacle, and every vehicle ended within :data:`GOAL_TOL` of its goal; ``violations`` say
     which failed. ``min_separation`` m between ``separation_pair`` at ``separation_time`` s;
     ``min_clearance`` m (infinite without obstacles); ``flown_s`` the simulated time (the
-    plan's ``makespan`` plus settling); ``compute_time_s`` the wall time it took."""
+    plan's ``makespan`` plus settling); ``compute_time_s`` the wall time it took and
+    ``compute_cpu_s`` the CPU time of flying the vehicles (summed over processes: on an idle
+    machine with k cores and k workers the wall time is about this over k)."""
 
     ok: bool
     vehicle: str
@@ -76,6 +78,7 @@ class FlightReport:
     recommended_margin: float
     violations: tuple[str, ...]
     compute_time_s: float
+    compute_cpu_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -97,4 +100,5 @@ class FlightReport:
             "recommended_margin": self.recommended_margin,
             "violations": list(self.violations),
             "compute_time_s": self.compute_time_s,
+            "compute_cpu_s": self.compute_cpu_s,
         }
