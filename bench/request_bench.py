@@ -9,7 +9,8 @@ one run (cumulative time of the function that does each): ``parse`` (the contrac
 (goal making, assignment included), ``assignment``, ``plan`` (the planners themselves),
 ``cert`` (the linear certificate, of the candidates and of the sampled waypoints), ``smooth``
 (smoothing, the curve's certificate included) and ``curve_cert`` (that certificate alone),
-``validate`` (the integrator), ``encode`` (JSON). Sizes 10 to 5000 by default.
+``validate`` (the integrator), ``answer`` (the typed response built from the results: arrays to
+lists, the reports as models), ``encode`` (JSON). Sizes 10 to 5000 by default.
 Prints a table; writes JSON only with ``--out``.
 """
 
@@ -41,6 +42,7 @@ STAGES: dict[str, tuple[str, str]] = {
     "curve_cert": ("planner/smooth/certify.py", "certify_trajectory"),
     "validate": ("sim/integrator/exact.py", "simulate_trajectory"),
     "validate_linear": ("sim/integrator/exact.py", "simulate_plan"),
+    "answer": ("api/contract/convert.py", "plan_response"),
 }
 
 
@@ -117,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     rows = [measure(n, args.smoothness) for n in args.sizes]
     names = [
-        "parse", "goals", "assignment", "plan", "cert", "smooth", "curve_cert", "validate", "encode"
+        "parse", "goals", "assignment", "plan", "cert", "smooth", "curve_cert", "validate",
+        "answer", "encode",
     ]  # fmt: skip
     header = f"{'n':>6} {'status':>13} {'wall s':>8} {'cpu s':>8} " + " ".join(
         f"{name:>10}" for name in names
@@ -130,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         cells = [st["parse"], st["goals"], st["assignment"], st["plan"], st["certificate"]]
         cells.append(st["smooth"])
         cells += [st["curve_cert"], validate]
-        cells.append(st["encode"])
+        cells += [st["answer"], st["encode"]]
         print(
             f"{r['n']:>6} {r['status']:>13} {r['wall_s']:>8.3f} {r['cpu_s']:>8.3f} "
             + " ".join(f"{c:>10.3f}" for c in cells)
