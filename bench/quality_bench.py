@@ -16,7 +16,8 @@ a box of half-width max(1.5, sqrt(n) / 2) m; seed = n) at n = 10, 20, 30, 50, 10
 :mod:`bench.orca_bench`) at n = 20, 50, 100; a regular 17-gon to the circle-to-line Möbius map.
 R = 0.1 m, v = 1 m/s, a = 2 m/s^2. ``--sizes`` keeps only the sized cases of those sizes (and
 the unsized ones); ``--cases`` picks cases by name (``exchange``, ``columns``, ``antipodal``,
-``mobius``). Prints the table; writes JSON only with ``--out``.
+``mobius``); ``--time-limit`` sets ``planner.time_limit_s``. Prints the table; writes JSON only
+with ``--out``.
 """
 
 from __future__ import annotations
@@ -203,6 +204,9 @@ def main(argv: list[str] | None = None) -> int:
         "--cases", nargs="+", choices=["exchange", "columns", "antipodal", "mobius"]
     )
     parser.add_argument("--out", help="write the JSON here")
+    parser.add_argument(
+        "--time-limit", type=float, default=TIME_LIMIT_S, help="planner.time_limit_s (s)"
+    )
     args = parser.parse_args(argv)
     try:
         import pyrvo  # noqa: F401
@@ -215,11 +219,17 @@ def main(argv: list[str] | None = None) -> int:
     for name, raw in all_cases(
         set(args.sizes) if args.sizes else None, set(args.cases) if args.cases else None
     ):
+        raw["planner"]["time_limit_s"] = args.time_limit
         row = measure(name, raw, orca)
         rows.append(row)
         print(format_row(row), flush=True)
     if args.out:
-        out = {"machine": machine(), "orca": asdict(orca), "rows": rows}
+        out = {
+            "machine": machine(),
+            "time_limit_s": args.time_limit,
+            "orca": asdict(orca),
+            "rows": rows,
+        }
         write_text(args.out, json.dumps(json_safe(out), indent=2) + "\n")
     return 0
 

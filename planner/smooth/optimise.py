@@ -12,14 +12,18 @@ three of the one before:
 and rest at the ends fixes c[0, 0..2] at the start and c[P-1, d-2..d] at the goal. So the free
 variables are z = c[p, i, 3..d] (P N (d - 2) points), every control point is a fixed sparse
 linear image of z (``c = E z + e``), and every curve this module emits is C2 exactly, whatever
-the solver's accuracy. Per iteration one slack s >= 0 per separation or obstacle group.
+the solver's accuracy. Per iteration, slacks s >= 0: one per piece and robot shared by its
+limit rows, one per separation or obstacle group, so every QP is feasible from any iterate.
 
 Objective. The integral of the squared jerk over every piece (a quadratic form in the control
-points through the Gram matrix of the Bernstein basis), scaled by a_max^2 / h^2, plus a proximal
-term ``|z - z_prev|^2 / R^2`` and ``slack_weight * s / R``.
+points through the Gram matrix of the Bernstein basis) times ``jerk_weight h^2 / (a_max^2 T)``,
+plus ``proximal |z - z_prev|^2 / R^2`` and ``slack_weight * s``. Every row is divided by its own
+bound (limit rows by theirs, separation rows by 2R, obstacle rows by R), so OSQP's tolerance and
+the slacks are relative; a step is judged on its true excess, row by row, not on OSQP's slacks.
 
 Constraints, all linear in z (the previous iterate fixes every direction):
-- trust region: every coordinate of z within ``trust * R`` of the previous iterate (bounds);
+- trust region: every coordinate of every control point within ``trust * R`` of the previous
+  iterate (bounds on z, rows on the three points the joints fix);
 - speed: the hodograph's control points ``(d / h) (c[k+1] - c[k])`` inside a regular
   ``sides``-gon inscribed in the disc of radius ``limit_margin * v_max``, one vertex along that
   control point's previous direction; acceleration likewise with
@@ -43,13 +47,19 @@ of the step within a known distance of the previous one, so a pair whose control
 grown by that distance, stay 2R apart cannot touch (a k-d tree over the boxes finds the rest).
 Whatever the argument, a curve is used only if :func:`planner.smooth.certify_trajectory` passes it.
 
+Retiming. A step whose separation and obstacle rows hold is safe at any horizon (the paths do
+not depend on time), so it is a curve even when its limits do not hold yet: slowed uniformly
+(every duration times lambda >= 1, :func:`retimed`) until its hodograph bounds are within the
+limits, certified, and kept if shorter than the best.
+
 Search. Warm start from the certified linear plan (its motion time-scaled to the horizon, the
 separating lines from the hull of its relative positions in each piece's window); the horizon
-starts at the linear plan's makespan (at least the rest-to-rest bound), grows by ``growth`` while
-no curve certifies, and is then bisected between the shortest certified and the longest failed
-horizon, each horizon warm-started from the best certified curve (same control points, so the
-same paths: only the limits change). The best certified curve is kept (anytime); past the
-deadline :class:`planner.errors.TimeLimitError`, caught by :func:`optimise_curve`, which returns
+starts at the linear plan's makespan (at least 1.02 times the rest-to-rest bound), grows by
+``growth`` until some curve certifies, and is then bisected between the longest horizon whose
+iterates missed its limits and the best curve's makespan, each warm-started from the best curve
+(the same control points at a shorter horizon are the same paths: only the limits change). The
+best certified curve is kept (anytime); at the deadline :class:`planner.errors.TimeLimitError`
+stops the search (OSQP gets the time left as its own limit) and :func:`optimise_curve` returns
 the best so far.
 """
 
@@ -86,8 +96,8 @@ class CurveSettings:
     """The curve optimiser's knobs (dimensionless unless stated)."""
 
     degree: int = 5
-    piece_s: float = 0.25  # pieces aim at this duration (s) ...
-    min_pieces: int = 4
+    piece_s: float = 0.5  # pieces aim at this duration (s) ...
+    min_pieces: int = 10
     max_pieces: int = 30  # ... and are never more than this (a Crazyflie holds 31)
     sides: int = 8  # the limit polygons' sides
     limit_margin: float = 0.995  # limit polygons inscribed in this fraction of the discs

@@ -45,6 +45,10 @@ OPTIMISE_GAIN = 1.05
 #: for sampling, certifying and tracking the curve), and ``optimise``'s budget without one.
 OPTIMISE_SHARE = 0.4
 OPTIMISE_BUDGET_S = 5.0
+#: What is left after the optimiser is at least this many times what the constructions took,
+#: and the optimiser is not started with less than OPTIMISE_MIN_S s (one QP, at least).
+OPTIMISE_RESERVE = 4.0
+OPTIMISE_MIN_S = 0.5
 
 CONSTRUCTIONS: dict[str, Callable[[Problem, Plan, TimeLaw], Trajectory]] = {
     "stop": lambda problem, plan, law: rest_to_rest_plan(problem, plan, law),
@@ -83,8 +87,10 @@ def _auto(
 ) -> tuple[Trajectory, Certificate | None]:
     """``auto``'s choice: the certified blends with their certificate if they are shorter,
     else the rest-to-rest plan (safe by construction, not certified here: None)."""
+    started = time.monotonic()
     stop = rest_to_rest_plan(problem, plan, law)
     blended = certified_blend(problem, plan, deadline)
+    built = time.monotonic() - started
     best: tuple[Trajectory, Certificate | None] = (stop, None)
     if blended is not None and blended[0].makespan < stop.makespan:
         best = blended
@@ -94,7 +100,10 @@ def _auto(
         or best[0].makespan <= OPTIMISE_GAIN * plan.makespan
     ):
         return best
-    found = optimise_curve(problem, plan, _optimise_deadline(deadline), longest=best[0].makespan)
+    until = _optimise_deadline(deadline, built)
+    if until is None:
+        return best
+    found = optimise_curve(problem, plan, until, longest=best[0].makespan)
     if found is not None and found.trajectory.makespan < best[0].makespan:
         log.debug(
             "auto: optimised curve %.3f s over %.3f s (%d solves, %.2f s)",
@@ -107,10 +116,15 @@ def _auto(
     return best
 
 
-def _optimise_deadline(deadline: float) -> float:
-    """The optimiser's own deadline in ``auto``: :data:`OPTIMISE_SHARE` of the time left."""
+def _optimise_deadline(deadline: float, built: float) -> float | None:
+    """The optimiser's own deadline in ``auto``: :data:`OPTIMISE_SHARE` of the time left, and
+    never less than ``OPTIMISE_RESERVE`` times what building and certifying the constructions
+    took (``built`` s, the measure of what sampling, certifying and tracking a curve will need)
+    left after it; None when that leaves less than :data:`OPTIMISE_MIN_S`."""
     now = time.monotonic()
-    return now + OPTIMISE_SHARE * max(0.0, deadline - now)
+    left = max(0.0, deadline - now)
+    span = min(OPTIMISE_SHARE * left, left - OPTIMISE_RESERVE * built)
+    return now + span if span >= OPTIMISE_MIN_S else None
 
 
 def smooth_certified(
