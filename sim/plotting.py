@@ -2,7 +2,10 @@
 
 This is the only module of the project that imports matplotlib; everything else stays headless.
 Robots are drawn as discs of their true radius, walls as filled polygons, axes in metres with an
-equal aspect ratio.
+equal aspect ratio that fills the figure (the limits grow, never the box shrinks, so a 2 km line
+is not squashed into a strip). Readable at any extent: a disc is never drawn smaller than
+:data:`MIN_ROBOT_PX` across in the saved image; when that enlarges the robots, the title says so
+and a still plot gets an inset at true size around the tightest pair of goals.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 from matplotlib.artist import Artist  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
 from planner._types import FloatArray  # noqa: E402
@@ -32,6 +36,10 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 WALL_STYLE = {"facecolor": "0.55", "edgecolor": "0.25", "alpha": 0.9}
+#: Smallest disc in a saved image (px across): a 0.1 m robot in a 2 km scene is still seen.
+MIN_ROBOT_PX = 4.0
+#: The inset of a plot whose robots were enlarged spans this many robot diameters.
+INSET_DIAMETERS = 12.0
 
 
 def _draw_walls(ax: Axes, walls: Sequence[Obstacle]) -> None:
@@ -46,7 +54,8 @@ def _draw_discs(ax: Axes, points: FloatArray, radius: float, **style: Any) -> No
 
 def _frame(ax: Axes, points: FloatArray, pad: float) -> None:
     """Equal-aspect limits around the trajectory ``points`` (..., 2), ``pad`` m beyond it
-    (walls are drawn only where they come into this window)."""
+    (walls are drawn only where they come into this window). The limits, not the box, adjust
+    to the aspect ratio: the axes fill the figure whatever the extent's shape."""
     lo = points.reshape(-1, 2).min(axis=0) - pad
     hi = points.reshape(-1, 2).max(axis=0) + pad
     ax.set_xlim(lo[0], hi[0])
@@ -55,6 +64,98 @@ def _frame(ax: Axes, points: FloatArray, pad: float) -> None:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(True, alpha=0.3)
+    _fill(ax)
+
+
+def _fill(ax: Axes) -> None:
+    """Widen the shorter of ``ax``'s limits (about their centre) to the shape of its box, so the
+    equal aspect ratio never shrinks the box; call again after the layout changes."""
+    fig = ax.get_figure()
+    assert isinstance(fig, Figure)
+    box = ax.get_position(original=True)
+    shape = (box.width * fig.get_figwidth()) / (box.height * fig.get_figheight())
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
+    w, h = x1 - x0, y1 - y0
+    if w / h > shape:
+        grow = 0.5 * (w / shape - h)
+        ax.set_ylim(y0 - grow, y1 + grow)
+    else:
+        grow = 0.5 * (h * shape - w)
+        ax.set_xlim(x0 - grow, x1 + grow)
+
+
+def pixels_per_metre(ax: Axes, dpi: float | None = None) -> float:
+    """Pixels per metre of ``ax`` in an image saved at ``dpi`` (default the figure's), once its
+    layout and aspect are final."""
+    fig = ax.get_figure()
+    assert isinstance(fig, Figure)
+    ax.apply_aspect()
+    width = ax.get_position().width * fig.get_figwidth() * (dpi or fig.dpi)
+    x0, x1 = ax.get_xlim()
+    return float(width / abs(x1 - x0))
+
+
+def drawn_radius(ax: Axes, radius: float, dpi: float | None = None) -> float:
+    """The radius (m) to draw a robot of ``radius`` m with on ``ax``: the true one, or one
+    :data:`MIN_ROBOT_PX` across at ``dpi`` when the true one is smaller."""
+    return max(radius, 0.5 * MIN_ROBOT_PX / pixels_per_metre(ax, dpi))
+
+
+def _enlarged_note(ax: Axes, radius: float, dpi: float | None) -> str:
+    true_px = 2 * radius * pixels_per_metre(ax, dpi)
+    return f"robots drawn {MIN_ROBOT_PX:g} px wide (true size {true_px:.2g} px)"
+
+
+def _inset_corner(ax: Axes, points: FloatArray) -> tuple[float, float, float, float]:
+    """Axes-fraction bounds [x, y, w, h] of the corner of ``ax`` with the fewest ``points``."""
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
+    p = points.reshape(-1, 2)
+    u = (p[:, 0] - x0) / (x1 - x0)
+    v = (p[:, 1] - y0) / (y1 - y0)
+    w, h = 0.36, 0.36
+    corners = [[0.02, 0.62], [0.62, 0.62], [0.02, 0.02], [0.62, 0.02]]  # TL, TR, BL, BR
+    counts = [
+        int(np.count_nonzero((u >= cx) & (u <= cx + w) & (v >= cy) & (v <= cy + h)))
+        for cx, cy in corners
+    ]
+    cx, cy = corners[int(np.argmin(counts))]
+    return (cx, cy, w, h)
+
+
+def _add_inset(
+    ax: Axes,
+    positions: FloatArray,
+    radius: float,
+    walls: tuple[Obstacle, ...],
+    colours: Any,
+) -> Axes:
+    """An inset at true size, :data:`INSET_DIAMETERS` robot diameters wide, around the
+    closest pair of final positions, with the paths, start rings and end discs there."""
+    from planner.validation import closest_pair
+
+    end = positions[-1]
+    if end.shape[0] >= 2:
+        _, i, j = closest_pair(end)
+        centre = 0.5 * (end[i] + end[j])
+    else:
+        centre = end[0]
+    half = 0.5 * INSET_DIAMETERS * 2 * radius
+    inset = ax.inset_axes(_inset_corner(ax, positions))
+    _draw_walls(inset, walls)
+    for k in range(positions.shape[1]):
+        inset.plot(positions[:, k, 0], positions[:, k, 1], lw=0.8, color=colours[k])
+    _draw_discs(inset, positions[0], radius, facecolor="none", edgecolor="tab:blue", lw=1.0)
+    _draw_discs(inset, end, radius, facecolor="tab:red", edgecolor="k", lw=0.5, alpha=0.7)
+    inset.set_xlim(centre[0] - half, centre[0] + half)
+    inset.set_ylim(centre[1] - half, centre[1] + half)
+    inset.set_aspect("equal")
+    inset.tick_params(labelsize=6)
+    inset.set_title(f"true size, {2 * half:.3g} m wide", fontsize=7)
+    inset.grid(True, alpha=0.3)
+    ax.indicate_inset_zoom(inset, edgecolor="0.3")
+    return inset
 
 
 def plot_paths(
@@ -66,25 +167,52 @@ def plot_paths(
     title: str = "",
     dpi: int = 110,
 ) -> Path:
-    """PNG of robot paths: ``positions`` (T, n, 2) m, discs of ``radius`` m at start and end."""
+    """PNG of robot paths: ``positions`` (T, n, 2) m, discs of ``radius`` m at start and end
+    (see :func:`paths_figure`)."""
     path = Path(path)
+    fig = paths_figure(positions, radius, walls=walls, title=title, dpi=dpi)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    logger.info("wrote %s", path)
+    return path
+
+
+def paths_figure(
+    positions: FloatArray,
+    radius: float,
+    *,
+    walls: tuple[Obstacle, ...] = (),
+    title: str = "",
+    dpi: int = 110,
+) -> Figure:
+    """The figure of :func:`plot_paths`, for an image saved at ``dpi``: discs of the true
+    ``radius`` m, or :data:`MIN_ROBOT_PX` across with a note and a true-size inset when the
+    true ones would be smaller."""
     fig, ax = plt.subplots(figsize=(9, 5))
     _draw_walls(ax, walls)
     colours = plt.cm.viridis(np.linspace(0, 1, positions.shape[1]))
     for i in range(positions.shape[1]):
         ax.plot(positions[:, i, 0], positions[:, i, 1], lw=0.8, color=colours[i])
-    _draw_discs(ax, positions[0], radius, facecolor="none", edgecolor="tab:blue", lw=1.0)
-    _draw_discs(ax, positions[-1], radius, facecolor="tab:red", edgecolor="k", lw=0.5, alpha=0.7)
+    _frame(ax, positions, pad=3 * radius + 0.3)
+    ax.set_title(title or " ")
+    fig.tight_layout()
+    _fill(ax)
+    enlarged = drawn_radius(ax, radius, dpi) > radius
+    if enlarged:  # the note's line first, so the layout is final before the discs are sized
+        ax.set_title(f"{title}\n{_enlarged_note(ax, radius, dpi)}" if title else " ", fontsize=10)
+        fig.tight_layout()
+        _fill(ax)
+        note = _enlarged_note(ax, radius, dpi)
+        ax.set_title(f"{title}\n{note}" if title else note, fontsize=10)
+    shown = drawn_radius(ax, radius, dpi)
+    _draw_discs(ax, positions[0], shown, facecolor="none", edgecolor="tab:blue", lw=1.0)
+    _draw_discs(ax, positions[-1], shown, facecolor="tab:red", edgecolor="k", lw=0.5, alpha=0.7)
     ax.plot([], [], "o", mfc="none", mec="tab:blue", label="start")
     ax.plot([], [], "o", color="tab:red", label="end")
-    ax.legend(loc="upper right", fontsize=8)
-    _frame(ax, positions, pad=3 * radius + 0.3)
-    ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    logger.info("wrote %s", path)
-    return path
+    ax.legend(loc="best", fontsize=8)
+    if enlarged:
+        _add_inset(ax, positions, radius, walls, colours)
+    return fig
 
 
 def plot_scene(result: SceneResult, path: str | Path) -> Path:
@@ -107,10 +235,12 @@ def animate_scene(
     fig, ax = plt.subplots(figsize=(7, 4))
     _draw_walls(ax, result.walls)
     _frame(ax, pos, pad=3 * result.radius + 0.3)
+    ax.set_title(" ")
+    fig.tight_layout()
+    _fill(ax)
+    shown = drawn_radius(ax, result.radius, dpi)
     discs = [
-        Circle(
-            (float(p[0]), float(p[1])), result.radius, facecolor="tab:red", edgecolor="k", lw=0.4
-        )
+        Circle((float(p[0]), float(p[1])), shown, facecolor="tab:red", edgecolor="k", lw=0.4)
         for p in pos[0]
     ]
     for disc in discs:
@@ -163,21 +293,28 @@ def plot_plan_paths(
 
 
 def draw_plan_frame(
-    ax: Axes, plan: Plan, radius: float, *, walls: tuple[Obstacle, ...] = ()
+    ax: Axes,
+    plan: Plan,
+    radius: float,
+    *,
+    walls: tuple[Obstacle, ...] = (),
+    dpi: float | None = None,
 ) -> list[Circle]:
     """Draw the still parts of a plan on ``ax`` (walls, faint paths, start rings, goal crosses,
-    equal-aspect metres) and return one disc per robot, of the true ``radius`` in data units,
-    at the start; move them with ``disc.center``."""
+    equal-aspect metres) and return one disc per robot at the start, of the true ``radius`` in
+    data units or :data:`MIN_ROBOT_PX` across at ``dpi`` (default the figure's) when that is
+    larger; move them with ``disc.center``."""
     pos = plan.positions
     _draw_walls(ax, walls)
     colours = plt.cm.viridis(np.linspace(0, 1, pos.shape[1]))
     for i in range(pos.shape[1]):
         ax.plot(pos[:, i, 0], pos[:, i, 1], lw=0.6, color=colours[i], alpha=0.5)
-    _draw_discs(ax, pos[0], radius, facecolor="none", edgecolor="tab:blue", lw=0.6, alpha=0.6)
     ax.plot(pos[-1, :, 0], pos[-1, :, 1], "x", color="0.2", ms=4, mew=0.8)
     _frame(ax, pos, pad=3 * radius + 0.3)
+    shown = drawn_radius(ax, radius, dpi)
+    _draw_discs(ax, pos[0], shown, facecolor="none", edgecolor="tab:blue", lw=0.6, alpha=0.6)
     discs = [
-        Circle((float(x), float(y)), radius, facecolor=colours[i], edgecolor="k", lw=0.4)
+        Circle((float(x), float(y)), shown, facecolor=colours[i], edgecolor="k", lw=0.4)
         for i, (x, y) in enumerate(pos[0])
     ]
     for disc in discs:
@@ -201,7 +338,14 @@ def animate_plan(
     frames = int(min(max(frames, 2), 200))
     moments = np.linspace(plan.times[0], plan.times[-1], frames)
     fig, ax = plt.subplots(figsize=(7, 5))
-    discs = draw_plan_frame(ax, plan, radius, walls=walls)
+    ax.set_title("t = 0 s" if not title else f"{title}\nt = 0 s")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    fig.tight_layout()
+    discs = draw_plan_frame(ax, plan, radius, walls=walls, dpi=dpi)
+    if discs and discs[0].radius > radius:
+        title = f"{title}, " if title else ""
+        title += _enlarged_note(ax, radius, dpi)
     label = ax.set_title("")
 
     def update(f: int) -> list[Artist]:
