@@ -33,8 +33,9 @@ from api.contract.schemas import TransformRequest
 from api.pipeline import run
 from planner.formation import Formation
 from planner.problem import Plan, Problem, RobotLimits
+from planner.targets import MobiusTarget
 from planner.trajectory import PlanOptions, plan_trajectory
-from planner.transformation import MobiusTarget, TransformationRequest, plan_transformation
+from planner.transformation import TransformationRequest, plan_transformation
 from tests.stepping_reference import simulate_stepping
 
 ROBOT = RobotLimits(radius=0.1, max_speed=1.0, max_accel=2.0)

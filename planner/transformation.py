@@ -1,8 +1,9 @@
 """From a transformation request to goals, an assignment, a case and a certified plan.
 
-This is the one place that knows every kind of target (docs/model.md sections 2 to 5); the service,
-the CLI, the client and the batch jobs all call :func:`resolve_goals` and
-:func:`plan_transformation`. Everything here is plain dataclasses and numpy arrays.
+Every kind of target (docs/model.md sections 2 to 5) is a module of :mod:`planner.targets`, looked
+up by its type here; the service, the CLI, the client and the batch jobs all call
+:func:`resolve_goals` and :func:`plan_transformation`. Everything here is plain dataclasses and
+numpy arrays.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,56 +22,13 @@ from planner.bounds import makespan_lower_bound, path_length_lower_bound
 from planner.cases import Case, classify
 from planner.errors import InvalidInputError
 from planner.formation import Formation
-from planner.macroscopic import Angle, macroscopic_transform
-from planner.mobius import MapName, MobiusMap, MobiusResult, mobius_goals
+from planner.mobius import MobiusResult
 from planner.pattern_path import MacroscopicPath
 from planner.problem import Obstacle, PlanResult, Problem, RobotLimits
+from planner.targets import Target, TargetInput, kind_of
 from planner.trajectory import PlanOptions, plan_trajectory
 from planner.trajectory.options import AcceptFn
-from planner.transforms import rotate, rotate_about_robot, translate
-from planner.validation import as_points, check_separation
-
-
-@dataclass(frozen=True)
-class PointsTarget:
-    """Explicit goals (M, 2); the assignment decides who takes which."""
-
-    points: FloatArray
-
-
-@dataclass(frozen=True)
-class ElementaryTarget:
-    """Rotate by ``rotate`` (rad) about the centroid or robot ``about``, then translate (m)."""
-
-    rotate: float = 0.0
-    about: int | Literal["centroid"] = "centroid"
-    translate: tuple[float, float] = (0.0, 0.0)
-
-
-@dataclass(frozen=True)
-class MacroscopicTarget:
-    """Method 1: shaping radii (m; s_x may be ``"auto"``); ``rotation`` and
-    ``corrective_rotation`` in rad, ``"auto"``, or None (none)."""
-
-    shaping_radii: tuple[float | Literal["auto"], float]
-    rotation: Angle = "auto"
-    corrective_rotation: Angle | None = "auto"
-
-
-@dataclass(frozen=True)
-class MobiusTarget:
-    """Method 2 (docs/model.md section 4)."""
-
-    map: MapName = "circle_to_line"
-    variant: Literal["exact", "paper"] = "exact"
-    magnification: float | Literal["auto"] = "auto"
-    coefficients: MobiusMap | None = None
-    line_offset: float = 1.0
-    margin: float = 0.25
-    line_angle: float | None = None  # rad; circle_to_line's line direction (None: horizontal)
-
-
-Target = PointsTarget | ElementaryTarget | MacroscopicTarget | MobiusTarget
+from planner.validation import check_separation
 
 
 @dataclass(frozen=True)
@@ -82,7 +40,7 @@ class TransformationRequest:
     robot: RobotLimits
     start_formation: Formation | None = None
     obstacles: tuple[Obstacle, ...] = ()
-    assignment: str | None = None  # default: min_sum for explicit goals, keep for method targets
+    assignment: str | None = None  # default: the kind's (min_sum for explicit goals, else keep)
     method: str = "auto"
     time_limit_s: float = 10.0
     refine: bool = False  # spend the time left shortening the first certified plan
@@ -103,42 +61,6 @@ class Goals:
     mobius: MobiusResult | None = None
     #: What the user should know about these goals although they are valid (in words).
     warnings: tuple[str, ...] = ()
-
-
-@dataclass(frozen=True)
-class _TargetPoints:
-    points: FloatArray  # (N, 2) m, in the method's own order
-    details: dict[str, Any] = field(default_factory=dict)
-    path: MacroscopicPath | None = None
-    mobius: MobiusResult | None = None
-    warnings: tuple[str, ...] = ()
-
-
-#: A line of goals longer than this many times the evenly spaced line with its smallest gap is
-#: worth a warning (the exact circle-to-line map spreads the line as n squared).
-SPREAD_WARNING_RATIO = 4.0
-
-
-def _spread_warnings(goals: FloatArray) -> tuple[str, ...]:
-    """A warning when collinear ``goals`` (N, 2) span much more than the same number of robots
-    evenly spaced at their smallest gap would."""
-    n = goals.shape[0]
-    if n < 3:
-        return ()
-    centre = goals.mean(axis=0)
-    _, _, vt = np.linalg.svd(goals - centre)
-    along = (goals - centre) @ vt[0]
-    order = np.sort(along)
-    gaps = np.diff(order)
-    span = float(order[-1] - order[0])
-    even = float(gaps.min()) * (n - 1)
-    if even <= 0 or span <= SPREAD_WARNING_RATIO * even:
-        return ()
-    return (
-        f"the Möbius line is {span:.4g} m long, {span / even:.3g} times an evenly spaced line "
-        f"of {n} robots with the same smallest gap ({even:.4g} m), so the plan takes long; "
-        "a macroscopic target, explicit points or a smaller magnification give a shorter line",
-    )
 
 
 #: A plan longer than this (s) is worth a warning, whatever the method: ten minutes is long for
@@ -170,75 +92,21 @@ def with_warnings(result: TransformationResult, *warnings: str | None) -> Transf
     return replace(result, goals=goals)
 
 
-def _target_points(req: TransformationRequest, deadline: float | None) -> _TargetPoints:
-    """Target points in the method's own order, details, and what the method made them from."""
-    p = req.start
-    t = req.target
-    if isinstance(t, PointsTarget):
-        return _TargetPoints(as_points(t.points, "target.points"))
-    if isinstance(t, ElementaryTarget):
-        if t.about == "centroid":
-            q = rotate(p, t.rotate)
-        else:
-            q = rotate_about_robot(p, t.rotate, int(t.about))
-        if t.about != "centroid" and any(t.translate):
-            raise InvalidInputError(
-                "target.elementary.translate", "a pivot robot stays fixed, so it cannot translate"
-            )
-        return _TargetPoints(translate(q, np.asarray(t.translate)))
-    if isinstance(t, MacroscopicTarget):
-        if req.start_formation is None:
-            raise InvalidInputError(
-                "start", "the macroscopic method needs a polygon start (its primitives n, r, e)"
-            )
-        res = macroscopic_transform(
-            req.start_formation,
-            t.shaping_radii,
-            robot_radius=req.robot.radius,
-            rotation=t.rotation,
-            corrective_rotation=t.corrective_rotation,
-            deadline=deadline,
-        )
-        details = {
-            "rotation_deg": math.degrees(res.rotation),
-            "corrective_rotation_deg": math.degrees(res.corrective_rotation),
-            "deflation_min_separation": res.min_separation,
-        }
-        return _TargetPoints(res.goals, details, path=res.path, warnings=res.warnings)
-    if isinstance(t, MobiusTarget):
-        m = mobius_goals(
-            p,
-            t.map,
-            robot_radius=req.robot.radius,
-            variant=t.variant,
-            magnification=t.magnification,
-            margin=t.margin,
-            custom=t.coefficients,
-            line_offset=t.line_offset,
-            line_angle=t.line_angle,
-        )
-        details = {
-            "magnification": m.magnification,
-            "pole_rotation_deg": math.degrees(m.pre_rotation),
-            "local_scale": m.frame.scale,
-        }
-        return _TargetPoints(m.goals, details, mobius=m, warnings=_spread_warnings(m.goals))
-    raise InvalidInputError("target", f"unknown target kind {type(t).__name__}")
-
-
 def resolve_goals(req: TransformationRequest, deadline: float | None = None) -> Goals:
     """Goals, assignment and case for ``req``; raises InvalidInputError / InfeasibleError, and
     TimeLimitError past ``deadline`` (``time.monotonic()``) where making goals can take long."""
     check_separation(req.start, req.robot.radius, "start")
-    target = _target_points(req, deadline)
+    kind = kind_of(req.target)
+    target = kind.points(
+        req.target, TargetInput(req.start, req.start_formation, req.robot.radius, deadline)
+    )
     points, path = target.points, target.path
     if points.shape != req.start.shape:
         raise InvalidInputError(
             "target", f"{points.shape[0]} goals for {req.start.shape[0]} robots"
         )
     check_separation(points, req.robot.radius, "target")
-    explicit = isinstance(req.target, PointsTarget)
-    method = req.assignment or ("min_sum" if explicit else "keep")
+    method = req.assignment or kind.assignment
     assignment = assign_goals(req.start, points, method)
     goals = points[assignment]
     if path is not None and method != "keep":

@@ -2,9 +2,9 @@
 
 For every n the product plans the transformation with its own methods, exactly as for a request
 (:func:`planner.transformation.plan_transformation`): method 1 with a
-:class:`~planner.transformation.MacroscopicTarget` (shaping radii ``("auto", 0)``, rotation and
+:class:`~planner.targets.MacroscopicTarget` (shaping radii ``("auto", 0)``, rotation and
 corrective rotation "auto", timed by the ``formation`` planner) and method 2 with a
-:class:`~planner.transformation.MobiusTarget` (circle to line, exact, magnification "auto",
+:class:`~planner.targets.MobiusTarget` (circle to line, exact, magnification "auto",
 timed by the cheapest certified planner). Two times are reported per n and method:
 
 * the **plan makespan**: the certified plan's duration (s), the product's own answer;

@@ -213,7 +213,8 @@ def test_a_smooth_plan_over_the_limits_or_past_its_deadline_is_not_ok() -> None:
 
 def _mobius_1000() -> tuple[Problem, Plan]:
     from planner.formation import Formation
-    from planner.transformation import MobiusTarget, TransformationRequest, plan_transformation
+    from planner.targets import MobiusTarget
+    from planner.transformation import TransformationRequest, plan_transformation
 
     n = 1000
     radius = 2.5 * ROBOT.radius / (2 * np.sin(np.pi / n))

@@ -28,10 +28,9 @@ from planner.smooth import (
 )
 from planner.smooth.bezier import split_half
 from planner.smooth.certify import hull_polygon_distance, min_squared_distance
+from planner.targets import MacroscopicTarget, MobiusTarget
 from planner.trajectory import plan_trajectory
 from planner.transformation import (
-    MacroscopicTarget,
-    MobiusTarget,
     TransformationRequest,
     plan_transformation,
 )

@@ -15,20 +15,14 @@ import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from api.contract import schemas as s
+from api.contract.targets import CONVERTERS, formation_from_schema, target_from_schema
 from api.pipeline.errors import MalformedBodyError
 from planner.certificate import Certificate
 from planner.errors import InvalidInputError
-from planner.formation import Formation
-from planner.mobius import MobiusMap
 from planner.problem import Obstacle, Plan, Problem, RobotLimits
 from planner.smooth import Trajectory
 from planner.transformation import (
-    ElementaryTarget,
     Goals,
-    MacroscopicTarget,
-    MobiusTarget,
-    PointsTarget,
-    Target,
     TransformationRequest,
     TransformationResult,
     resolve_goals,
@@ -39,7 +33,8 @@ if TYPE_CHECKING:
 
 M = TypeVar("M", bound=BaseModel)
 
-TAGS = {"points", "polygon", "elementary", "macroscopic", "mobius"}
+#: The kinds' keys (``points``, ``mobius``, ...): a union's tag in a pydantic error location.
+TAGS = {name for spec in CONVERTERS for name in spec.model_fields}
 
 
 #: No request of the contract nests deeper than 7 levels (a job's Möbius coefficients); a body
@@ -139,59 +134,6 @@ def parse_request_json(text: str | bytes) -> s.TransformRequest:
     """A request from JSON text (a stored job line); raises InvalidInputError like
     :func:`parse_request` (MalformedBodyError if it is not JSON)."""
     return parse_request(decode_json(text))
-
-
-def formation_from_schema(p: s.PolygonParams, field: str = "start.polygon") -> Formation:
-    try:
-        return Formation(
-            n=p.n,
-            radius=p.radius,
-            elongation=p.elongation,
-            orientation=math.radians(p.orientation_deg),
-            centroid=(p.centroid[0], p.centroid[1]),
-            theta=None if p.theta_deg is None else math.radians(p.theta_deg),
-        )
-    except InvalidInputError as exc:
-        raise InvalidInputError(exc.field.replace("start.polygon", field), exc.reason) from None
-
-
-def _complex(v: list[float]) -> complex:
-    return complex(v[0], v[1])
-
-
-def target_from_schema(t: Any) -> Target:
-    if isinstance(t, s.PointsSpec):
-        return PointsTarget(np.asarray(t.points, dtype=float))
-    if isinstance(t, s.PolygonSpec):
-        return PointsTarget(formation_from_schema(t.polygon, "target.polygon").positions())
-    if isinstance(t, s.ElementarySpec):
-        e = t.elementary
-        return ElementaryTarget(
-            math.radians(e.rotate_deg), e.about, (e.translate[0], e.translate[1])
-        )
-    if isinstance(t, s.MacroscopicSpec):
-        m = t.macroscopic
-        rot = "auto" if m.rotation_deg == "auto" else math.radians(m.rotation_deg)
-        if m.corrective_rotation == "auto":
-            corr: float | str | None = "auto"
-        elif m.corrective_rotation == "none":
-            corr = None
-        else:
-            corr = math.radians(m.corrective_rotation)
-        return MacroscopicTarget((m.shaping_radii[0], m.shaping_radii[1]), rot, corr)  # type: ignore[arg-type]
-    if isinstance(t, s.MobiusSpec):
-        mp = t.mobius
-        coeffs = None
-        if mp.coefficients is not None:
-            c = mp.coefficients
-            coeffs = MobiusMap(_complex(c.a), _complex(c.b), _complex(c.c), _complex(c.d))
-        elif mp.map == "custom":
-            raise InvalidInputError("target.mobius.coefficients", "required when map is 'custom'")
-        angle = None if mp.line_angle_deg is None else math.radians(mp.line_angle_deg)
-        return MobiusTarget(
-            mp.map, mp.variant, mp.magnification, coeffs, mp.line_offset, mp.margin, angle
-        )
-    raise InvalidInputError("target", "unknown target kind")
 
 
 def request_from_schema(req: s.TransformRequest) -> TransformationRequest:

@@ -125,13 +125,14 @@ class MobiusSpec(Model):
 
 
 def _single_key(value: Any) -> str | None:
-    if isinstance(value, dict):
+    """The kind of a start or target: its one key (a spec model's one field)."""
+    if isinstance(value, BaseModel):
+        keys = list(type(value).model_fields)
+    elif isinstance(value, dict):
         keys = list(value)
-        return keys[0] if len(keys) == 1 else None
-    for tag in ("points", "polygon", "elementary", "macroscopic", "mobius"):
-        if hasattr(value, tag):
-            return tag
-    return None
+    else:
+        return None
+    return str(keys[0]) if len(keys) == 1 else None
 
 
 Start = Annotated[

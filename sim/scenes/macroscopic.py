@@ -3,7 +3,7 @@
 The product plans every leg and certifies it; the slots run the plans and the robots follow:
 
 1. ``polygon_to_line``: :func:`planner.transformation.plan_transformation` with a
-   :class:`~planner.transformation.MacroscopicTarget` (shaping radii ``(s_x, 0)``, ``s_x`` "auto"
+   :class:`~planner.targets.MacroscopicTarget` (shaping radii ``(s_x, 0)``, ``s_x`` "auto"
    by default, rotation and corrective rotation "auto"), so :func:`planner.macroscopic.
    macroscopic_transform` chooses the offset, the inflation of ``s_x`` and the corrective rotation,
    and the ``formation`` planner times the pattern's own path;
@@ -22,9 +22,9 @@ import numpy as np
 from planner.formation import Formation
 from planner.pattern_path import MacroscopicPath
 from planner.problem import Problem
+from planner.targets import MacroscopicTarget
 from planner.trajectory import PlanOptions, plan_trajectory
 from planner.transformation import (
-    MacroscopicTarget,
     TransformationRequest,
     TransformationResult,
 )

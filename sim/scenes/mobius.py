@@ -3,7 +3,7 @@
 The product plans every leg and certifies it; the slots run the plans and the robots follow:
 
 1. ``circle_to_line``: :func:`planner.transformation.plan_transformation` with a
-   :class:`~planner.transformation.MobiusTarget` (``w = i(1-z)/(1+z)``, exact, magnification
+   :class:`~planner.targets.MobiusTarget` (``w = i(1-z)/(1+z)``, exact, magnification
    "auto"), so :func:`planner.mobius.mobius_goals` places the pole mid-gap, lays the line along x
    and magnifies it, and the registry's cheapest certified planner times the motion (robots wait
    or take lanes where the straight lines would collide);
@@ -21,9 +21,8 @@ from typing import Any
 import numpy as np
 
 from planner.formation import Formation
+from planner.targets import MobiusTarget, PointsTarget
 from planner.transformation import (
-    MobiusTarget,
-    PointsTarget,
     TransformationRequest,
     TransformationResult,
 )

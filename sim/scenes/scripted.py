@@ -19,8 +19,8 @@ import numpy as np
 
 from planner._types import FloatArray
 from planner.problem import Plan, PlanResult, Status
+from planner.targets import ElementaryTarget
 from planner.transformation import (
-    ElementaryTarget,
     TransformationRequest,
     TransformationResult,
     plan_transformation,

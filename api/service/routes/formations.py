@@ -6,8 +6,8 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from api.contract.convert import formation_from_schema
 from api.contract.schemas import FormationResponse, PolygonParams
+from api.contract.targets import formation_from_schema
 from api.service.problems import PROBLEM_RESPONSES
 from api.service.settings import Settings, SettingsDep, enforce_robot_limit
 from planner.errors import InvalidInputError
