@@ -185,3 +185,60 @@ def test_merge_joins_a_split_polynomial_and_keeps_a_real_joint() -> None:
     # A different polynomial after the first piece is a real joint.
     other = Trajectory(np.array([0.5, 0.7]), np.stack([pieces[0], pieces[1] + 1e-6]))
     assert merge_pieces(other).pieces == 2
+
+
+def test_method_1_path_keeps_its_shape(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A problem with method 1's own path (``Problem.pattern``): ``auto`` never hands its plan
+    to the optimiser, even with the gate wide open, so the flown curve follows the pattern's
+    path (the stretches of the linear plan)."""
+    import planner.smooth.smoothing as smoothing
+    from planner.formation import Formation
+    from planner.transformation import (
+        MacroscopicTarget,
+        TransformationRequest,
+        plan_transformation,
+    )
+
+    f = Formation(6, 1.0)
+    req = TransformationRequest(
+        start=f.positions(),
+        start_formation=f,
+        target=MacroscopicTarget(("auto", 0.0)),
+        robot=problems.ROBOT,
+    )
+    res = plan_transformation(req)
+    assert res.problem.pattern is not None and res.result.plan is not None
+    monkeypatch.setattr(smoothing, "OPTIMISE_GAIN", 0.0)
+    called: list[bool] = []
+    monkeypatch.setattr(smoothing, "optimise_curve", lambda *a, **k: called.append(True))
+    traj = smooth_plan(res.problem, res.result.plan, deadline=time.monotonic() + 30.0)
+    assert not called
+    assert certify_trajectory(res.problem, traj).ok
+    # The same gate on a problem without a pattern does hand the plan over.
+    problem, plan = linear("crossing_pair")
+    smooth_plan(problem, plan, deadline=time.monotonic() + 30.0)
+    assert called
+
+
+@pytest.mark.parametrize("limit", [0.01, 0.3])
+def test_a_tiny_time_limit_gets_a_status(limit: float) -> None:
+    """A smooth request whose curve search cannot finish: an answer with a status (the time
+    limit, or a plan that made it), never an exception."""
+    from api.contract.schemas import TransformRequest
+    from api.pipeline.run import plan
+
+    problem = problems.crossing_pair()
+    request = TransformRequest.model_validate(
+        {
+            "start": {"points": problem.starts.tolist()},
+            "target": {"points": problem.goals.tolist()},
+            "robot": {"radius": 0.1, "max_speed": 1.0, "max_accel": 2.0},
+            "planner": {"assignment": "keep", "time_limit_s": limit},
+        }
+    )
+    out = plan(request)
+    assert str(out.status) in {"ok", "time_limit"}, out.reason
+    if str(out.status) == "ok":
+        assert out.trajectory is not None
+    else:
+        assert out.reason and "time limit" in out.reason
