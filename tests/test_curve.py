@@ -193,11 +193,8 @@ def test_method_1_path_keeps_its_shape(monkeypatch: pytest.MonkeyPatch) -> None:
     path (the stretches of the linear plan)."""
     import planner.smooth.smoothing as smoothing
     from planner.formation import Formation
-    from planner.transformation import (
-        MacroscopicTarget,
-        TransformationRequest,
-        plan_transformation,
-    )
+    from planner.targets import MacroscopicTarget
+    from planner.transformation import TransformationRequest, plan_transformation
 
     f = Formation(6, 1.0)
     req = TransformationRequest(
