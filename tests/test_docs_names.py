@@ -1,9 +1,9 @@
 """The documents cite only code that exists: every repository path in backticks (``planner/
 smooth/``, ``sim/fig5.py``), every dotted name of the product (``planner.smooth.smooth_plan``)
 resolves, every backticked name in the parentheses after a module path (```planner/geometry.py`
-(`closest_approach`)``) is defined in it, and every backticked CamelCase name (``Trajectory``,
-``MobiusResult.invert``) is a class or function of the product. Renaming or moving one without
-the documents fails here."""
+(`closest_approach`)``) is defined in it (at module level or in one of its classes), and every
+backticked CamelCase name (``Trajectory``, ``MobiusResult.invert``) is a class or function of the
+product. Renaming or moving one without the documents fails here."""
 
 from __future__ import annotations
 
@@ -94,6 +94,7 @@ def missing(text: str) -> list[str]:
     for base, group in _groups(text):
         files = [f for f in found if f == base or f.startswith(base + "/")]
         names = frozenset().union(*(found[f] for f in files))
+        names |= {name.rpartition(".")[2] for name in names}  # `body_radius` of a class there
         for token in re.findall(r"`([^`]+)`", group):
             if token.endswith(".py"):
                 if not any(f.startswith(base) and f.endswith("/" + token) for f in found):
