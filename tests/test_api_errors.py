@@ -64,7 +64,7 @@ def test_infinity_in_robot_limits(client: TestClient) -> None:
 
 def test_malformed_json_is_400(client: TestClient) -> None:
     body = assert_problem(post_raw(client, b'{"start": {"points": [[0, 0],'), 400, "body")
-    assert "malformed JSON" in body["detail"]
+    assert "not valid JSON" in body["detail"]  # the one decoder of every way in
 
 
 def test_wrong_shape(client: TestClient) -> None:

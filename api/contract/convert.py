@@ -71,24 +71,73 @@ def check_depth(value: Any, field: str = "body") -> Any:
     return value
 
 
+#: Integers longer than this many digits are read as floats: no field of the contract holds one
+#: (a float field then says it is out of range or not finite, an integer field not an integer),
+#: and Python's own limit (4,300 digits) never escapes the decoder as a ValueError.
+MAX_INT_DIGITS = 15
+BOM = "starts with a byte order mark; send UTF-8 without one"
+NOT_UTF8_NUL = NOT_UTF8 + " (it has NUL bytes: UTF-16 or UTF-32?)"
+
+
+def _int(text: str) -> int | float:
+    return int(text) if len(text) <= MAX_INT_DIGITS + 1 else float(text)
+
+
+def _float(text: str) -> int | float:
+    # JSON Schema's integer admits 6.0: a whole number written with a point is that integer
+    # (a float field takes an integer too, so nothing else changes).
+    value = float(text)
+    return int(value) if value.is_integer() and abs(value) < 2.0**53 else value
+
+
+def _object(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out = dict(pairs)
+    if len(out) != len(pairs):
+        seen: set[str] = set()
+        for key, _ in pairs:
+            if key in seen:
+                raise MalformedBodyError("body", f"duplicate key {key[:80]!r} in one object")
+            seen.add(key)
+    return out
+
+
+def check_encoding(data: bytes, field: str = "body", where: str = "") -> None:
+    """Raise MalformedBodyError naming ``field`` if ``data`` starts with a byte order mark or
+    has NUL bytes (UTF-16 or UTF-32: no JSON text has a raw NUL)."""
+    if data.startswith((b"\xef\xbb\xbf", b"\xff\xfe", b"\xfe\xff")):
+        raise MalformedBodyError(field, where + BOM)
+    if b"\x00" in data:
+        raise MalformedBodyError(field, where + NOT_UTF8_NUL)
+
+
 def decode_json(data: str | bytes, field: str = "body", where: str = "") -> Any:
-    """Decoded JSON text (bytes must be UTF-8), at most :data:`MAX_JSON_DEPTH` levels deep.
+    """Decoded JSON text (bytes must be UTF-8), at most :data:`MAX_JSON_DEPTH` levels deep,
+    strictly: no byte order mark, no key twice in one object, integers past
+    :data:`MAX_INT_DIGITS` digits read as floats, whole numbers written ``6.0`` read as integers.
 
     Raises MalformedBodyError naming ``field``, its reason prefixed by ``where`` (e.g.
-    ``"line 3 is "``): ``not UTF-8 text``, ``not valid JSON (...)`` or ``nested deeper than N
-    levels``.
+    ``"line 3 is "``): ``not UTF-8 text``, a byte order mark, ``not valid JSON (...)``, a
+    duplicate key or ``nested deeper than N levels``.
     """
+    if isinstance(data, bytes):
+        check_encoding(data, field, where)
     try:
         text = data.decode("utf-8") if isinstance(data, bytes) else data
     except UnicodeDecodeError:
         raise MalformedBodyError(field, where + NOT_UTF8) from None
+    if text.startswith("\ufeff"):
+        raise MalformedBodyError(field, where + BOM)
     try:
-        value = json.loads(text)
+        value = json.loads(text, parse_int=_int, parse_float=_float, object_pairs_hook=_object)
     except json.JSONDecodeError as exc:
         at = f"line {exc.lineno} column {exc.colno}" if exc.lineno > 1 else f"column {exc.colno}"
         raise MalformedBodyError(field, f"{where}not valid JSON ({exc.msg} at {at})") from None
+    except MalformedBodyError as exc:
+        raise MalformedBodyError(field, where + exc.reason) from None
     except RecursionError:
         raise MalformedBodyError(field, where + TOO_DEEP) from None
+    except ValueError as exc:  # anything else the number parsers refuse
+        raise MalformedBodyError(field, f"{where}not valid JSON ({exc})") from None
     if json_depth(value) > MAX_JSON_DEPTH:
         raise MalformedBodyError(field, where + TOO_DEEP)
     return value

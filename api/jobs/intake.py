@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import replace
 
-from api.contract.convert import NOT_UTF8, decode_json
+from api.contract.convert import NOT_UTF8, check_encoding, decode_json
 from api.jobs.lines import NDJSON, BatchItem, Check, parse_item, parse_line
 from api.pipeline.errors import LimitExceededError, MalformedBodyError
 from api.pipeline.outcome import outcome_for
@@ -23,6 +23,7 @@ from planner.errors import InvalidInputError
 
 def _values(body: bytes, content_type: str) -> tuple[int, Iterator[BatchItem], str]:
     """(count, lazily parsed items, label format) of a body."""
+    check_encoding(body)
     try:
         text = body.decode("utf-8")
     except UnicodeDecodeError:

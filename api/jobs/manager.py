@@ -135,7 +135,13 @@ class JobManager:
 
     def info(self, job_id: str) -> dict[str, Any] | None:
         info = self.store.info(job_id)
-        return None if info is None else self._with_expiry(info.to_dict())
+        if info is None:
+            return None
+        out = info.to_dict()
+        # A result the store refused (a full disk) is said here even if the error could not be
+        # written to the store either.
+        out["error"] = out["error"] or self.scheduler.storage_errors.get(job_id)
+        return self._with_expiry(out)
 
     def _with_expiry(self, info: dict[str, Any]) -> dict[str, Any]:
         finished = info.get("finished")

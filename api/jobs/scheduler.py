@@ -31,6 +31,7 @@ from api.contract import schemas as s
 from api.contract.convert import parse_request_json
 from api.jobs.runners import InFlight, Pool, result_line
 from api.jobs.store import ClaimedItem, JobStore
+from api.pipeline.errors import StorageError
 from api.pipeline.outcome import outcome_for
 
 log = logging.getLogger(__name__)
@@ -76,6 +77,10 @@ class Scheduler:
         self._wake: cf.Future[None] = cf.Future()
         self._after: tuple[float, str] | None = None
         self._thread: threading.Thread | None = None
+        # Results the store could not take (a full disk): kept, claims held, and recorded as
+        # soon as it can; meanwhile nothing new is claimed, and each job says why it waits.
+        self._unrecorded: list[tuple[ClaimedItem, s.PlanResponse]] = []
+        self.storage_errors: dict[str, str] = {}
 
     # --- control, from any thread ---------------------------------------------------------------
 
@@ -127,8 +132,14 @@ class Scheduler:
                 if now >= next_sweep:
                     self._expire()
                     next_sweep = now + sweep_every
-                self._fill()
+                if self._unrecorded:
+                    self._record_waiting()
+                if not self._unrecorded:
+                    self._fill()
                 self._collect(timeout_s=min(POLL_S, max(0.0, next_renew - time.monotonic())))
+            except StorageError as exc:
+                log.warning("job scheduler: %s; trying again in 1 s", exc)
+                self._stop.wait(1.0)
             except Exception:  # noqa: BLE001 - the scheduler outlives any one failure
                 log.exception("job scheduler: unexpected error; going on in 1 s")
                 self._stop.wait(1.0)
@@ -166,10 +177,46 @@ class Scheduler:
 
     def _record(self, claim: ClaimedItem, result: s.PlanResponse) -> None:
         line = result_line(claim.item.id, result)
-        if not self.store.record(claim.job_id, claim.item, line, owner=self.owner):
+        try:
+            recorded = self.store.record(claim.job_id, claim.item, line, owner=self.owner)
+        except StorageError as exc:
+            # Before: the result was lost and its claim renewed forever (299/300 until a
+            # restart). Now it waits here, its claim held, and the job says why.
+            self._unrecorded.append((claim, result))
+            self._note_error(claim.job_id, exc)
+            return
+        if claim.job_id in self.storage_errors:
+            self._clear_error(claim.job_id)
+        if not recorded:
             log.info(
                 "job %s line %d: already recorded or deleted", claim.job_id, claim.item.line_no
             )
+
+    def _record_waiting(self) -> None:
+        """Record the results the store refused, oldest first, until it refuses again."""
+        waiting, self._unrecorded = self._unrecorded, []
+        for n, (claim, result) in enumerate(waiting):
+            self._record(claim, result)
+            if self._unrecorded:  # refused again: keep the rest, in order
+                self._unrecorded.extend(waiting[n + 1 :])
+                return
+
+    def _note_error(self, job_id: str, exc: StorageError) -> None:
+        reason = f"results wait to be stored: {exc.reason}"
+        if self.storage_errors.get(job_id) != reason:
+            log.warning("job %s: %s", job_id, exc)
+        self.storage_errors[job_id] = reason
+        try:  # the job's own record too, if the store takes that much
+            self.store.set_error(job_id, reason)
+        except StorageError:
+            pass
+
+    def _clear_error(self, job_id: str) -> None:
+        try:
+            self.store.set_error(job_id, None)
+        except StorageError:
+            return
+        self.storage_errors.pop(job_id, None)
 
     def _renew(self) -> None:
         held = self.store.renew(self.owner, self.lease_s)

@@ -28,7 +28,12 @@ from typing import Any
 
 from api.contract.encode import encode
 from api.contract.schemas import PlanResponse
-from api.pipeline.errors import LimitExceededError, QueueFullError
+from api.pipeline.errors import (
+    LimitExceededError,
+    QueueFullError,
+    StorageError,
+    StorageFullError,
+)
 
 log = logging.getLogger(__name__)
 
@@ -37,16 +42,41 @@ log = logging.getLogger(__name__)
 JOB_STATES = ("receiving", "queued", "running", "done", "failed")
 
 
+def storage_error(path: Path, exc: sqlite3.Error) -> StorageError:
+    """The :class:`StorageError` (or :class:`StorageFullError`) that reports ``exc``."""
+    text = str(exc)
+    if "full" in text.lower() or getattr(exc, "sqlite_errorcode", None) == 13:  # SQLITE_FULL
+        return StorageFullError(
+            str(path), f"the disk is full ({text}); nothing new is stored until space returns", 30
+        )
+    if "locked" in text.lower() or "busy" in text.lower():
+        return StorageError(str(path), f"the job store is busy ({text})", 1)
+    return StorageError(str(path), f"the job store failed ({text})")
+
+
 @contextmanager
 def connect(path: Path) -> Iterator[sqlite3.Connection]:
-    """An autocommit connection (each statement its own transaction unless BEGIN is issued)."""
-    conn = sqlite3.connect(path, timeout=30.0, isolation_level=None)
+    """An autocommit connection (each statement its own transaction unless BEGIN is issued).
+
+    SQLite's own errors (a full disk, a lock held past the timeout, a damaged file, I/O) leave
+    as :class:`StorageError`: the service answers them 507 or 503, never 500."""
+    try:
+        conn = sqlite3.connect(path, timeout=30.0, isolation_level=None)
+    except sqlite3.Error as exc:
+        raise storage_error(path, exc) from exc
     try:
         # NORMAL in WAL mode: a committed transaction survives a killed process; only a power
         # loss can roll back the last few, and never corrupts the file.
         conn.execute("PRAGMA synchronous=NORMAL")
         conn.execute("PRAGMA busy_timeout=30000")
         yield conn
+    except (sqlite3.OperationalError, sqlite3.DatabaseError) as exc:
+        if conn.in_transaction:
+            try:
+                conn.execute("ROLLBACK")
+            except sqlite3.Error:
+                pass
+        raise storage_error(path, exc) from exc
     finally:
         conn.close()
 
@@ -262,6 +292,7 @@ class JobStore:
         self.dir = Path(jobs_dir)
         self.path = self.dir / "jobs.sqlite"
         self.dir.mkdir(parents=True, exist_ok=True)
+        self.check()
         with connect(self.path) as conn:
             # Pages of deleted jobs go back to the file system (:meth:`delete`); this takes
             # effect only in a new file (an older one keeps its mode until a VACUUM).
@@ -285,6 +316,24 @@ class JobStore:
             self.path, check_same_thread=False
         )
         self._keeper.execute("SELECT COUNT(*) FROM jobs").fetchone()
+
+    def check(self) -> None:
+        """SQLite's ``quick_check`` of the file (a new file passes): raise StorageError naming
+        the file when it is damaged, so the service refuses to start on it rather than answer
+        500 later."""
+        if not self.path.exists():
+            return
+        damaged = (
+            "is damaged ({}); stop every server on it, move it aside (with its -wal and -shm "
+            "files) and start again, or restore it from a copy"
+        )
+        try:
+            with connect(self.path) as conn:
+                rows = [r[0] for r in conn.execute("PRAGMA quick_check(5)").fetchall()]
+        except StorageError as exc:
+            raise StorageError(str(self.path), damaged.format(exc.reason)) from exc
+        if rows != ["ok"]:
+            raise StorageError(str(self.path), damaged.format("; ".join(map(str, rows))))
 
     def close(self) -> None:
         """Close the connection held open (the store keeps working, only slower)."""
@@ -413,8 +462,14 @@ class JobStore:
             conn.execute("DELETE FROM job_items WHERE job_id = ?", (job_id,))
             cur = conn.execute("DELETE FROM jobs WHERE id = ?", (job_id,))
             conn.execute("COMMIT")
-            # Give the freed pages back (executescript steps the pragma to its end).
+            # Give the freed pages back (executescript steps the pragma to its end), and the
+            # WAL's: without a checkpoint it stays at its peak (101 MB seen) after every delete.
             conn.executescript("PRAGMA incremental_vacuum;")
+            conn.execute("PRAGMA busy_timeout=1000")
+            try:
+                conn.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchone()
+            except sqlite3.OperationalError:
+                pass  # a reader in the way: the next delete (or SQLite's own checkpoint) does it
             return cur.rowcount == 1
 
     def expired(self, ttl_s: float, now: float | None = None) -> list[str]:
@@ -427,6 +482,13 @@ class JobStore:
                 (now - ttl_s, now - STALE_RECEIVING_S),
             ).fetchall()
         return [r[0] for r in rows]
+
+    def set_error(self, job_id: str, error: str | None) -> None:
+        """Say (or, with None, stop saying) why a job waits, its status unchanged."""
+        with connect(self.path) as conn:
+            conn.execute(
+                "UPDATE jobs SET error = ?, updated = ? WHERE id = ?", (error, time.time(), job_id)
+            )
 
     def set_status(self, job_id: str, status: str, error: str | None = None) -> None:
         if status not in JOB_STATES:

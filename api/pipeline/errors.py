@@ -66,6 +66,26 @@ class QueueFullError(LimitExceededError):
         self.retry_after_s = retry_after_s
 
 
+class StorageError(Exception):
+    """The job store could not be read or written (locked past its timeout, damaged, I/O
+    error): not the request's fault; retrying later may succeed. ``path`` names the file."""
+
+    field = "jobs"
+
+    def __init__(self, path: str, reason: str, retry_after_s: int = 5) -> None:
+        self.path = path
+        self.reason = reason  # what a client is told: the server's paths are not its business
+        self.retry_after_s = retry_after_s
+        super().__init__(f"{path}: {reason}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.path, self.reason, self.retry_after_s))
+
+
+class StorageFullError(StorageError):
+    """The disk under the job store is full: nothing new is stored until space returns."""
+
+
 class UnauthorizedError(FieldError):
     """No valid bearer token where the service requires one (``FORMATION_API_TOKENS``)."""
 
@@ -145,6 +165,14 @@ TABLE: dict[type[BaseException], Answer] = {
         429, "queue-full", "Too many queued jobs; retry later", "error", exit_code=EXIT_NOT_OK,
         retry_after_s=10,
     ),
+    StorageError: Answer(
+        503, "storage-unavailable", "The job store is unavailable; retry", "error",
+        exit_code=EXIT_NOT_OK, retry_after_s=5,
+    ),
+    StorageFullError: Answer(
+        507, "insufficient-storage", "The job store's disk is full; retry later", "error",
+        exit_code=EXIT_NOT_OK, retry_after_s=30,
+    ),
     UnauthorizedError: Answer(
         401, "unauthorized", "A valid bearer token is required", "invalid",
         headers=(("WWW-Authenticate", 'Bearer realm="formation-planner"'),),
@@ -194,6 +222,8 @@ __all__ = [
     "MalformedBodyError",
     "PoolUnavailableError",
     "QueueFullError",
+    "StorageError",
+    "StorageFullError",
     "UnauthorizedError",
     "UnsupportedMediaTypeError",
     "answer_for",

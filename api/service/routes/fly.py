@@ -9,12 +9,13 @@ from api.contract.encode import encode
 from api.contract.schemas import FlightResponse, FlyRequest
 from api.pipeline.errors import LimitExceededError
 from api.pipeline.fly import fly_one
+from api.service.decoding import StrictJSONRoute
 from api.service.deps import PoolDep, SettingsDep
 from api.service.problems import PROBLEM_RESPONSES
 from api.service.settings import enforce_limits
 from planner.errors import TimeLimitError
 
-router = APIRouter(tags=["plans"])
+router = APIRouter(tags=["plans"], route_class=StrictJSONRoute)
 
 
 @router.post(

@@ -8,11 +8,12 @@ from fastapi import APIRouter
 
 from api.contract.schemas import FormationResponse, PolygonParams
 from api.contract.targets import formation_from_schema
+from api.service.decoding import StrictJSONRoute
 from api.service.problems import PROBLEM_RESPONSES
 from api.service.settings import Settings, SettingsDep, enforce_robot_limit
 from planner.errors import InvalidInputError
 
-router = APIRouter(tags=["formations"])
+router = APIRouter(tags=["formations"], route_class=StrictJSONRoute)
 
 
 def describe_formation(params: PolygonParams, settings: Settings) -> dict[str, Any]:

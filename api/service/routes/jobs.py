@@ -16,6 +16,7 @@ from api.contract import schemas as s
 from api.jobs.intake import job_items
 from api.jobs.lines import NDJSON
 from api.jobs.manager import JobManager
+from api.service.decoding import decoding_slot
 from api.service.deps import JobsDep, SettingsDep
 from api.service.problems import PROBLEM_RESPONSES, problem_response
 from api.service.settings import Settings, enforce_limits
@@ -94,7 +95,8 @@ async def post_job(request: Request, manager: JobsDep, settings: SettingsDep) ->
     with Retry-After, and nothing is stored."""
     body = await request.body()
     content_type = request.headers.get("content-type", "application/json")
-    job_id = await run_in_threadpool(create_job, manager, body, content_type, settings)
+    async with decoding_slot():  # decoded off the loop, a few bodies at a time
+        job_id = await run_in_threadpool(create_job, manager, body, content_type, settings)
     info = await run_in_threadpool(manager.info, job_id)
     total = info["total"] if info else 0
     return JSONResponse(

@@ -13,12 +13,13 @@ from api.pipeline.errors import answer_for
 from api.pipeline.outcome import outcome_for
 from api.pipeline.precheck import is_small, precheck
 from api.pipeline.run import plan_json
+from api.service.decoding import StrictJSONRoute
 from api.service.deps import PoolDep, SettingsDep
 from api.service.problems import PROBLEM_RESPONSES
 from api.service.settings import enforce_limits
 from planner.errors import TimeLimitError
 
-router = APIRouter(tags=["plans"])
+router = APIRouter(tags=["plans"], route_class=StrictJSONRoute)
 
 
 @router.post(
