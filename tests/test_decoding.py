@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -56,7 +57,15 @@ def test_a_5000_digit_integer_is_422_naming_the_field(url: str) -> None:
     _problem(answer, 422, "start.polygon.n")
     job = '{"requests": [' + _with_n(HUGE) + "]}"
     answer = httpx.post(url + "/jobs", content=job, headers=JSON, timeout=30)
-    _problem(answer, 422, "requests[0].start.polygon.n")
+    assert answer.status_code == 202, answer.text  # a job goes on past an invalid line...
+    job_id = answer.json()["id"]
+    deadline = time.monotonic() + 30
+    while httpx.get(f"{url}/jobs/{job_id}", timeout=10).json()["status"] != "done":
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    (line,) = httpx.get(f"{url}/jobs/{job_id}/results", timeout=10).text.splitlines()
+    result = json.loads(line)  # ...and records it as that line's result, naming the field
+    assert result["status"] == "invalid" and result["field"] == "start.polygon.n", result
     huge_float = _with_n("6").replace('"radius": 1.0', f'"radius": {HUGE}', 1)
     answer = httpx.post(url + "/transform", content=huge_float, headers=JSON, timeout=30)
     _problem(answer, 422, "start.polygon.radius")

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import ipaddress
+import math
+import os
 from typing import Any
 
 from api.service.settings import get_settings
@@ -27,7 +29,7 @@ def is_loopback(host: str) -> bool:
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from api.service.protocol import GuardedProtocol
+    from api.service.supervision import SUPERVISOR_ENV
 
     settings = get_settings()
     if not is_loopback(args.host) and not settings.tokens() and not args.insecure:
@@ -36,6 +38,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
             f"{args.host} is reachable from other machines and FORMATION_API_TOKENS is empty, so "
             "anyone could plan, validate and queue jobs; set tokens, or pass --insecure",
         )
+    if args.workers > 1:
+        # Each server process exits when this supervisor dies (api.service.supervision).
+        os.environ[SUPERVISOR_ENV] = str(os.getpid())
+    grace = settings.shutdown_grace_s
     uvicorn.run(
         "api.service.app:create_app",
         factory=True,
@@ -43,8 +49,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
         port=args.port,
         workers=args.workers,
         # Connection, header and body limits uvicorn lacks (api.service.protocol).
-        http=GuardedProtocol,
-        timeout_graceful_shutdown=max(1, round(settings.shutdown_grace_s)),
+        http="api.service.protocol:GuardedProtocol",
+        # uvicorn takes whole seconds: the grace rounded up, never cut short.
+        timeout_graceful_shutdown=max(1, math.ceil(grace)),
     )
     return 0
 

@@ -81,6 +81,7 @@ class Scheduler:
         # soon as it can; meanwhile nothing new is claimed, and each job says why it waits.
         self._unrecorded: list[tuple[ClaimedItem, s.PlanResponse]] = []
         self.storage_errors: dict[str, str] = {}
+        self._last_storage_error = ""
 
     # --- control, from any thread ---------------------------------------------------------------
 
@@ -126,24 +127,34 @@ class Scheduler:
         while not self._stop.is_set():
             try:
                 now = time.monotonic()
+                # Each step on its own: a store that refuses writes (a full disk) must not keep
+                # the calls in flight from being collected.
                 if now >= next_renew:
-                    self._renew()
                     next_renew = now + self.lease_s / 3
+                    self._guarded(self._renew)
                 if now >= next_sweep:
-                    self._expire()
                     next_sweep = now + sweep_every
+                    self._guarded(self._expire)
                 if self._unrecorded:
                     self._record_waiting()
                 if not self._unrecorded:
-                    self._fill()
+                    self._guarded(self._fill)
                 self._collect(timeout_s=min(POLL_S, max(0.0, next_renew - time.monotonic())))
-            except StorageError as exc:
-                log.warning("job scheduler: %s; trying again in 1 s", exc)
-                self._stop.wait(1.0)
             except Exception:  # noqa: BLE001 - the scheduler outlives any one failure
                 log.exception("job scheduler: unexpected error; going on in 1 s")
                 self._stop.wait(1.0)
         self._drain()
+
+    def _guarded(self, step: Any) -> None:
+        try:
+            step()
+        except StorageError as exc:
+            if str(exc) != self._last_storage_error:
+                log.warning("job scheduler: %s", exc)
+            self._last_storage_error = str(exc)
+            self._stop.wait(min(POLL_S, 0.2))
+        else:
+            self._last_storage_error = ""
 
     def _fill(self) -> None:
         free = self.window - len(self._calls)
@@ -230,7 +241,11 @@ class Scheduler:
 
     def _drain(self) -> None:
         self._calls.cancel()
-        released = self.store.release(self.owner)
+        try:
+            released = self.store.release(self.owner)
+        except StorageError as exc:  # their leases run out instead, and they run again
+            log.warning("job scheduler stopped; claims not given back: %s", exc)
+            return
         if released:
             log.info("job scheduler stopped; %d claimed request(s) given back", released)
 

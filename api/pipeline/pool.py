@@ -160,10 +160,11 @@ class PlanningPool:
             future.cancel()  # the client went away: do not plan for nobody
             raise
 
-    def shutdown(self) -> None:
-        """Drop queued calls, stop the workers (even one still planning) and wait for them."""
+    def shutdown(self, timeout_s: float = 10.0) -> None:
+        """Drop queued calls, stop the workers (even one still planning) and wait for them, at
+        most ``timeout_s`` (a worker left then exits on its own: it watches its parent)."""
         self._pool.stop()
-        self._pool.join(timeout=10)
+        self._pool.join(timeout=timeout_s)
 
 
 __all__ = ["WORKER_ENV", "PlanningPool", "freeze_imports"]

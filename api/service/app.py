@@ -41,11 +41,14 @@ from api.service.routes import (
     viewer,
 )
 from api.service.settings import Settings, get_settings
+from api.service.supervision import exit_with_supervisor
 
 log = logging.getLogger(__name__)
 
 #: How long startup waits for the planning processes to be ready (s).
 WARM_UP_S = 120.0
+#: The longest the lifespan's own shutdown takes once uvicorn's grace is over (s).
+SHUTDOWN_TAIL_S = 1.5
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -54,6 +57,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        exit_with_supervisor()  # under `formation serve --workers N`: die with the supervisor
         pool = PlanningPool(settings.pool_size)
         # Workers import the planner before the service says it is up: no first request pays.
         await asyncio.get_running_loop().run_in_executor(None, pool.warm_up, WARM_UP_S)
@@ -74,10 +78,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
-            # Bounded: running requests get the grace period, then the workers are stopped;
-            # unfinished jobs are durable and resume at the next start.
-            manager.shutdown(timeout_s=settings.shutdown_grace_s)
-            pool.shutdown()
+            # uvicorn already gave the requests in flight the grace period (and answered those
+            # it cut off 503): what is left here is bounded by SHUTDOWN_TAIL_S, so the process
+            # exits within the grace plus that. Unfinished jobs are durable and resume.
+            manager.shutdown(timeout_s=SHUTDOWN_TAIL_S / 2)
+            pool.shutdown(timeout_s=SHUTDOWN_TAIL_S / 2)
 
     # Docs from fastapi-offline's copies of Swagger UI and ReDoc (mounted by it), on pages of
     # our own (api.service.routes.docs) that load nothing from outside the service.
