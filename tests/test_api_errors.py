@@ -4,7 +4,9 @@ TestClient with the lifespan running (so the planning pool is real). Only a serv
 from __future__ import annotations
 
 import copy
+import json
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -314,7 +316,8 @@ def test_validate_names_fields_inside_the_request(client: TestClient) -> None:
 def test_healthz_and_version(client: TestClient) -> None:
     assert client.get("/healthz").json() == {"status": "ok", "pool_size": 2}
     version = client.get("/version").json()
-    assert version["contract_version"] == "1.0.0"
+    committed = json.loads((Path(__file__).parents[1] / "openapi" / "openapi.json").read_text())
+    assert version["contract_version"] == committed["info"]["version"]
     assert "straight" in version["planners"]
     assert version["version"]
 

@@ -31,6 +31,7 @@ from planner.errors import (
     PlannerError,
     SolverError,
     TimeLimitError,
+    UnavailableError,
 )
 from tests.requests import POLYGON_TO_LINE, polygon, request
 
@@ -147,6 +148,13 @@ def test_the_error_table_answers_every_kind_once() -> None:
     assert answer_for(KeyError("bug")) is UNEXPECTED
     assert UNEXPECTED.http_status == 500
     # A client error never answers 5xx, and a server failure never blames the client.
-    server_side = (SolverError, TimeLimitError, PoolUnavailableError, ProcessExpired, InternalError)
+    server_side = (
+        SolverError,
+        TimeLimitError,
+        PoolUnavailableError,
+        ProcessExpired,
+        InternalError,
+        UnavailableError,  # an optional extra (rotorpy) this server lacks: 501, not the client's fault
+    )
     for cls, answer in TABLE.items():
         assert (answer.http_status >= 500) == issubclass(cls, server_side), cls
