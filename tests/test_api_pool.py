@@ -21,6 +21,7 @@ from api.pipeline.errors import (
     LimitExceededError,
     MalformedBodyError,
     PoolUnavailableError,
+    StorageError,
     answer_for,
 )
 from api.pipeline.pool import PlanningPool
@@ -154,7 +155,8 @@ def test_the_error_table_answers_every_kind_once() -> None:
         PoolUnavailableError,
         ProcessExpired,
         InternalError,
-        UnavailableError,  # an optional extra (rotorpy) this server lacks: 501, not the client's fault
+        StorageError,  # the job store's disk or file
+        UnavailableError,  # an optional extra (rotorpy) this server lacks
     )
     for cls, answer in TABLE.items():
         assert (answer.http_status >= 500) == issubclass(cls, server_side), cls
