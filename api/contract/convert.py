@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, TypeVar
 
@@ -143,6 +144,13 @@ def decode_json(data: str | bytes, field: str = "body", where: str = "") -> Any:
     return value
 
 
+#: How pydantic names the member of a union a value failed to be (never a field of the contract).
+_UNION_MEMBER = re.compile(
+    r"(literal|list|dict|tuple|set|function-(after|before|wrap|plain))\[.*\]|int|float|str|bool|none"
+    r"|is-instance\[.*\]|tagged-union\[.*\]|union\[.*\]|constrained-\w+"
+)
+
+
 def format_loc(loc: tuple[Any, ...]) -> str:
     """``('start', 'points', 'points', 1, 0)`` -> ``start.points[1][0]`` (union tags dropped)."""
     out = ""
@@ -152,6 +160,8 @@ def format_loc(loc: tuple[Any, ...]) -> str:
             out += f"[{part}]"
         elif part == prev and part in TAGS:
             continue
+        elif isinstance(part, str) and _UNION_MEMBER.fullmatch(part):
+            continue  # pydantic's name of a union member (``literal['centroid']``), not a field
         else:
             out += ("." if out else "") + str(part)
         prev = part

@@ -8,6 +8,7 @@ start. The queue is bounded (jobs and requests waiting, 429 past them), and fini
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, replace
@@ -205,7 +206,11 @@ def decode_cursor(cursor: str) -> tuple[float, str]:
     created, sep, job_id = cursor.rpartition("_")
     if not sep or not job_id:
         raise ValueError("not a cursor this service gave")
-    return float(created), job_id
+    value = float(created)
+    # float() reads "nan" and "inf" too: no job was created then (`cursor=nan_x` was a 200).
+    if not math.isfinite(value) or not all(c in "0123456789abcdef" for c in job_id):
+        raise ValueError("not a cursor this service gave")
+    return value, job_id
 
 
 __all__ = ["INSERT_BATCH", "JobLimits", "JobManager", "decode_cursor", "encode_cursor"]

@@ -24,8 +24,10 @@ from api.pipeline.pool import PlanningPool, freeze_imports
 from api.service.middleware import (
     AccessMiddleware,
     BodyLimitMiddleware,
+    HeadAsGetMiddleware,
     InFlightMiddleware,
     MediaTypeMiddleware,
+    redact_access_log,
 )
 from api.service.openapi_doc import problem_only_openapi
 from api.service.problems import install_problem_handlers
@@ -54,6 +56,7 @@ SHUTDOWN_TAIL_S = 1.5
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service. ``settings`` (default :func:`get_settings`) is what its handlers get."""
     settings = settings or get_settings()
+    redact_access_log()  # a token sent in a query string never reaches the access log
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -102,6 +105,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     # Added innermost first: a request meets access, media type, the body's size (read whole),
     # then the in-flight bound: a slot is taken only once the body has arrived.
+    app.add_middleware(HeadAsGetMiddleware)
     app.add_middleware(InFlightMiddleware, limit=settings.max_in_flight)
     app.add_middleware(BodyLimitMiddleware, settings=settings)
     app.add_middleware(MediaTypeMiddleware)

@@ -4,6 +4,7 @@ in flight, the body's media type and its size. Each answers through the one erro
 from __future__ import annotations
 
 import hmac
+import logging
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -159,7 +160,8 @@ class MediaTypeMiddleware:
         self.app = app
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http" or scope["method"] not in ("POST", "PUT", "PATCH"):
+        # POST only: no route takes PUT or PATCH, and those are 405 (with Allow), not 415.
+        if scope["type"] != "http" or scope["method"] != "POST":
             await self.app(scope, receive, send)
             return
         raw = dict(scope.get("headers") or []).get(b"content-type", b"").decode("latin-1")
@@ -199,3 +201,51 @@ class InFlightMiddleware:
             await self.app(scope, receive, send)
         finally:
             self.active -= 1
+
+
+class HeadAsGetMiddleware:
+    """``HEAD`` of any ``GET`` route (``HEAD /healthz`` was 405): the route answers it as a GET
+    and the server sends the headers only (uvicorn drops the body of a HEAD answer)."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http" and scope["method"] == "HEAD":
+            scope = {**scope, "method": "GET"}
+        await self.app(scope, receive, send)
+
+
+#: Query parameters whose values never reach the access log (a token sent in the URL).
+SECRET_PARAMS = ("token", "key", "secret", "password", "auth", "credential", "signature")
+
+
+def redact_query(path: str) -> str:
+    """``path`` with the values of secret-looking query parameters replaced by ``***``."""
+    base, sep, query = path.partition("?")
+    if not sep:
+        return path
+    parts = []
+    for pair in query.split("&"):
+        name, eq, _ = pair.partition("=")
+        secret = any(word in name.lower() for word in SECRET_PARAMS)
+        parts.append(f"{name}{eq}***" if secret and eq else pair)
+    return base + "?" + "&".join(parts)
+
+
+class RedactedAccessLog(logging.Filter):
+    """On uvicorn's access log: the request line's query string redacted (:func:`redact_query`),
+    so a token passed as ``?access_token=...`` is never written to a log."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        args = record.args
+        if isinstance(args, tuple) and len(args) >= 3 and isinstance(args[2], str):
+            record.args = (*args[:2], redact_query(args[2]), *args[3:])
+        return True
+
+
+def redact_access_log() -> None:
+    """Install :class:`RedactedAccessLog` on uvicorn's access logger (once per process)."""
+    logger = logging.getLogger("uvicorn.access")
+    if not any(isinstance(f, RedactedAccessLog) for f in logger.filters):
+        logger.addFilter(RedactedAccessLog())

@@ -138,10 +138,35 @@ async def _on_http(request: Request, exc: StarletteHTTPException) -> JSONRespons
                 return problem_for(MalformedBodyError("body", reason))
     detail = exc.detail if isinstance(exc.detail, str) else json.dumps(exc.detail)
     slug = {404: "not-found", 405: "method-not-allowed"}.get(exc.status_code, "http-error")
+    headers = getattr(exc, "headers", None)
+    if exc.status_code == 405:
+        # Starlette names the methods of the first route on the path only (/jobs: GET or POST).
+        headers = {**(headers or {}), "Allow": ", ".join(allowed_methods(request))}
     return problem_response(
         exc.status_code, slug, detail, f"{request.method} {request.url.path}: {detail}",
-        headers=getattr(exc, "headers", None),
+        headers=headers,
     )  # fmt: skip
+
+
+def allowed_methods(request: Request) -> list[str]:
+    """Every method some route of the app answers on the request's path (HEAD with GET)."""
+    from starlette.routing import Match
+
+    methods: set[str] = set()
+    scope = {**request.scope, "method": "GET"}
+    routes = list(request.app.router.routes)
+    while routes:
+        route = routes.pop()
+        inner = getattr(route, "original_router", None)  # a router included (with prefix "")
+        if inner is not None:
+            routes.extend(inner.routes)
+            continue
+        match, _ = route.matches(scope)
+        if match is not Match.NONE:
+            methods |= set(getattr(route, "methods", None) or ())
+    if "GET" in methods:
+        methods.add("HEAD")
+    return sorted(methods)
 
 
 async def _on_exception(request: Request, exc: Exception) -> JSONResponse:
