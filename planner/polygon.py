@@ -23,9 +23,6 @@ log = logging.getLogger(__name__)
 
 #: Relative tolerance (to the polygon's extent) for repeated vertices, zero area and convexity.
 REL_TOL = 1e-12
-#: Polygons with more vertices than this are not merged into larger convex pieces (the greedy
-#: merge is cheap, but triangles are already correct).
-MAX_MERGE_VERTICES = 5000
 
 
 def _signed_area(v: FloatArray) -> float:
@@ -55,7 +52,7 @@ def simple_polygon(points: Any, field: str) -> FloatArray:
         v = v[:1]
     else:
         v = v[~same]
-    distinct = np.unique(v, axis=0).shape[0]
+    distinct = np.unique(v[:, 0] + 1j * v[:, 1]).shape[0]
     if distinct < 3:
         raise InvalidInputError(
             field, f"degenerate polygon: {distinct} distinct vertices, at least 3 are needed"
@@ -89,16 +86,22 @@ def is_convex(v: FloatArray) -> bool:
     return bool(np.all(cross >= -1e-9 * max(float(np.abs(cross).max()), 1e-300)))
 
 
-def _triangles(v: FloatArray) -> list[FloatArray]:
-    """Triangles (3, 2), counter-clockwise, whose union is the simple CCW polygon ``v``."""
+def _triangles(v: FloatArray) -> FloatArray:
+    """Triangles (T, 3, 2), counter-clockwise, whose union is the simple CCW polygon ``v``:
+    shapely's constrained Delaunay triangulation (GEOS, no new vertices), read out at once."""
     cdt = getattr(shapely, "constrained_delaunay_triangles", None)
     if cdt is None:  # shapely < 2.1
-        return ear_clip(v)
-    out = []
-    for tri in shapely.get_parts(cdt(shapely.Polygon(v))):
-        t = np.asarray(tri.exterior.coords)[:3]
-        out.append(t if _signed_area(t) > 0 else t[::-1].copy())
-    return out
+        return np.asarray(ear_clip(v), dtype=float).reshape(-1, 3, 2)
+    tris = shapely.get_coordinates(cdt(shapely.Polygon(v))).reshape(-1, 4, 2)[:, :3]
+    backwards = _signed_areas(tris) < 0
+    tris[backwards] = tris[backwards, ::-1]
+    return np.ascontiguousarray(tris)
+
+
+def _signed_areas(polys: FloatArray) -> FloatArray:
+    """Signed areas (P,) of polygons (P, k, 2) with k vertices each."""
+    x, y = polys[..., 0], polys[..., 1]
+    return 0.5 * np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1)
 
 
 def ear_clip(v: FloatArray) -> list[FloatArray]:
@@ -139,50 +142,65 @@ def ear_clip(v: FloatArray) -> list[FloatArray]:
     return tris
 
 
-def _merge(pieces: list[list[tuple[float, float]]]) -> list[list[tuple[float, float]]]:
-    """Hertel-Mehlhorn: remove each shared edge whose removal leaves a convex piece."""
-    alive: dict[int, list[tuple[float, float]]] = dict(enumerate(pieces))
-    owner: dict[tuple[tuple[float, float], tuple[float, float]], int] = {}
-    for idx, p in alive.items():
-        for k in range(len(p)):
-            owner[(p[k], p[(k + 1) % len(p)])] = idx
-    for a, b in list(owner):
-        i, j = owner.get((a, b)), owner.get((b, a))
-        if i is None or j is None or i == j:
-            continue
-        pa, pb = alive[i], alive[j]
-        ka = pa.index(b)  # pa has a -> b; start at b, end at a
-        rot_a = pa[ka:] + pa[:ka]
-        kb = pb.index(a)  # pb has b -> a; after a, before b
-        rot_b = pb[kb:] + pb[:kb]
-        merged = rot_a + rot_b[1:-1]
-        if not is_convex(np.asarray(merged)):
-            continue
-        del alive[j]
-        del owner[(a, b)], owner[(b, a)]
-        alive[i] = merged
-        for k in range(len(merged)):
-            owner[(merged[k], merged[(k + 1) % len(merged)])] = i
-    return list(alive.values())
+def _pair_into_quads(tris: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Triangles (T, 3, 2) of a triangulation, each merged with at most one neighbour across a
+    shared edge where the two make a convex quadrilateral (about half as many pieces, all
+    convex). Vectorised but for the greedy matching, which is one pass over the candidates.
+    Returns the quadrilaterals (Q, 4, 2) and the triangles left (T', 3, 2)."""
+    m = tris.shape[0]
+    if m < 2:
+        return np.zeros((0, 4, 2)), tris
+    # Vertex ids by exact coordinates: the triangulation adds no vertices.
+    flat = tris.reshape(-1, 2)
+    _, ids = np.unique(flat[:, 0] + 1j * flat[:, 1], return_inverse=True)
+    ids = ids.reshape(m, 3)
+    a, b = ids, np.roll(ids, -1, axis=1)  # edge k of triangle t: a[t, k] -> b[t, k]
+    key = np.minimum(a, b).astype(np.int64) * (ids.max() + 1) + np.maximum(a, b)
+    key = key.reshape(-1)
+    order = np.argsort(key, kind="stable")
+    shared = np.flatnonzero(key[order][1:] == key[order][:-1])
+    e1, e2 = order[shared], order[shared + 1]  # the same edge in two triangles
+    t1, k1 = np.divmod(e1, 3)
+    t2, k2 = np.divmod(e2, 3)
+    # t1 runs p -> q -> c1 from edge k1, t2 runs q -> p -> c2: the quad is q, c1, p, c2.
+    quad = np.stack(
+        [
+            tris[t1, (k1 + 1) % 3],
+            tris[t1, (k1 + 2) % 3],
+            tris[t1, k1],
+            tris[t2, (k2 + 2) % 3],
+        ],
+        axis=1,
+    )
+    e = np.roll(quad, -1, axis=1) - quad
+    f = np.roll(e, -1, axis=1)
+    cross = e[..., 0] * f[..., 1] - e[..., 1] * f[..., 0]
+    scale = np.abs(cross).max(axis=1, initial=0.0)
+    convex = np.flatnonzero(np.all(cross > 1e-9 * scale[:, None], axis=1))
+    used = np.zeros(m, dtype=bool)
+    chosen = []
+    for c, i, j in zip(convex.tolist(), t1[convex].tolist(), t2[convex].tolist(), strict=True):
+        if not (used[i] or used[j]):
+            used[i] = used[j] = True
+            chosen.append(c)
+    return quad[chosen], tris[~used]
 
 
 def convex_pieces(v: FloatArray) -> tuple[FloatArray, ...]:
     """Convex CCW polygons whose union is the simple CCW polygon ``v`` (M, 2): ``(v,)`` itself
-    if it is convex, else a triangulation merged greedily into larger convex pieces.
+    if it is convex, else shapely's constrained Delaunay triangulation with neighbouring
+    triangles paired into convex quadrilaterals where they make one (a few milliseconds for
+    1,000 vertices; the consumers take any convex pieces).
 
     Should the split not cover the polygon exactly (a numerical failure), the polygon itself is
     returned: a planner that separates a robot from the convex hull of a piece is then merely
     conservative, and the certificate checks the true polygon regardless."""
     if is_convex(v):
         return (v,)
-    tris = _triangles(v)
-    pieces = [[(float(x), float(y)) for x, y in t] for t in tris]
-    if v.shape[0] <= MAX_MERGE_VERTICES:
-        pieces = _merge(pieces)
-    out = tuple(np.asarray(p, dtype=float) for p in pieces)
-    total = sum(_signed_area(p) for p in out)
+    quads, tris = _pair_into_quads(_triangles(v))
+    areas = np.concatenate([_signed_areas(quads), _signed_areas(tris)])
     area = _signed_area(v)
-    if abs(total - area) > 1e-9 * area or any(_signed_area(p) <= 0 for p in out):
+    if abs(float(areas.sum()) - area) > 1e-9 * area or bool(np.any(areas <= 0)):
         log.warning("convex split of a %d-vertex polygon failed; using the polygon", len(v))
         return (v,)
-    return out
+    return (*quads, *tris)

@@ -10,6 +10,7 @@ import math
 import sys
 from dataclasses import dataclass, field
 from enum import StrEnum
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -70,7 +71,10 @@ class Obstacle:
     """A simple polygon, convex or not: ``vertices`` of shape (M, 2), M >= 3, counter-clockwise.
 
     ``pieces`` are convex CCW polygons (each (Mi, 2)) whose union is the polygon, for the
-    planners that need convex sets; the certificate measures ``vertices`` itself.
+    planners that need convex sets (``scp``, ``nlp``); left empty, they are made when first
+    asked for (:attr:`convex_parts`), so a request whose planners never need them never pays
+    for them, and one that does pays inside its planner, under its deadline. The certificate
+    measures ``vertices`` itself.
     """
 
     vertices: FloatArray
@@ -78,19 +82,20 @@ class Obstacle:
 
     @staticmethod
     def from_points(points: Any, field_name: str = "obstacles") -> Obstacle:
-        """Validate (see :func:`planner.polygon.simple_polygon`; errors name ``field_name``)
-        and split into convex pieces."""
+        """Validate (see :func:`planner.polygon.simple_polygon`; errors name ``field_name``);
+        the convex pieces come later, when needed."""
         v = simple_polygon(points, field_name)
         v.setflags(write=False)
-        pieces = convex_pieces(v)
+        return Obstacle(vertices=v)
+
+    @cached_property
+    def convex_parts(self) -> tuple[FloatArray, ...]:
+        """The convex pieces given, else :func:`planner.polygon.convex_pieces` of the polygon
+        (the polygon itself when it is convex), made once."""
+        pieces = self.pieces or convex_pieces(self.vertices)
         for p in pieces:
             p.setflags(write=False)
-        return Obstacle(vertices=v, pieces=pieces)
-
-    @property
-    def convex_parts(self) -> tuple[FloatArray, ...]:
-        """The convex pieces, or the polygon itself if none were given (it is then convex)."""
-        return self.pieces or (self.vertices,)
+        return pieces
 
 
 @dataclass(frozen=True)

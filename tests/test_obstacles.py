@@ -122,9 +122,9 @@ def assert_exact_cover(vertices: np.ndarray, pieces) -> None:
 @pytest.mark.parametrize("points", [L_WALL, U_BEND], ids=["L", "U"])
 def test_concave_polygons_split_into_convex_pieces_that_cover_them(points) -> None:
     o = Obstacle.from_points(points)
-    assert len(o.pieces) >= 2
-    assert all(is_convex(p) for p in o.pieces)
-    assert_exact_cover(o.vertices, o.pieces)
+    assert len(o.convex_parts) >= 2
+    assert all(is_convex(p) for p in o.convex_parts)
+    assert_exact_cover(o.vertices, o.convex_parts)
     tris = ear_clip(o.vertices)  # the fallback for shapely < 2.1
     assert len(tris) == len(points) - 2
     assert_exact_cover(o.vertices, tris)
@@ -142,6 +142,22 @@ def test_random_star_polygons_split_exactly() -> None:
         assert_exact_cover(o.vertices, o.convex_parts)
         assert_exact_cover(o.vertices, ear_clip(o.vertices))
         assert convex_pieces(o.vertices)[0].shape[1] == 2
+
+
+def test_a_thousand_vertex_star_splits_exactly_and_only_when_asked() -> None:
+    # Issue 22 item 2: the split took about 0.2 s per 1,000-vertex polygon, for every request,
+    # before its deadline started. Now it is made when a planner first needs it (scp, nlp), from
+    # GEOS's constrained triangulation read out at once (bench/obstacle_bench.py times it).
+    angles = np.linspace(0.0, 2 * np.pi, 1000, endpoint=False)
+    radii = np.where(np.arange(1000) % 2 == 0, 1.0, 0.5)
+    points = np.c_[radii * np.cos(angles), radii * np.sin(angles)]
+    o = Obstacle.from_points(points)
+    assert "convex_parts" not in o.__dict__  # reading the request made no pieces
+    pieces = o.convex_parts
+    assert 500 <= len(pieces) <= 998  # triangles, paired into quadrilaterals where convex
+    assert all(is_convex(p) for p in pieces)
+    assert_exact_cover(o.vertices, pieces)
+    assert o.convex_parts is pieces  # made once
 
 
 # --- exact distances --------------------------------------------------------------------------
