@@ -119,16 +119,20 @@ class Problem:
         robot: RobotLimits,
         obstacles: tuple[Obstacle, ...] = (),
         pattern: MacroscopicPath | None = None,
+        *,
+        separated: bool = False,
     ) -> Problem:
-        """Validate and freeze: finite (N, 2) arrays, equal N, both sets at least 2R apart, every
-        start at least R from every obstacle, and ``pattern`` (if any) running from the starts
-        to the goals."""
+        """Validate and freeze: finite (N, 2) arrays, equal N, both sets at least 2R apart
+        (``separated``: the caller has just checked that, for these very points), every start
+        at least R from every obstacle, and ``pattern`` (if any) running from the starts to the
+        goals."""
         s = as_points(starts, "start")
         g = as_points(goals, "target")
         if s.shape != g.shape:
             raise InvalidInputError("target", f"{g.shape[0]} goals for {s.shape[0]} robots")
-        check_separation(s, robot.radius, "start")
-        check_separation(g, robot.radius, "target")
+        if not separated:
+            check_separation(s, robot.radius, "start")
+            check_separation(g, robot.radius, "target")
         obstacles = tuple(obstacles)
         check_starts_clear(s, robot.radius, obstacles)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):

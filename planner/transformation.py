@@ -142,19 +142,27 @@ def _metrics(problem: Problem, result: PlanResult) -> dict[str, float]:
 
 
 def plan_transformation(
-    req: TransformationRequest, accept: AcceptFn | None = None
+    req: TransformationRequest, accept: AcceptFn | None = None, deadline: float | None = None
 ) -> TransformationResult:
     """Goals and a certified plan (accepted by ``accept``, if given: ``PlanOptions.accept``).
     Bad input raises; an infeasible plan is a status.
 
+    ``deadline`` (a ``time.monotonic()`` instant) is the request's, when its caller made it
+    (before parsing); else it is ``req.time_limit_s`` from now. Making the goals and the plan
+    both watch it.
+
     Method 1's path travels with the problem (``Problem.pattern``), so the registry's
     ``formation`` planner can follow it and ``auto`` falls back to the others if it fails."""
-    started = time.monotonic()
-    goals = resolve_goals(req, started + req.time_limit_s)
-    problem = Problem.build(req.start, goals.goals, req.robot, req.obstacles, goals.pattern_path)
+    if deadline is None:
+        deadline = time.monotonic() + req.time_limit_s
+    goals = resolve_goals(req, deadline)
+    # resolve_goals has checked both sets for 2R: the problem need not check them again.
+    problem = Problem.build(
+        req.start, goals.goals, req.robot, req.obstacles, goals.pattern_path, separated=True
+    )
     options = PlanOptions(
         time_limit_s=req.time_limit_s,
-        deadline=started + req.time_limit_s,
+        deadline=deadline,
         refine=req.refine,
         accept=accept,
     )

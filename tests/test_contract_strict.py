@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import json
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -136,14 +137,28 @@ def test_undecodable_bodies_are_400_naming_body_and_why(
     assert_body_problem(resp, word)
 
 
-def test_a_deep_request_inside_a_job_is_400(client: TestClient) -> None:
+def job_results(client: TestClient, job_id: str) -> list[dict[str, Any]]:
+    deadline = time.monotonic() + 120
+    while client.get(f"/jobs/{job_id}").json()["status"] not in ("done", "failed"):
+        assert time.monotonic() < deadline, "the job did not finish"
+        time.sleep(0.05)
+    text = client.get(f"/jobs/{job_id}/results").text
+    return [json.loads(line) for line in text.splitlines() if line.strip()]
+
+
+def test_a_deep_request_inside_a_job(client: TestClient) -> None:
     deep = "[" * 200 + "]" * 200
     body = json.dumps({"requests": [{**EXPLICIT, "start": "DEEP"}]}).replace('"DEEP"', deep)
     resp = client.post("/jobs", content=body, headers={"content-type": "application/json"})
-    assert_body_problem(resp, "nested")
+    assert_body_problem(resp, "nested")  # the body itself is too deep: not a job at all
+    # A line too deep is that line's invalid result, and the job goes on (as formation batch).
     lines = json.dumps(EXPLICIT).encode() + b"\n" + DEEP + b"\n"
     resp = client.post("/jobs", content=lines, headers={"content-type": "application/x-ndjson"})
-    assert_body_problem(resp, "nested")
+    assert resp.status_code == 202, resp.text
+    first, second = job_results(client, resp.json()["id"])
+    assert first["status"] == "ok"
+    assert second["status"] == "invalid" and second["field"] == "line"
+    assert "nested" in second["reason"]
 
 
 def test_json_depth_counts_without_recursion() -> None:
@@ -166,12 +181,14 @@ def test_json_depth_counts_without_recursion() -> None:
     [("x" * 129, "128"), ("a b", "may contain only"), ("../etc", "may contain only"), ("", "1 to")],
     ids=["129-chars", "space", "slash", "empty"],
 )
-def test_a_job_refuses_a_bad_id(client: TestClient, item_id: str, why: str) -> None:
+def test_a_job_line_with_a_bad_id_is_an_invalid_result(
+    client: TestClient, item_id: str, why: str
+) -> None:
     resp = client.post("/jobs", json={"requests": [{"id": item_id, **EXPLICIT}]})
-    assert resp.status_code == 422, resp.text
-    error = resp.json()["errors"][0]
-    assert error["field"] == "requests[0].id" and why in error["reason"], error
-    assert item_id not in resp.text or item_id in ("", "a b")  # a long id is never echoed
+    assert resp.status_code == 202, resp.text
+    (line,) = job_results(client, resp.json()["id"])
+    assert line["status"] == "invalid" and line["field"] == "id" and why in line["reason"], line
+    assert line["id"] == "1"  # answered under its line number: a bad id is never echoed back
 
 
 def test_an_id_of_128_safe_characters_is_fine() -> None:

@@ -143,3 +143,125 @@ def test_an_integrator_out_of_time_answers_time_limit_not_not_validated(monkeypa
     out = run.plan(parse_request(data))
     assert out.status == "time_limit", out.reason
     assert out.validation is not None and out.validation.timed_out is True
+
+
+# --- one deadline for the whole request (issue 22 item 2, issue 19) ------------------------------
+
+
+def _stars(count: int, vertices: int = 1000) -> list[dict[str, Any]]:
+    """``count`` star-shaped obstacles of ``vertices`` each, in rows away from the robots."""
+    a = np.linspace(0.0, 2 * np.pi, vertices, endpoint=False)
+    r = np.where(np.arange(vertices) % 2 == 0, 1.0, 0.5)
+    return [
+        {"polygon": np.c_[10 + 3 * (k % 5) + r * np.cos(a), 3 * (k // 5) + r * np.sin(a)].tolist()}
+        for k in range(count)
+    ]
+
+
+def _star_request(count: int, limit: float) -> dict[str, Any]:
+    return {
+        "start": {"points": [[0, 0], [1, 0]]},
+        "target": {"points": [[0, 2], [1, 2]]},
+        "robot": {"radius": 0.1, "max_speed": 1.0, "max_accel": 2.0},
+        "obstacles": _stars(count),
+        "planner": {"time_limit_s": limit},
+    }
+
+
+def test_twenty_big_obstacles_with_a_tenth_of_a_second_answer_in_time(tmp_path: Any) -> None:
+    # Issue 22: 20 stars of 1,000 vertices with a 0.1 s limit took 6.3 s in `formation plan`,
+    # the obstacles prepared before the deadline started. Timed here as the CLI runs it, from
+    # reading the file to the written answer (the interpreter's own start-up aside).
+    import json
+
+    from api.cli.main import main
+
+    _warm()
+    small = tmp_path / "small.json"
+    small.write_text(json.dumps(_star_request(1, 5.0)))
+    assert main(["plan", str(small), "--out", str(tmp_path / "small-plan.json"), "-q"]) == 0
+    req = tmp_path / "stars.json"
+    req.write_text(json.dumps(_star_request(20, 0.1)))
+    out = tmp_path / "plan.json"
+    started = time.monotonic()
+    code = main(["plan", str(req), "--out", str(out), "-q"])
+    elapsed = time.monotonic() - started
+    answer = json.loads(out.read_text())
+    assert answer["status"] in ("ok", "time_limit"), answer["reason"]
+    assert (code == 0) is (answer["status"] == "ok")
+    assert elapsed <= 0.1 + GRACE_S, f"answered after {elapsed:.2f} s"
+
+
+def test_a_deadline_made_at_arrival_covers_reading_the_obstacles() -> None:
+    from api.contract.convert import parse_request
+    from api.pipeline.deadline import Deadline
+    from api.pipeline.run import plan
+
+    request = parse_request(_star_request(3, 0.5))
+    arrived = time.monotonic() - 1.0  # the request arrived a second ago: its 0.5 s are gone
+    out = plan(request, Deadline.since(arrived, request.planner.time_limit_s))
+    assert out.status == "time_limit"
+    assert out.reason and "reading obstacles[0]" in out.reason
+
+
+def test_the_time_a_server_spent_on_a_request_counts_against_it() -> None:
+    import json
+
+    from api.contract.convert import parse_request
+    from api.pipeline.run import plan_json
+
+    request = parse_request(_star_request(1, 10.0))
+    # Reading and checking it took the whole 10 s already: nothing is planned.
+    answer = json.loads(plan_json((request, time.time(), 11.0)))
+    assert answer["status"] == "time_limit"
+    fresh = json.loads(plan_json((request, time.time(), 0.0)))
+    assert fresh["status"] == "ok", fresh["reason"]
+
+
+def test_an_answer_past_its_deadline_is_not_encoded() -> None:
+    from api.contract.convert import parse_request
+    from api.pipeline.deadline import Deadline
+    from api.pipeline.run import encoded_within, plan
+
+    request = parse_request(_star_request(1, 5.0))
+    ok = plan(request)
+    assert ok.status == "ok"
+    assert encoded_within(ok, Deadline.start(5.0)) is ok
+    late = encoded_within(ok, Deadline(time.monotonic() - 0.1, 5.0))
+    assert late.status == "time_limit" and late.reason and "encoded" in late.reason
+
+
+def test_the_parsed_request_is_never_changed_by_the_services_limits() -> None:
+    from api.contract.convert import parse_request
+    from api.service.settings import Settings, enforce_limits
+
+    request = parse_request({k: v for k, v in _star_request(0, 1.0).items() if k != "planner"})
+    default = request.planner.time_limit_s
+    clamped = enforce_limits(request, Settings(max_time_limit_s=3.0))
+    assert clamped.planner.time_limit_s == min(default, 3.0)
+    assert request.planner.time_limit_s == default  # issue 19: it used to be clamped in place
+
+
+def test_a_big_body_over_http_answers_within_its_limit_and_the_grace() -> None:
+    # Issue 22: a 2.6 MB body of obstacles with a 1 s limit answered after 40.7 s; the README
+    # promises the limit plus FORMATION_REQUEST_GRACE_S (5 s).
+    import json
+
+    import httpx
+
+    from tests.servers import running_server
+
+    body = json.dumps(_star_request(114, 1.0))
+    assert len(body) > 2_500_000
+    with running_server() as url:
+        started = time.monotonic()
+        resp = httpx.post(
+            f"{url}/transform",
+            content=body,
+            headers={"content-type": "application/json"},
+            timeout=120,
+        )
+        elapsed = time.monotonic() - started
+    assert resp.status_code == 200, resp.text[:300]
+    assert resp.json()["status"] in ("ok", "time_limit")
+    assert elapsed <= 1.0 + 5.0, f"answered after {elapsed:.2f} s"

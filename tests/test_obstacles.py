@@ -324,7 +324,7 @@ def test_no_ok_plan_comes_closer_than_r_to_a_random_simple_polygon() -> None:
         s, g = pts[:2], pts[2:]
         assume(np.linalg.norm(s[0] - s[1]) >= 2.02 * r and np.linalg.norm(g[0] - g[1]) >= 2.02 * r)
         counts["polygons"] += 1
-        counts["concave"] += int(len(obstacle.pieces) > 1)
+        counts["concave"] += int(len(obstacle.convex_parts) > 1)
         p = Problem.build(s, g, robot, (obstacle,))
         result = plan_trajectory(p, method, PlanOptions(time_limit_s=5.0))
         if result.plan is None:

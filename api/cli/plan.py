@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from typing import Any
 
 from api.cli.io import dump, load_json, message_stream, show, write_text
 from api.contract import schemas as s
 from api.contract.convert import parse_model, parse_request
 from api.pipeline import run
+from api.pipeline.deadline import Deadline
 from api.pipeline.errors import EXIT_NOT_OK
 from api.pipeline.outcome import exit_code
 from api.pipeline.validate import validate
@@ -39,7 +41,11 @@ def cmd_goals(args: argparse.Namespace) -> int:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    out = run.plan(parse_request(load_json(args.file)))
+    # One deadline for the whole request, from reading it to the written answer.
+    arrived = time.monotonic()
+    request = parse_request(load_json(args.file))
+    deadline = Deadline.since(arrived, request.planner.time_limit_s)
+    out = run.encoded_within(run.plan(request, deadline), deadline)
     text = show(out)
     if args.out:
         write_text(args.out, text + "\n")

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import time
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, TypeVar
 
@@ -19,7 +20,7 @@ from api.contract import schemas as s
 from api.contract.targets import CONVERTERS, formation_from_schema, target_from_schema
 from api.pipeline.errors import MalformedBodyError
 from planner.certificate import Certificate
-from planner.errors import InvalidInputError
+from planner.errors import InvalidInputError, TimeLimitError
 from planner.problem import Obstacle, Plan, Problem, RobotLimits
 from planner.smooth import Trajectory
 from planner.transformation import (
@@ -47,21 +48,22 @@ TOO_DEEP = f"nested deeper than {MAX_JSON_DEPTH} levels"
 
 def json_depth(value: Any, limit: int = MAX_JSON_DEPTH) -> int:
     """How many arrays and objects deep decoded JSON ``value`` is (0 for a number or string),
-    counted without recursion; stops at ``limit + 1`` (anything deeper is too deep anyway)."""
-    deepest = 0
-    stack: list[tuple[Any, int]] = [(value, 0)]
-    while stack:
-        item, depth = stack.pop()
-        if isinstance(item, dict):
-            item = list(item.values())
-        elif not isinstance(item, list):
-            continue
+    counted without recursion, one level at a time (a comprehension per level, so a body of
+    many small arrays costs a fraction of a microsecond per element); stops at ``limit + 1``
+    (anything deeper is too deep anyway)."""
+    level = [value] if isinstance(value, dict | list) else []
+    depth = 0
+    while level:
         depth += 1
         if depth > limit:
             return depth
-        deepest = max(deepest, depth)
-        stack.extend((v, depth) for v in item if isinstance(v, dict | list))
-    return deepest
+        level = [
+            v
+            for item in level
+            for v in (item.values() if isinstance(item, dict) else item)
+            if isinstance(v, dict | list)
+        ]
+    return depth
 
 
 def check_depth(value: Any, field: str = "body") -> Any:
@@ -195,8 +197,12 @@ def parse_request_json(text: str | bytes) -> s.TransformRequest:
     return parse_request(decode_json(text))
 
 
-def request_from_schema(req: s.TransformRequest) -> TransformationRequest:
-    """Planner request from a validated schema; raises InvalidInputError for semantic errors."""
+def request_from_schema(
+    req: s.TransformRequest, deadline: float | None = None, *, obstacles: bool = True
+) -> TransformationRequest:
+    """Planner request from a validated schema; raises InvalidInputError for semantic errors,
+    and TimeLimitError once ``deadline`` (``time.monotonic()``) has passed between obstacles.
+    Without ``obstacles`` the request's obstacles are left out (not even validated)."""
     formation = None
     if isinstance(req.start, s.PolygonSpec):
         formation = formation_from_schema(req.start.polygon)
@@ -209,16 +215,20 @@ def request_from_schema(req: s.TransformRequest) -> TransformationRequest:
         req.robot.max_accel,
         req.robot.margin,
     )
-    obstacles = tuple(
-        Obstacle.from_points(o.polygon, f"obstacles[{k}].polygon")
-        for k, o in enumerate(req.obstacles)
-    )
+    walls = []
+    for k, o in enumerate(req.obstacles if obstacles else ()):
+        if deadline is not None and time.monotonic() > deadline:
+            raise TimeLimitError(
+                f"the time limit of {req.planner.time_limit_s:g} s ran out while reading "
+                f"obstacles[{k}] of {len(req.obstacles)}; raise planner.time_limit_s"
+            )
+        walls.append(Obstacle.from_points(o.polygon, f"obstacles[{k}].polygon"))
     return TransformationRequest(
         start=start,
         target=target_from_schema(req.target),
         robot=robot,
         start_formation=formation,
-        obstacles=obstacles,
+        obstacles=tuple(walls),
         assignment=req.planner.assignment,
         method=req.planner.method,
         time_limit_s=req.planner.time_limit_s,

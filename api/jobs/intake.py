@@ -81,7 +81,7 @@ def job_items(
             first[item.id] = n
             if check is not None and item.request is not None:
                 try:
-                    check(item.request, "")
+                    item = replace(item, request=check(item.request, ""))
                 except (InvalidInputError, LimitExceededError) as exc:
                     item = replace(item, request=None, invalid=outcome_for(exc))
             yield item

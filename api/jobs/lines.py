@@ -14,7 +14,7 @@ import json
 import re
 import sys
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -141,7 +141,8 @@ def read_batch(path: str | Path) -> list[BatchItem]:
         raise InvalidInputError("input", f"{name} is not UTF-8 text ({exc.reason})") from None
 
 
-Check = Callable[[s.TransformRequest, str], None]
+#: ``check(request, prefix)``: raises for a request past a limit, else the request to plan.
+Check = Callable[[s.TransformRequest, str], s.TransformRequest]
 
 
 def parse_requests(
@@ -156,14 +157,14 @@ def parse_requests(
         if json_depth(data) > MAX_JSON_DEPTH:
             raise MalformedBodyError("body", f"{label(n)} is {TOO_DEEP}")
     items = [parse_item(data, n) for n, data in values]
-    for item in items:
+    for k, item in enumerate(items):
         prefix = label(item.line_no)
         if item.invalid is not None:
             field = item.invalid.field or "line"
             reason = (item.invalid.reason or "").removeprefix(f"{field}: ")
             raise InvalidInputError(prefix if field == "line" else f"{prefix}.{field}", reason)
         if check is not None and item.request is not None:
-            check(item.request, prefix + ".")
+            items[k] = replace(item, request=check(item.request, prefix + "."))
     check_unique_ids(items, label, ".id")
     return items
 

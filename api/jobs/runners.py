@@ -22,6 +22,7 @@ from typing import Any, Generic, Protocol, TypeVar
 from pebble import ProcessExpired
 
 from api.contract import schemas as s
+from api.pipeline.deadline import REQUEST_GRACE_S
 from api.pipeline.errors import PoolUnavailableError
 from api.pipeline.outcome import outcome_for
 from api.pipeline.pool import PlanningPool
@@ -35,8 +36,6 @@ SCHEDULER_ENV = "FORMATION_DASK_SCHEDULER"
 #: How often a request whose worker died is tried again before it is given up as an error (a
 #: request that crashes its worker every time must not stall the batch).
 MAX_RETRIES = 2
-#: Wall-clock allowance past a request's own time limit before its worker is stopped.
-GRACE_S = 5.0
 
 K = TypeVar("K")
 Job = tuple[K, s.TransformRequest]
@@ -69,8 +68,9 @@ class Pool(Protocol):
 
 
 def submit_line(pool: Pool, request: s.TransformRequest) -> cf.Future[s.PlanResponse]:
-    """Plan one batch request on ``pool``: its worker is stopped ``GRACE_S`` past its time limit."""
-    return pool.submit(plan_line, request, request.planner.time_limit_s + GRACE_S)
+    """Plan one batch request on ``pool``: its worker is stopped ``REQUEST_GRACE_S`` past its
+    time limit."""
+    return pool.submit(plan_line, request, request.planner.time_limit_s + REQUEST_GRACE_S)
 
 
 def result_of(

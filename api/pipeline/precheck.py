@@ -3,7 +3,10 @@ waits for a planning process, so invalid input is a 422 at once whatever the loa
 
 They are the same checks the planner runs again (it trusts nothing it is given): the request
 converts to planner types (formations, obstacles as simple polygons, limits) and its starts keep
-2R apart and R from every obstacle.
+2R apart and R from every obstacle. A request with many obstacle vertices has only its starts
+checked here (``obstacles=False``): validating its polygons (a few milliseconds per 1,000
+vertices) is left to the planning process, which does it anyway, under the request's deadline,
+so it is done once.
 """
 
 from __future__ import annotations
@@ -26,8 +29,9 @@ def is_small(request: s.TransformRequest) -> bool:
     return robots <= SMALL_ROBOTS and vertices <= SMALL_VERTICES
 
 
-def precheck(request: s.TransformRequest) -> None:
-    """Raise InvalidInputError naming the field if ``request`` cannot be planned as given."""
-    req = request_from_schema(request)
+def precheck(request: s.TransformRequest, *, obstacles: bool = True) -> None:
+    """Raise InvalidInputError naming the field if ``request`` cannot be planned as given
+    (without ``obstacles``, leaving the obstacles to the planning process)."""
+    req = request_from_schema(request, obstacles=obstacles)
     check_separation(req.start, req.robot.radius, "start")
     check_starts_clear(req.start, req.robot.radius, req.obstacles)

@@ -22,6 +22,7 @@ from api.contract import schemas as s
 from api.contract.convert import goals_response, plan_response, request_from_schema
 from api.contract.encode import encode
 from api.pipeline.checks import SmoothOutcome, integrator_check, smooth_check
+from api.pipeline.deadline import Deadline
 from api.pipeline.outcome import outcome_for
 from api.pipeline.responses import rejected_smooth_response, smooth_response
 from planner.errors import InfeasibleError, SolverError, TimeLimitError
@@ -41,7 +42,7 @@ def goals(request: s.TransformRequest) -> s.PlanResponse:
     return goals_response(resolve_goals(request_from_schema(request)))
 
 
-def plan(request: s.TransformRequest) -> s.PlanResponse:
+def plan(request: s.TransformRequest, deadline: Deadline | None = None) -> s.PlanResponse:
     """The plan response of ``request``: planned, certified and validated, every candidate plan
     once (``auto`` goes on past a plan the check rejects), all within ``planner.time_limit_s``.
 
@@ -49,15 +50,20 @@ def plan(request: s.TransformRequest) -> s.PlanResponse:
     ok plan carries its certified, tracked ``trajectory``; with "linear" it is the integrator
     on the waypoint plan (:func:`integrator_check`) and there is no trajectory. A non-ok plan
     is the linear candidate as it was, the smooth check's findings under
-    ``details.smoothing``. Raises InvalidInputError for an invalid request."""
+    ``details.smoothing``. Raises InvalidInputError for an invalid request.
+
+    ``deadline`` is the request's one deadline (:mod:`api.pipeline.deadline`), made by the
+    caller before it parsed the request; without one, it is ``planner.time_limit_s`` from now.
+    Reading the obstacles, goals, planning, checking and sampling all watch it."""
     from sim.integrator import simulate_plan
 
-    deadline = time.monotonic() + request.planner.time_limit_s
+    if deadline is None:
+        deadline = Deadline.start(request.planner.time_limit_s)
     smooth = request.planner.smoothness == "smooth"
     accept = smooth_check(request.output.sample_dt) if smooth else integrator_check
-    req = request_from_schema(request)
     try:
-        result = plan_transformation(req, accept=accept)
+        req = request_from_schema(request, deadline.at)
+        result = plan_transformation(req, accept=accept, deadline=deadline.at)
     except (InfeasibleError, TimeLimitError, SolverError) as exc:
         return outcome_for(exc)
     linear = result.result.plan
@@ -74,26 +80,42 @@ def plan(request: s.TransformRequest) -> s.PlanResponse:
     if isinstance(found, SmoothOutcome):
         if result.result.status is Status.OK:
             return smooth_response(result, found)
-        out = rejected_smooth_response(result, found, deadline)
+        out = rejected_smooth_response(result, found, deadline.at)
     else:
         # A plan the check never saw (it failed the certificate): its report still helps.
-        report = found or simulate_plan(result.problem, linear, deadline=deadline)
+        report = found or simulate_plan(result.problem, linear, deadline=deadline.at)
         out = plan_response(result, report)
     if out.status != "ok":
         log.info("returning a %s plan: %s", out.status, out.reason)
     return out
 
 
-def plan_json(job: tuple[s.TransformRequest, float]) -> str:
+def plan_json(job: tuple[s.TransformRequest, float, float]) -> str:
     """:func:`plan` as the JSON text the service answers, made where it is planned (a pool
     worker), so the service's event loop neither unpickles nor encodes a plan. ``job`` is the
-    request and the wall-clock instant (``time.time()``) it was submitted; the wait until now
-    is the plan's ``queue_wait_s``."""
-    request, submitted = job
+    request, the wall-clock instant (``time.time()``) it was submitted, and the seconds the
+    server had already spent on it (reading, checking): the wait between is the plan's
+    ``queue_wait_s``, not counted; the seconds spent are, so the deadline covers the request
+    from its arrival to the encoded answer."""
+    request, submitted, spent_s = job
     waited = max(0.0, time.time() - submitted)
-    outcome = plan(request)
+    deadline = Deadline.start(request.planner.time_limit_s, spent_s)
+    outcome = encoded_within(plan(request, deadline), deadline)
     outcome.queue_wait_s = waited
     return encode(outcome)
+
+
+def encoded_within(outcome: s.PlanResponse, deadline: Deadline) -> s.PlanResponse:
+    """``outcome``, or a ``time_limit`` answer if ``deadline`` passed before an ``ok`` plan
+    could be encoded (the answer's size is bounded separately, so encoding it is quick); an
+    answer that is not ``ok`` already says why and is kept."""
+    if outcome.status != "ok":
+        return outcome
+    try:
+        deadline.check("before the answer could be encoded")
+    except TimeLimitError as exc:
+        return outcome_for(exc)
+    return outcome
 
 
 def plan_line(request: s.TransformRequest) -> s.PlanResponse:
@@ -105,4 +127,4 @@ def plan_line(request: s.TransformRequest) -> s.PlanResponse:
         return outcome_for(exc)
 
 
-__all__ = ["goals", "plan", "plan_json", "plan_line"]
+__all__ = ["encoded_within", "goals", "plan", "plan_json", "plan_line"]

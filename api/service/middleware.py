@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hmac
 import logging
+import time
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -197,6 +198,9 @@ class InFlightMiddleware:
             await problem_for(PoolUnavailableError(reason))(scope, receive, send)
             return
         self.active += 1
+        # When the request arrived, for its deadline (api.pipeline.deadline): Starlette's
+        # ``request.state`` reads this dict.
+        scope.setdefault("state", {})["arrived"] = time.monotonic()
         try:
             await self.app(scope, receive, send)
         finally:

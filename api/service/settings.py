@@ -15,6 +15,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from api.contract.schemas import TransformRequest, robot_count
 from api.pipeline.answer_size import DEFAULT_MAX_ANSWER_POSITIONS
+from api.pipeline.deadline import REQUEST_GRACE_S
 from api.pipeline.errors import LimitExceededError
 
 
@@ -46,7 +47,9 @@ class Settings(BaseSettings):
         default_factory=_cpu_count, ge=1, description="planning processes per server worker"
     )
     request_grace_s: float = Field(
-        default=5.0, ge=0, description="extra wall-clock time past time_limit_s before answering"
+        default=REQUEST_GRACE_S,
+        ge=0,
+        description="extra wall-clock time past time_limit_s before answering",
     )
     validate_time_limit_s: float = Field(
         default=60.0, gt=0, description="wall-clock limit of POST /validate and /formations (s)"
@@ -137,20 +140,29 @@ def enforce_robot_limit(n: int, field: str, settings: Settings) -> None:
         )
 
 
-def enforce_limits(request: TransformRequest, settings: Settings, prefix: str = "") -> None:
-    """Raise LimitExceededError naming the field and the limit (robots, time limit).
+def enforce_limits(
+    request: TransformRequest, settings: Settings, prefix: str = ""
+) -> TransformRequest:
+    """Raise LimitExceededError naming the field and the limit (robots, time limit); return the
+    request the service plans.
 
     A request that leaves ``planner.time_limit_s`` out gets the default clamped to the configured
-    maximum (in place), rather than an error for a value it never asked for."""
+    maximum, rather than an error for a value it never asked for: the returned request is then
+    a copy with that limit (the parsed request itself is never changed)."""
     for name in ("start", "target"):
         counted = robot_count(getattr(request, name))
         if counted is not None:
             enforce_robot_limit(counted[1], f"{prefix}{name}.{counted[0]}", settings)
-    if "time_limit_s" not in request.planner.model_fields_set:
-        request.planner.time_limit_s = min(request.planner.time_limit_s, settings.max_time_limit_s)
     limit = request.planner.time_limit_s
+    if "time_limit_s" not in request.planner.model_fields_set:
+        if limit <= settings.max_time_limit_s:
+            return request
+        clamped = settings.max_time_limit_s
+        planner = request.planner.model_copy(update={"time_limit_s": clamped})
+        return request.model_copy(update={"planner": planner})
     if limit > settings.max_time_limit_s:
         raise LimitExceededError(
             f"{prefix}planner.time_limit_s",
             f"at most {settings.max_time_limit_s:g} s (FORMATION_MAX_TIME_LIMIT_S), got {limit:g}",
         )
+    return request

@@ -32,8 +32,8 @@ def create_job(manager: JobManager, body: bytes, content_type: str, settings: Se
     job and start it; return its id. Each request is parsed once, and given the service's
     limits (an omitted time limit is the default clamped to the maximum, as on /transform)."""
 
-    def check(request: s.TransformRequest, prefix: str) -> None:
-        enforce_limits(request, settings, prefix=prefix)
+    def check(request: s.TransformRequest, prefix: str) -> s.TransformRequest:
+        return enforce_limits(request, settings, prefix=prefix)
 
     total, items = job_items(body, content_type, manager.max_requests, check)
     return manager.submit(items, total=total)
