@@ -11,10 +11,28 @@ from api.contract import schemas as s
 from api.contract.convert import certificate_schema, trajectory_from_schema, validation_response
 from api.pipeline.submitted import submitted_problem
 from planner.certificate import certify
+from planner.problem import Plan
 from planner.smooth import certify_trajectory
 
 #: How far (m) a submitted waypoint may lie from its trajectory at its time.
 ON_CURVE_TOL = 1e-6
+
+
+def without_repeats(plan: Plan) -> Plan:
+    """``plan`` with each run of identical rows (every robot where it was) cut to the run's first
+    and last rows: the same function of time, checked in time proportional to the rows that
+    move (100,000 identical rows kept a planning process busy for 60 s)."""
+    positions = plan.positions
+    if positions.shape[0] <= 2:
+        return plan
+    same = np.all(positions[1:] == positions[:-1], axis=(1, 2))  # row k+1 equals row k
+    # Keep a row unless it repeats the previous one and the next one repeats it.
+    drop = np.zeros(positions.shape[0], dtype=bool)
+    drop[1:-1] = same[:-1] & same[1:]
+    if not drop.any():
+        return plan
+    keep = ~drop
+    return Plan(times=plan.times[keep], positions=positions[keep])
 
 
 def validate(body: s.ValidateRequest) -> s.ValidationResponse:
@@ -30,6 +48,7 @@ def validate(body: s.ValidateRequest) -> s.ValidationResponse:
     problem, waypoints = submitted_problem(body.request, body.plan)
     robot = problem.robot
     if body.plan.trajectory is None:
+        waypoints = without_repeats(waypoints)
         report = simulate_plan(problem, waypoints)
         return validation_response(report, certificate_schema(certify(problem, waypoints), robot))
     trajectory = trajectory_from_schema(body.plan.trajectory, problem.n)
@@ -48,4 +67,4 @@ def validate(body: s.ValidateRequest) -> s.ValidationResponse:
     return validation_response(report, certificate)
 
 
-__all__ = ["ON_CURVE_TOL", "validate"]
+__all__ = ["ON_CURVE_TOL", "validate", "without_repeats"]
