@@ -5,13 +5,15 @@ attackers and a well-behaved client get, and the server's peak memory (VmHWM).""
 from __future__ import annotations
 
 import json
+import signal
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import httpx
 import pytest
 
-from tests.servers import Server, started_server
+from tests.servers import Server, children, started_server
 from tests.siege import connect, connections, memory_mb, read_answer, send_quietly
 
 PROBLEM = "application/problem+json"
@@ -131,3 +133,27 @@ def test_bodies_held_at_once_are_bounded(door: tuple[Server, float]) -> None:
     busy = [s for s in statuses if s == 503]
     assert len(busy) >= 64 - 32 // 5 - 1, statuses
     assert _peak_growth(door) < 150, f"peak {_peak_growth(door):.0f} MB over the start"
+
+
+def test_the_server_exits_cleanly_after_the_attacks(door: tuple[Server, float]) -> None:
+    """Last: after every attack above, SIGTERM ends the server (and its planning process) within
+    the grace plus 2 s (a little more on a loaded machine), with its usual exit code."""
+    server = door[0]
+    workers = children(server.process.pid)
+    assert httpx.get(server.url + "/healthz", timeout=5).status_code == 200
+    started = time.monotonic()
+    server.process.send_signal(signal.SIGTERM)
+    code = server.process.wait(timeout=60)
+    took = time.monotonic() - started
+    assert code in (0, -signal.SIGTERM)
+    assert took < 10 + 2 + 3, f"exit took {took:.1f} s"  # the default grace of 10 s
+    time.sleep(0.5)
+    assert not [pid for pid in workers if Path(f"/proc/{pid}").exists() and _running(pid)]
+
+
+def _running(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
