@@ -33,7 +33,11 @@ def _stars(count: int, vertices: int = 1000) -> list[dict[str, Any]]:
     a = np.linspace(0.0, 2 * np.pi, vertices, endpoint=False)
     r = np.where(np.arange(vertices) % 2 == 0, 1.0, 0.5)
     return [
-        {"polygon": np.c_[10 + 3 * (k % 5) + r * np.cos(a), 3 * (k // 5) + r * np.sin(a)].tolist()}
+        {
+            "polygon": np.c_[10 + 3 * (k % 5) + r * np.cos(a), 3 * (k // 5) + r * np.sin(a)]
+            .round(6)
+            .tolist()
+        }
         for k in range(count)
     ]
 
@@ -114,7 +118,7 @@ def grid_2000() -> tuple[float, float | None, dict[str, Any]]:
 def method1_300() -> tuple[float, float | None, dict[str, Any]]:
     data = {
         "start": {"polygon": {"n": 300, "radius": 20.0}},
-        "target": {"macroscopic": {"shaping_radii": [30.0, 0.0]}},
+        "target": {"macroscopic": {"shaping_radii": ["auto", 0.0]}},
         "robot": {"radius": 0.1, "max_speed": 1.0, "max_accel": 2.0},
         "planner": {"time_limit_s": 1.0},
     }

@@ -29,6 +29,8 @@ Angle = float | Literal["auto"]
 
 #: Grid resolution of the automatic offsets (samples per angular separation theta).
 OFFSET_SAMPLES = 360
+#: Offsets tried between two looks at the deadline.
+OFFSETS_PER_CHECK = 16
 #: Whole deflation paths checked at most, best candidates first (see deflation_offset).
 MAX_PATH_CHECKS = 24
 
@@ -40,11 +42,16 @@ def linear_min_separation(p0: FloatArray, p1: FloatArray, reach: float) -> float
 
 
 def deflation_offset(
-    formation: Formation, target: tuple[float, float], robot_radius: float
+    formation: Formation,
+    target: tuple[float, float],
+    robot_radius: float,
+    deadline: float | None = None,
 ) -> tuple[float, float]:
     """The offset alpha (rad) in [-theta/2, theta/2) that maximises the smallest pair distance
     during the deflation that follows it; returns (alpha, that distance in m). Ties go to the
-    smallest |alpha|, so no rotation is made when none is needed."""
+    smallest |alpha|, so no rotation is made when none is needed. Raises TimeLimitError past
+    ``deadline`` (``time.monotonic()``), looked at every :data:`OFFSETS_PER_CHECK` offsets (a
+    few hundred robots cost about a millisecond an offset)."""
     theta = formation.angular_separation
     s0 = formation.shaping_radii
     offsets = np.linspace(-theta / 2, theta / 2, OFFSET_SAMPLES, endpoint=False)
@@ -62,7 +69,14 @@ def deflation_offset(
     # The smallest distance along the path is at most the one at its end, which is cheap to
     # compute (one k-d tree per offset); so rank the offsets by it and check whole paths in that
     # order, stopping as soon as a path is as good as its own end (no later one can beat it).
-    final = np.array([min(closest_pair(ends(float(a))[1])[0], reach) for a in offsets])
+    final = np.empty(len(offsets))
+    for k, a in enumerate(offsets.tolist()):
+        if k % OFFSETS_PER_CHECK == 0 and deadline is not None and time.monotonic() > deadline:
+            raise TimeLimitError(
+                f"the time limit ran out while choosing method 1's rotation for {formation.n} "
+                "robots; raise planner.time_limit_s or give rotation_deg"
+            )
+        final[k] = min(closest_pair(ends(a)[1])[0], reach)
     order = np.argsort(-final, kind="stable")  # stable: ties keep the smallest |alpha| first
     best_alpha, best_d = 0.0, -1.0
     for k in order[:MAX_PATH_CHECKS]:
@@ -127,7 +141,7 @@ def inflated_width(
                 f"robots (reached s_x = {s_x:.4g} m); raise planner.time_limit_s or give s_x"
             )
         if rotation == "auto":
-            _, d = deflation_offset(formation, (s_x, s_y), robot_radius)
+            _, d = deflation_offset(formation, (s_x, s_y), robot_radius, deadline)
         else:
             angles = formation.angles() + float(rotation)
             d = linear_min_separation(
@@ -227,7 +241,7 @@ def macroscopic_transform(
         raise InvalidInputError("target.macroscopic.shaping_radii", "must be >= 0 and not both 0")
     theta = formation.angular_separation
     if rotation == "auto":
-        alpha, _ = deflation_offset(formation, (s_x1, s_y1), robot_radius)
+        alpha, _ = deflation_offset(formation, (s_x1, s_y1), robot_radius, deadline)
     else:
         alpha = finite(rotation, "target.macroscopic.rotation_deg")
     k0 = PatternState(formation.orientation, s_x0, s_y0)

@@ -153,7 +153,11 @@ def _stars(count: int, vertices: int = 1000) -> list[dict[str, Any]]:
     a = np.linspace(0.0, 2 * np.pi, vertices, endpoint=False)
     r = np.where(np.arange(vertices) % 2 == 0, 1.0, 0.5)
     return [
-        {"polygon": np.c_[10 + 3 * (k % 5) + r * np.cos(a), 3 * (k // 5) + r * np.sin(a)].tolist()}
+        {
+            "polygon": np.c_[10 + 3 * (k % 5) + r * np.cos(a), 3 * (k // 5) + r * np.sin(a)]
+            .round(6)
+            .tolist()
+        }
         for k in range(count)
     ]
 
@@ -265,3 +269,17 @@ def test_a_big_body_over_http_answers_within_its_limit_and_the_grace() -> None:
     assert resp.status_code == 200, resp.text[:300]
     assert resp.json()["status"] in ("ok", "time_limit")
     assert elapsed <= 1.0 + 5.0, f"answered after {elapsed:.2f} s"
+
+
+def test_method_ones_rotation_search_watches_the_deadline() -> None:
+    # Issue 22 item 4: method 1 at n = 300 with 1 s took 1.45 s, the deadline looked at only
+    # between whole rotation searches (about 0.7 s each at n = 300).
+    from planner.formation import Formation
+    from planner.macroscopic import deflation_offset
+
+    formation = Formation(n=300, radius=20.0)
+    with pytest.raises(TimeLimitError, match="rotation for 300 robots"):
+        deflation_offset(formation, (30.0, 0.0), 0.1, deadline=time.monotonic() - 1.0)
+    small = Formation(n=6, radius=1.0)
+    alpha, d = deflation_offset(small, (1.5, 0.0), 0.1, deadline=time.monotonic() + 60.0)
+    assert d > 0.0

@@ -123,8 +123,14 @@ def test_method_one_falls_back_to_the_trajectory_planners(monkeypatch):
 def test_method_one_past_its_deadline_is_time_limit(method):
     from dataclasses import replace
 
+    from planner.errors import TimeLimitError
+
     req = request_from_schema(parse_request({**rq.MACRO_DEFLATE, "planner": {"method": method}}))
-    out = plan_transformation(replace(req, time_limit_s=1e-9))
+    try:
+        out = plan_transformation(replace(req, time_limit_s=1e-9))
+    except TimeLimitError as exc:  # making the goals (method 1's rotation search) ran out
+        assert "time limit" in str(exc)
+        return
     assert out.result.status is Status.TIME_LIMIT
     assert "time limit" in (out.result.reason or "")
 
