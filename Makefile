@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml $(LOCK)
 	$(BIN)/pip check
 	touch $(STAMP)
 
-.PHONY: install serve test test-fast lint lock bench openapi
+.PHONY: install serve test test-fast slow-list lint lock bench openapi
 install: $(STAMP)
 
 serve: $(STAMP)
@@ -31,6 +31,15 @@ lint: $(STAMP)
 
 test: lint
 	$(BIN)/pytest -q
+
+# The quick loop: lint, types and the tests that take under a second each (tests/slow_tests.txt
+# lists the others; tests/conftest.py marks them slow). `make slow-list` rewrites that list from
+# a run of the whole suite.
+test-fast: lint
+	$(BIN)/pytest -q -m "not slow"
+
+slow-list: $(STAMP)
+	$(BIN)/pytest -q --write-slow-list
 
 # Re-resolve every dependency to its newest allowed release (python 3.11, all platforms), with
 # hashes; setuptools and wheel are locked too, for the editable install without build isolation.
