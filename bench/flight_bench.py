@@ -194,6 +194,11 @@ def summary(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def write_results(out: str, rows: list[dict[str, Any]], workers: int) -> None:
+    doc = {"machine": machine(), "workers": workers, "summary": summary(rows), "cases": rows}
+    write_text(out, json.dumps(json_safe(doc), indent=2) + "\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.flight_bench", description=__doc__)
     parser.add_argument("--cases", nargs="*", help="case names (default: all)")
@@ -202,13 +207,16 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     chosen = [c for c in CASES if not args.cases or c.name in args.cases]
     print(HEADER, file=sys.stderr)
-    rows = [row for case in chosen for row in run_case(case, args.workers)]
+    rows: list[dict[str, Any]] = []
+    for case in chosen:
+        rows += run_case(case, args.workers)
+        if args.out and args.out != "-":  # after every case, so a long run keeps what it did
+            write_results(args.out, rows, args.workers)
     to_stdout = args.out == "-"
     lines = summary(rows)
     print(table(rows) + "\n" + "\n".join(lines), file=sys.stderr if to_stdout else sys.stdout)
     if args.out:
-        doc = {"machine": machine(), "workers": args.workers, "summary": lines, "cases": rows}
-        write_text(args.out, json.dumps(json_safe(doc), indent=2) + "\n")
+        write_results(args.out, rows, args.workers)
     final = {r["case"]: r for r in rows if r["status"] != "invalid"}  # at the margin it needs
     return 0 if all(r.get("ok") and r["margin"] > 0 for r in final.values()) else 1
 

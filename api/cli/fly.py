@@ -38,7 +38,8 @@ def table(report: s.FlightResponse) -> str:
         f"{report.min_separation_over_2R:.3f} x 2R (robots {i}, {j} at t = "
         f"{report.separation_time:.2f} s), obstacle clearance {clearance}",
         f"recommended robot.margin {report.recommended_margin:.3f} m (this plan's margin "
-        f"{report.margin:g} m); flew {report.flown_s:.2f} s in {report.compute_time_s:.1f} s",
+        f"{report.margin:g} m); flew {report.flown_s:.2f} s in {report.compute_time_s:.1f} s "
+        f"({report.compute_cpu_s:.1f} CPU s)",
         *report.violations,
     ]
     return "\n".join(lines)
