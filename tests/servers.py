@@ -99,5 +99,5 @@ def started_server(*, cli: bool = False, **settings: str) -> Iterator[Server]:
 @contextmanager
 def running_server(**settings: str) -> Iterator[str]:
     """The base URL of a server with these settings (see :func:`started_server`)."""
-    with started_server(**settings) as server:
+    with started_server(cli=False, **settings) as server:
         yield server.url
