@@ -278,8 +278,12 @@ def test_ctrl_c_in_the_first_seconds_is_one_line_and_130_and_the_rerun_resumes(
     time.sleep(after_s)
     os.killpg(proc.pid, signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
-    if proc.returncode == 0:
-        pytest.skip("the batch finished before the interrupt")  # a very fast machine
+    # A very fast machine finishes first: exit 0, or, when the signal lands while the interpreter
+    # is already exiting (its handlers are reset then), a silent SIGINT death after every result
+    # was written. Either way there was nothing left to interrupt.
+    finished = out.exists() and len(read_results(out)) == len(lines)
+    if proc.returncode == 0 or (finished and not stderr.strip()):
+        pytest.skip("the batch finished before the interrupt")
     assert stderr.decode().splitlines() == ["interrupted"]
     assert proc.returncode == 130
     assert stdout == b""

@@ -198,7 +198,11 @@ def test_goal_making_honours_the_time_limit_with_a_status():
     req = rq.request(rq.polygon(400, 15.0), {"macroscopic": {"shaping_radii": ["auto", 0.0]}})
     req["planner"] = {"time_limit_s": 0.001}
     out = plan(parse_request(req))
-    assert out.status == "time_limit" and out.reason is not None and "s_x" in out.reason
+    assert out.status == "time_limit" and out.reason is not None
+    # the reason names the knob that skips the search it ran out in (the rotation offset or the
+    # inflation s_x, whichever the deadline caught)
+    assert "planner.time_limit_s" in out.reason
+    assert "rotation_deg" in out.reason or "s_x" in out.reason
 
 
 def test_a_long_mobius_line_is_warned_about_in_words_with_both_lengths() -> None:

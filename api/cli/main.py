@@ -23,6 +23,7 @@ import sys
 import warnings
 from importlib.metadata import PackageNotFoundError, version
 from types import ModuleType
+from typing import NoReturn
 
 #: Exit code of a command stopped by SIGINT (128 + 2, as shells report it).
 EXIT_INTERRUPTED = 130
@@ -101,7 +102,20 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _main(argv)
     except KeyboardInterrupt:
-        return interrupted()
+        code = interrupted()
+        if argv is None:  # the program itself, not a caller in Python
+            exit_now(code)
+        return code
+
+
+def exit_now(code: int) -> NoReturn:
+    """Exit with ``code`` without the interpreter's finalisation. After a Ctrl-C the command has
+    already stopped its planning processes and committed its results; finalisation resets the
+    signal handlers and, now and then, dies of the very interrupt already answered (exit -2
+    instead of 130)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def interrupted() -> int:
