@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from bench.deadline_bench import star_request
 from planner.certificate import certify
 from planner.errors import TimeLimitError
 from planner.problem import Plan, Problem, Status
@@ -148,30 +149,6 @@ def test_an_integrator_out_of_time_answers_time_limit_not_not_validated(monkeypa
 # --- one deadline for the whole request (issue 22 item 2, issue 19) ------------------------------
 
 
-def _stars(count: int, vertices: int = 1000) -> list[dict[str, Any]]:
-    """``count`` star-shaped obstacles of ``vertices`` each, in rows away from the robots."""
-    a = np.linspace(0.0, 2 * np.pi, vertices, endpoint=False)
-    r = np.where(np.arange(vertices) % 2 == 0, 1.0, 0.5)
-    return [
-        {
-            "polygon": np.c_[10 + 3 * (k % 5) + r * np.cos(a), 3 * (k // 5) + r * np.sin(a)]
-            .round(6)
-            .tolist()
-        }
-        for k in range(count)
-    ]
-
-
-def _star_request(count: int, limit: float) -> dict[str, Any]:
-    return {
-        "start": {"points": [[0, 0], [1, 0]]},
-        "target": {"points": [[0, 2], [1, 2]]},
-        "robot": {"radius": 0.1, "max_speed": 1.0, "max_accel": 2.0},
-        "obstacles": _stars(count),
-        "planner": {"time_limit_s": limit},
-    }
-
-
 def test_twenty_big_obstacles_with_a_tenth_of_a_second_answer_in_time(tmp_path: Any) -> None:
     # Issue 22: 20 stars of 1,000 vertices with a 0.1 s limit took 6.3 s in `formation plan`,
     # the obstacles prepared before the deadline started. Timed here as the CLI runs it, from
@@ -182,10 +159,10 @@ def test_twenty_big_obstacles_with_a_tenth_of_a_second_answer_in_time(tmp_path: 
 
     _warm()
     small = tmp_path / "small.json"
-    small.write_text(json.dumps(_star_request(1, 5.0)))
+    small.write_text(json.dumps(star_request(1, 5.0)))
     assert main(["plan", str(small), "--out", str(tmp_path / "small-plan.json"), "-q"]) == 0
     req = tmp_path / "stars.json"
-    req.write_text(json.dumps(_star_request(20, 0.1)))
+    req.write_text(json.dumps(star_request(20, 0.1)))
     out = tmp_path / "plan.json"
     started = time.monotonic()
     code = main(["plan", str(req), "--out", str(out), "-q"])
@@ -201,7 +178,7 @@ def test_a_deadline_made_at_arrival_covers_reading_the_obstacles() -> None:
     from api.pipeline.deadline import Deadline
     from api.pipeline.run import plan
 
-    request = parse_request(_star_request(3, 0.5))
+    request = parse_request(star_request(3, 0.5))
     arrived = time.monotonic() - 1.0  # the request arrived a second ago: its 0.5 s are gone
     out = plan(request, Deadline.since(arrived, request.planner.time_limit_s))
     assert out.status == "time_limit"
@@ -214,7 +191,7 @@ def test_the_time_a_server_spent_on_a_request_counts_against_it() -> None:
     from api.contract.convert import parse_request
     from api.pipeline.run import plan_json
 
-    request = parse_request(_star_request(1, 10.0))
+    request = parse_request(star_request(1, 10.0))
     # Reading and checking it took the whole 10 s already: nothing is planned.
     answer = json.loads(plan_json((request, time.time(), 11.0)))
     assert answer["status"] == "time_limit"
@@ -227,7 +204,7 @@ def test_an_answer_past_its_deadline_is_not_encoded() -> None:
     from api.pipeline.deadline import Deadline
     from api.pipeline.run import encoded_within, plan
 
-    request = parse_request(_star_request(1, 5.0))
+    request = parse_request(star_request(1, 5.0))
     ok = plan(request)
     assert ok.status == "ok"
     assert encoded_within(ok, Deadline.start(5.0)) is ok
@@ -239,7 +216,7 @@ def test_the_parsed_request_is_never_changed_by_the_services_limits() -> None:
     from api.contract.convert import parse_request
     from api.service.settings import Settings, enforce_limits
 
-    request = parse_request({k: v for k, v in _star_request(0, 1.0).items() if k != "planner"})
+    request = parse_request({k: v for k, v in star_request(0, 1.0).items() if k != "planner"})
     default = request.planner.time_limit_s
     clamped = enforce_limits(request, Settings(max_time_limit_s=3.0))
     assert clamped.planner.time_limit_s == min(default, 3.0)
@@ -255,7 +232,7 @@ def test_a_big_body_over_http_answers_within_its_limit_and_the_grace() -> None:
 
     from tests.servers import running_server
 
-    body = json.dumps(_star_request(114, 1.0))
+    body = json.dumps(star_request(114, 1.0))
     assert len(body) > 2_500_000
     with running_server() as url:
         started = time.monotonic()
