@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import math
 import os
+import signal
 import time
 
 import numpy as np
@@ -117,6 +118,29 @@ def test_a_dead_worker_fails_only_its_own_call(pool: PlanningPool) -> None:
     with pytest.raises(PoolUnavailableError):
         run(pool, os._exit, 3)
     assert run(pool, abs, -5) == 5
+
+
+def sigint_blocked(_: object) -> bool:
+    """In a worker: is SIGINT in this process's blocked mask (from its start on)?"""
+    with open("/proc/self/status") as status:
+        mask = next(line.split()[1] for line in status if line.startswith("SigBlk:"))
+    return bool(int(mask, 16) >> (signal.SIGINT - 1) & 1)
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="needs Linux's /proc")
+def test_no_worker_ever_takes_a_ctrl_c_even_one_respawned(pool: PlanningPool) -> None:
+    # Issue 22 item 10: a terminal's Ctrl-C reaches every process of the foreground group. A
+    # worker respawned after a timed-out call (or a death) started with SIGINT at its default and
+    # printed a traceback header while importing; every worker now starts with it blocked.
+    assert run(pool, sigint_blocked, None)
+    with pytest.raises(TimeLimitError):
+        run(pool, time.sleep, 30.0, timeout_s=0.5)
+    assert run(pool, sigint_blocked, None)  # the worker started after the time-out
+    with pytest.raises(PoolUnavailableError):
+        run(pool, os._exit, 3)
+    assert run(pool, sigint_blocked, None)  # and after a death
+    # the parent still answers Ctrl-C: only pebble's threads block it, not this one
+    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, set())
 
 
 def test_a_call_no_worker_starts_in_time_is_withdrawn(pool: PlanningPool) -> None:

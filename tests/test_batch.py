@@ -260,12 +260,6 @@ def test_sigkill_halfway_then_restart_loses_and_repeats_nothing(
     assert by_id(results) == by_id(reference["results"])
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known race (issue 22 item 10, open): on an idle machine a Ctrl-C while the batch plans "
-    "now and then also shows a bare traceback header or a SIGINT exit from a process started "
-    "at that moment; passes in most runs",
-)
 @pytest.mark.parametrize("after_s", [0.3, 1.5, 3.0])
 def test_ctrl_c_in_the_first_seconds_is_one_line_and_130_and_the_rerun_resumes(
     batch_input: tuple[Path, list[str]], reference: dict[str, Any], tmp_path: Path, after_s: float
@@ -291,9 +285,9 @@ def test_ctrl_c_in_the_first_seconds_is_one_line_and_130_and_the_rerun_resumes(
     if proc.returncode == 0 or (finished and not stderr.strip()):
         pytest.skip("the batch finished before the interrupt")
     err = stderr.decode()
-    # One line from the command. Known race, left open: a planning process respawned at that
-    # moment (after a timed-out line) starts with SIGINT at its default, and was once seen to
-    # print a bare "Traceback (most recent call last):" header before the pool stopped it.
+    # One line from the command, from every process: a planning process respawned at that
+    # moment (after a timed-out line) once printed a bare "Traceback" header of its own, before
+    # respawned workers started with SIGINT blocked (api/pipeline/pool.py).
     assert err.splitlines()[-1:] == ["interrupted"], err
     assert "KeyboardInterrupt" not in err and len(err.splitlines()) <= 2, err
     assert proc.returncode == 130

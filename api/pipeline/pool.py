@@ -20,6 +20,7 @@ import asyncio
 import gc
 import logging
 import multiprocessing
+import multiprocessing.resource_tracker
 import os
 import signal
 import threading
@@ -103,19 +104,36 @@ class PlanningPool:
         self._pool = ProcessPool(
             max_workers=size, initializer=_init_worker, context=multiprocessing.get_context("spawn")
         )
-        if threading.current_thread() is threading.main_thread():
-            self._start_ignoring_sigint()
+        self._start_without_sigint()
 
-    def _start_ignoring_sigint(self) -> None:
-        """Start the workers now with SIGINT ignored, so they inherit that: Ctrl-C reaches the
-        whole foreground process group, and a worker still importing (before pebble's worker
-        loop ignores SIGINT itself) would print a KeyboardInterrupt traceback of its own. The
-        parent alone answers a Ctrl-C (and then stops them)."""
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    def _start_without_sigint(self) -> None:
+        """Start the workers, and pebble's threads, so that no planning process ever sees a
+        Ctrl-C. A terminal's Ctrl-C is SIGINT to the whole foreground process group; a worker
+        still importing (before pebble's worker loop ignores SIGINT itself) would print a
+        KeyboardInterrupt traceback of its own. The parent alone answers a Ctrl-C, then stops
+        them.
+
+        Two things are inherited by a spawned process: an ignored disposition (across exec) and
+        the signal mask of the thread that starts it. The first workers are started here, by
+        this thread, with SIGINT ignored (main thread only: elsewhere Python cannot set it)
+        and blocked; pebble's manager threads are created in the same call, so they keep
+        SIGINT blocked for good, and every worker they respawn later (after a call ran past
+        its time limit, or died) starts with SIGINT blocked too. The blocked mask of those
+        threads does not stop the parent from answering: the kernel hands a process's SIGINT
+        to a thread that does not block it (the main thread). ``tests/test_api_pool.py`` reads
+        the workers' masks from /proc."""
+        # The resource tracker first: starting it unblocks SIGINT in the thread that starts it
+        # (CPython's resource_tracker), which would undo the block below.
+        multiprocessing.resource_tracker.ensure_running()
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
-            self._pool.schedule(_noop)  # the first call starts every worker, in this thread
+            self._pool.schedule(_noop)  # starts every worker and pebble's threads, here
         finally:
-            signal.signal(signal.SIGINT, signal.SIG_DFL if previous is None else previous)
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+            if main:
+                signal.signal(signal.SIGINT, signal.SIG_DFL if previous is None else previous)
 
     def warm_up(self, wait_s: float | None = None) -> None:
         """Start every worker now; with ``wait_s``, wait (at most that long) until they answer."""
