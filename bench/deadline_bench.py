@@ -16,6 +16,8 @@ The machine's load counts: compare runs on the same machine.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import sys
 import tempfile
@@ -53,16 +55,23 @@ def star_request(count: int, limit: float) -> dict[str, Any]:
 
 
 def _in_process(data: dict[str, Any]) -> tuple[float, dict[str, Any]]:
-    """``formation plan`` in this process: (seconds from reading the file to the answer, it)."""
+    """``formation plan`` in this process: (seconds from reading the file to the answer, it; a
+    refused request's answer is its exit code and the line it printed)."""
     from api.cli.main import main
 
     with tempfile.TemporaryDirectory() as tmp:
         req, out = Path(tmp) / "req.json", Path(tmp) / "plan.json"
         req.write_text(json.dumps(data))
-        main(["plan", str(req), "--out", str(out), "-q"])  # warm: imports, caches
+        with contextlib.redirect_stderr(io.StringIO()):
+            main(["plan", str(req), "--out", str(out), "-q"])  # warm: imports, caches
+        out.unlink(missing_ok=True)
+        err = io.StringIO()
         started = time.perf_counter()
-        main(["plan", str(req), "--out", str(out), "-q"])
+        with contextlib.redirect_stderr(err):
+            code = main(["plan", str(req), "--out", str(out), "-q"])
         elapsed = time.perf_counter() - started
+        if not out.exists():  # refused: the one line the command printed is the reason
+            return elapsed, {"status": f"exit {code}", "reason": err.getvalue().strip()}
         return elapsed, json.loads(out.read_text())
 
 

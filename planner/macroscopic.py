@@ -70,16 +70,22 @@ def deflation_offset(
     # compute (one k-d tree per offset); so rank the offsets by it and check whole paths in that
     # order, stopping as soon as a path is as good as its own end (no later one can beat it).
     final = np.empty(len(offsets))
-    for k, a in enumerate(offsets.tolist()):
-        if k % OFFSETS_PER_CHECK == 0 and deadline is not None and time.monotonic() > deadline:
+
+    def check_deadline() -> None:
+        if deadline is not None and time.monotonic() > deadline:
             raise TimeLimitError(
                 f"the time limit ran out while choosing method 1's rotation for {formation.n} "
                 "robots; raise planner.time_limit_s or give rotation_deg"
             )
+
+    for k, a in enumerate(offsets.tolist()):
+        if k % OFFSETS_PER_CHECK == 0:
+            check_deadline()
         final[k] = min(closest_pair(ends(a)[1])[0], reach)
     order = np.argsort(-final, kind="stable")  # stable: ties keep the smallest |alpha| first
     best_alpha, best_d = 0.0, -1.0
     for k in order[:MAX_PATH_CHECKS]:
+        check_deadline()  # a whole path costs about as much as 16 ends
         alpha = float(offsets[k])
         d = min(linear_min_separation(*ends(alpha), reach), reach)
         if d > best_d + 1e-12:

@@ -44,6 +44,9 @@ class TransformationRequest:
     method: str = "auto"
     time_limit_s: float = 10.0
     refine: bool = False  # spend the time left shortening the first certified plan
+    #: The longest plan worth planning (s), or None: goals no plan can reach within it are
+    #: refused before planning (:func:`check_plan_length`).
+    max_plan_s: float | None = None
     case_tol: float = 1e-6
 
 
@@ -80,6 +83,31 @@ def long_plan_warning(makespan: float, lower_bound: float | None = None) -> str 
         f"the plan takes {makespan:.0f} s ({makespan / 60:.0f} min), more than "
         f"{LONG_PLAN_S:.0f} s{least}: goals closer to the start (a smaller target) or a higher "
         "robot.max_speed make it shorter"
+    )
+
+
+def check_plan_length(problem: Problem, max_plan_s: float | None) -> None:
+    """Refuse, before any planning, goals that no plan reaches within ``max_plan_s`` seconds:
+    InvalidInputError naming ``target``, with the least time any plan takes (the slowest
+    robot's rest-to-rest time along its straight line, a true lower bound), that robot's
+    distance, and what makes it shorter. Such a request would otherwise spend its whole time
+    limit planning a motion nobody flies (a 1,000-robot polygon of radius 40 m to a Möbius line
+    asks for 48 h)."""
+    if max_plan_s is None:
+        return
+    lim = problem.robot
+    lengths = np.linalg.norm(problem.goals - problem.starts, axis=1)
+    least = makespan_lower_bound(problem.starts, problem.goals, lim.max_speed, lim.max_accel)
+    if not least > max_plan_s:
+        return
+    far = int(np.argmax(lengths))
+    raise InvalidInputError(
+        "target",
+        f"no plan of these goals takes less than {least:.0f} s ({least / 3600:.1f} h): robot "
+        f"{far} travels {lengths[far]:.4g} m at robot.max_speed {lim.max_speed:g} m/s; plans "
+        f"longer than {max_plan_s:.0f} s are refused before planning. A smaller target or "
+        "start, fewer robots (method 2's line grows with n), or a higher robot.max_speed make "
+        "it shorter",
     )
 
 
@@ -160,6 +188,7 @@ def plan_transformation(
     problem = Problem.build(
         req.start, goals.goals, req.robot, req.obstacles, goals.pattern_path, separated=True
     )
+    check_plan_length(problem, req.max_plan_s)
     options = PlanOptions(
         time_limit_s=req.time_limit_s,
         deadline=deadline,

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import time
+from dataclasses import replace
 
 from api.contract import schemas as s
 from api.contract.convert import goals_response, plan_response, request_from_schema
@@ -24,6 +25,7 @@ from api.contract.encode import encode
 from api.pipeline.checks import SmoothOutcome, integrator_check, smooth_check
 from api.pipeline.deadline import Deadline
 from api.pipeline.outcome import outcome_for
+from api.pipeline.plan_length import max_plan_s
 from api.pipeline.responses import rejected_smooth_response, smooth_response
 from planner.errors import InfeasibleError, SolverError, TimeLimitError
 from planner.problem import Status
@@ -62,7 +64,7 @@ def plan(request: s.TransformRequest, deadline: Deadline | None = None) -> s.Pla
     smooth = request.planner.smoothness == "smooth"
     accept = smooth_check(request.output.sample_dt) if smooth else integrator_check
     try:
-        req = request_from_schema(request, deadline.at)
+        req = replace(request_from_schema(request, deadline.at), max_plan_s=max_plan_s())
         result = plan_transformation(req, accept=accept, deadline=deadline.at)
     except (InfeasibleError, TimeLimitError, SolverError) as exc:
         return outcome_for(exc)
@@ -82,8 +84,11 @@ def plan(request: s.TransformRequest, deadline: Deadline | None = None) -> s.Pla
             return smooth_response(result, found)
         out = rejected_smooth_response(result, found, deadline.at)
     else:
-        # A plan the check never saw (it failed the certificate): its report still helps.
-        report = found or simulate_plan(result.problem, linear, deadline=deadline.at)
+        # A plan the check never saw (it failed the certificate): its report still helps, if
+        # there is time left for it (past the deadline the answer is due now, without one).
+        report = found
+        if report is None and deadline.left() > 0:
+            report = simulate_plan(result.problem, linear, deadline=deadline.at)
         out = plan_response(result, report)
     if out.status != "ok":
         log.info("returning a %s plan: %s", out.status, out.reason)
