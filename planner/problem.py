@@ -131,8 +131,8 @@ class Problem:
         if s.shape != g.shape:
             raise InvalidInputError("target", f"{g.shape[0]} goals for {s.shape[0]} robots")
         if not separated:
-            check_separation(s, robot.radius, "start")
-            check_separation(g, robot.radius, "target")
+            check_separation(s, robot.radius, "start", robot.margin)
+            check_separation(g, robot.radius, "target", robot.margin)
         obstacles = tuple(obstacles)
         check_starts_clear(s, robot.radius, obstacles)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):

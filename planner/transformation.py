@@ -123,7 +123,7 @@ def with_warnings(result: TransformationResult, *warnings: str | None) -> Transf
 def resolve_goals(req: TransformationRequest, deadline: float | None = None) -> Goals:
     """Goals, assignment and case for ``req``; raises InvalidInputError / InfeasibleError, and
     TimeLimitError past ``deadline`` (``time.monotonic()``) where making goals can take long."""
-    check_separation(req.start, req.robot.radius, "start")
+    check_separation(req.start, req.robot.radius, "start", req.robot.margin)
     kind = kind_of(req.target)
     target = kind.points(
         req.target, TargetInput(req.start, req.start_formation, req.robot.radius, deadline)
@@ -133,7 +133,7 @@ def resolve_goals(req: TransformationRequest, deadline: float | None = None) -> 
         raise InvalidInputError(
             "target", f"{points.shape[0]} goals for {req.start.shape[0]} robots"
         )
-    check_separation(points, req.robot.radius, "target")
+    check_separation(points, req.robot.radius, "target", req.robot.margin)
     method = req.assignment or kind.assignment
     assignment = assign_goals(req.start, points, method)
     goals = points[assignment]

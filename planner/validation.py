@@ -91,12 +91,19 @@ def smallest_distance(rows: FloatArray) -> float:
     return min(closest_pair(row)[0] for row in rows)
 
 
-def check_separation(points: FloatArray, radius: float, field: str) -> None:
+def check_separation(points: FloatArray, radius: float, field: str, margin: float = 0.0) -> None:
     """Raise unless every pair of (N, 2) ``points`` is at least ``2 * radius`` apart, to the
-    round-off the certificate allows (:func:`planner.roundoff.separation_floor`)."""
+    round-off the certificate allows (:func:`planner.roundoff.separation_floor`). ``radius`` is
+    the planning radius; ``margin`` (m), the part of it that is ``robot.margin``, is named in
+    the error when there is one (what the user can lower)."""
     d, i, j = closest_pair(points)
     if d < separation_floor(radius, coordinate_scale(points, radius=radius)):
-        raise InvalidInputError(
-            field,
-            f"robots {i} and {j} are {d:.6g} m apart, closer than 2R = {2 * radius:.6g} m",
-        )
+        if margin > 0.0:
+            bound = (
+                f"closer than 2 (R + robot.margin) = 2 ({radius - margin:.6g} + {margin:.6g}) = "
+                f"{2 * radius:.6g} m: robot.margin at most {max(0.0, d / 2 - radius + margin):.4g}"
+                " m fits"
+            )
+        else:
+            bound = f"closer than 2R = {2 * radius:.6g} m"
+        raise InvalidInputError(field, f"robots {i} and {j} are {d:.6g} m apart, {bound}")

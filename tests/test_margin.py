@@ -102,6 +102,12 @@ def test_margin_is_in_the_problem_and_refused_when_negative_or_too_large_for_the
     with pytest.raises(InvalidInputError) as err:
         problem_from_request(parse_request(with_margin(0.45)))
     assert err.value.field == "start"
+    # ... and says so in terms of the margin, with the largest one that fits (0.5 - R = 0.4).
+    assert "closer than 2 (R + robot.margin) = 2 (0.1 + 0.45) = 1.1 m" in str(err.value)
+    assert "robot.margin at most 0.4 m fits" in str(err.value)
+    with pytest.raises(InvalidInputError) as err:
+        run.plan(parse_request(with_margin(0.45)))
+    assert err.value.field == "start" and "robot.margin" in str(err.value)
 
 
 def test_the_certificate_of_a_margin_plan_passes_the_planning_radius() -> None:

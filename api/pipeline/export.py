@@ -60,8 +60,8 @@ def check_vertical_ends(problem: Problem, trajectory: Trajectory) -> None:
     """Raise unless the trajectory's first and last positions keep 2R (the planning radius)
     pairwise: the climb and the descent keep exactly those horizontal distances."""
     ends = trajectory.evaluate(trajectory.times[[0, -1]])
-    check_separation(ends[0], problem.robot.radius, "takeoff")
-    check_separation(ends[1], problem.robot.radius, "land")
+    check_separation(ends[0], problem.robot.radius, "takeoff", problem.robot.margin)
+    check_separation(ends[1], problem.robot.radius, "land", problem.robot.margin)
 
 
 def export(body: s.ExportRequest) -> s.ExportResponse:
