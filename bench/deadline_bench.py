@@ -1,5 +1,5 @@
 """How long a request takes against its ``planner.time_limit_s``: the cases of issue 22, items 2
-and 4, each timed from reading the request to the encoded answer (the interpreter's start-up and
+to 4, each timed from reading the request to the encoded answer (the interpreter's start-up and
 first imports aside: every case is run once before it is timed).
 
     python -m bench.deadline_bench [--cases NAME ...] [--out FILE]
@@ -7,9 +7,10 @@ first imports aside: every case is run once before it is timed).
 Cases: ``obstacle_prep`` (one 1,000-vertex star obstacle validated and split into convex
 pieces, the best of 10), ``stars_cli`` (20 such stars with a 0.1 s limit, as ``formation plan``
 runs it, in process), ``big_http`` (a 2.6 MB body of 114 stars with a 1 s limit, over HTTP to a
-real ``formation serve``), ``grid_2000`` (2,000 robots grid to grid, 0.5 s), ``method1_300``
-(method 1 at n = 300, 1 s) and ``mobius_1000`` (a polygon of 1,000 robots to a Möbius line, the
-default limits). Prints a table (wall time, limit, status, reason); writes JSON with ``--out``.
+real ``formation serve``), ``grid_2000`` (2,000 robots grid to grid, 0.5 s), ``sample_dt_200``
+(a 200-robot grid with ``output.sample_dt`` 0.001 s, 5 s), ``method1_300`` (method 1 at
+n = 300, 1 s) and ``mobius_1000`` (a polygon of 1,000 robots to a Möbius line, the default
+limits). Prints a table (wall time, limit, status, reason); writes JSON with ``--out``.
 The machine's load counts: compare runs on the same machine.
 """
 
@@ -124,6 +125,14 @@ def grid_2000() -> tuple[float, float | None, dict[str, Any]]:
     return elapsed, 0.5, answer
 
 
+def sample_dt_200() -> tuple[float, float | None, dict[str, Any]]:
+    data = grid_request(200, "smooth")
+    data["planner"]["time_limit_s"] = 5.0
+    data["output"] = {"sample_dt": 0.001}  # item 3: was an 80 to 140 MB answer after 7.6 s
+    elapsed, answer = _in_process(data)
+    return elapsed, 5.0, answer
+
+
 def method1_300() -> tuple[float, float | None, dict[str, Any]]:
     data = {
         "start": {"polygon": {"n": 300, "radius": 20.0}},
@@ -150,6 +159,7 @@ CASES: dict[str, Callable[[], tuple[float, float | None, dict[str, Any]]]] = {
     "stars_cli": stars_cli,
     "big_http": big_http,
     "grid_2000": grid_2000,
+    "sample_dt_200": sample_dt_200,
     "method1_300": method1_300,
     "mobius_1000": mobius_1000,
 }
