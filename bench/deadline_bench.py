@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from bench.request_bench import grid_request
+from bench.run import machine
 
 
 def _stars(count: int, vertices: int = 1000) -> list[dict[str, Any]]:
@@ -186,7 +187,8 @@ def main(argv: list[str] | None = None) -> int:
         reason = (row["reason"] or "")[:90]
         print(f"{name:<14} {elapsed:8.3f} {shown:>8}  {row['status']!s:<12} {reason}", flush=True)
     if args.out:
-        Path(args.out).write_text(json.dumps({"cases": rows}, indent=2) + "\n")
+        doc = {"machine": machine(), "cases": rows}
+        Path(args.out).write_text(json.dumps(doc, indent=2) + "\n")
     return 0
 
 

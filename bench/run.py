@@ -40,6 +40,8 @@ def machine() -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "python": sys.version.split()[0],
         "numpy": np.__version__,
+        # other work on the machine inflates wall times: the 1, 5 and 15 min load averages
+        "load_average": [round(x, 2) for x in os.getloadavg()],
     }
 
 
