@@ -29,6 +29,8 @@ Step = Callable[[NDArray[Any], float, float], QpOutcome]
 Lift = Callable[[NDArray[Any]], NDArray[Any]]
 #: ``screen(positions)``: a cheap necessary test before the certificate (False: not certified).
 Screen = Callable[[NDArray[Any]], bool]
+#: ``check(plan)``: a certified plan's further test (None: passed, else why not).
+Check = Callable[[Plan], str | None]
 
 
 def iterate(
@@ -41,9 +43,14 @@ def iterate(
     iterations: int,
     log_state: dict[str, object],
     screen: Screen | None = None,
+    check: Check | None = None,
 ) -> tuple[Plan | None, NDArray[Any]]:
     """Up to ``iterations`` SCP steps at one horizon (s) from ``x``; (certified plan or None,
     last iterate).
+
+    With ``check``, a certified plan is returned only if it also passes ``check``; the first
+    certified plan that does not is kept in ``log_state["certified"]`` (and why not in
+    ``log_state["check"]``), for the caller to fall back on.
 
     Stops early when the largest slack stops shrinking. Raises TimeLimitError at the deadline.
     """
@@ -78,8 +85,17 @@ def iterate(
             cert is not None and cert.ok,
         )
         if cert is not None and cert.ok:
-            return plan, x
-        log_state["reason"] = "; ".join(cert.violations) if cert else "robots come closer than 2R"
+            why = check(plan) if check is not None else None
+            if why is None:
+                return plan, x
+            log.debug("scp T=%.3f certified, but %s", horizon, why)
+            log_state.setdefault("certified", plan)
+            log_state.setdefault("check", why)
+            log_state["reason"] = why
+        else:
+            log_state["reason"] = (
+                "; ".join(cert.violations) if cert else "robots come closer than 2R"
+            )
         if out.max_slack < 0.7 * best_slack:
             best_slack = out.max_slack
             stall = 0

@@ -38,6 +38,7 @@ from scipy.spatial import cKDTree
 from planner.errors import SolverError
 from planner.geometry import closest_approach, segment_polygon_distance
 from planner.problem import Problem
+from planner.tracking_margin import TrackedError, pair_margins
 
 log = logging.getLogger(__name__)
 
@@ -79,13 +80,14 @@ def _col(k: NDArray[Any], i: NDArray[Any], d: int | NDArray[Any], n: int) -> NDA
 def _polygon_rows(
     centres: NDArray[Any],
     stencil: list[tuple[int, float]],
-    bound: float,
+    bound: float | NDArray[Any],
     theta: NDArray[Any],
 ) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]:
     """Rows ``c_m . sum_s coeff_s p[k + off_s, i] <= bound cos(pi/M)`` for every centre k,
-    robot i and side m: a regular M-gon inscribed in the disc of radius ``bound``, turned so
-    that one vertex points along ``theta`` (len(centres), N) radians (the expected direction,
-    where the polygon then loses nothing). Returns (row, col, value, h) in COO form."""
+    robot i and side m: a regular M-gon inscribed in the disc of radius ``bound`` (a number, or
+    one per centre and robot, (len(centres), N)), turned so that one vertex points along
+    ``theta`` (len(centres), N) radians (the expected direction, where the polygon then loses
+    nothing). Returns (row, col, value, h) in COO form."""
     m = POLYGON_SIDES
     n = theta.shape[1]
     grid = np.meshgrid(np.arange(centres.size), np.arange(n), np.arange(m), indexing="ij")
@@ -100,7 +102,7 @@ def _polygon_rows(
             rows.append(row)
             cols.append(_col(kc + off, ii, d, n))
             vals.append(coeff * c[:, d])
-    h = np.full(kk.size, bound * math.cos(math.pi / m))
+    h = np.broadcast_to(bound, theta.shape)[kk, ii] * math.cos(math.pi / m)
     return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), h
 
 
@@ -251,23 +253,44 @@ def obstacle_halfplanes(
 
 
 def limit_rows(
-    problem: Problem, x_prev: NDArray[Any], travel: NDArray[Any], dt: float, lim: float
+    problem: Problem,
+    x_prev: NDArray[Any],
+    travel: NDArray[Any],
+    dt: float,
+    lim: float,
+    headroom: NDArray[Any] | None = None,
 ) -> list[tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]]:
     """COO rows (row, col, value, h) keeping the speed and acceleration of the robots of
     ``x_prev`` (K+1, M, 2) inside polygons inscribed in ``lim`` times the limit discs, turned
-    along the previous iterate's directions (``travel`` (M,) angles where it does not move)."""
+    along the previous iterate's directions (``travel`` (M,) angles where it does not move).
+    ``headroom`` (K+1, M) m/s^2, if given, is kept free below the acceleration limit at every
+    waypoint (the tracker's feedback, :meth:`planner.tracking_margin.TrackedError.headroom`),
+    but never more than half of it."""
     k_steps = x_prev.shape[0] - 1
     v_bound = problem.robot.max_speed * dt * lim
-    a_bound = problem.robot.max_accel * dt * dt * lim
+    a_max = problem.robot.max_accel * lim
+    if headroom is None:
+        a_bound: float | NDArray[Any] = a_max * dt * dt
+    else:
+        a_bound = np.maximum(a_max - headroom, 0.5 * a_max) * dt * dt
     seg_dir = _directions(np.diff(x_prev, axis=0), travel)  # (K, M)
     acc_vec = x_prev[2:] - 2.0 * x_prev[1:-1] + x_prev[:-2]
     acc_dir = _directions(acc_vec, travel)  # (K-1, M)
     return [
         _polygon_rows(np.arange(k_steps), [(0, -1.0), (1, 1.0)], v_bound, seg_dir),
-        _polygon_rows(np.arange(1, k_steps), [(-1, 1.0), (0, -2.0), (1, 1.0)], a_bound, acc_dir),
-        _polygon_rows(np.array([0]), [(0, -1.0), (1, 1.0)], 0.5 * a_bound, seg_dir[:1]),
-        _polygon_rows(np.array([k_steps]), [(-1, -1.0), (0, 1.0)], 0.5 * a_bound, seg_dir[-1:]),
+        _polygon_rows(
+            np.arange(1, k_steps), [(-1, 1.0), (0, -2.0), (1, 1.0)], _rows(a_bound, 1, -1), acc_dir
+        ),
+        _polygon_rows(np.array([0]), [(0, -1.0), (1, 1.0)], 0.5 * _rows(a_bound, 0, 1), seg_dir[:1]),
+        _polygon_rows(
+            np.array([k_steps]), [(-1, -1.0), (0, 1.0)], 0.5 * _rows(a_bound, -1, None), seg_dir[-1:]
+        ),
     ]
+
+
+def _rows(bound: float | NDArray[Any], lo: int, hi: int | None) -> float | NDArray[Any]:
+    """Waypoints ``lo:hi`` of a per-waypoint ``bound`` (a number stays a number)."""
+    return bound if isinstance(bound, float) else bound[lo:hi]
 
 
 def separation_rhs(
@@ -278,15 +301,19 @@ def separation_rhs(
     normals: NDArray[Any],
     radius: float,
     margin: float,
+    extra: NDArray[Any] | None = None,
 ) -> NDArray[Any]:
     """The separation ``n . (p_i - p_j)`` demanded of each pair (segment ``kp``, robots ``ip``,
-    ``jp``) at the segment's free ends: ``2R (1 + margin)``, but on a segment touching the fixed
+    ``jp``) at the segment's free ends: ``2R (1 + margin)`` plus the pair's ``extra`` (m, the
+    tracking margin, if given), but on a segment touching the fixed
     start or goal no more than ``(1 + margin / 10)`` times what that fixed end provides (nor
     less than 2R times that): the segment keeps the smaller of its two ends, so a pair that
     starts touching may end its first segment no closer than it began, with a margin OSQP's
     tolerance cannot eat."""
     k_steps = x_prev.shape[0] - 1
     rhs = np.full(kp.size, 2.0 * radius * (1.0 + margin))
+    if extra is not None:
+        rhs = rhs + extra
     for end, fixed_k in ((0, 0), (1, k_steps)):
         kk = kp + end
         at = kk == fixed_k
@@ -305,8 +332,15 @@ def solve_subproblem(
     horizon: float,
     settings: QpSettings,
     time_limit: float,
+    tracking: TrackedError | None = None,
 ) -> QpOutcome:
     """One convex subproblem around ``x_prev`` (K+1, N, 2) for makespan ``horizon`` (s).
+
+    ``tracking``, if given, is the tracker's error on ``x_prev`` (:mod:`planner.tracking_margin`):
+    every pair then keeps, on top of 2R, the bound on its relative tracking error on that
+    segment, every robot that bound on its own error from obstacles, and every waypoint's
+    acceleration the tracker's feedback free below the limit (so that the command does not
+    saturate and the bound stays the tracker's).
 
     Raises :class:`SolverError` with OSQP's status if OSQP returns no usable point.
     """
@@ -328,7 +362,8 @@ def solve_subproblem(
         row0 += hh.size
 
     travel = _directions(problem.goals - problem.starts, np.zeros(n))
-    for part in limit_rows(problem, x_prev, travel, dt, lim):
+    headroom = tracking.headroom() if tracking is not None else None
+    for part in limit_rows(problem, x_prev, travel, dt, lim, headroom):
         add(*part)
 
     # Separation: one slack per (pair, segment), two rows (both segment ends).
@@ -337,7 +372,8 @@ def solve_subproblem(
     pair_rows = 0
     if kp.size:
         normals = pair_normals(x_prev, kp, ip, jp)
-        rhs = separation_rhs(x_prev, kp, ip, jp, normals, r, settings.sep_margin)
+        extra = pair_margins(tracking, kp, ip, jp) if tracking is not None else None
+        rhs = separation_rhs(x_prev, kp, ip, jp, normals, r, settings.sep_margin, extra)
         slack_idx = nx + np.arange(kp.size)
         n_slack = kp.size
         for end in (0, 1):
@@ -362,6 +398,7 @@ def solve_subproblem(
     # separating line is sound for any polygon but tight only for a convex one, so a concave
     # obstacle is kept out piece by piece (their union is the polygon).
     obstacle_rows = 0
+    own = tracking.robot_bound() if tracking is not None else None
     for piece in (p for o in problem.obstacles for p in o.convex_parts):
         a = x_prev[:-1].copy()
         b = x_prev[1:].copy()
@@ -376,6 +413,8 @@ def solve_subproblem(
             continue
         kk0, ii = np.divmod(near, n)
         nn, cc = nrm[near], c[near] + r * (1.0 + settings.obstacle_margin)
+        if own is not None:
+            cc = cc + own[kk0, ii]
         fixed_end = (kk0 == 0) | (kk0 == k_steps - 1)
         if fixed_end.any():
             have = np.einsum("md,md->m", nn, a[near]) - c[near]

@@ -31,11 +31,12 @@ from planner.bounds import makespan_lower_bound, rest_to_rest_time
 from planner.certificate import certify
 from planner.errors import SolverError, TimeLimitError
 from planner.problem import Plan, PlanResult, Problem, Status
+from planner.tracking_margin import tracking_error
 from planner.trajectory._common import failed, finished, out_of_time, precheck
 from planner.trajectory._scpqp import QpSettings, close_pairs, obstacle_halfplanes, solve_subproblem
 from planner.trajectory.options import PlanOptions
 from planner.trajectory.registry import register
-from planner.trajectory.scp import choose_guess
+from planner.trajectory.scp import choose_guess, tracking_check, tracking_details
 
 log = logging.getLogger(__name__)
 
@@ -208,32 +209,64 @@ def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
     settings = QpSettings()
     iterations = 1
     reason = "not refined"
+    check = tracking_check(problem)
+    # A certified plan whose tracked motion the tracking bound does not prove safe: answered
+    # (with why) only if no refinement gives one that it does.
+    fallback: tuple[Plan, float, str] | None = None
     for scale in (1.0, 1.03, 1.08):
         xi = x
         for _ in range(POLISH_STEPS):
             left = options.remaining()
             if left <= 0:
-                return out_of_time(options, METHOD, started, "refining the IPOPT solution")
+                break
+            times = np.linspace(0.0, horizon * scale, STEPS + 1)
+            tracked = tracking_error(Plan(times, xi), problem.robot.radius, problem.robot.max_accel)
             try:
-                out = solve_subproblem(problem, xi, horizon * scale, settings, left)
+                out = solve_subproblem(problem, xi, horizon * scale, settings, left, tracked)
             except SolverError as exc:
                 reason = str(exc)
                 break
             iterations += 1
             xi = out.x
-            plan = Plan(times=np.linspace(0.0, horizon * scale, STEPS + 1), positions=xi)
-            cert = certify(problem, plan, options.deadline)
+            plan = Plan(times=times, positions=xi)
+            try:
+                cert = certify(problem, plan, options.deadline)
+            except TimeLimitError:
+                break
             if cert.ok:
-                return finished(
-                    plan,
-                    METHOD,
-                    started,
-                    iterations,
-                    ipopt_status=status,
-                    guess=guess_name,
-                    horizon_factor=horizon * scale / t_lb,
-                )
-            reason = "; ".join(cert.violations)
+                why = check(plan)
+                if why is None:
+                    return finished(
+                        plan,
+                        METHOD,
+                        started,
+                        iterations,
+                        ipopt_status=status,
+                        guess=guess_name,
+                        horizon_factor=horizon * scale / t_lb,
+                        **tracking_details(problem, plan),
+                    )
+                if fallback is None:
+                    fallback = (plan, scale, why)
+                reason = why
+            else:
+                reason = "; ".join(cert.violations)
+        if options.remaining() <= 0:
+            break
+    if fallback is not None:
+        plan, scale, why = fallback
+        return finished(
+            plan,
+            METHOD,
+            started,
+            iterations,
+            ipopt_status=status,
+            guess=guess_name,
+            horizon_factor=horizon * scale / t_lb,
+            **tracking_details(problem, plan, why),
+        )
+    if options.remaining() <= 0:
+        return out_of_time(options, METHOD, started, "refining the IPOPT solution")
     return failed(
         Status.NOT_CERTIFIED,
         METHOD,

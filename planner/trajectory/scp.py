@@ -29,13 +29,14 @@ from numpy.typing import NDArray
 from planner.bounds import makespan_lower_bound, path_length_lower_bound, rest_to_rest_time
 from planner.errors import TimeLimitError
 from planner.problem import Plan, PlanResult, Problem, Status
+from planner.tracking_margin import check_tracking, tracking_error
 from planner.trajectory._common import (
     failed,
     finished,
     out_of_time,
     precheck,
 )
-from planner.trajectory._scploop import iterate
+from planner.trajectory._scploop import Check, iterate
 from planner.trajectory._scpqp import QpOutcome, QpSettings, close_pairs, solve_subproblem
 from planner.trajectory.options import PlanOptions
 from planner.trajectory.profile import trapezoid_progress
@@ -60,6 +61,11 @@ class ScpSettings:
     iterations_per_horizon: int = 6
     descents: int = 1
     qp: QpSettings = QpSettings()
+
+
+#: Horizons tried past the first certified one for a plan whose tracked motion the tracking
+#: bound proves safe; after them the first certified plan is answered, with why not.
+TRACKING_GROWTHS = 3
 
 
 def straight_guess(problem: Problem, k_steps: int) -> NDArray[Any]:
@@ -127,11 +133,48 @@ def _attempt(
     """SCP iterations on every robot at one horizon (s) from ``x``; see :func:`iterate`."""
 
     def step(x_prev: NDArray[Any], t: float, left: float) -> QpOutcome:
-        return solve_subproblem(problem, x_prev, t, settings.qp, left)
+        times = np.linspace(0.0, t, x_prev.shape[0])
+        tracked = tracking_error(
+            Plan(times, x_prev), problem.robot.radius, problem.robot.max_accel
+        )
+        return solve_subproblem(problem, x_prev, t, settings.qp, left, tracked)
 
     return iterate(
-        problem, options, step, _same, x, horizon, settings.iterations_per_horizon, log_state
+        problem,
+        options,
+        step,
+        _same,
+        x,
+        horizon,
+        settings.iterations_per_horizon,
+        log_state,
+        check=tracking_check(problem),
     )
+
+
+def tracking_check(problem: Problem) -> Check:
+    """The check of a certified plan that the tracker's error bound keeps its robots apart
+    (:func:`planner.tracking_margin.check_tracking`): None, or why not."""
+
+    def check(plan: Plan) -> str | None:
+        return check_tracking(problem, plan).reason
+
+    return check
+
+
+def tracking_details(problem: Problem, plan: Plan, note: str | None = None) -> dict[str, object]:
+    """What a linear plan's result says of its tracking margin (``PlanResult.extra``): the
+    largest bound on a near pair's relative tracking error (m), the tracked separation bound
+    (m), and, when the bound does not prove the tracked motion safe, why not."""
+    found = check_tracking(problem, plan)
+    out: dict[str, object] = {
+        "tracking_margin": found.margin,
+        "tracked_separation_bound": found.min_separation,
+    }
+    reason = found.reason or note
+    if reason is not None:
+        out["tracking_unproven"] = reason
+    return out
 
 
 def _same(x: NDArray[Any]) -> NDArray[Any]:
@@ -168,14 +211,23 @@ def run_scp(
     factor = max(settings.first_factor, 1.02 * guess_time / t_lb)
     state: dict[str, object] = {"iterations": 0}
     best: Plan | None = None
+    fallback: Plan | None = None
+    fallback_factor = factor
     try:
         while best is None and factor <= settings.max_factor:
             plan, x = _attempt(problem, options, settings, x, factor * t_lb, state)
             if plan is not None:
                 best = plan
                 break
+            certified = state.get("certified")
+            if fallback is None and isinstance(certified, Plan):
+                fallback, fallback_factor = certified, factor
+            if fallback is not None and factor >= fallback_factor * settings.growth ** (
+                TRACKING_GROWTHS - 0.5
+            ):
+                break
             factor *= settings.growth
-        if best is None:
+        if best is None and fallback is None:
             return failed(
                 Status.NOT_CERTIFIED,
                 method,
@@ -185,8 +237,8 @@ def run_scp(
                 int(state["iterations"]),  # type: ignore[call-overload]
                 solver_status=str(state.get("status")),
             )
-        x_best = best.positions
-        for _ in range(settings.descents):
+        x_best = best.positions if best is not None else x
+        for _ in range(settings.descents if best is not None else 0):
             lower = max(factor / settings.growth, settings.first_factor)
             if lower >= factor * 0.995 or options.remaining() < 0.5 * (
                 time.perf_counter() - started
@@ -197,7 +249,7 @@ def run_scp(
                 break
             best, x_best, factor = plan, plan.positions, lower
     except TimeLimitError:
-        if best is None:
+        if best is None and fallback is None:
             return out_of_time(
                 options,
                 method,
@@ -205,6 +257,12 @@ def run_scp(
                 f"searching the horizon (reached {factor * t_lb:.3g} s, "
                 f"{factor:.2f} x the lower bound)",
             )
+    note = None
+    if best is None:
+        # Certified, but the tracking bound proved no plan safe within the horizons tried: the
+        # first certified plan, with why (the integrator still judges it).
+        assert fallback is not None
+        best, factor, note = fallback, fallback_factor, str(state.get("check"))
     return finished(
         best,
         method,
@@ -212,6 +270,7 @@ def run_scp(
         int(state["iterations"]),  # type: ignore[call-overload]
         guess=guess_name,
         horizon_factor=factor,
+        **tracking_details(problem, best, note),
     )
 
 
