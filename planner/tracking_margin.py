@@ -100,9 +100,9 @@ class TrackedError:
         worst = np.maximum(node[:-1], node[1:]) + self.chord  # (G, N)
         out = np.zeros((k, node.shape[1]))
         np.maximum.at(out, self.segment, worst)
-        tail = np.linalg.norm(self.end_error, axis=1) + np.linalg.norm(
-            self.end_rate, axis=1
-        ) / (math.sqrt(KP) * math.e)
+        tail = np.linalg.norm(self.end_error, axis=1) + np.linalg.norm(self.end_rate, axis=1) / (
+            math.sqrt(KP) * math.e
+        )
         out[-1] = np.maximum(out[-1], tail)
         return out
 
@@ -282,9 +282,7 @@ class TrackingCheck:
         return self.reason is None
 
 
-def _pair_minimum(
-    tracked: TrackedError, problem: Problem, plan: Plan
-) -> tuple[float, str, float]:
+def _pair_minimum(tracked: TrackedError, problem: Problem, plan: Plan) -> tuple[float, str, float]:
     """Lower bound on every tracked pair's distance, where, and the largest relative-error
     bound among the pairs that come within reach."""
     r = problem.robot.radius
@@ -315,7 +313,8 @@ def _pair_minimum(
         if k == k_seg:
             gap = np.linalg.norm(pos[-1, i] - pos[-1, j], axis=1)
             d = np.vstack([d, (gap - tracked.tail(i, j))[None]])
-        margin = max(margin, float(pair_margins(tracked, np.full(i.size, min(k, k_seg - 1)), i, j).max()))
+        seg = np.full(i.size, min(k, k_seg - 1))
+        margin = max(margin, float(pair_margins(tracked, seg, i, j).max()))
         at = np.unravel_index(int(np.argmin(d)), d.shape)
         if d[at] < best:
             best = float(d[at])
@@ -333,9 +332,9 @@ def _clearance(tracked: TrackedError, problem: Problem, plan: Plan) -> float:
     pos = plan.positions
     k_seg = pos.shape[0] - 1
     x = tracked.reference + tracked.error
-    tail = np.linalg.norm(tracked.end_error, axis=1) + np.linalg.norm(
-        tracked.end_rate, axis=1
-    ) / (math.sqrt(KP) * math.e)
+    tail = np.linalg.norm(tracked.end_error, axis=1) + np.linalg.norm(tracked.end_rate, axis=1) / (
+        math.sqrt(KP) * math.e
+    )
     best = np.inf
     for o in problem.obstacles:
         for k in range(k_seg + 1):

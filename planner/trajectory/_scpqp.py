@@ -276,15 +276,13 @@ def limit_rows(
     seg_dir = _directions(np.diff(x_prev, axis=0), travel)  # (K, M)
     acc_vec = x_prev[2:] - 2.0 * x_prev[1:-1] + x_prev[:-2]
     acc_dir = _directions(acc_vec, travel)  # (K-1, M)
+    inner = _rows(a_bound, 1, -1)
+    first, last = 0.5 * _rows(a_bound, 0, 1), 0.5 * _rows(a_bound, -1, None)
     return [
         _polygon_rows(np.arange(k_steps), [(0, -1.0), (1, 1.0)], v_bound, seg_dir),
-        _polygon_rows(
-            np.arange(1, k_steps), [(-1, 1.0), (0, -2.0), (1, 1.0)], _rows(a_bound, 1, -1), acc_dir
-        ),
-        _polygon_rows(np.array([0]), [(0, -1.0), (1, 1.0)], 0.5 * _rows(a_bound, 0, 1), seg_dir[:1]),
-        _polygon_rows(
-            np.array([k_steps]), [(-1, -1.0), (0, 1.0)], 0.5 * _rows(a_bound, -1, None), seg_dir[-1:]
-        ),
+        _polygon_rows(np.arange(1, k_steps), [(-1, 1.0), (0, -2.0), (1, 1.0)], inner, acc_dir),
+        _polygon_rows(np.array([0]), [(0, -1.0), (1, 1.0)], first, seg_dir[:1]),
+        _polygon_rows(np.array([k_steps]), [(-1, -1.0), (0, 1.0)], last, seg_dir[-1:]),
     ]
 
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -106,20 +106,24 @@ def _collisions(problem: Problem, x: NDArray[Any]) -> int:
     return int(k.size)
 
 
-def choose_guess(problem: Problem, k_steps: int) -> tuple[str, NDArray[Any]]:
-    """The initial guess with the lower score: colliding pair-segments plus N times the relative
-    extra path length."""
+def ranked_guesses(problem: Problem, k_steps: int) -> list[tuple[str, NDArray[Any]]]:
+    """The initial guesses, lower score first: colliding pair-segments plus N times the
+    relative extra path length."""
     lb = max(path_length_lower_bound(problem.starts, problem.goals), 1e-12)
-    best: tuple[float, str, NDArray[Any]] | None = None
+    scored: list[tuple[float, str, NDArray[Any]]] = []
     for name, fn in (("straight", straight_guess), ("vortex", vortex_guess)):
         x = fn(problem, k_steps)
         length = float(np.linalg.norm(np.diff(x, axis=0), axis=2).sum())
         score = _collisions(problem, x) + problem.n * (length / lb - 1.0)
         log.debug("scp guess %s: score %.2f", name, score)
-        if best is None or score < best[0]:
-            best = (score, name, x)
-    assert best is not None
-    return best[1], best[2]
+        scored.append((score, name, x))
+    scored.sort(key=lambda item: item[0])
+    return [(name, x) for _, name, x in scored]
+
+
+def choose_guess(problem: Problem, k_steps: int) -> tuple[str, NDArray[Any]]:
+    """The initial guess with the lower score (:func:`ranked_guesses`)."""
+    return ranked_guesses(problem, k_steps)[0]
 
 
 def _attempt(
@@ -134,9 +138,7 @@ def _attempt(
 
     def step(x_prev: NDArray[Any], t: float, left: float) -> QpOutcome:
         times = np.linspace(0.0, t, x_prev.shape[0])
-        tracked = tracking_error(
-            Plan(times, x_prev), problem.robot.radius, problem.robot.max_accel
-        )
+        tracked = tracking_error(Plan(times, x_prev), problem.robot.radius, problem.robot.max_accel)
         return solve_subproblem(problem, x_prev, t, settings.qp, left, tracked)
 
     return iterate(
@@ -188,27 +190,84 @@ def run_scp(
     x0: NDArray[Any] | None,
     method: str,
 ) -> PlanResult:
-    """Horizon search around the SCP loop; ``x0`` (K+1, N, 2) overrides the initial guess.
+    """Horizon search around the SCP loop (:func:`search`); ``x0`` (K+1, N, 2) overrides the
+    initial guess.
+
+    Without ``x0`` the search starts from the better-scored guess; if the horizon it certifies
+    is longer than the one the other guess would start from, the other guess is searched too,
+    up to that horizon, in the time left, and the shorter plan is answered (a plan whose
+    tracked motion the tracking bound proves safe before one it does not).
+    """
+    started = time.perf_counter()
+    if x0 is not None:
+        return search(problem, options, settings, x0, "given", method)
+    k_steps = settings.steps_with_obstacles if problem.obstacles else settings.steps
+    ranked = ranked_guesses(problem, k_steps)
+    name, x = ranked[0]
+    result = search(problem, options, settings, x, name, method)
+    if result.status is not Status.OK or result.plan is None:
+        return result
+    found = float(result.extra.get("horizon_factor", settings.max_factor))
+    spent = time.perf_counter() - started
+    for other, x_other in ranked[1:]:
+        t_lb = _lower_bound(problem)
+        if _start_factor(problem, settings, x_other, t_lb) * settings.growth > found:
+            continue
+        if options.remaining() < 2.0 * spent:
+            break
+        capped = replace(settings, max_factor=found / settings.growth)
+        alt = search(problem, options, capped, x_other, other, method)
+        if alt.status is Status.OK and alt.plan is not None and _better(alt, result):
+            result = alt
+    spent = time.perf_counter() - started
+    return replace(result, solver=replace(result.solver, solve_time_s=spent))
+
+
+def _better(a: PlanResult, b: PlanResult) -> bool:
+    """Whether ok result ``a`` beats ``b``: proven tracked-safe first, then shorter."""
+    assert a.plan is not None and b.plan is not None
+    proven_a, proven_b = "tracking_unproven" not in a.extra, "tracking_unproven" not in b.extra
+    if proven_a != proven_b:
+        return proven_a
+    return a.plan.makespan < b.plan.makespan
+
+
+def _lower_bound(problem: Problem) -> float:
+    v, a = problem.robot.max_speed, problem.robot.max_accel
+    return max(makespan_lower_bound(problem.starts, problem.goals, v, a), 1e-3)
+
+
+def _start_factor(problem: Problem, settings: ScpSettings, x: NDArray[Any], t_lb: float) -> float:
+    """The first horizon (over the lower bound ``t_lb``) searched from guess ``x``: the larger of
+    ``first_factor`` and what the guess itself needs at the limits."""
+    v, a = problem.robot.max_speed, problem.robot.max_accel
+    guess_len = float(np.linalg.norm(np.diff(x, axis=0), axis=2).sum(axis=0).max())
+    guess_time = float(rest_to_rest_time(guess_len, v, a)) / settings.qp.limit_margin
+    return max(settings.first_factor, 1.02 * guess_time / t_lb)
+
+
+def search(
+    problem: Problem,
+    options: PlanOptions,
+    settings: ScpSettings,
+    x: NDArray[Any],
+    guess_name: str,
+    method: str,
+) -> PlanResult:
+    """Horizon search around the SCP loop from the guess ``x`` (K+1, N, 2).
 
     Upward: from the larger of ``first_factor`` times the makespan lower bound and the time the
-    guess itself needs, grow the horizon until a plan is certified. Downward: from the certified
-    plan, try shorter horizons while they keep certifying (at most ``descents`` times).
+    guess itself needs, grow the horizon until a plan is certified and the tracking bound
+    proves its tracked motion safe (for :data:`TRACKING_GROWTHS` horizons past the first
+    certified one; then that one is answered, with why). Downward: from the plan, try shorter
+    horizons while they keep passing (at most ``descents`` times).
     """
     started = time.perf_counter()
     pre = precheck(problem, method, started)
     if pre is not None:
         return pre
-    v, a = problem.robot.max_speed, problem.robot.max_accel
-    t_lb = max(makespan_lower_bound(problem.starts, problem.goals, v, a), 1e-3)
-    k_steps = settings.steps_with_obstacles if problem.obstacles else settings.steps
-    if x0 is None:
-        guess_name, x = choose_guess(problem, k_steps)
-    else:
-        guess_name, x = "given", x0
-        k_steps = x.shape[0] - 1
-    guess_len = float(np.linalg.norm(np.diff(x, axis=0), axis=2).sum(axis=0).max())
-    guess_time = float(rest_to_rest_time(guess_len, v, a)) / settings.qp.limit_margin
-    factor = max(settings.first_factor, 1.02 * guess_time / t_lb)
+    t_lb = _lower_bound(problem)
+    factor = _start_factor(problem, settings, x, t_lb)
     state: dict[str, object] = {"iterations": 0}
     best: Plan | None = None
     fallback: Plan | None = None
