@@ -41,8 +41,10 @@ KP = 25.0
 KD = 10.0
 #: Grid step: the chord bound between nodes at most this fraction of R (per robot).
 CHORD_TOL = 1e-3
-#: Grid nodes per half-segment at most (a coarser step only loosens the chord bound).
-MAX_SUBSTEPS = 48
+#: Grid nodes times robots at most, and nodes at least (a coarser step only loosens the chord
+#: bound).
+MAX_NODE_ROBOTS = 4_000_000
+MIN_NODES = 500
 #: The settle window gridded after the plan, in ``1 / sqrt(KP)``; a closed-form bound after it.
 SETTLE = 8.0
 
@@ -166,7 +168,11 @@ def tracking_error(plan: Plan, radius: float, a_lim: float) -> TrackedError:
     h_target = math.sqrt(8.0 * CHORD_TOL * radius / max(float(e2.max()), 1e-12))
     settle = SETTLE / w0
     all_lengths = np.concatenate([lengths, [settle]])
-    subs = np.clip(np.ceil(all_lengths / h_target), 1, MAX_SUBSTEPS).astype(int)
+    budget = max(MIN_NODES, MAX_NODE_ROBOTS // n) - all_lengths.size
+    if np.ceil(all_lengths / h_target).sum() > budget:
+        # sum(ceil(L / h)) <= sum(L) / h + count <= the node budget
+        h_target = float(all_lengths.sum()) / budget
+    subs = np.maximum(np.ceil(all_lengths / h_target), 1).astype(int)
     cache: dict[tuple[float, int], FloatArray] = {}
     pos = plan.positions
     times, segment, ref, err, chord = [plan.times[:1]], [], [pos[:1]], [np.zeros((1, n, 2))], []
@@ -284,7 +290,8 @@ class TrackingCheck:
 
 def _pair_minimum(tracked: TrackedError, problem: Problem, plan: Plan) -> tuple[float, str, float]:
     """Lower bound on every tracked pair's distance, where, and the largest relative-error
-    bound among the pairs that come within reach."""
+    bound on a segment among the pairs that come within ``2R`` plus twice the largest robot's
+    error bound on it."""
     r = problem.robot.radius
     bound = tracked.robot_bound()  # (K+1, N)
     pos = plan.positions
@@ -299,6 +306,12 @@ def _pair_minimum(tracked: TrackedError, problem: Problem, plan: Plan) -> tuple[
             continue
         i, j = pairs[:, 0], pairs[:, 1]
         plan_d = closest_approach(a[i] - a[j], (b[i] - b[j]) - (a[i] - a[j]))
+        if k < k_seg:
+            within = np.flatnonzero(plan_d < reach)
+            if within.size:
+                seg = np.full(within.size, k)
+                found = pair_margins(tracked, seg, i[within], j[within])
+                margin = max(margin, float(found.max()))
         apart = plan_d - bound[k, i] - bound[k, j]
         near = apart < 2.0 * r
         if not near.all():
@@ -313,8 +326,6 @@ def _pair_minimum(tracked: TrackedError, problem: Problem, plan: Plan) -> tuple[
         if k == k_seg:
             gap = np.linalg.norm(pos[-1, i] - pos[-1, j], axis=1)
             d = np.vstack([d, (gap - tracked.tail(i, j))[None]])
-        seg = np.full(i.size, min(k, k_seg - 1))
-        margin = max(margin, float(pair_margins(tracked, seg, i, j).max()))
         at = np.unravel_index(int(np.argmin(d)), d.shape)
         if d[at] < best:
             best = float(d[at])

@@ -392,12 +392,29 @@ def plan_response(
             attempts=[list(a) for a in res.solver.attempts],
         ),
     }
+    if plan is res.plan and plan is not None and "tracking_margin" in res.extra:
+        # The linear plan itself is the answer: the tracking margin it was planned with.
+        out["details"] = details_schema(
+            {**result.goals.details, "tracking_margin": res.extra["tracking_margin"]}
+        )
+        why = res.extra.get("tracking_unproven")
+        if why is not None:
+            out["warnings"] = [*out["warnings"], tracking_warning(str(why))]
     out.update(fields)
     # Built here from typed planner results (arrays through tolist, the small reports as
     # validated models), so the top level is constructed without re-validating thousands of
     # floats (about 1 ms of a small request); the contract tests re-parse real responses
     # against this model, every field of it.
     return s.PlanResponse.model_construct(**out)
+
+
+def tracking_warning(why: str) -> str:
+    """The warning of a linear plan whose tracked pairs the tracking bound does not prove 2R
+    apart (docs/model.md section 7.4): why not; the integrator's check still judges it."""
+    return (
+        f"the tracking bound does not prove this plan's tracked robots 2R apart: {why}; "
+        "the closed-loop check (validation) judges the plan"
+    )
 
 
 def trajectory_schema(trajectory: Trajectory) -> s.TrajectorySpec:

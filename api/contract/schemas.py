@@ -427,6 +427,12 @@ class PlanDetails(Answer):
     pole_rotation_deg: float | None = _optional("method 2: the rotation that puts the pole mid-gap")
     local_scale: float | None = _optional("method 2: the frame's scale")
     smoothing: SmoothingDetails | None = _optional("smooth requests: see SmoothingDetails")
+    tracking_margin: Measured = _optional(
+        "linear plans of scp and nlp: the separation beyond 2R (m) the plan keeps for the "
+        "tracker's error, the largest bound on how much a near pair's tracked distance may fall "
+        "below the plan's (docs/model.md section 7.4); when the bound does not prove the tracked "
+        "pairs 2R apart, a warning says why"
+    )
 
 
 PLAN_EXAMPLE: dict[str, Any] = {

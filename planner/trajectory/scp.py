@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.bounds import makespan_lower_bound, path_length_lower_bound, rest_to_rest_time
+from planner.certificate import certify
 from planner.errors import TimeLimitError
 from planner.problem import Plan, PlanResult, Problem, Status
 from planner.tracking_margin import check_tracking, tracking_error
@@ -136,9 +137,17 @@ def _attempt(
 ) -> tuple[Plan | None, NDArray[Any]]:
     """SCP iterations on every robot at one horizon (s) from ``x``; see :func:`iterate`."""
 
+    # The tracking margins join once an iterate certifies, and stay: margins measured on an
+    # iterate that still collides are the error of a plan nobody flies, and asking them from
+    # the first (colliding) guess on led a tunnel's robots into a plan that never certified.
+    margins = {"on": False}
+
     def step(x_prev: NDArray[Any], t: float, left: float) -> QpOutcome:
-        times = np.linspace(0.0, t, x_prev.shape[0])
-        tracked = tracking_error(Plan(times, x_prev), problem.robot.radius, problem.robot.max_accel)
+        plan = Plan(np.linspace(0.0, t, x_prev.shape[0]), x_prev)
+        margins["on"] = margins["on"] or certify(problem, plan, options.deadline).ok
+        tracked = None
+        if margins["on"]:
+            tracked = tracking_error(plan, problem.robot.radius, problem.robot.max_accel)
         return solve_subproblem(problem, x_prev, t, settings.qp, left, tracked)
 
     return iterate(
