@@ -28,6 +28,7 @@ from planner.errors import TimeLimitError
 from planner.problem import Plan, Problem
 from planner.smooth.certify import min_squared_distance, piece_clearances
 from planner.smooth.trajectory import Trajectory
+from planner.tracking_margin import KD, KP
 from sim.integrator.bounds import SAT_TOL
 from sim.integrator.checks import (
     ALL_PAIRS_MAX_N,
@@ -344,8 +345,8 @@ def simulate_plan(
     plan: Plan,
     *,
     dt: float | None = None,
-    kp: float = 25.0,
-    kd: float = 10.0,
+    kp: float = KP,
+    kd: float = KD,
     accel_factor: float = 1.0,
     settle_time: float | None = None,
     arrive_tol: float | None = None,
@@ -360,7 +361,8 @@ def simulate_plan(
         dt: ignored (kept for compatibility): the motion is exact per interval, and the fine
             step where the command may saturate is ``0.1 / sqrt(kp)``.
         kp, kd: PD gains on position (1/s^2) and velocity (1/s) error; the defaults are critically
-            damped with natural frequency 5 rad/s.
+            damped with natural frequency 5 rad/s, the gains the linear planners' tracking margin
+            is computed for (:mod:`planner.tracking_margin`).
         feedforward: ``"smooth"`` (default): velocity feedforward interpolated between segment
             velocities (knots at the segment midpoints) and its slope, the plan's discrete
             acceleration, as acceleration feedforward; ``"segment"``: the segment's own velocity
@@ -438,8 +440,8 @@ def simulate_trajectory(
     trajectory: Trajectory,
     *,
     deadline: float | None = None,
-    kp: float = 25.0,
-    kd: float = 10.0,
+    kp: float = KP,
+    kd: float = KD,
     accel_factor: float = 1.0,
     settle_time: float | None = None,
     arrive_tol: float | None = None,
