@@ -29,7 +29,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
 
 from planner._types import FloatArray
@@ -43,7 +42,7 @@ KD = 10.0
 CHORD_TOL = 1e-3
 #: Grid nodes times robots at most, and nodes at least (a coarser step only loosens the chord
 #: bound).
-MAX_NODE_ROBOTS = 4_000_000
+MAX_NODE_ROBOTS = 1_000_000
 MIN_NODES = 500
 #: The settle window gridded after the plan, in ``1 / sqrt(KP)``; a closed-form bound after it.
 SETTLE = 8.0
@@ -109,13 +108,29 @@ class TrackedError:
         return out
 
 
+def _expm(m: FloatArray) -> FloatArray:
+    """``exp(m)`` of a small square matrix: the Taylor series to round-off (20 terms at norm at
+    most 1/2, whose tail is below 1e-25) after halving ``m`` s times, then s squarings."""
+    norm = float(np.abs(m).sum(axis=1).max())
+    s = max(0, math.ceil(math.log2(norm)) + 1) if norm > 0.5 else 0
+    small = m / 2.0**s
+    out = np.eye(m.shape[0])
+    term = np.eye(m.shape[0])
+    for k in range(1, 21):
+        term = term @ small / k
+        out = out + term
+    for _ in range(s):
+        out = out @ out
+    return out
+
+
 def _propagators(length: float, q: int) -> FloatArray:
     """``expm(A s)`` (q+1, 4, 4) at ``s = m length / q``, m = 0..q, for the augmented state
     ``(e, e', f, f')`` with linear forcing ``f``."""
     a = np.array(
         [[0.0, 1.0, 0.0, 0.0], [-KP, -KD, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0]]
     )
-    step = scipy.linalg.expm(a * (length / q))
+    step = _expm(a * (length / q))
     out = np.empty((q + 1, 4, 4))
     out[0] = np.eye(4)
     for m in range(1, q + 1):
@@ -148,11 +163,11 @@ def _halves(plan: Plan) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray,
     return lengths, rate, w0, acc, vpad
 
 
-def tracking_error(plan: Plan, radius: float, a_lim: float) -> TrackedError:
-    """The tracking error of ``plan`` under the tracker (see the module docstring), for robots of
-    planning radius ``radius`` (m, sets the grid's chord tolerance) and command limit ``a_lim``
-    (m/s^2, sets where the position term stays linear)."""
-    del a_lim  # the limit is judged by the callers against ``command`` and ``largest``
+def tracking_error(plan: Plan, radius: float) -> TrackedError:
+    """The tracking error of ``plan`` under the tracker's linear law (see the module docstring),
+    for robots of planning radius ``radius`` (m, sets the grid's chord tolerance). Whether the
+    law is linear on it (command below the limit, error inside the position term's linear
+    part) is for the caller to judge, from ``command`` and ``largest``."""
     lengths, rate, w_start, acc, vpad = _halves(plan)
     w0 = math.sqrt(KP)
     n = plan.positions.shape[1]
@@ -331,6 +346,10 @@ def _pair_minimum(tracked: TrackedError, problem: Problem, plan: Plan) -> tuple[
             best = float(d[at])
             t = tracked.times[min(g0 + int(at[0]), tracked.times.size - 1)]
             where = f"robots {int(i[at[1]])} and {int(j[at[1]])} near t = {t:.4g} s"
+            if k == 0:
+                where += ", on the first segment: their starts leave too little room"
+            elif k == k_seg:
+                where += ", after the plan, settling at their goals"
     return best, where, margin
 
 
@@ -365,12 +384,16 @@ def _clearance(tracked: TrackedError, problem: Problem, plan: Plan) -> float:
     return best
 
 
-def check_tracking(problem: Problem, plan: Plan) -> TrackingCheck:
+def check_tracking(
+    problem: Problem, plan: Plan, tracked: TrackedError | None = None
+) -> TrackingCheck:
     """Whether the tracker's error provably leaves the tracked robots 2R apart and R from
-    every obstacle (see the module docstring); the bounds and, if not, why."""
+    every obstacle (see the module docstring); the bounds and, if not, why. ``tracked``: the
+    plan's :func:`tracking_error`, if the caller has it."""
     r = problem.robot.radius
     a_lim = problem.robot.max_accel
-    tracked = tracking_error(plan, r, a_lim)
+    if tracked is None:
+        tracked = tracking_error(plan, r)
     sep, where, margin = _pair_minimum(tracked, problem, plan)
     clear = _clearance(tracked, problem, plan)
     switch = a_lim * (KD / KP) ** 2

@@ -37,6 +37,22 @@ def linear(name: str) -> tuple[Problem, Plan]:
     return problem, result.plan
 
 
+def cornered(name: str) -> tuple[Problem, Plan]:
+    """SCP's plan from the vortex guess alone: turns at its waypoints, where the constructions
+    slow down (``scp`` also searches the straight lines, whose plan has hardly any corners)."""
+    from planner.trajectory.options import PlanOptions
+    from planner.trajectory.scp import ScpSettings, run_scp, vortex_guess
+
+    problem = {"head_on_swap": problems.head_on_swap, "crossing_pair": problems.crossing_pair}[
+        name
+    ]()
+    settings = ScpSettings()
+    x0 = vortex_guess(problem, settings.steps)
+    result = run_scp(problem, PlanOptions().with_deadline(), settings, x0, "scp")
+    assert result.status is Status.OK and result.plan is not None, result.reason
+    return problem, result.plan
+
+
 @cache
 def optimised(name: str) -> CurveResult:
     problem, plan = linear(name)
@@ -94,7 +110,7 @@ def test_crossing_pair_curve_is_shorter_than_the_constructions(
     the linear plan, so the default gate keeps them)."""
     import planner.smooth.smoothing as smoothing
 
-    problem, plan = linear("crossing_pair")
+    problem, plan = cornered("crossing_pair")
     later = time.monotonic() + 60.0
     # The gate: blends within OPTIMISE_GAIN of the linear plan, and no deadline at all.
     assert smooth_plan(problem, plan, deadline=later).degree == 2
@@ -102,7 +118,8 @@ def test_crossing_pair_curve_is_shorter_than_the_constructions(
     assert smooth_plan(problem, plan).degree == 2
     stop = smooth_plan(problem, plan, "stop")
     blend = smooth_plan(problem, plan, "blend")
-    found = optimised("crossing_pair")
+    found = optimise_curve(problem, plan, time.monotonic() + 30.0)
+    assert found is not None
     assert found.trajectory.makespan < min(stop.makespan, blend.makespan)
     chosen = smooth_plan(problem, plan, deadline=time.monotonic() + 60.0)
     assert chosen.degree >= 5

@@ -5,13 +5,16 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 import planner.trajectory.scp as scp
+from api.contract.schemas import TransformRequest
+from api.pipeline import run
 from bench.quality_bench import exchange
-from planner.problem import Plan, Problem, RobotLimits, Status
+from planner.problem import Obstacle, Plan, Problem, RobotLimits, Status
 from planner.tracking_margin import KD, KP, check_tracking, tracking_error
 from planner.trajectory.options import PlanOptions
 from sim.integrator import simulate_plan
@@ -40,7 +43,7 @@ def test_the_error_is_the_integrators():
     # The same closed loop, computed two ways: the grid's largest error bounds the
     # integrator's exact samples from above, and barely.
     problem, plan = _swerve()
-    ours = tracking_error(plan, ROBOT.radius, ROBOT.max_accel)
+    ours = tracking_error(plan, ROBOT.radius)
     report = simulate_plan(problem, plan)
     assert ours.command < ROBOT.max_accel  # the law is linear on this plan
     assert report.tracking_error <= ours.largest <= report.tracking_error * 1.01 + 1e-5
@@ -65,7 +68,7 @@ def test_the_error_is_at_most_the_kernel_bound_and_meets_it_on_a_slow_ramp():
     v = 0.1
     starts, goals = np.array([[0.0, 0.0], [0.0, 1.0]]), np.array([[4.0, 0.0], [4.0, 1.0]])
     plan = Plan(np.array([0.0, 40.0]), np.stack([starts, goals]))
-    largest = tracking_error(plan, ROBOT.radius, ROBOT.max_accel).largest
+    largest = tracking_error(plan, ROBOT.radius).largest
     bound = 2.0 / w0 * v
     assert 0.9 * bound < largest <= bound
 
@@ -76,7 +79,7 @@ def test_a_single_turn_between_long_segments_costs_about_a_fifth_of_the_jump():
     robot = np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0], [6.0, 0.0]])
     turn = np.array([[0.0, 2.0], [2.0, 2.0], [4.0, 4.0], [6.0, 4.0]])  # dv = 0.1 at t = 20, 40
     plan = Plan(t, np.stack([robot, turn], axis=1))
-    tracked = tracking_error(plan, ROBOT.radius, ROBOT.max_accel)
+    tracked = tracking_error(plan, ROBOT.radius)
     g0, g1 = np.searchsorted(tracked.times, [15.0, 45.0])
     around = np.linalg.norm(tracked.error[g0:g1, 1], axis=1).max()
     dv = 0.1  # |(0.1, 0.1) - (0.1, 0)|; the start's jump (0.1 at t = 0) has died out by 15 s
@@ -102,12 +105,52 @@ def test_scp_answers_the_first_certified_plan_with_why_when_the_bound_never_prov
     problem = _exchange(10)
     real = scp.check_tracking
 
-    def never(problem: Problem, plan: Plan):  # the bound as it is, but never ok
-        from dataclasses import replace
-
+    def never(problem: Problem, plan: Plan, tracked: object = None):  # the bound, never ok
         return replace(real(problem, plan), reason="tracked robots may come too close (test)")
 
     monkeypatch.setattr(scp, "check_tracking", never)
     result = scp.plan_scp(problem, PlanOptions(time_limit_s=20.0).with_deadline())
     assert result.status is Status.OK and result.plan is not None
     assert result.extra["tracking_unproven"] == "tracked robots may come too close (test)"
+
+
+def test_tracked_clearance_bound_is_below_the_stepped_motion():
+    problem, plan = _swerve()
+    box = Obstacle.from_points([[-0.5, -0.6], [0.5, -0.6], [0.5, -0.2], [-0.5, -0.2]])
+    problem = Problem.build(problem.starts, problem.goals, ROBOT, (box,))
+    found = check_tracking(problem, plan)
+    stepped = simulate_stepping(problem, plan, dt=2e-4)
+    assert found.ok
+    assert stepped.min_clearance - 1e-3 < found.min_clearance <= stepped.min_clearance + 1e-5
+
+
+def _linear_request(n: int) -> TransformRequest:
+    body = exchange(n)
+    body["planner"]["smoothness"] = "linear"
+    return TransformRequest.model_validate(body)
+
+
+def test_the_answer_reports_the_margin():
+    response = run.plan(_linear_request(20))
+    assert response.status == "ok" and response.solver is not None
+    assert response.solver.method == "scp"
+    assert response.details.tracking_margin is not None
+    assert 0.0 < response.details.tracking_margin < ROBOT.radius
+    assert not response.warnings
+
+
+def test_an_unproven_plan_is_answered_with_a_warning_that_says_why(
+    monkeypatch: pytest.MonkeyPatch,
+):
+    real = scp.check_tracking
+
+    def never(problem: Problem, plan: Plan, tracked: object = None):  # the bound, never ok
+        return replace(real(problem, plan), reason="tracked robots may come too close (test)")
+
+    monkeypatch.setattr(scp, "check_tracking", never)
+    response = run.plan(_linear_request(10))
+    assert response.status == "ok"  # the integrator still accepts it
+    assert any(
+        "does not prove" in w and "tracked robots may come too close (test)" in w
+        for w in response.warnings
+    )

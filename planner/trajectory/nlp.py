@@ -220,7 +220,7 @@ def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
             if left <= 0:
                 break
             times = np.linspace(0.0, horizon * scale, STEPS + 1)
-            tracked = tracking_error(Plan(times, xi), problem.robot.radius, problem.robot.max_accel)
+            tracked = tracking_error(Plan(times, xi), problem.robot.radius)
             try:
                 out = solve_subproblem(problem, xi, horizon * scale, settings, left, tracked)
             except SolverError as exc:

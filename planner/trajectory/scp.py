@@ -140,14 +140,19 @@ def _attempt(
     # The tracking margins join once an iterate certifies, and stay: margins measured on an
     # iterate that still collides are the error of a plan nobody flies, and asking them from
     # the first (colliding) guess on led a tunnel's robots into a plan that never certified.
+    # The check of a certified iterate keeps its tracking error for the step that follows.
     margins = {"on": False}
+    last: dict[str, Any] = {}
 
     def step(x_prev: NDArray[Any], t: float, left: float) -> QpOutcome:
         plan = Plan(np.linspace(0.0, t, x_prev.shape[0]), x_prev)
-        margins["on"] = margins["on"] or certify(problem, plan, options.deadline).ok
+        known = last.get("x") is x_prev and last.get("horizon") == t
+        if not margins["on"]:
+            # Only certified iterates are checked; the attempt's own start is certified here.
+            margins["on"] = known or (x_prev is x and certify(problem, plan, options.deadline).ok)
         tracked = None
         if margins["on"]:
-            tracked = tracking_error(plan, problem.robot.radius, problem.robot.max_accel)
+            tracked = last["tracked"] if known else tracking_error(plan, problem.robot.radius)
         return solve_subproblem(problem, x_prev, t, settings.qp, left, tracked)
 
     return iterate(
@@ -159,16 +164,21 @@ def _attempt(
         horizon,
         settings.iterations_per_horizon,
         log_state,
-        check=tracking_check(problem),
+        check=tracking_check(problem, last),
     )
 
 
-def tracking_check(problem: Problem) -> Check:
+def tracking_check(problem: Problem, last: dict[str, Any] | None = None) -> Check:
     """The check of a certified plan that the tracker's error bound keeps its robots apart
-    (:func:`planner.tracking_margin.check_tracking`): None, or why not."""
+    (:func:`planner.tracking_margin.check_tracking`): None, or why not. ``last``, if given,
+    keeps the plan's positions (``x``), makespan (``horizon``) and tracking error
+    (``tracked``)."""
 
     def check(plan: Plan) -> str | None:
-        return check_tracking(problem, plan).reason
+        tracked = tracking_error(plan, problem.robot.radius)
+        if last is not None:
+            last.update(x=plan.positions, horizon=float(plan.times[-1]), tracked=tracked)
+        return check_tracking(problem, plan, tracked).reason
 
     return check
 
