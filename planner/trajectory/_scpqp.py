@@ -18,6 +18,11 @@ imposed on exactly the quantities the certificate measures (docs/model.md sectio
   one line per piece, since a line that keeps a segment off a concave polygon's convex hull would
   shut the robot out of every bay of it.
 
+Given the previous iterate's tracking error (:mod:`planner.tracking_margin`), a pair's rows also
+keep the bound on its relative tracking error on that segment, a robot's obstacle rows its own,
+and each waypoint's acceleration polygon is shrunk by the tracker's feedback there
+(docs/model.md section 7.4).
+
 Slacks (L1-penalised) keep every subproblem feasible; a solution is accepted only when the
 certificate accepts it.
 """

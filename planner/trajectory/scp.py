@@ -10,7 +10,13 @@ plan is certified, so the makespan is close to what the limits allow.
 
 The initial guess is either the straight synchronised lines or a "vortex" that turns every robot
 the same way about the common centre (the good guess for swaps through the centre); the one with
-fewer collisions per unit of extra path length is used.
+fewer collisions per unit of extra path length is searched first, the other too when it would
+start from a shorter horizon than the first certified, and the shorter plan wins.
+
+Once an iterate certifies, every QP also keeps the tracker's error (the tracking margin,
+:mod:`planner.tracking_margin`), and a certified plan is accepted only when that bound proves the
+tracked robots 2R apart (docs/model.md section 7.4); failing that within a few longer horizons,
+the first certified plan is answered with why.
 
 A rotationally symmetric problem without obstacles is first planned over one robot per orbit from
 a roundabout guess (:mod:`planner.trajectory.symscp`); the full SCP runs only if that fails.
