@@ -47,6 +47,9 @@ of the step within a known distance of the previous one, so a pair whose control
 grown by that distance, stay 2R apart cannot touch (a k-d tree over the boxes finds the rest).
 Whatever the argument, a curve is used only if :func:`planner.smooth.certify_trajectory` passes it.
 
+Solving. One OSQP solver (:class:`WarmSolver`) serves the whole search: each QP starts from the
+last one's primal and dual point, row by row where the rows stand for the same constraint.
+
 Retiming. A step whose separation and obstacle rows hold is safe at any horizon (the paths do
 not depend on time), so it is a curve even when its limits do not hold yet: slowed uniformly
 (every duration times lambda >= 1, :func:`retimed`) until its hodograph bounds are within the
@@ -68,14 +71,13 @@ from __future__ import annotations
 import logging
 import math
 import time
-import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 from math import comb
 from typing import Any
 
 import numpy as np
-import qpsolvers
+import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -379,31 +381,117 @@ def candidate_pairs(
     return np.concatenate(out_p), np.concatenate(out_i), np.concatenate(out_j)
 
 
-def _osqp(
-    P: sp.csc_matrix,
-    q: FloatArray,
-    G: sp.csc_matrix,
-    h: FloatArray,
-    lb: FloatArray,
-    ub: FloatArray,
-    init: FloatArray,
-    settings: CurveSettings,
-    time_limit: float,
-) -> Any:
-    """OSQP through qpsolvers on ``min x'Px/2 + q'x, Gx <= h, lb <= x <= ub`` from ``init``."""
-    return qpsolvers.solve_problem(
-        qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub),
-        solver="osqp",
-        initvals=init,
-        eps_abs=settings.eps,
-        eps_rel=settings.eps,
-        polishing=False,
-        rho=settings.rho,
-        raise_error=False,
-        max_iter=settings.max_iter,
-        time_limit=max(time_limit, 1e-3),
-        verbose=False,
-    )
+class WarmSolver:
+    """One OSQP solver kept across a search's QPs (``min x'Px/2 + q'x, l <= Ax <= u``), with
+    every QP started from the last one's primal and dual point.
+
+    Rows and columns carry integer keys (what they stand for: a pair's separation row on one
+    piece and control point, a limit row, a slack), so the last duals of a row that is still
+    there start it again, whatever rows came or went; new rows start at zero. When the sparsity
+    of P and A is the last QP's, the solver is updated in place (:meth:`osqp.OSQP.update`: new
+    values, its step size rho kept); otherwise it is set up again with the last rho. OSQP is
+    called directly because qpsolvers sets a new solver up on every call and takes no duals."""
+
+    def __init__(self, settings: CurveSettings) -> None:
+        self.settings = settings
+        self.solver: Any = None
+        self.pattern: tuple[NDArray[Any], ...] | None = None
+        self.row_keys: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
+        self.col_keys: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
+        self.x: FloatArray = np.zeros(0)
+        self.y: FloatArray = np.zeros(0)
+        self.rho = settings.rho
+        self.setups = 0
+        self.iterations = 0
+
+    @staticmethod
+    def _carry(old_keys: NDArray[Any], old: FloatArray, new_keys: NDArray[Any]) -> FloatArray:
+        """``old`` values moved to ``new_keys`` (zero where a key is new)."""
+        out = np.zeros(new_keys.size)
+        if old_keys.size == 0 or new_keys.size == 0:
+            return out
+        order = np.argsort(old_keys, kind="stable")
+        sk = old_keys[order]
+        at = np.clip(np.searchsorted(sk, new_keys), 0, sk.size - 1)
+        hit = sk[at] == new_keys
+        out[hit] = old[order[at[hit]]]
+        return out
+
+    def solve(
+        self,
+        P: sp.csc_matrix,
+        q: FloatArray,
+        A: sp.csc_matrix,
+        lo: FloatArray,
+        hi: FloatArray,
+        row_keys: NDArray[np.int64],
+        col_keys: NDArray[np.int64],
+        x0: FloatArray,
+        time_limit: float,
+    ) -> tuple[FloatArray | None, str, int]:
+        """The QP's point (None if OSQP has none), its status and iterations. ``x0`` starts
+        the columns keyed -1; the others start at the last QP's value of their key, or 0."""
+        s = self.settings
+        p_u = sp.triu(P, format="csc")
+        p_u.sort_indices()
+        A = A.tocsc()
+        A.sort_indices()
+        pattern = (p_u.indptr, p_u.indices, A.indptr, A.indices)
+        # Columns keyed -1 (the free points) start at x0, the others (slacks) where they were.
+        x = np.where(col_keys < 0, x0, self._carry(self.col_keys, self.x, col_keys))
+        y = self._carry(self.row_keys, self.y, row_keys)
+        limit = max(time_limit, 1e-3)
+        same = self.pattern is not None and all(
+            a.shape == b.shape and np.array_equal(a, b)
+            for a, b in zip(pattern, self.pattern, strict=True)
+        )
+        if same:
+            self.solver.update(q=q, l=lo, u=hi, Px=p_u.data, Ax=A.data)
+            self.solver.update_settings(time_limit=limit)
+        else:
+            self.solver = osqp.OSQP()
+            self.solver.setup(
+                p_u,
+                q,
+                A,
+                lo,
+                hi,
+                eps_abs=s.eps,
+                eps_rel=s.eps,
+                polishing=False,
+                rho=self.rho,
+                max_iter=s.max_iter,
+                time_limit=limit,
+                verbose=False,
+            )
+            self.setups += 1
+        self.pattern = pattern
+        self.solver.warm_start(x=x, y=y)
+        res = self.solver.solve(raise_error=False)
+        status = str(res.info.status)
+        iters = int(res.info.iter)
+        self.iterations += iters
+        self.rho = float(res.info.rho_estimate)
+        sol = np.asarray(res.x, dtype=float)
+        if sol.shape != x.shape or not np.all(np.isfinite(sol)):
+            self.pattern = None
+            return None, status, iters
+        self.x, self.y = sol, np.asarray(res.y, dtype=float)
+        self.row_keys, self.col_keys = row_keys, col_keys
+        return sol, status, iters
+
+
+#: Row and slack keys: ``family << KEY_SHIFT`` plus an index within the family (a limit row's
+#: number, a pair's piece, robots and control point, ...), so a row keeps its key from one QP to
+#: the next while it stands for the same thing. Families: 0 limit slacks, 1 speed, 2
+#: acceleration, 3 and 4 the joints' trust region, 5 separation, 6 on obstacle parts; the bounds
+#: on the variables are rows of BOUND_FAMILY (free points) and BOUND_FAMILY + 1 + slack key.
+KEY_SHIFT = 40
+BOUND_FAMILY = 1 << 12
+
+
+def _key(family: int, local: Any) -> NDArray[np.int64]:
+    return (np.int64(family) << np.int64(KEY_SHIFT)) + np.asarray(local, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -424,10 +512,12 @@ def _solve_step(
     e_map: sp.csr_matrix,
     e_const: FloatArray,
     time_limit: float,
+    solver: WarmSolver,
 ) -> _Step:
     """One convex QP around ``z_prev`` (P, N, d-2, 2) at horizon ``horizon`` (s): directions and
     pairs taken from the control points ``cp_ref`` (P, N, d+1, 2), which are ``z_prev``'s or,
-    on the first step, the warm start's. Raises SolverError when OSQP has no usable point."""
+    on the first step, the warm start's; solved by ``solver`` from the last QP's point. Raises
+    SolverError when OSQP has no usable point."""
     pieces, n, free, _ = z_prev.shape
     d = free + 2
     r = problem.robot.radius
@@ -443,13 +533,18 @@ def _solve_step(
     rhs: list[NDArray[Any]] = []
     slack_cols: list[NDArray[Any]] = []  # per row, the slack it may use (-1: none)
     tols: list[NDArray[Any]] = []  # per row, the violation (m) a usable step may show
+    keys: list[NDArray[Any]] = []  # per row, what it stands for (WarmSolver's row keys)
+    slack_keys: list[NDArray[Any]] = []  # per slack, likewise
     top = 0
 
-    def add(rr: Any, cc: Any, vv: Any, hh: Any, slack: Any, tol: float, scale: float) -> None:
+    def add(
+        rr: Any, cc: Any, vv: Any, hh: Any, slack: Any, tol: float, scale: float, key: Any
+    ) -> None:
         """Rows ``vv x <= hh`` (+ the slack ``slack`` per row, -1 for none), divided by
         ``scale`` (m) so that every row's residual is relative; a usable step exceeds none by
-        more than ``tol`` (m)."""
+        more than ``tol`` (m). ``key``: the rows' keys (:func:`_key`)."""
         nonlocal top
+        keys.append(np.asarray(key, dtype=np.int64))
         rows.append(rr + top)
         cols.append(cc)
         vals.append(vv / scale)
@@ -465,9 +560,10 @@ def _solve_step(
     # every QP is feasible from any warm start; a usable step needs none of it.
     slack_limit = 0.2 * (1.0 - settings.limit_margin)
     n_slack = pieces * n
+    slack_keys.append(_key(0, np.arange(n_slack)))
     for order, bound in ((1, vel_bound), (2, acc_bound)):
         rr, cc, vv, hh, group = _limit_rows(cp_prev, order, bound, settings.sides, travel)
-        add(rr, cc, vv, hh, group, slack_limit * bound, bound)
+        add(rr, cc, vv, hh, group, slack_limit * bound, bound, _key(order, np.arange(hh.size)))
 
     # Trust region on the control points fixed by the joints (the others are z, bounded):
     # every control point moves at most rho per coordinate, so at most rho sqrt(2).
@@ -479,8 +575,8 @@ def _solve_step(
         tcol = _cp_index(tp, ti, tk, tc, n, d)
         here = cp_prev[tp, ti, tk, tc]
         tr = np.arange(tp.size)
-        add(tr, tcol, np.ones(tp.size), here + rho, None, rho, rho)
-        add(tr, tcol, -np.ones(tp.size), rho - here, None, rho, rho)
+        add(tr, tcol, np.ones(tp.size), here + rho, None, rho, rho, _key(3, tr))
+        add(tr, tcol, -np.ones(tp.size), rho - here, None, rho, rho, _key(4, tr))
     grow = rho * math.sqrt(2.0)
     sep = 2.0 * r * (1.0 + settings.sep_margin)
     sep_tol = 0.2 * settings.sep_margin * 2.0 * r
@@ -497,6 +593,8 @@ def _solve_step(
                 fixed = np.einsum("mkc,mc->mk", rel[at][:, list(ks)], normals[at]).min(axis=1)
                 demand[at] = np.minimum(demand[at], np.maximum(fixed, 2.0 * r))
         slack = n_slack + np.arange(m)
+        pair = (kp * n + ip) * n + jp
+        slack_keys.append(_key(5, pair))
         for k in range(d + 1):
             rr = np.arange(m)
             add(
@@ -514,11 +612,13 @@ def _solve_step(
                 slack,
                 sep_tol,
                 2.0 * r,
+                _key(5, k * pieces * n * n + pair),
             )
         n_slack += m
 
     obstacle_tol = 0.2 * settings.obstacle_margin * r
-    for part in (p for o in problem.obstacles for p in o.convex_parts):
+    parts = (p for o in problem.obstacles for p in o.convex_parts)
+    for family, part in enumerate(parts, start=6):
         flat = cp_ref.reshape(pieces * n, -1, 2)
         lo = flat.min(axis=1) - grow
         hi = flat.max(axis=1) + grow
@@ -538,6 +638,7 @@ def _solve_step(
                 demand[at] = np.minimum(demand[at], np.maximum(have, c[at] + r))
         slack = n_slack + np.arange(near.size)
         n_slack += near.size
+        slack_keys.append(_key(family, near))
         for k in range(d + 1):
             rr = np.arange(near.size)
             add(
@@ -548,6 +649,7 @@ def _solve_step(
                 slack,
                 obstacle_tol,
                 r,
+                _key(family, k * pieces * n + near),
             )
 
     h_cp = np.concatenate(rhs)
@@ -580,22 +682,22 @@ def _solve_step(
     lb = np.concatenate([lo_z, np.zeros(n_slack)])
     ub = np.concatenate([hi_z, np.full(n_slack, np.inf)])
     init = np.concatenate([np.clip(zp, lo_z, hi_z), np.zeros(n_slack)])
-    with warnings.catch_warnings():
-        # qpsolvers warns on every unfinished OSQP run; the status is logged and judged below.
-        warnings.simplefilter("ignore", UserWarning)
-        sol = _osqp(P, q, G, h_z, lb, ub, init, settings, time_limit)
-    info = sol.extras.get("info") if sol.extras else None
-    status = str(getattr(info, "status", "unknown"))
-    log.debug(
-        "curve QP: %d variables, %d rows, %d OSQP iterations, %s",
-        P.shape[0],
-        G.shape[0],
-        int(getattr(info, "iter", 0)),
-        status,
+    # OSQP's form l <= A x <= u: the rows G x <= h, then the bounds as identity rows.
+    nx = nz + n_slack
+    A = sp.vstack([G, sp.eye(nx, format="csc")], format="csc")
+    lo = np.concatenate([np.full(top, -np.inf), lb])
+    hi = np.concatenate([h_z, ub])
+    s_keys = np.concatenate(slack_keys)
+    row_keys = np.concatenate(
+        [*keys, _key(BOUND_FAMILY, np.arange(nz)), s_keys + _key(BOUND_FAMILY + 1, 0)]
     )
-    if sol.x is None or not np.all(np.isfinite(sol.x)) or "infeasible" in status:
+    col_keys = np.concatenate([np.full(nz, -1, dtype=np.int64), s_keys])
+    x, status, iters = solver.solve(P, q, A, lo, hi, row_keys, col_keys, init, time_limit)
+    log.debug(
+        "curve QP: %d variables, %d rows, %d OSQP iterations, %s", nx, A.shape[0], iters, status
+    )
+    if x is None or "infeasible" in status:
         raise SolverError("osqp", status, f"OSQP returned no usable point (status {status!r})")
-    x = np.asarray(sol.x)
     z = np.clip(x[:nz], lo_z, hi_z).reshape(z_prev.shape)
     # The slack a row really needs at z (OSQP's own slacks are only as exact as its tolerance).
     need = G[:, :nz] @ z.reshape(-1) - h_z - np.concatenate(tols)
@@ -717,6 +819,7 @@ def optimise_curve(
     # The reference for the first lines: the warm start's points plus the window's motion.
     cp_first = np.concatenate([cp0, windows], axis=2)
 
+    solver = WarmSolver(settings)
     best: tuple[Trajectory, Certificate] | None = None
     best_z: FloatArray | None = None
     tried: list[tuple[float, bool]] = []
@@ -747,7 +850,7 @@ def optimise_curve(
                 if (it == 0 and ref is not None)
                 else ((e_map @ z.reshape(-1) + e_const).reshape(pieces, n, d + 1, 2))
             )
-            step = _solve_step(problem, z, cp_ref, horizon, settings, e_map, e_const, left)
+            step = _solve_step(problem, z, cp_ref, horizon, settings, e_map, e_const, left, solver)
             solves += 1
             z = step.z
             log.debug(
@@ -789,6 +892,12 @@ def optimise_curve(
         log.debug("curve search stopped by the deadline after %d solves", solves)
     except SolverError as exc:
         log.debug("curve search stopped: %s", exc)
+    log.debug(
+        "curve search: %d QPs, %d OSQP set-ups, %d OSQP iterations",
+        solves,
+        solver.setups,
+        solver.iterations,
+    )
     if best is None:
         return None
     return CurveResult(best[0], best[1], tuple(tried), solves, time.perf_counter() - start)
