@@ -10,6 +10,13 @@ closed-loop integrator, which ``planner`` must not import). A plan it rejects is
 and ``auto`` goes on to the next planner, so the first plan that is both certified and accepted
 wins; the check's report travels with the result as ``PlanResult.verdict``. With
 ``PlanOptions.refine`` the winner is then shortened in the time left (:mod:`.refine`).
+
+A second opinion: a certified plan from a planner that optimises the makespan (:data:`OPTIMISED`)
+that is more than :data:`SECOND_OPINION_GAIN` times the makespan lower bound waits, unchecked,
+while the next such planner runs on at most :data:`SECOND_OPINION_SHARE` of the time left; then
+the shorter of the certified plans is checked first and the other is the fallback. (SCP's plan
+of ten robots exchanging places can be 2.5 times the bound where the NLP's is 1.01: the plan a
+smooth request optimises its curve from should be the better one.)
 """
 
 from __future__ import annotations
@@ -18,15 +25,22 @@ import logging
 import time
 from dataclasses import replace
 
+from planner.bounds import makespan_lower_bound
 from planner.certificate import certify
 from planner.errors import InvalidInputError, PlannerError, SolverError, TimeLimitError
 from planner.problem import PlanResult, Problem, SolverInfo, Status
 from planner.trajectory._checks import endpoint_obstacle_reason
 from planner.trajectory.options import PlanOptions, Verdict
-from planner.trajectory.refine import refine_plan
+from planner.trajectory.refine import OPTIMISED, refine_plan
 from planner.trajectory.registry import PLANNERS, PlannerEntry, available_methods, load_planners
 
 log = logging.getLogger(__name__)
+
+#: A certified plan of an OPTIMISED planner longer than this times the makespan lower bound
+#: waits for the next OPTIMISED planner's (the module docstring) ...
+SECOND_OPINION_GAIN = 1.3
+#: ... which runs on at most this share of the time left.
+SECOND_OPINION_SHARE = 0.6
 
 
 def _time_limit_result(
@@ -41,6 +55,15 @@ def _time_limit_result(
 
 
 def _run_one(entry: PlannerEntry, problem: Problem, options: PlanOptions) -> PlanResult:
+    """``entry``'s plan, certified and, if ok, accepted (``options.accept``)."""
+    result = _run_certified(entry, problem, options)
+    if result.status is Status.OK:
+        result = _accepted(problem, result, options)
+    return result
+
+
+def _run_certified(entry: PlannerEntry, problem: Problem, options: PlanOptions) -> PlanResult:
+    """``entry``'s plan and its certificate (NOT_CERTIFIED if it fails), not yet accepted."""
     start = time.perf_counter()
     try:
         result = entry.fn(problem, options)
@@ -78,10 +101,27 @@ def _run_one(entry: PlannerEntry, problem: Problem, options: PlanOptions) -> Pla
             reason="; ".join(cert.violations),
             certificate=cert,
         )
-    result = replace(result, certificate=cert)
-    if result.status is Status.OK:
-        result = _accepted(problem, result, options)
-    return result
+    return replace(result, certificate=cert)
+
+
+def _outcome(result: PlanResult) -> str:
+    return "ok" if result.status is Status.OK else result.status.value
+
+
+def _makespan(result: PlanResult) -> float:
+    return result.plan.makespan if result.plan is not None else float("inf")
+
+
+def _lower_bound(problem: Problem) -> float:
+    lim = problem.robot
+    return float(makespan_lower_bound(problem.starts, problem.goals, lim.max_speed, lim.max_accel))
+
+
+def _second_opinion_options(options: PlanOptions) -> PlanOptions:
+    """``options`` with a deadline :data:`SECOND_OPINION_SHARE` of the time left from now, so a
+    plan held for a second opinion keeps time for its own check."""
+    share = SECOND_OPINION_SHARE * max(0.0, options.remaining())
+    return replace(options, deadline=time.monotonic() + share)
 
 
 def _accepted(problem: Problem, result: PlanResult, options: PlanOptions) -> PlanResult:
@@ -123,7 +163,8 @@ def plan_trajectory(
 
 def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> PlanResult:
     """Plan and certify. ``method`` is a registered planner name or ``auto`` (the planners that
-    apply, cheapest first; the first certified and accepted plan wins). Naming a planner that
+    apply, cheapest first; the first certified and accepted plan wins, but for a second opinion,
+    see the module docstring). Naming a planner that
     does not apply raises InvalidInputError; an infeasible instance never raises: the status
     says so."""
     load_planners()
@@ -143,22 +184,56 @@ def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> Pla
         return PlanResult(Status.INFEASIBLE, None, SolverInfo(method), reason=blocked)
     if method != "auto":
         return _run_one(PLANNERS[method], problem, opts)
+    names = [name for name in available_methods() if PLANNERS[name].why_not(problem) is None]
     attempts: list[tuple[str, str]] = []
     last: PlanResult | None = None
     rejected: PlanResult | None = None  # the first certified plan the caller's check rejected
-    for name in available_methods():
-        if PLANNERS[name].why_not(problem) is not None:
-            continue
+    held: list[tuple[int, PlanResult]] = []  # a certified plan waiting for a second opinion
+
+    def check(candidates: list[tuple[int, PlanResult]]) -> PlanResult | None:
+        """The first of ``candidates`` (attempt index, certified result), shortest first, that
+        the caller's check accepts, with the attempts so far; None if it rejects them all."""
+        nonlocal last, rejected
+        for at, candidate in sorted(candidates, key=lambda c: _makespan(c[1])):
+            checked = _accepted(problem, candidate, opts)
+            attempts[at] = (attempts[at][0], _outcome(checked))
+            if checked.status is Status.OK:
+                return replace(checked, solver=replace(checked.solver, attempts=tuple(attempts)))
+            if checked.status is Status.NOT_VALIDATED and rejected is None:
+                rejected = checked
+            last = checked
+        return None
+
+    for k, name in enumerate(names):
         if opts.remaining() <= 0:
             break
-        result = _run_one(PLANNERS[name], problem, opts)
-        attempts.append((name, result.status.value if result.status is not Status.OK else "ok"))
+        run_opts = _second_opinion_options(opts) if held else opts
+        result = _run_certified(PLANNERS[name], problem, run_opts)
+        attempts.append((name, _outcome(result)))
         log.debug("auto: %s -> %s (%s)", name, result.status.value, result.reason)
-        if result.status is Status.OK:
-            return replace(result, solver=replace(result.solver, attempts=tuple(attempts)))
-        if result.status is Status.NOT_VALIDATED and rejected is None:
-            rejected = result
-        last = result
+        candidates = [(len(attempts) - 1, result)] if result.status is Status.OK else []
+        if result.status is not Status.OK:
+            last = result
+        if (
+            candidates
+            and not held
+            and name in OPTIMISED
+            and any(m in OPTIMISED for m in names[k + 1 :])
+            and _makespan(result) > SECOND_OPINION_GAIN * _lower_bound(problem)
+        ):
+            held, candidates = candidates, []
+            attempts[-1] = (name, "held")
+            continue
+        if held and name in OPTIMISED:
+            candidates, held = candidates + held, []
+        if candidates:
+            found = check(candidates)
+            if found is not None:
+                return found
+    if held:
+        found = check(held)
+        if found is not None:
+            return found
     wanted = "certified and accepted" if opts.accept is not None else "certified"
     if last is None:
         return PlanResult(
