@@ -106,24 +106,46 @@ def test_crossing_pair_curve_is_shorter_than_the_constructions(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """Where the constructions slow down at the linear plan's corners, the optimised curve is
-    shorter, and ``auto`` returns it once its gate is open (here the blends are within 1.05 of
-    the linear plan, so the default gate keeps them)."""
+    shorter, and ``auto`` returns it when its gate is open (here SCP's plan and its blends are
+    over 1.3 times the makespan lower bound); with the gate closed, or no deadline, the
+    blends stay."""
     import planner.smooth.smoothing as smoothing
 
     problem, plan = cornered("crossing_pair")
-    later = time.monotonic() + 60.0
-    # The gate: blends within OPTIMISE_GAIN of the linear plan, and no deadline at all.
-    assert smooth_plan(problem, plan, deadline=later).degree == 2
-    monkeypatch.setattr(smoothing, "OPTIMISE_GAIN", 1.0)
-    assert smooth_plan(problem, plan).degree == 2
     stop = smooth_plan(problem, plan, "stop")
     blend = smooth_plan(problem, plan, "blend")
+    assert smoothing._worth_optimising(problem, plan, blend)
     found = optimise_curve(problem, plan, time.monotonic() + 30.0)
     assert found is not None
     assert found.trajectory.makespan < min(stop.makespan, blend.makespan)
     chosen = smooth_plan(problem, plan, deadline=time.monotonic() + 60.0)
     assert chosen.degree >= 5
     assert chosen.makespan < min(stop.makespan, blend.makespan)
+    assert smooth_plan(problem, plan).degree == 2  # no deadline: the constructions only
+    monkeypatch.setattr(smoothing, "OPTIMISE_BOUND_GAIN", 10.0)
+    assert not smoothing._worth_optimising(problem, plan, blend)
+    assert smooth_plan(problem, plan, deadline=time.monotonic() + 60.0).degree == 2
+
+
+def test_the_gate_opens_for_a_construction_of_too_many_pieces() -> None:
+    """A construction as long as the linear plan and near the bound still goes to the optimiser
+    when it has more pieces than a Crazyflie holds."""
+    import planner.smooth.smoothing as smoothing
+    from api.export.crazyswarm import CRAZYFLIE_MAX_PIECES
+
+    assert smoothing.OPTIMISE_PIECES == CRAZYFLIE_MAX_PIECES
+    problem = problems.head_on_swap()
+    lim = problem.robot
+    lower = float(makespan_lower_bound(problem.starts, problem.goals, lim.max_speed, lim.max_accel))
+    plan = Plan(np.array([0.0, lower]), np.stack([problem.starts, problem.goals]))
+
+    def still(pieces: int) -> Trajectory:
+        coeffs = np.zeros((pieces, problem.n, 2, 6))
+        coeffs[..., 0] = problem.starts[None]
+        return Trajectory(np.full(pieces, lower / pieces), coeffs)
+
+    assert not smoothing._worth_optimising(problem, plan, still(CRAZYFLIE_MAX_PIECES))
+    assert smoothing._worth_optimising(problem, plan, still(CRAZYFLIE_MAX_PIECES + 1))
 
 
 def test_optimiser_respects_its_deadline() -> None:
@@ -166,8 +188,11 @@ def test_settings_cap_the_pieces() -> None:
     from planner.smooth.optimise import piece_count
 
     s = CurveSettings()
-    assert piece_count(60.0, s) <= MAX_PIECES
-    assert piece_count(0.1, s) == s.min_pieces
+    assert piece_count(60.0, 100, s) <= MAX_PIECES
+    assert piece_count(60.0, 1, s) <= MAX_PIECES
+    assert piece_count(0.1, 100, s) == s.min_pieces
+    # A small QP gets short pieces: two robots over 2 s, as many as the variables allow.
+    assert piece_count(2.0, 2, s) == s.max_pieces
 
 
 # --- merge -----------------------------------------------------------------------------------

@@ -72,6 +72,21 @@ def plan_doc(name: str) -> dict[str, Any]:
     return json.loads(out.model_dump_json())
 
 
+@cache
+def constructed_doc(name: str) -> dict[str, Any]:
+    """:func:`plan_doc` with ``auto`` smoothing kept to its constructions (the curve optimiser
+    finds nothing): the corridor's blends have more pieces than a Crazyflie holds, where the
+    optimiser's curve would fit."""
+    import planner.smooth.smoothing as smoothing
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(smoothing, "optimise_curve", lambda *args, **kwargs: None)
+        out = run.plan(parse_request(request_of(name)))
+    assert out.status == "ok", out.reason
+    assert out.trajectory is not None
+    return json.loads(out.model_dump_json())
+
+
 def trajectory_of(doc: dict[str, Any]) -> Trajectory:
     return trajectory_from_schema(s.TrajectorySpec.model_validate(doc["trajectory"]))
 
@@ -174,7 +189,7 @@ def test_crazyswarm_csv_flies_the_plan(name: str) -> None:
 
 
 def test_more_pieces_than_a_crazyflie_holds_warns_and_refits() -> None:
-    doc = plan_doc("corridor")
+    doc = constructed_doc("corridor")
     traj = trajectory_of(doc)
     assert traj.pieces > CRAZYFLIE_MAX_PIECES
     out = export(doc)
@@ -294,14 +309,14 @@ def cli(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_cli_export_crazyswarm_csv_and_json(tmp_path: Path) -> None:
-    # The corridor: its blends have more pieces than a Crazyflie holds.
+    # The corridor's blends: more pieces than a Crazyflie holds.
     request = tmp_path / "request.json"
     request.write_text(json.dumps(request_of("corridor")))
     plan = tmp_path / "plan.json"
-    done = cli("plan", str(request), "--out", str(plan))
-    assert done.returncode == 0, done.stderr
-    doc = json.loads(plan.read_text())
+    doc = constructed_doc("corridor")
+    plan.write_text(json.dumps(doc))
     traj = trajectory_of(doc)
+    assert traj.pieces > CRAZYFLIE_MAX_PIECES
 
     out = tmp_path / "cf"
     done = cli(

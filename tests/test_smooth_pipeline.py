@@ -262,11 +262,14 @@ def test_http_transform_validate_and_export(client: TestClient) -> None:
     out = client.post("/export", json={"plan": fields, "format": "crazyswarm", "altitude": 0.8})
     assert out.status_code == 200, out.text
     body = out.json()
-    assert len(body["files"]) == 6 and body["warnings"]  # more pieces than a Crazyflie holds
+    # The optimised curve fits a Crazyflie (31 pieces); the blends, kept when the optimiser
+    # finds nothing in its time, may not: then a warning, and a refit within 31.
+    too_many = len(plan["trajectory"]["durations"]) > 31
+    assert len(body["files"]) == 6 and bool(body["warnings"]) == too_many
     fitted = client.post(
         "/export", json={"plan": fields, "max_pieces": 31, "request": CASE[name].request}
     ).json()
-    assert fitted["refit"] and fitted["pieces"] <= 31 and fitted["certificate"]["ok"]
+    assert fitted["refit"] == too_many and fitted["pieces"] <= 31 and fitted["certificate"]["ok"]
     impossible = client.post(
         "/export", json={"plan": fields, "max_pieces": 1, "request": CASE[name].request}
     )

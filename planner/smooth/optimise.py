@@ -100,6 +100,7 @@ class CurveSettings:
     degree: int = 5
     piece_s: float = 0.5  # pieces aim at this duration (s) ...
     min_pieces: int = 10
+    piece_variables: int = 1800  # ... or more, while the QP has at most this many free variables
     max_pieces: int = 30  # ... and are never more than this (a Crazyflie holds 31)
     sides: int = 8  # the limit polygons' sides
     limit_margin: float = 0.995  # limit polygons inscribed in this fraction of the discs
@@ -108,13 +109,17 @@ class CurveSettings:
     trust: float = 2.0  # trust region: z moves at most trust * R per coordinate and step
     proximal: float = 1.0  # weight of |z - z_prev|^2 / R^2
     jerk_weight: float = 1e-3
-    slack_weight: float = 1e4  # per unit of a row's own scale
+    slack_weight: float = 1e4  # per unit of a row's own scale (limit rows) ...
+    safety_weight: float = 100.0  # ... times this for separation and obstacle rows
     slack_tol: float = 1e-9  # a step whose largest excess (relative) is below this is usable
-    iterations: int = 6  # SCP iterations per horizon
+    iterations: int = 6  # SCP iterations per horizon, at most ...
+    stall: float = 0.7  # ... and none once the limits' excess is above this times two before
     growth: float = 1.12
     max_growths: int = 6
-    bisections: int = 5
+    bisections: int = 12
+    max_shrink: float = 1.2  # the next horizon is at least the best's over this
     bisect_tol: float = 0.01  # stop bisecting when the bracket is this fraction of the horizon
+    reach_tol: float = 0.002  # a horizon is reached by a curve retimed to within this of it
     eps: float = 1e-3  # OSQP tolerances (every row is scaled to its own bound: relative)
     rho: float = 1.0  # OSQP's initial step
     max_iter: int = 1000  # an unfinished point is still judged on its true excess
@@ -677,7 +682,11 @@ def _solve_step(
     P = sp.block_diag(
         [2.0 * q_z + 2.0 * w_prox * sp.eye(nz), sp.csc_matrix((n_slack, n_slack))], format="csc"
     )
-    q = np.concatenate([2.0 * lin_z - 2.0 * w_prox * zp, np.full(n_slack, settings.slack_weight)])
+    # Safety first: a safe step is a curve (retimed) whatever its limits, so its slacks cost
+    # more than the limits' (pieces * n of them, the first).
+    weights = np.full(n_slack, settings.slack_weight * settings.safety_weight)
+    weights[: pieces * n] = settings.slack_weight
+    q = np.concatenate([2.0 * lin_z - 2.0 * w_prox * zp, weights])
     lo_z, hi_z = free_bounds(z_prev.copy(), problem.goals, rho)
     lb = np.concatenate([lo_z, np.zeros(n_slack)])
     ub = np.concatenate([hi_z, np.full(n_slack, np.inf)])
@@ -756,10 +765,13 @@ def window_points(plan: Plan, pieces: int, extra: int) -> FloatArray:
     return np.stack(out)
 
 
-def piece_count(horizon: float, settings: CurveSettings) -> int:
-    """Pieces for a horizon (s): about ``piece_s`` each, within [min_pieces, max_pieces]."""
+def piece_count(horizon: float, n: int, settings: CurveSettings) -> int:
+    """Pieces for a horizon (s) and ``n`` robots: about ``piece_s`` each, or more while the QP
+    keeps at most ``piece_variables`` free variables (shorter pieces make the hull bounds
+    tighter), within [min_pieces, max_pieces]."""
     want = math.ceil(horizon / settings.piece_s - 1e-9)
-    return int(min(settings.max_pieces, max(settings.min_pieces, want)))
+    small = settings.piece_variables // (2 * (settings.degree - 2) * max(n, 1))
+    return int(min(settings.max_pieces, max(settings.min_pieces, want, small)))
 
 
 def _deadline_check(deadline: float | None) -> None:
@@ -812,7 +824,7 @@ def optimise_curve(
     cap = math.inf if longest is None else longest
     if first >= cap:
         first = max(lower * 1.02, 0.5 * (lower + cap))
-    pieces = piece_count(first, settings)
+    pieces = piece_count(first, n, settings)
     e_map, e_const = control_map(pieces, n, d, problem.starts, problem.goals)
     z0, cp0 = warm_start(plan, pieces, d)
     windows = window_points(plan, pieces, d)
@@ -839,9 +851,11 @@ def optimise_curve(
             log.debug("curve T=%.3f not certified: %s", traj.makespan, cert.violations)
 
     def attempt(horizon: float, z: FloatArray, ref: FloatArray | None) -> tuple[FloatArray, bool]:
-        """SCP at one horizon from ``z``: the last iterate, and whether one met the limits at
-        this horizon. Every safe iterate is considered (retimed) as a curve."""
+        """SCP at one horizon from ``z``: the last iterate, and whether this horizon was
+        reached: an iterate met the limits, or the best curve (every safe iterate is considered,
+        retimed) is within ``reach_tol`` of the horizon."""
         nonlocal solves
+        excess: list[float] = []
         for it in range(settings.iterations):
             _deadline_check(deadline)
             left = math.inf if deadline is None else deadline - time.monotonic()
@@ -866,6 +880,11 @@ def optimise_curve(
                 consider(z, horizon)
                 if step.limit_excess <= settings.slack_tol:
                     return z, True
+                if best is not None and best[0].makespan <= horizon * (1.0 + settings.reach_tol):
+                    return z, True
+            excess.append(step.limit_excess)
+            if len(excess) > 2 and excess[-1] > settings.stall * excess[-3]:
+                break  # the limits are not coming within reach at this horizon
         return z, False
 
     fail = lower
@@ -886,7 +905,9 @@ def optimise_curve(
             hi = best[0].makespan
             if hi - fail <= settings.bisect_tol * hi:
                 break
-            horizon = 0.5 * (fail + hi)
+            # Bisect, but never more than max_shrink below the best: the farther the step,
+            # the more iterations the paths need to be retimed within the limits.
+            horizon = max(0.5 * (fail + hi), hi / settings.max_shrink)
             z_start, ref = best_z, None
     except TimeLimitError:
         log.debug("curve search stopped by the deadline after %d solves", solves)

@@ -13,9 +13,11 @@
 certify. Then, given a deadline (the pipeline always gives one; without it ``auto`` is the
 deterministic choice of the two constructions), unless the problem has method 1's own path
 (``Problem.pattern``: its plan keeps the pattern's shape, which only ``stop`` and ``blend``
-follow), if that curve is more than ``OPTIMISE_GAIN`` times the linear plan's makespan, it runs
-the optimiser on ``OPTIMISE_SHARE`` of the time left and keeps its curve if it certifies and is
-shorter. ``optimise`` alone runs it until the deadline, or ``OPTIMISE_BUDGET_S`` without one.
+follow), if that curve is more than ``OPTIMISE_GAIN`` times the linear plan's makespan, or more
+than ``OPTIMISE_BOUND_GAIN`` times the makespan lower bound, or has more than
+``OPTIMISE_PIECES`` pieces, it runs the optimiser on ``OPTIMISE_SHARE`` of the time left and
+keeps its curve if it certifies and is shorter (or, against a construction of too many pieces,
+no longer). ``optimise`` alone runs it until the deadline, or ``OPTIMISE_BUDGET_S`` without one.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import time
 from collections.abc import Callable
 from typing import Literal
 
+from planner.bounds import makespan_lower_bound
 from planner.certificate import Certificate
 from planner.errors import InfeasibleError, InvalidInputError
 from planner.problem import Plan, Problem
@@ -39,8 +42,13 @@ log = logging.getLogger(__name__)
 Method = Literal["auto", "stop", "blend", "optimise"]
 
 #: ``auto`` optimises the curve only when its construction is longer than this times the linear
-#: plan's makespan (the issue's target is 1.05; below it the construction is good enough).
+#: plan's makespan (the issue's target is 1.05; below it the construction is good enough) ...
 OPTIMISE_GAIN = 1.05
+#: ... or longer than this times the makespan lower bound (the linear plan itself is long) ...
+OPTIMISE_BOUND_GAIN = 1.3
+#: ... or has more pieces than a Crazyflie holds (``CRAZYFLIE_MAX_PIECES`` of the export); the
+#: optimiser's curves never have more (``CurveSettings.max_pieces``).
+OPTIMISE_PIECES = 31
 #: The share of the time left before the deadline ``auto`` lets the optimiser use (the rest is
 #: for sampling, certifying and tracking the curve), and ``optimise``'s budget without one.
 OPTIMISE_SHARE = 0.4
@@ -97,14 +105,18 @@ def _auto(
     if (
         deadline is None
         or problem.pattern is not None
-        or best[0].makespan <= OPTIMISE_GAIN * plan.makespan
+        or not _worth_optimising(problem, plan, best[0])
     ):
         return best
     until = _optimise_deadline(deadline, built)
     if until is None:
         return best
     found = optimise_curve(problem, plan, until, longest=best[0].makespan)
-    if found is not None and found.trajectory.makespan < best[0].makespan:
+    # Against a construction of too many pieces, an optimised curve no longer than it is better.
+    if found is not None and (
+        found.trajectory.makespan < best[0].makespan
+        or (best[0].pieces > OPTIMISE_PIECES and found.trajectory.makespan <= best[0].makespan)
+    ):
         log.debug(
             "auto: optimised curve %.3f s over %.3f s (%d solves, %.2f s)",
             found.trajectory.makespan,
@@ -114,6 +126,18 @@ def _auto(
         )
         return found.trajectory, found.certificate
     return best
+
+
+def _worth_optimising(problem: Problem, plan: Plan, curve: Trajectory) -> bool:
+    """``auto``'s gate (the module docstring): the construction ``curve`` is long against the
+    linear ``plan`` or the makespan lower bound, or has too many pieces."""
+    lim = problem.robot
+    lower = float(makespan_lower_bound(problem.starts, problem.goals, lim.max_speed, lim.max_accel))
+    return (
+        curve.makespan > OPTIMISE_GAIN * plan.makespan
+        or curve.makespan > OPTIMISE_BOUND_GAIN * lower
+        or curve.pieces > OPTIMISE_PIECES
+    )
 
 
 def _optimise_deadline(deadline: float, built: float) -> float | None:

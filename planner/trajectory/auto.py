@@ -40,7 +40,7 @@ log = logging.getLogger(__name__)
 #: waits for the next OPTIMISED planner's (the module docstring) ...
 SECOND_OPINION_GAIN = 1.3
 #: ... which runs on at most this share of the time left.
-SECOND_OPINION_SHARE = 0.6
+SECOND_OPINION_SHARE = 0.75
 
 
 def _time_limit_result(
