@@ -381,6 +381,52 @@ def test_auto_tries_the_next_planner_when_the_acceptance_check_rejects_a_plan() 
     independent_check(parallel_problem(), result.plan)
 
 
+def test_auto_takes_a_second_opinion_on_a_long_optimised_plan(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """An optimising planner's certified plan over 1.3 times the lower bound waits for the next
+    optimising planner's; the shorter is checked first, the longer is the fallback."""
+    from planner.problem import PlanResult, SolverInfo
+    from planner.trajectory import auto
+    from planner.trajectory.options import Verdict
+    from planner.trajectory.registry import PlannerEntry
+
+    problem = parallel_problem()
+    fast = plan_trajectory(problem, "straight").plan
+    assert fast is not None
+    slow = Plan(fast.times * 2.0, fast.positions)  # certified too, and long
+
+    def entry(name: str, plan: Plan, rank: int) -> PlannerEntry:
+        return PlannerEntry(
+            name, lambda p, o: PlanResult(Status.OK, plan, SolverInfo(name)), rank, name
+        )
+
+    monkeypatch.setattr(
+        auto, "PLANNERS", {"scp": entry("scp", slow, 1), "nlp": entry("nlp", fast, 2)}
+    )
+    monkeypatch.setattr(auto, "available_methods", lambda: ["scp", "nlp"])
+    seen: list[float] = []
+
+    def accept_all(problem: Problem, plan: Plan, deadline: float | None) -> Verdict:
+        seen.append(plan.makespan)
+        return Verdict()
+
+    result = plan_trajectory(problem, "auto", PlanOptions(accept=accept_all))
+    assert result.status is Status.OK and result.plan is fast
+    assert result.solver.attempts == (("scp", "longer"), ("nlp", "ok"))
+    assert seen == [fast.makespan]
+
+    def reject_fast(problem: Problem, plan: Plan, deadline: float | None) -> Verdict:
+        seen.append(plan.makespan)
+        return Verdict("too fast") if plan.makespan == fast.makespan else Verdict()
+
+    seen.clear()
+    result = plan_trajectory(problem, "auto", PlanOptions(accept=reject_fast))
+    assert result.status is Status.OK and result.plan is slow
+    assert result.solver.attempts == (("scp", "ok"), ("nlp", "not_validated"))
+    assert seen == [fast.makespan, slow.makespan]
+
+
 def test_a_named_planner_whose_plan_the_check_rejects_is_not_validated() -> None:
     from planner.trajectory.options import Verdict
 

@@ -42,8 +42,9 @@ log = logging.getLogger(__name__)
 Method = Literal["auto", "stop", "blend", "optimise"]
 
 #: ``auto`` optimises the curve only when its construction is longer than this times the linear
-#: plan's makespan (the issue's target is 1.05; below it the construction is good enough) ...
-OPTIMISE_GAIN = 1.05
+#: plan's makespan (within 3 % the optimiser rarely does better: ten robots exchanging places,
+#: blends 4 % over the NLP's plan, get a curve 1 % shorter than the blends) ...
+OPTIMISE_GAIN = 1.03
 #: ... or longer than this times the makespan lower bound (the linear plan itself is long) ...
 OPTIMISE_BOUND_GAIN = 1.3
 #: ... or has more pieces than a Crazyflie holds (``CRAZYFLIE_MAX_PIECES`` of the export); the

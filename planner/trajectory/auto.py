@@ -14,7 +14,8 @@ wins; the check's report travels with the result as ``PlanResult.verdict``. With
 A second opinion: a certified plan from a planner that optimises the makespan (:data:`OPTIMISED`)
 that is more than :data:`SECOND_OPINION_GAIN` times the makespan lower bound waits, unchecked,
 while the next such planner runs on at most :data:`SECOND_OPINION_SHARE` of the time left; then
-the shorter of the certified plans is checked first and the other is the fallback. (SCP's plan
+the shorter of the certified plans is checked first and the other is the fallback (its attempt
+says ``longer`` if it was not needed). (SCP's plan
 of ten robots exchanging places can be 2.5 times the bound where the NLP's is 1.01: the plan a
 smooth request optimises its curve from should be the better one.)
 """
@@ -41,6 +42,9 @@ log = logging.getLogger(__name__)
 SECOND_OPINION_GAIN = 1.3
 #: ... which runs on at most this share of the time left.
 SECOND_OPINION_SHARE = 0.75
+#: The attempt outcome of a held plan while it waits, and once a shorter plan was accepted.
+HELD = "held"
+LONGER = "longer"
 
 
 def _time_limit_result(
@@ -198,7 +202,8 @@ def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> Pla
             checked = _accepted(problem, candidate, opts)
             attempts[at] = (attempts[at][0], _outcome(checked))
             if checked.status is Status.OK:
-                return replace(checked, solver=replace(checked.solver, attempts=tuple(attempts)))
+                done = tuple((m, LONGER if o == HELD else o) for m, o in attempts)
+                return replace(checked, solver=replace(checked.solver, attempts=done))
             if checked.status is Status.NOT_VALIDATED and rejected is None:
                 rejected = checked
             last = checked
@@ -222,7 +227,7 @@ def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> Pla
             and _makespan(result) > SECOND_OPINION_GAIN * _lower_bound(problem)
         ):
             held, candidates = candidates, []
-            attempts[-1] = (name, "held")
+            attempts[-1] = (name, HELD)
             continue
         if held and name in OPTIMISED:
             candidates, held = candidates + held, []
