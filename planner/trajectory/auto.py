@@ -11,9 +11,10 @@ and ``auto`` goes on to the next planner, so the first plan that is both certifi
 wins; the check's report travels with the result as ``PlanResult.verdict``. With
 ``PlanOptions.refine`` the winner is then shortened in the time left (:mod:`.refine`).
 
-A second opinion: a certified plan from a planner that optimises the makespan (:data:`OPTIMISED`)
-that is more than :data:`SECOND_OPINION_GAIN` times the makespan lower bound waits, unchecked,
-while the next such planner runs on at most :data:`SECOND_OPINION_SHARE` of the time left; then
+A second opinion: a certified plan from a planner that searches for the shortest makespan
+(:data:`SEARCHERS`) that is more than :data:`SECOND_OPINION_GAIN` times the makespan lower bound
+waits, unchecked, when the next planner is a searcher too, while that one runs on at most
+:data:`SECOND_OPINION_SHARE` of the time left; then
 the shorter of the certified plans is checked first and the other is the fallback (its attempt
 says ``longer`` if it was not needed). (SCP's plan
 of ten robots exchanging places can be 2.5 times the bound where the NLP's is 1.01: the plan a
@@ -32,13 +33,15 @@ from planner.errors import InvalidInputError, PlannerError, SolverError, TimeLim
 from planner.problem import PlanResult, Problem, SolverInfo, Status
 from planner.trajectory._checks import endpoint_obstacle_reason
 from planner.trajectory.options import PlanOptions, Verdict
-from planner.trajectory.refine import OPTIMISED, refine_plan
+from planner.trajectory.refine import refine_plan
 from planner.trajectory.registry import PLANNERS, PlannerEntry, available_methods, load_planners
 
 log = logging.getLogger(__name__)
 
-#: A certified plan of an OPTIMISED planner longer than this times the makespan lower bound
-#: waits for the next OPTIMISED planner's (the module docstring) ...
+#: The planners that search for the shortest makespan (not the identity: nobody moves).
+SEARCHERS = frozenset({"scp", "nlp"})
+#: A certified plan of a SEARCHER longer than this times the makespan lower bound waits for the
+#: next planner's, when that is a SEARCHER too (the module docstring) ...
 SECOND_OPINION_GAIN = 1.3
 #: ... which runs on at most this share of the time left.
 SECOND_OPINION_SHARE = 0.75
@@ -222,14 +225,15 @@ def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> Pla
         if (
             candidates
             and not held
-            and name in OPTIMISED
-            and any(m in OPTIMISED for m in names[k + 1 :])
-            and _makespan(result) > SECOND_OPINION_GAIN * _lower_bound(problem)
+            and name in SEARCHERS
+            and k + 1 < len(names)
+            and names[k + 1] in SEARCHERS
+            and _makespan(result) > SECOND_OPINION_GAIN * _lower_bound(problem) > 0.0
         ):
             held, candidates = candidates, []
             attempts[-1] = (name, HELD)
             continue
-        if held and name in OPTIMISED:
+        if held:
             candidates, held = candidates + held, []
         if candidates:
             found = check(candidates)
