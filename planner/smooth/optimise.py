@@ -118,7 +118,7 @@ class CurveSettings:
     max_growths: int = 6
     bisections: int = 12
     max_shrink: float = 1.2  # the next horizon is at least the best's over this
-    bisect_tol: float = 0.01  # stop bisecting when the bracket is this fraction of the horizon
+    bisect_tol: float = 0.004  # stop bisecting when the bracket is this fraction of the horizon
     reach_tol: float = 0.002  # a horizon is reached by a curve retimed to within this of it
     eps: float = 1e-3  # OSQP tolerances (every row is scaled to its own bound: relative)
     rho: float = 1.0  # OSQP's initial step
