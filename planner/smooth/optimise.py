@@ -57,7 +57,8 @@ limits, certified, and kept if shorter than the best.
 
 Search. Warm start from the certified linear plan (its motion time-scaled to the horizon, the
 separating lines from the hull of its relative positions in each piece's window); the horizon
-starts at the linear plan's makespan (at least 1.02 times the rest-to-rest bound), grows by
+starts at the linear plan's makespan (at least ``first_factor`` times the rest-to-rest bound: the
+hull bounds cost a few per cent, so a horizon closer to the bound is never reached), grows by
 ``growth`` until some curve certifies, and is then bisected between the longest horizon whose
 iterates missed its limits and the best curve's makespan, each warm-started from the best curve
 (the same control points at a shorter horizon are the same paths: only the limits change). The
@@ -114,6 +115,7 @@ class CurveSettings:
     slack_tol: float = 1e-9  # a step whose largest excess (relative) is below this is usable
     iterations: int = 6  # SCP iterations per horizon, at most ...
     stall: float = 0.7  # ... and none once the limits' excess is above this times two before
+    first_factor: float = 1.03  # the first horizon is at least this times the lower bound
     growth: float = 1.12
     max_growths: int = 6
     bisections: int = 12
@@ -820,10 +822,10 @@ def optimise_curve(
     lower = float(makespan_lower_bound(problem.starts, problem.goals, lim.max_speed, lim.max_accel))
     if lower <= 0.0:
         return None
-    first = max(plan.makespan, lower * 1.02)
+    first = max(plan.makespan, lower * settings.first_factor)
     cap = math.inf if longest is None else longest
     if first >= cap:
-        first = max(lower * 1.02, 0.5 * (lower + cap))
+        first = max(lower * settings.first_factor, 0.5 * (lower + cap))
     pieces = piece_count(first, n, settings)
     e_map, e_const = control_map(pieces, n, d, problem.starts, problem.goals)
     z0, cp0 = warm_start(plan, pieces, d)
