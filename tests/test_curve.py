@@ -188,11 +188,30 @@ def test_settings_cap_the_pieces() -> None:
     from planner.smooth.optimise import piece_count
 
     s = CurveSettings()
-    assert piece_count(60.0, 100, s) <= MAX_PIECES
+    assert piece_count(60.0, 50, s) <= MAX_PIECES
     assert piece_count(60.0, 1, s) <= MAX_PIECES
-    assert piece_count(0.1, 100, s) == s.min_pieces
+    assert piece_count(0.1, 50, s) == s.min_pieces
     # A small QP gets short pieces: two robots over 2 s, as many as the variables allow.
     assert piece_count(2.0, 2, s) == s.max_pieces
+    # A QP of a hundred robots would exceed max_variables even with min_pieces.
+    assert piece_count(10.0, 100, s) < s.min_pieces
+
+
+def test_the_optimiser_declines_a_qp_too_large_to_set_up_in_time(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A hundred robots: even ten pieces make a QP over ``max_variables`` free variables (one
+    of 26 pieces took 21 s to set up on the loaded machine), so no curve and no QP."""
+    from planner.smooth import optimise
+
+    solved: list[bool] = []
+    monkeypatch.setattr(optimise.WarmSolver, "solve", lambda *a, **k: solved.append(True))
+    g = np.arange(10) * 0.5
+    starts = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    problem = Problem.build(starts, starts + [0.0, 0.3], problems.ROBOT)
+    plan = Plan(np.array([0.0, 1.0]), np.stack([problem.starts, problem.goals]))
+    assert optimise_curve(problem, plan, time.monotonic() + 60.0) is None
+    assert not solved
 
 
 # --- merge -----------------------------------------------------------------------------------

@@ -102,6 +102,7 @@ class CurveSettings:
     piece_s: float = 0.5  # pieces aim at this duration (s) ...
     min_pieces: int = 10
     piece_variables: int = 1800  # ... or more, while the QP has at most this many free variables
+    max_variables: int = 5000  # a QP with more cannot be set up in time: fewer pieces, or none
     max_pieces: int = 30  # ... and are never more than this (a Crazyflie holds 31)
     sides: int = 8  # the limit polygons' sides
     limit_margin: float = 0.995  # limit polygons inscribed in this fraction of the discs
@@ -770,14 +771,18 @@ def window_points(plan: Plan, pieces: int, extra: int) -> FloatArray:
 def piece_count(horizon: float, n: int, settings: CurveSettings) -> int:
     """Pieces for a horizon (s) and ``n`` robots: about ``piece_s`` each, or more while the QP
     keeps at most ``piece_variables`` free variables (shorter pieces make the hull bounds
-    tighter), within [min_pieces, max_pieces]."""
+    tighter), within [min_pieces, max_pieces], and never more than ``max_variables`` allow
+    (then possibly fewer than min_pieces: :func:`optimise_curve` declines)."""
+    per_piece = 2 * (settings.degree - 2) * max(n, 1)
     want = math.ceil(horizon / settings.piece_s - 1e-9)
-    small = settings.piece_variables // (2 * (settings.degree - 2) * max(n, 1))
-    return int(min(settings.max_pieces, max(settings.min_pieces, want, small)))
+    small = settings.piece_variables // per_piece
+    pieces = min(settings.max_pieces, max(settings.min_pieces, want, small))
+    return int(min(pieces, settings.max_variables // per_piece))
 
 
-def _deadline_check(deadline: float | None) -> None:
-    if deadline is not None and time.monotonic() > deadline:
+def _deadline_check(deadline: float | None, need: float = 0.0) -> None:
+    """Raise TimeLimitError past ``deadline``, or less than ``need`` s before it."""
+    if deadline is not None and time.monotonic() + need > deadline:
         raise TimeLimitError("the time limit ran out while optimising the curve")
 
 
@@ -827,6 +832,9 @@ def optimise_curve(
     if first >= cap:
         first = max(lower * settings.first_factor, 0.5 * (lower + cap))
     pieces = piece_count(first, n, settings)
+    if pieces < settings.min_pieces:
+        log.debug("curve: %d robots need a QP over %d variables", n, settings.max_variables)
+        return None
     e_map, e_const = control_map(pieces, n, d, problem.starts, problem.goals)
     z0, cp0 = warm_start(plan, pieces, d)
     windows = window_points(plan, pieces, d)
@@ -834,6 +842,7 @@ def optimise_curve(
     cp_first = np.concatenate([cp0, windows], axis=2)
 
     solver = WarmSolver(settings)
+    last_qp = 0.0  # wall time (s) of the last QP
     best: tuple[Trajectory, Certificate] | None = None
     best_z: FloatArray | None = None
     tried: list[tuple[float, bool]] = []
@@ -856,17 +865,19 @@ def optimise_curve(
         """SCP at one horizon from ``z``: the last iterate, and whether this horizon was
         reached: an iterate met the limits, or the best curve (every safe iterate is considered,
         retimed) is within ``reach_tol`` of the horizon."""
-        nonlocal solves
+        nonlocal solves, last_qp
         excess: list[float] = []
         for it in range(settings.iterations):
-            _deadline_check(deadline)
+            _deadline_check(deadline, last_qp)  # the next QP takes about as long as the last
             left = math.inf if deadline is None else deadline - time.monotonic()
             cp_ref = (
                 ref
                 if (it == 0 and ref is not None)
                 else ((e_map @ z.reshape(-1) + e_const).reshape(pieces, n, d + 1, 2))
             )
+            began = time.monotonic()
             step = _solve_step(problem, z, cp_ref, horizon, settings, e_map, e_const, left, solver)
+            last_qp = time.monotonic() - began
             solves += 1
             z = step.z
             log.debug(
