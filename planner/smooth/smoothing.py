@@ -52,7 +52,7 @@ OPTIMISE_BOUND_GAIN = 1.3
 OPTIMISE_PIECES = 31
 #: The share of the time left before the deadline ``auto`` lets the optimiser use (the rest is
 #: for sampling, certifying and tracking the curve), and ``optimise``'s budget without one.
-OPTIMISE_SHARE = 0.4
+OPTIMISE_SHARE = 0.6
 OPTIMISE_BUDGET_S = 5.0
 #: What is left after the optimiser is at least this many times what the constructions took,
 #: and the optimiser is not started with less than OPTIMISE_MIN_S s (one QP, at least).
