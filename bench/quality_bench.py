@@ -3,7 +3,8 @@
 
 Per case, the request through the pipeline as every way in runs it (``api.pipeline.run.plan``
 on a parsed request, default ``planner.time_limit_s`` 10 s): the smooth plan (the default
-``planner.smoothness``) and the linear plan of the same request, each with its status, makespan
+``planner.smoothness``), the linear plan and the C2 plan (``"c2"``) of the same request, each
+with its status, makespan
 over d/v (d the longest straight distance of the assignment used, v = max_speed) and over the
 rest-to-rest bound (``planner.bounds.makespan_lower_bound``), the smooth plan's pieces per robot
 and degree, and planning wall time (one run each; the machine is shared). ORCA (RVO2 through
@@ -145,8 +146,9 @@ def run_one(raw: dict[str, Any], smoothness: str) -> tuple[dict[str, Any], Any]:
 def measure(name: str, raw: dict[str, Any], orca: OrcaParams) -> dict[str, Any]:
     smooth, response = run_one(raw, "smooth")
     linear, linear_response = run_one(raw, "linear")
+    c2, _ = run_one(raw, "c2")
     source = response if response.waypoints else linear_response
-    row: dict[str, Any] = {"case": name, "smooth": smooth, "linear": linear}
+    row: dict[str, Any] = {"case": name, "smooth": smooth, "linear": linear, "c2": c2}
     if not source.waypoints:
         return row
     wp = np.asarray(source.waypoints, dtype=float)
@@ -156,7 +158,7 @@ def measure(name: str, raw: dict[str, Any], orca: OrcaParams) -> dict[str, Any]:
     d_over_v = float(np.linalg.norm(goals - starts, axis=1).max()) / v
     bound = float(makespan_lower_bound(starts, goals, v, a))
     row.update(n=len(starts), d_over_v=d_over_v, rest_to_rest=bound)
-    for key in ("smooth", "linear"):
+    for key in ("smooth", "linear", "c2"):
         m = row[key]["makespan"]
         row[key]["over_d_v"] = m / d_over_v if m is not None else None
         row[key]["over_bound"] = m / bound if m is not None else None
@@ -177,12 +179,14 @@ def _f(value: Any, spec: str, width: int) -> str:
 HEADER = (
     f"{'case':<13} {'n':>4} {'d/v':>6} {'smooth':>8} {'s/dv':>6} {'s/bnd':>6} {'pcs':>4} "
     f"{'deg':>3} {'s_t':>6} {'linear':>8} {'l/dv':>6} {'l/bnd':>6} {'l_t':>6} "
-    f"{'orca':>7} {'o/dv':>6} {'o_sep':>6}"
+    f"{'orca':>7} {'o/dv':>6} {'o_sep':>6} {'c2':>8} {'c2/bnd':>6} {'c2pcs':>5} {'c2_t':>5}"
 )
 
 
 def format_row(r: dict[str, Any]) -> str:
     s, lin, o = r["smooth"], r["linear"], r.get("orca") or {}
+    c2 = r.get("c2") or {"makespan": None, "status": "-", "pieces": None, "plan_s": None}
+    cm = c2["makespan"]
     sm = s["makespan"]
     lm = lin["makespan"]
     return (
@@ -193,7 +197,10 @@ def format_row(r: dict[str, Any]) -> str:
         f"{_f(lm, '.3f', 8) if lm is not None else lin['status'][:8]:>8} "
         f"{_f(lin.get('over_d_v'), '.2f', 6)} {_f(lin.get('over_bound'), '.2f', 6)} "
         f"{_f(lin['plan_s'], '.1f', 6)} {_f(o.get('makespan'), '.2f', 7)} "
-        f"{_f(o.get('over_d_v'), '.2f', 6)} {_f(o.get('min_dist_over_2R'), '.3f', 6)}"
+        f"{_f(o.get('over_d_v'), '.2f', 6)} {_f(o.get('min_dist_over_2R'), '.3f', 6)} "
+        f"{_f(cm, '.3f', 8) if cm is not None else c2['status'][:8]:>8} "
+        f"{_f(c2.get('over_bound'), '.2f', 6)} {_f(c2['pieces'], 'd', 5)} "
+        f"{_f(c2['plan_s'], '.1f', 5)}"
     )
 
 

@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
 
 from planner.validation import MAX_ROBOTS
 
-CONTRACT_VERSION = "1.1.0"
+CONTRACT_VERSION = "1.2.0"
 
 Coord = Annotated[float, Field(allow_inf_nan=False, ge=-1e6, le=1e6)]
 Point = Annotated[list[Coord], Field(min_length=2, max_length=2)]
@@ -180,11 +180,14 @@ class PlannerSpec(Model):
             "SCP warm-started from it, or for method 1's own path by retiming its waypoints"
         ),
     )
-    smoothness: Literal["smooth", "linear"] = Field(
+    smoothness: Literal["smooth", "linear", "c2"] = Field(
         default="smooth",
         description=(
             "'smooth': every ok plan carries a `trajectory` (piecewise polynomials, C1 at least, "
             "degree <= 7) certified on the curve itself and validated by tracking it; "
+            "'c2': the same, with position, velocity and acceleration continuous (no "
+            "acceleration jump for a quadrotor's attitude to follow): the curve optimiser's "
+            "degree-5 curve, or rest-to-rest at every waypoint, whichever is shorter; "
             "'linear': the waypoint plan only, linear between waypoints, no trajectory"
         ),
     )

@@ -58,19 +58,21 @@ class SmoothOutcome:
     report: ValidationReport | None = None
 
 
-def smooth_check(sample_dt: float | None = None) -> AcceptFn:
+def smooth_check(sample_dt: float | None = None, c2: bool = False) -> AcceptFn:
     """The acceptance check of a smooth request (``PlanOptions.accept``): for each certified
     linear candidate, :func:`planner.smooth.smooth_certified` (the curve and its certificate,
     :func:`planner.smooth.certify_trajectory`), waypoints sampled from it that
     certify as a linear plan (:func:`planner.smooth.sampling.sample_waypoints`), and the
-    integrator tracking the curve (``sim.integrator.simulate_trajectory``). Any failure rejects
+    integrator tracking the curve (``sim.integrator.simulate_trajectory``); with ``c2``
+    (``planner.smoothness`` "c2") the curve is C2 (the optimiser's, or rest-to-rest at every
+    waypoint, whichever is shorter). Any failure rejects
     the candidate, with the reason, so ``auto`` goes on; the :class:`SmoothOutcome` is the
     verdict's report."""
 
     def check(problem: Problem, plan: Plan, deadline: float | None) -> Verdict:
         from sim.integrator import simulate_trajectory
 
-        trajectory, cert = smooth_certified(problem, plan, deadline=deadline)
+        trajectory, cert = smooth_certified(problem, plan, deadline=deadline, c2=c2)
         found = SmoothOutcome(plan, trajectory, cert)
         if not cert.ok:
             return Verdict("the smooth plan did not certify: " + "; ".join(cert.violations), found)

@@ -61,8 +61,13 @@ def plan(request: s.TransformRequest, deadline: Deadline | None = None) -> s.Pla
 
     if deadline is None:
         deadline = Deadline.start(request.planner.time_limit_s)
-    smooth = request.planner.smoothness == "smooth"
-    accept = smooth_check(request.output.sample_dt) if smooth else integrator_check
+    smoothness = request.planner.smoothness
+    smooth = smoothness != "linear"
+    accept = (
+        smooth_check(request.output.sample_dt, c2=smoothness == "c2")
+        if smooth
+        else integrator_check
+    )
     try:
         req = replace(request_from_schema(request, deadline.at), max_plan_s=max_plan_s())
         result = plan_transformation(req, accept=accept, deadline=deadline.at)

@@ -92,13 +92,17 @@ def smooth_plan(
 
 
 def _auto(
-    problem: Problem, plan: Plan, law: TimeLaw, deadline: float | None
+    problem: Problem, plan: Plan, law: TimeLaw, deadline: float | None, c2: bool = False
 ) -> tuple[Trajectory, Certificate | None]:
     """``auto``'s choice: the certified blends with their certificate if they are shorter,
-    else the rest-to-rest plan (safe by construction, not certified here: None)."""
+    else the rest-to-rest plan (safe by construction, not certified here: None).
+
+    With ``c2`` only C2 curves are candidates: the rest-to-rest plan (C2 with the quintic law:
+    every robot at rest at every waypoint) and, whenever there is a deadline and time left, the
+    optimiser's curve (no gate), the shorter one; the C1 blends are never built."""
     started = time.monotonic()
     stop = rest_to_rest_plan(problem, plan, law)
-    blended = certified_blend(problem, plan, deadline)
+    blended = None if c2 else certified_blend(problem, plan, deadline)
     built = time.monotonic() - started
     best: tuple[Trajectory, Certificate | None] = (stop, None)
     if blended is not None and blended[0].makespan < stop.makespan:
@@ -106,7 +110,7 @@ def _auto(
     if (
         deadline is None
         or problem.pattern is not None
-        or not _worth_optimising(problem, plan, best[0])
+        or not (c2 or _worth_optimising(problem, plan, best[0]))
     ):
         return best
     until = _optimise_deadline(deadline, built)
@@ -153,12 +157,16 @@ def _optimise_deadline(deadline: float, built: float) -> float | None:
 
 
 def smooth_certified(
-    problem: Problem, plan: Plan, law: TimeLaw = QUINTIC, deadline: float | None = None
+    problem: Problem,
+    plan: Plan,
+    law: TimeLaw = QUINTIC,
+    deadline: float | None = None,
+    c2: bool = False,
 ) -> tuple[Trajectory, Certificate]:
-    """:func:`smooth_plan` ``auto`` and the trajectory's certificate
-    (:func:`planner.smooth.certify_trajectory`), computed once: blends come certified from
-    their search, the rest-to-rest plan is certified here."""
-    trajectory, cert = _auto(problem, plan, law, deadline)
+    """:func:`smooth_plan` ``auto`` (C2 curves only with ``c2``: see :func:`_auto`) and the
+    trajectory's certificate (:func:`planner.smooth.certify_trajectory`), computed once: blends
+    come certified from their search, the rest-to-rest plan is certified here."""
+    trajectory, cert = _auto(problem, plan, law, deadline, c2)
     if cert is None:
         cert = certify_trajectory(problem, trajectory, deadline)
     return trajectory, cert
