@@ -66,3 +66,16 @@ def test_c2_is_in_the_contract() -> None:
     from api.contract.schemas import PlannerSpec
 
     assert "c2" in PlannerSpec.model_json_schema()["properties"]["smoothness"]["enum"]
+
+
+def test_a_c2_curve_much_longer_than_its_linear_plan_says_why(monkeypatch) -> None:
+    # Without time for the optimiser, "c2" is rest to rest at every waypoint: a warning says so
+    # and what to change.
+    import planner.smooth.smoothing as smoothing
+    from bench.quality_bench import antipodal
+
+    monkeypatch.setattr(smoothing, "OPTIMISE_MIN_S", 1e9)  # the optimiser never starts
+    out = planned(antipodal(20), "c2")
+    assert out.metrics.makespan > 1.5 * out.metrics.linear_makespan
+    (warning,) = [w for w in out.warnings if "C2 curve" in w]
+    assert "planner.time_limit_s" in warning

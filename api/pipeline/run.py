@@ -38,6 +38,10 @@ from planner.transformation import (
 
 log = logging.getLogger(__name__)
 
+#: A "c2" curve longer than this times its linear plan is warned of (rest to rest at every
+#: waypoint, where the optimiser found nothing shorter in time).
+C2_SLOW = 1.5
+
 
 def goals(request: s.TransformRequest) -> s.PlanResponse:
     """Goals, assignment and case only (``formation goals``). Raises InvalidInputError."""
@@ -83,7 +87,15 @@ def plan(request: s.TransformRequest, deadline: Deadline | None = None) -> s.Pla
         smooth_curve = found.trajectory if isinstance(found, SmoothOutcome) else None
         makespan = linear.makespan if smooth_curve is None else smooth_curve.makespan
         lower = result.metrics.get("makespan_lower_bound")
-        result = with_warnings(result, long_plan_warning(makespan, lower))
+        slow_c2 = None
+        if smoothness == "c2" and makespan > C2_SLOW * linear.makespan:
+            slow_c2 = (
+                f"the C2 curve takes {makespan:.4g} s, {makespan / linear.makespan:.2f} times the "
+                f"linear plan's {linear.makespan:.4g} s: the curve optimiser found nothing "
+                "shorter than stopping at every waypoint in the time it had; a higher "
+                "planner.time_limit_s gives it more"
+            )
+        result = with_warnings(result, long_plan_warning(makespan, lower), slow_c2)
     if isinstance(found, SmoothOutcome):
         if result.result.status is Status.OK:
             return smooth_response(result, found)
