@@ -20,6 +20,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -33,7 +34,15 @@ from api.contract.convert import (
 from api.outfile import write_text
 from api.pipeline import run
 from bench.run import machine
-from bench.smooth_bench import R, SmoothCase, antipodal_swap, corridor, mobius_line, random_exchange
+from bench.smooth_bench import (
+    R,
+    SmoothCase,
+    antipodal_swap,
+    corridor,
+    mobius_line,
+    random_exchange,
+    with_smoothness,
+)
 from planner.errors import InvalidInputError
 from planner.problem import Problem
 from sim.flight import fly
@@ -194,8 +203,16 @@ def summary(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def write_results(out: str, rows: list[dict[str, Any]], workers: int) -> None:
-    doc = {"machine": machine(), "workers": workers, "summary": summary(rows), "cases": rows}
+def write_results(
+    out: str, rows: list[dict[str, Any]], workers: int, smoothness: str = "smooth"
+) -> None:
+    doc = {
+        "machine": machine(),
+        "workers": workers,
+        "smoothness": smoothness,
+        "summary": summary(rows),
+        "cases": rows,
+    }
     write_text(out, json.dumps(json_safe(doc), indent=2) + "\n")
 
 
@@ -204,19 +221,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cases", nargs="*", help="case names (default: all)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", help="write the JSON results here (- for stdout)")
+    parser.add_argument(
+        "--smoothness", choices=("smooth", "c2"), default="smooth", help="planner.smoothness"
+    )
     args = parser.parse_args(argv)
-    chosen = [c for c in CASES if not args.cases or c.name in args.cases]
+    chosen = [
+        replace(c, request=with_smoothness(c.request, args.smoothness))
+        for c in CASES
+        if not args.cases or c.name in args.cases
+    ]
     print(HEADER, file=sys.stderr)
     rows: list[dict[str, Any]] = []
     for case in chosen:
         rows += run_case(case, args.workers)
         if args.out and args.out != "-":  # after every case, so a long run keeps what it did
-            write_results(args.out, rows, args.workers)
+            write_results(args.out, rows, args.workers, args.smoothness)
     to_stdout = args.out == "-"
     lines = summary(rows)
     print(table(rows) + "\n" + "\n".join(lines), file=sys.stderr if to_stdout else sys.stdout)
     if args.out:
-        write_results(args.out, rows, args.workers)
+        write_results(args.out, rows, args.workers, args.smoothness)
     final = {r["case"]: r for r in rows if r["status"] != "invalid"}  # at the margin it needs
     return 0 if all(r.get("ok") and r["margin"] > 0 for r in final.values()) else 1
 
