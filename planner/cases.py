@@ -24,12 +24,12 @@ class Case(IntEnum):
 
 
 def rigid_residual(p: FloatArray, q: FloatArray) -> float:
-    """Largest point error of the best proper rigid motion taking (N, 2) ``p`` onto ``q`` (m)."""
+    """Largest point error of the best proper rigid motion taking (N, D) ``p`` onto ``q`` (m)."""
     pc = p - p.mean(axis=0)
     qc = q - q.mean(axis=0)
     u, _, vt = np.linalg.svd(pc.T @ qc)
     d = np.sign(np.linalg.det(u @ vt)) or 1.0
-    rot = u @ np.diag([1.0, d]) @ vt
+    rot = u @ np.diag([1.0] * (p.shape[1] - 1) + [d]) @ vt
     return float(np.linalg.norm(pc @ rot - qc, axis=1).max())
 
 
@@ -39,7 +39,7 @@ def same_geometry(p: FloatArray, q: FloatArray, tol: float = DEFAULT_TOL) -> boo
 
 
 def classify(p: FloatArray, q: FloatArray, tol: float = DEFAULT_TOL) -> Case:
-    """Case of robot i moving from ``p[i]`` to ``q[i]`` (both (N, 2))."""
+    """Case of robot i moving from ``p[i]`` to ``q[i]`` (both (N, D), D = 2 or 3)."""
     moved = np.linalg.norm(q - p, axis=1) > tol
     if not moved.any():
         return Case.IDENTITY

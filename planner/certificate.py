@@ -9,6 +9,12 @@ exact closest-approach test (:func:`~planner.geometry.swept_box_pairs`), so the 
 what the pairs that can meet cost, not what the longest move does. A distance may fall short of
 2R or R only by the round-off of the coordinates involved (:mod:`planner.roundoff`), never more.
 
+In 3D (positions with three columns, z up) robots are ellipsoids: separations are measured on
+the positions in the ellipsoid metric (``RobotLimits.metric``: z times R / H, docs/model.md
+section 6.1), where they are Euclidean and linear motion stays linear, so every test above is
+the same; speeds and accelerations are measured on the true positions. There are no obstacles in
+3D yet (the problem refuses them).
+
 Given a deadline, :func:`certify` watches it between segments and obstacle chunks and raises
 :class:`~planner.errors.TimeLimitError` once it has passed: a check that did not finish never
 says ``ok``.
@@ -83,7 +89,7 @@ def check_deadline(deadline: float | None, what: str) -> None:
 
 
 def segment_velocities(plan: Plan) -> FloatArray:
-    """Velocity of each robot on each segment, shape (K, N, 2)."""
+    """Velocity of each robot on each segment, shape (K, N, D)."""
     dt = np.diff(plan.times)
     return np.diff(plan.positions, axis=0) / dt[:, None, None]
 
@@ -93,7 +99,7 @@ def accelerations(plan: Plan) -> FloatArray:
     dt = np.diff(plan.times)
     v = segment_velocities(plan)
     zero = np.zeros_like(v[:1])
-    vpad = np.concatenate([zero, v, zero], axis=0)  # (K+2, N, 2)
+    vpad = np.concatenate([zero, v, zero], axis=0)  # (K+2, N, D)
     dpad = np.concatenate([[0.0], dt, [0.0]])
     mean_dt = 0.5 * (dpad[:-1] + dpad[1:])  # (K+1,)
     return np.linalg.norm(np.diff(vpad, axis=0), axis=2) / mean_dt[:, None]
@@ -102,10 +108,11 @@ def accelerations(plan: Plan) -> FloatArray:
 def _block_min(
     block: FloatArray, i: NDArray[np.intp], j: NDArray[np.intp]
 ) -> tuple[float, tuple[int, int, int]]:
-    """Smallest distance of pairs (i, j) over the segments of ``block`` (w+1, N, 2) waypoints,
+    """Smallest distance of pairs (i, j) over the segments of ``block`` (w+1, N, D) waypoints,
     and where: (distance, (segment in the block, i, j))."""
-    rel = block[:, i] - block[:, j]  # (w+1, M, 2): each pair's offset at each waypoint
-    d = closest_approach(rel[:-1].reshape(-1, 2), np.diff(rel, axis=0).reshape(-1, 2))
+    dim = block.shape[2]
+    rel = block[:, i] - block[:, j]  # (w+1, M, D): each pair's offset at each waypoint
+    d = closest_approach(rel[:-1].reshape(-1, dim), np.diff(rel, axis=0).reshape(-1, dim))
     m = int(np.argmin(d))
     return float(d[m]), (m // len(i), int(i[m % len(i)]), int(j[m % len(i)]))
 
@@ -152,7 +159,8 @@ def pair_min_distances(
 ) -> tuple[float, tuple[int, int, int] | None]:
     """Smallest continuous-time pair distance over the plan, considering only pairs that can
     come within ``reach`` on a segment; returns (distance, (segment, i, j)) or (inf, None).
-    Raises TimeLimitError past ``deadline`` (``time.monotonic()``).
+    Raises TimeLimitError past ``deadline`` (``time.monotonic()``). Distances are Euclidean on
+    ``plan.positions``: a 3D plan comes here in the ellipsoid metric (``RobotLimits.metric``).
 
     When every pair on every segment costs no more than :data:`DENSE_PAIR_SEGMENTS` in all, the
     exact minimum over all of them is computed at once (then pairs beyond ``reach`` are counted
@@ -223,16 +231,18 @@ def certify(problem: Problem, plan: Plan, deadline: float | None = None) -> Cert
         violations.append(f"first waypoint is {start_err:.3g} m from the starts")
     if goal_err > POS_TOL:
         violations.append(f"last waypoint is {goal_err:.3g} m from the goals")
-    sep, worst = pair_min_distances(plan, 2.0 * r, deadline)
+    # Separation in the ellipsoid metric (the plan itself in the plane).
+    apart = plan if problem.dim == 2 else Plan(plan.times, problem.robot.metric(plan.positions))
+    sep, worst = pair_min_distances(apart, 2.0 * r, deadline)
     if not np.isfinite(sep) and problem.n > 1:
         # Nobody came near 2R: measure the true smallest separation for the report. It is no
         # larger than the closest pair at any waypoint, so that distance bounds the search.
         reach = np.inf
-        for k in range(0, len(plan.positions), ROWS_PER_CHECK):
+        for k in range(0, len(apart.positions), ROWS_PER_CHECK):
             check_deadline(deadline, "separation")
-            reach = min(reach, smallest_distance(plan.positions[k : k + ROWS_PER_CHECK]))
-        sep, worst = pair_min_distances(plan, reach * (1.0 + 1e-9), deadline)
-    scale = coordinate_scale(plan.positions, radius=r)
+            reach = min(reach, smallest_distance(apart.positions[k : k + ROWS_PER_CHECK]))
+        sep, worst = pair_min_distances(apart, reach * (1.0 + 1e-9), deadline)
+    scale = coordinate_scale(apart.positions, radius=r)
     if sep < separation_floor(r, scale):
         k, i, j = worst if worst else (-1, -1, -1)
         violations.append(

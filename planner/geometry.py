@@ -26,7 +26,7 @@ def pair_indices(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
 
 
 def closest_approach(d0: FloatArray, dv: FloatArray) -> FloatArray:
-    """Min over s in [0, 1] of |d0 + s*dv|, row-wise. ``d0``, ``dv``: (M, 2). Returns (M,)."""
+    """Min over s in [0, 1] of |d0 + s*dv|, row-wise. ``d0``, ``dv``: (M, D). Returns (M,)."""
     vv = np.einsum("ij,ij->i", dv, dv)
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.where(vv > 0, -np.einsum("ij,ij->i", d0, dv) / vv, 0.0)
@@ -35,7 +35,7 @@ def closest_approach(d0: FloatArray, dv: FloatArray) -> FloatArray:
 
 
 def point_segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
-    """Distance from points ``p`` (M, 2) to segments ``a``-``b`` (M, 2) each (broadcasting)."""
+    """Distance from points ``p`` (M, D) to segments ``a``-``b`` (M, D) each (broadcasting)."""
     ab = b - a
     ap = p - a
     vv = np.sum(ab * ab, axis=-1)
@@ -130,15 +130,15 @@ def segment_polygon_distance(a: FloatArray, b: FloatArray, vertices: FloatArray)
 
 
 def swept_box_pairs(a: FloatArray, b: FloatArray, reach: float) -> NDArray[np.intp]:
-    """Pairs (i, j), i < j, shape (M, 2), of points moving linearly from ``a`` to ``b`` ((N, 2)
+    """Pairs (i, j), i < j, shape (M, 2), of points moving linearly from ``a`` to ``b`` ((N, D)
     each, m) that may come within ``reach`` (m): those whose swept boxes, the bounding boxes of
     ``a_i``-``b_i`` grown by ``reach / 2``, overlap.
 
     Exact as a filter: a point moving linearly stays in its segment's box, so two points closer
-    than ``reach`` at some instant have boxes, each grown by half of it, that overlap on both axes;
-    every such pair is returned. Found by sort and sweep on the axis where fewer boxes overlap,
-    then the other axis tested; the work follows the number of overlapping boxes, not N^2.
-    A non-finite ``reach`` returns every pair."""
+    than ``reach`` at some instant have boxes, each grown by half of it, that overlap on every
+    axis; every such pair is returned. Found by sort and sweep on the horizontal axis (x or y)
+    where fewer boxes overlap, then every axis tested; the work follows the number of
+    overlapping boxes, not N^2. A non-finite ``reach`` returns every pair."""
     n = a.shape[0]
     if n < 2:
         return np.empty((0, 2), dtype=np.intp)

@@ -1,7 +1,7 @@
 """Value types shared by the planners: robot limits, obstacles, problems, plans and results.
 
-Shapes: positions ``(N, 2)`` metres; a plan is ``times`` ``(K+1,)`` seconds and ``positions``
-``(K+1, N, 2)`` metres, linear between waypoints.
+Shapes: positions ``(N, D)`` metres, D = 2 (the plane) or 3 (space, z up); a plan is ``times``
+``(K+1,)`` seconds and ``positions`` ``(K+1, N, D)`` metres, linear between waypoints.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import numpy as np
 
 from planner._types import FloatArray
 from planner.bounds import makespan_lower_bound
+from planner.ellipsoid import SPATIAL, error_gain, metric_axes, metric_points
 from planner.errors import InvalidInputError
 from planner.geometry import points_polygon_distance
 from planner.pattern_path import MacroscopicPath
@@ -36,12 +37,17 @@ class RobotLimits:
     ``margin`` (m, >= 0) is already in it: ``radius`` = the body's radius + ``margin``, so the
     planners, the certificate and the integrator keep the margin without knowing of it, and
     ``body_radius`` is what the answer reports next to it.
+
+    In 3D a robot is an ellipsoid: ``height`` (m) is its vertical semi-axis H, with the margin in
+    it as in ``radius`` (None: H = ``radius``); separations are measured in the ellipsoid metric,
+    :meth:`metric` (:mod:`planner.ellipsoid`). Planar problems never use it.
     """
 
     radius: float
     max_speed: float
     max_accel: float
     margin: float = 0.0
+    height: float | None = None
 
     def __post_init__(self) -> None:
         positive(self.radius, "robot.radius")
@@ -59,6 +65,31 @@ class RobotLimits:
                 "robot.margin",
                 f"must be >= 0 and less than the planning radius, got {self.margin!r}",
             )
+        if self.height is not None:
+            positive(self.height, "robot.height")
+            if not self.margin < self.height:
+                raise InvalidInputError(
+                    "robot.height",
+                    f"must be more than the margin {self.margin!r}, got {self.height!r}",
+                )
+
+    @property
+    def vertical(self) -> float:
+        """The vertical semi-axis H (m) kept in 3D, margin included: ``height`` or ``radius``."""
+        return float(self.radius if self.height is None else self.height)
+
+    def metric(self, points: FloatArray) -> FloatArray:
+        """Points (..., D) in the coordinates where separation is Euclidean: z times R / H in
+        3D (a copy), planar points themselves (:func:`planner.ellipsoid.metric_points`)."""
+        return metric_points(points, self.radius, self.vertical)
+
+    def metric_coefficients(self, coefficients: FloatArray) -> FloatArray:
+        """Polynomial coefficients (..., D, d+1) scaled as :meth:`metric` scales points."""
+        return metric_axes(coefficients, self.radius, self.vertical)
+
+    def error_gain(self, dim: int) -> float:
+        """``max(1, R / H)`` in 3D, 1 in the plane: a true error's largest scaled length."""
+        return error_gain(self.radius, self.vertical, dim)
 
     @property
     def body_radius(self) -> float:
@@ -100,7 +131,8 @@ class Obstacle:
 
 @dataclass(frozen=True)
 class Problem:
-    """Move robot i from ``starts[i]`` to ``goals[i]`` (both (N, 2)) without collision.
+    """Move robot i from ``starts[i]`` to ``goals[i]`` (both (N, D), D = 2 or 3) without
+    collision.
 
     ``pattern`` is method 1's own path from the starts to the goals (robot i on slot i), when the
     request gave one; the ``formation`` planner follows it, the others ignore it.
@@ -122,18 +154,29 @@ class Problem:
         *,
         separated: bool = False,
     ) -> Problem:
-        """Validate and freeze: finite (N, 2) arrays, equal N, both sets at least 2R apart
-        (``separated``: the caller has just checked that, for these very points), every start
-        at least R from every obstacle, and ``pattern`` (if any) running from the starts to the
-        goals."""
-        s = as_points(starts, "start")
-        g = as_points(goals, "target")
+        """Validate and freeze: finite (N, D) arrays, D = 2 or 3 and the same for both, equal
+        N, both sets at least 2R apart (in 3D in the ellipsoid metric; ``separated``: the
+        caller has just checked that, for these very points), every start at least R from every
+        obstacle, and ``pattern`` (if any) running from the starts to the goals. In 3D there are
+        no obstacles and no pattern yet."""
+        s = as_points(starts, "start", dims=(2, SPATIAL))
+        g = as_points(goals, "target", dims=(2, SPATIAL))
+        if s.shape[1] != g.shape[1]:
+            raise InvalidInputError(
+                "target",
+                f"goals have {g.shape[1]} coordinates, the starts {s.shape[1]}: start and "
+                "target need the same dimension",
+            )
         if s.shape != g.shape:
             raise InvalidInputError("target", f"{g.shape[0]} goals for {s.shape[0]} robots")
         if not separated:
-            check_separation(s, robot.radius, "start", robot.margin)
-            check_separation(g, robot.radius, "target", robot.margin)
+            check_separation(robot.metric(s), robot.radius, "start", robot.margin)
+            check_separation(robot.metric(g), robot.radius, "target", robot.margin)
         obstacles = tuple(obstacles)
+        if s.shape[1] == SPATIAL and obstacles:
+            raise InvalidInputError("obstacles", "obstacles are not yet in 3D")
+        if s.shape[1] == SPATIAL and pattern is not None:
+            raise InvalidInputError("pattern", "method 1's path is not yet in 3D")
         check_starts_clear(s, robot.radius, obstacles)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
             bound = makespan_lower_bound(s, g, robot.max_speed, robot.max_accel)
@@ -152,6 +195,11 @@ class Problem:
     @property
     def n(self) -> int:
         return int(self.starts.shape[0])
+
+    @property
+    def dim(self) -> int:
+        """Coordinates per point: 2 (planar) or 3 (space, z up)."""
+        return int(self.starts.shape[1])
 
 
 def check_starts_clear(starts: FloatArray, radius: float, obstacles: tuple[Obstacle, ...]) -> None:
@@ -192,14 +240,21 @@ def _check_pattern(pattern: MacroscopicPath, starts: FloatArray, goals: FloatArr
 
 @dataclass(frozen=True)
 class Plan:
-    """A waypoint sequence: ``times`` (K+1,) s, ``positions`` (K+1, N, 2) m, linear in between."""
+    """A waypoint sequence: ``times`` (K+1,) s, ``positions`` (K+1, N, D) m (D = 2 or 3),
+    linear in between."""
 
     times: FloatArray
     positions: FloatArray
 
     def __post_init__(self) -> None:
-        if self.times.ndim != 1 or self.positions.ndim != 3 or self.positions.shape[2] != 2:
-            raise InvalidInputError("plan", "times must be (K+1,) and waypoints (K+1, N, 2)")
+        if (
+            self.times.ndim != 1
+            or self.positions.ndim != 3
+            or self.positions.shape[2] not in (2, SPATIAL)
+        ):
+            raise InvalidInputError(
+                "plan", "times must be (K+1,) and waypoints (K+1, N, 2) or (K+1, N, 3)"
+            )
         if self.times.shape[0] != self.positions.shape[0] or self.times.shape[0] < 2:
             raise InvalidInputError("plan", "times and waypoints need the same K+1 >= 2 rows")
         if not (np.isfinite(self.times).all() and np.isfinite(self.positions).all()):

@@ -33,7 +33,8 @@ from planner.validation import check_separation
 
 @dataclass(frozen=True)
 class TransformationRequest:
-    """Start points (N, 2), with the primitives when given as a polygon; target; limits; options."""
+    """Start points (N, D), D = 2 or 3, with the primitives when given as a polygon; target;
+    limits; options."""
 
     start: FloatArray
     target: Target
@@ -123,17 +124,23 @@ def with_warnings(result: TransformationResult, *warnings: str | None) -> Transf
 def resolve_goals(req: TransformationRequest, deadline: float | None = None) -> Goals:
     """Goals, assignment and case for ``req``; raises InvalidInputError / InfeasibleError, and
     TimeLimitError past ``deadline`` (``time.monotonic()``) where making goals can take long."""
-    check_separation(req.start, req.robot.radius, "start", req.robot.margin)
+    check_separation(req.robot.metric(req.start), req.robot.radius, "start", req.robot.margin)
     kind = kind_of(req.target)
     target = kind.points(
         req.target, TargetInput(req.start, req.start_formation, req.robot.radius, deadline)
     )
     points, path = target.points, target.path
+    if points.shape[1] != req.start.shape[1]:
+        raise InvalidInputError(
+            f"target.{kind.name}",
+            f"points have {points.shape[1]} coordinates, the starts {req.start.shape[1]}: "
+            "start and target need the same dimension",
+        )
     if points.shape != req.start.shape:
         raise InvalidInputError(
             "target", f"{points.shape[0]} goals for {req.start.shape[0]} robots"
         )
-    check_separation(points, req.robot.radius, "target", req.robot.margin)
+    check_separation(req.robot.metric(points), req.robot.radius, "target", req.robot.margin)
     method = req.assignment or kind.assignment
     assignment = assign_goals(req.start, points, method)
     goals = points[assignment]

@@ -18,14 +18,18 @@ from planner.roundoff import coordinate_scale, separation_floor
 MAX_ROBOTS = 5000
 
 
-def as_points(value: ArrayLike, field: str, *, min_count: int = 2) -> FloatArray:
-    """Return ``value`` as a finite float array of shape (N, 2), N >= ``min_count``."""
+def as_points(
+    value: ArrayLike, field: str, *, min_count: int = 2, dims: tuple[int, ...] = (2,)
+) -> FloatArray:
+    """Return ``value`` as a finite float array of shape (N, D), D in ``dims``, N >=
+    ``min_count``."""
     try:
         points = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise InvalidInputError(field, f"not an array of numbers ({exc})") from None
-    if points.ndim != 2 or points.shape[1] != 2:
-        raise InvalidInputError(field, f"must have shape (N, 2), got {points.shape}")
+    if points.ndim != 2 or points.shape[1] not in dims:
+        want = " or ".join(f"(N, {d})" for d in dims)
+        raise InvalidInputError(field, f"must have shape {want}, got {points.shape}")
     if points.shape[0] < min_count:
         raise InvalidInputError(field, f"needs at least {min_count} robots, got {points.shape[0]}")
     if points.shape[0] > MAX_ROBOTS:
@@ -63,10 +67,11 @@ DENSE_POINTS = 64
 
 
 def closest_pair(points: FloatArray) -> tuple[float, int, int]:
-    """Smallest pairwise distance of (N, 2) points and the pair (i, j), i < j, that has it."""
+    """Smallest pairwise distance of (N, D) points and the pair (i, j), i < j, that has it."""
     if len(points) <= DENSE_POINTS:
         rows, cols = pair_indices(len(points))
-        d = np.hypot(*(points[rows] - points[cols]).T)
+        diff = points[rows] - points[cols]
+        d = np.hypot(*diff.T) if points.shape[1] == 2 else np.linalg.norm(diff, axis=1)
         m = int(np.argmin(d))
         return float(d[m]), int(rows[m]), int(cols[m])
     tree = cKDTree(points)
@@ -92,10 +97,11 @@ def smallest_distance(rows: FloatArray) -> float:
 
 
 def check_separation(points: FloatArray, radius: float, field: str, margin: float = 0.0) -> None:
-    """Raise unless every pair of (N, 2) ``points`` is at least ``2 * radius`` apart, to the
+    """Raise unless every pair of (N, D) ``points`` is at least ``2 * radius`` apart, to the
     round-off the certificate allows (:func:`planner.roundoff.separation_floor`). ``radius`` is
     the planning radius; ``margin`` (m), the part of it that is ``robot.margin``, is named in
-    the error when there is one (what the user can lower)."""
+    the error when there is one (what the user can lower). In 3D pass the points in the
+    ellipsoid metric (``RobotLimits.metric``)."""
     d, i, j = closest_pair(points)
     if d < separation_floor(radius, coordinate_scale(points, radius=radius)):
         if margin > 0.0:

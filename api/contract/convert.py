@@ -17,7 +17,12 @@ import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from api.contract import schemas as s
-from api.contract.targets import CONVERTERS, formation_from_schema, target_from_schema
+from api.contract.targets import (
+    CONVERTERS,
+    formation_from_schema,
+    points_array,
+    target_from_schema,
+)
 from api.pipeline.errors import MalformedBodyError
 from planner.certificate import Certificate
 from planner.errors import InvalidInputError, TimeLimitError
@@ -208,12 +213,15 @@ def request_from_schema(
         formation = formation_from_schema(req.start.polygon)
         start = formation.positions()
     else:
-        start = np.asarray(req.start.points, dtype=float)
+        start = points_array(req.start.points, "start.points")
+    if start.shape[1] == 3:
+        check_spatial(req)
     robot = RobotLimits(
         req.robot.radius + req.robot.margin,
         req.robot.max_speed,
         req.robot.max_accel,
         req.robot.margin,
+        None if req.robot.height is None else req.robot.height + req.robot.margin,
     )
     walls = []
     for k, o in enumerate(req.obstacles if obstacles else ()):
@@ -234,6 +242,30 @@ def request_from_schema(
         time_limit_s=req.planner.time_limit_s,
         refine=req.planner.refine,
     )
+
+
+#: What a 3D request (points of [x, y, z]) may not use yet, and why, for a 422 naming it.
+NOT_YET_3D = "not yet in 3D"
+
+
+def check_spatial(req: s.TransformRequest) -> None:
+    """Raise InvalidInputError naming the field of a 3D request (start points of [x, y, z])
+    that asks for what is not yet in 3D: a target other than explicit points, obstacles, or
+    linear plans (the waypoint integrator is planar)."""
+    target = next(iter(type(req.target).model_fields))  # the target kind's one key
+    if target != "points":
+        raise InvalidInputError(
+            f"target.{target}",
+            f"{NOT_YET_3D}: with [x, y, z] start points give the target as target.points",
+        )
+    if req.obstacles:
+        raise InvalidInputError("obstacles", f"{NOT_YET_3D}: obstacles are planar polygons")
+    if req.planner.smoothness != "smooth":
+        raise InvalidInputError(
+            "planner.smoothness",
+            f"'{req.planner.smoothness}' is {NOT_YET_3D}: 3D plans are smooth (the waypoint "
+            "integrator is planar)",
+        )
 
 
 def problem_from_request(req: s.TransformRequest) -> Problem:

@@ -18,6 +18,11 @@ CONTRACT_VERSION = "1.2.0"
 
 Coord = Annotated[float, Field(allow_inf_nan=False, ge=-1e6, le=1e6)]
 Point = Annotated[list[Coord], Field(min_length=2, max_length=2)]
+#: A robot's position: [x, y] in the plane or [x, y, z] in space (z up); one request has one.
+SpacePoint = Annotated[
+    list[Coord],
+    Field(min_length=2, max_length=3, description="[x, y] or [x, y, z] m (z up)"),
+]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 AngleDeg = Annotated[float, Field(allow_inf_nan=False, ge=-36000, le=36000)]
 
@@ -39,7 +44,14 @@ class Model(BaseModel):
 
 
 class PointsSpec(Model):
-    points: Annotated[list[Point], Field(min_length=2, max_length=MAX_ROBOTS)]
+    points: Annotated[
+        list[SpacePoint],
+        Field(
+            min_length=2,
+            max_length=MAX_ROBOTS,
+            description="rows of [x, y] (the plane) or of [x, y, z] (space), all alike",
+        ),
+    ]
 
 
 class PolygonParams(Model):
@@ -157,6 +169,14 @@ class RobotSpec(Model):
             "safety margin (m) for vehicles that do not follow the plan exactly: plans keep "
             "2(radius + margin) between robots and radius + margin from obstacles, certified so "
             "(`formation fly` reports the margin a quadrotor needs)"
+        ),
+    )
+    height: Annotated[Positive, Field(le=1e3)] | None = Field(
+        default=None,
+        description=(
+            "3D: the vertical semi-axis H (m) of the robot's ellipsoid (default: radius); two "
+            "robots are apart when ((dx^2 + dy^2) / (2R)^2 + dz^2 / (2H)^2) >= 1, R and H each "
+            "with the margin added; planar requests do not use it"
         ),
     )
     max_speed: Annotated[Positive, Field(le=1e3)] = 1.0
@@ -516,9 +536,10 @@ class TrajectorySpec(Model):
     """A smooth plan: N robots on shared pieces. Piece p lasts ``durations[p]`` s and starts at
     ``time_origin + sum(durations[:p])``; on it robot i is at
     ``x = sum_k coefficients[p][i][0][k] * tau**k``, ``y = sum_k coefficients[p][i][1][k] *
-    tau**k`` for the local time tau in [0, durations[p]] (monomial basis, ascending, degree
-    ``degree`` <= 7, so d+1 coefficients per axis). Before the first and after the last piece
-    every robot rests. Shape: durations (P,), coefficients (P, N, 2, d+1)."""
+    tau**k`` (and ``z`` from ``coefficients[p][i][2]`` in 3D) for the local time tau in
+    [0, durations[p]] (monomial basis, ascending, degree ``degree`` <= 7, so d+1 coefficients
+    per axis). Before the first and after the last piece every robot rests. Shape: durations
+    (P,), coefficients (P, N, D, d+1), D = 2 or 3 axes."""
 
     basis: Literal["monomial"] = Field(
         default="monomial", description="monomials in each piece's local time, ascending"
@@ -537,7 +558,7 @@ class TrajectorySpec(Model):
                 list[
                     Annotated[
                         list[Annotated[list[Coefficient], Field(min_length=1, max_length=8)]],
-                        Field(min_length=2, max_length=2),
+                        Field(min_length=2, max_length=3),
                     ]
                 ],
                 Field(min_length=1, max_length=MAX_ROBOTS),
@@ -546,7 +567,9 @@ class TrajectorySpec(Model):
         Field(
             min_length=1,
             max_length=TRAJECTORY_MAX_PIECES,
-            description="(P, N, 2, d+1): piece, robot, axis (x, y), ascending coefficient",
+            description=(
+                "(P, N, D, d+1): piece, robot, axis (x, y, and z in 3D), ascending coefficient"
+            ),
         ),
     ]
 
@@ -564,7 +587,7 @@ class PlanResponse(Answer):
     case: int | None = Field(
         default=None, description="1 to 4 (docs/model.md section 2), 0 identity"
     )
-    goals: list[list[float]] | None = Field(default=None, description="(N, 2) m")
+    goals: list[list[float]] | None = Field(default=None, description="(N, D) m, D = 2 or 3")
     assignment: list[int] | None = Field(
         default=None, description="(N,): the target point robot i took"
     )
@@ -572,7 +595,9 @@ class PlanResponse(Answer):
         default=None, description="the assignment rule used (keep, min_sum or bottleneck)"
     )
     times: list[float] | None = Field(default=None, description="(K+1,) s")
-    waypoints: list[list[list[float]]] | None = Field(default=None, description="(K+1, N, 2) m")
+    waypoints: list[list[list[float]]] | None = Field(
+        default=None, description="(K+1, N, D) m, D = 2 or 3 as the request's points"
+    )
     trajectory: TrajectorySpec | None = Field(
         default=None,
         description=(
@@ -638,7 +663,7 @@ _NOT_READ = "a field of the plan answer (POST /transform), accepted as it is and
 
 
 class PlanInput(Model):
-    """A plan to check: ``times`` (K+1,) s, ``waypoints`` (K+1, N, 2) m, ``goals`` (N, 2) m
+    """A plan to check: ``times`` (K+1,) s, ``waypoints`` (K+1, N, D) m, ``goals`` (N, D) m
     (the last waypoint row when absent), and optionally the smooth ``trajectory`` they were
     sampled from: then the trajectory itself is certified and tracked.
 
@@ -646,8 +671,10 @@ class PlanInput(Model):
     ``certificate``, ...) are checked as the answer's and otherwise not read."""
 
     times: Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=2)]
-    waypoints: Annotated[list[Annotated[list[Point], Field(min_length=2)]], Field(min_length=2)]
-    goals: Annotated[list[Point], Field(min_length=2)] | None = None
+    waypoints: Annotated[
+        list[Annotated[list[SpacePoint], Field(min_length=2)]], Field(min_length=2)
+    ]
+    goals: Annotated[list[SpacePoint], Field(min_length=2)] | None = None
     trajectory: TrajectorySpec | None = None
     # The rest of a plan answer (PlanResponse), accepted and not read.
     id: str | None = Field(default=None, description=_NOT_READ)

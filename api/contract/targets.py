@@ -17,6 +17,7 @@ import numpy as np
 from pydantic import BaseModel
 
 from api.contract import schemas as s
+from planner._types import FloatArray
 from planner.errors import InvalidInputError
 from planner.formation import Formation
 from planner.mobius import MobiusMap
@@ -69,9 +70,23 @@ def formation_from_schema(p: s.PolygonParams, field: str = "start.polygon") -> F
         raise InvalidInputError(exc.field.replace("start.polygon", field), exc.reason) from None
 
 
+def points_array(rows: list[list[float]], field: str) -> FloatArray:
+    """Rows of [x, y] or [x, y, z] as an (N, D) array; InvalidInputError names the first row
+    whose dimension differs from row 0's."""
+    width = len(rows[0]) if rows else 2
+    for k, row in enumerate(rows):
+        if len(row) != width:
+            raise InvalidInputError(
+                f"{field}[{k}]",
+                f"has {len(row)} coordinates, row 0 has {width}: every point of a request has "
+                "the same dimension",
+            )
+    return np.asarray(rows, dtype=float).reshape(len(rows), width)
+
+
 @converts(s.PointsSpec)
 def _points(t: s.PointsSpec) -> Target:
-    return PointsTarget(np.asarray(t.points, dtype=float))
+    return PointsTarget(points_array(t.points, "target.points"))
 
 
 @converts(s.PolygonSpec)
@@ -117,4 +132,4 @@ def _mobius(t: s.MobiusSpec) -> Target:
     )
 
 
-__all__ = ["CONVERTERS", "converts", "formation_from_schema", "target_from_schema"]
+__all__ = ["CONVERTERS", "converts", "formation_from_schema", "points_array", "target_from_schema"]

@@ -30,7 +30,12 @@ import numpy as np
 from planner._types import FloatArray, IndexArray
 from planner.certificate import Certificate, segment_velocities
 from planner.problem import Plan, Problem
-from planner.smooth.certify import certify_trajectory, piece_clearances, piece_separations
+from planner.smooth.certify import (
+    certify_trajectory,
+    metric_trajectory,
+    piece_clearances,
+    piece_separations,
+)
 from planner.smooth.trajectory import Trajectory, merge_pieces
 
 log = logging.getLogger(__name__)
@@ -61,7 +66,7 @@ def _blends(
 ) -> tuple[Trajectory, IndexArray]:
     """The blended trajectory and the index (K+1,) of each waypoint's blend piece."""
     dt = np.diff(plan.times)
-    v = segment_velocities(plan)  # (K, N, 2)
+    v = segment_velocities(plan)  # (K, N, D)
     k_seg = dt.shape[0]
     f = np.broadcast_to(np.asarray(fraction, dtype=float), (k_seg + 1,))
     zero = np.zeros_like(v[:1])
@@ -84,7 +89,7 @@ def _blends(
             np.diff(vpad, axis=0) / (4.0 * half)[:, None, None],
         ],
         axis=3,
-    )  # (K+1, N, 2, 3)
+    )  # (K+1, N, D, 3)
     gap = dt - half[:-1] - half[1:]
     straight = gap > GAP_TOL * dt  # (K,)
     line = np.stack([p[:-1] + v * half[:-1, None, None], v, np.zeros_like(v)], axis=3)
@@ -126,7 +131,7 @@ def certified_blend(
     for _ in range(ROUNDS):
         traj, corner = _blends(problem, plan, f)
         built = f
-        sep = piece_separations(traj, 2.0 * r, deadline)[corner]
+        sep = piece_separations(metric_trajectory(problem, traj), 2.0 * r, deadline)[corner]
         clear = piece_clearances(problem, traj, deadline)[corner]
         fails = (sep < 2.0 * r * (1.0 + MARGIN)) | (clear < r * (1.0 + MARGIN))
         good = np.where(fails, good, np.maximum(good, f))

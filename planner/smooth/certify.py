@@ -32,6 +32,10 @@ It trusts nothing about how the trajectory was made. ``ok`` only if every check 
    still over; a half whose end values (true values of the curve) are over is a violation.
    ``max_speed`` and ``max_accel`` are these upper bounds.
 
+In 3D (three axes, z up) the robots are ellipsoids: check 2 runs on the trajectory in the
+ellipsoid metric (:func:`metric_trajectory`: z times R / H, still polynomials of the same degree,
+where the separation is Euclidean), check 4 on the true curve; there are no obstacles in 3D yet.
+
 Past ``deadline`` (``time.monotonic()``) it raises :class:`planner.errors.TimeLimitError`.
 """
 
@@ -87,11 +91,12 @@ def _horner(c: FloatArray, u: FloatArray) -> FloatArray:
 
 
 def _squared_norm(d: FloatArray) -> FloatArray:
-    """|d(u)|^2 for rows of planar polynomials ``d`` (M, 2, k): ascending (M, 2k-1)."""
-    m, _, k = d.shape
+    """|d(u)|^2 for rows of polynomials ``d`` (M, D, k), D = 2 or 3 axes: ascending (M, 2k-1)."""
+    m, dim, k = d.shape
     f = np.zeros((m, 2 * k - 1))
     for a in range(k):
-        f[:, a : a + k] += d[:, 0, a : a + 1] * d[:, 0, :] + d[:, 1, a : a + 1] * d[:, 1, :]
+        for axis in range(dim):
+            f[:, a : a + k] += d[:, axis, a : a + 1] * d[:, axis, :]
     return f
 
 
@@ -119,7 +124,7 @@ def _critical_points(g: FloatArray) -> FloatArray:
 
 
 def min_squared_distance(d: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Min over u in [0, 1] of |d(u)|^2 for rows ``d`` (M, 2, k) ascending in u; returns the
+    """Min over u in [0, 1] of |d(u)|^2 for rows ``d`` (M, D, k) ascending in u; returns the
     minima (M,) and where (M,) they are."""
     f = _squared_norm(d)
     g = f[:, 1:] * np.arange(1, f.shape[1])
@@ -136,7 +141,7 @@ def min_squared_distance(d: FloatArray) -> tuple[FloatArray, FloatArray]:
     # expansion cancels to the square of the motion, the direct value rounds by a few ulps of
     # the coordinates (planner.roundoff).
     uu = np.nan_to_num(u, nan=0.0)
-    values = _horner(d[:, 0], uu) ** 2 + _horner(d[:, 1], uu) ** 2
+    values = sum(_horner(d[:, axis], uu) ** 2 for axis in range(d.shape[1]))
     values = np.where(np.isnan(u), np.inf, values)
     at = np.argmin(values, axis=1)
     rows = np.arange(m)
@@ -147,7 +152,7 @@ def min_squared_distance(d: FloatArray) -> tuple[FloatArray, FloatArray]:
 
 
 def _candidate_pairs(lo: FloatArray, hi: FloatArray, reach: float) -> IndexArray:
-    """Pairs (M, 2), i < j, whose control-point boxes (N, 2) come within ``reach``."""
+    """Pairs (M, 2), i < j, whose control-point boxes (N, D) come within ``reach``."""
     n = lo.shape[0]
     if n <= ALL_PAIRS_MAX:
         pairs = np.stack(pair_indices(n), axis=1)
@@ -164,7 +169,7 @@ def _candidate_pairs(lo: FloatArray, hi: FloatArray, reach: float) -> IndexArray
 
 def _piece_candidates(lo: FloatArray, hi: FloatArray, reach: float) -> IndexArray:
     """Triples (piece, i, j), (M, 3), of pairs whose control-point boxes ``lo``/``hi``
-    (P, N, 2) come within ``reach`` on that piece: for a small swarm all pieces at once."""
+    (P, N, D) come within ``reach`` on that piece: for a small swarm all pieces at once."""
     pieces, n = lo.shape[:2]
     if n <= ALL_PAIRS_MAX:
         i, j = pair_indices(n)
@@ -189,7 +194,7 @@ def _pair_minima(
     piece is at least its smallest Bernstein coefficient and at most its value at either end,
     so a pair whose lower bound is above the smallest end value of its piece cannot hold that
     piece's minimum and is skipped."""
-    cp = trajectory.control_points()  # (P, N, d+1, 2)
+    cp = trajectory.control_points()  # (P, N, d+1, D)
     triples = _piece_candidates(cp.min(axis=2), cp.max(axis=2), reach)
     powers = np.arange(trajectory.degree + 1)
     scale = trajectory.durations[:, None] ** powers  # (P, d+1): monomial in local u
@@ -232,7 +237,8 @@ def piece_separations(
     trajectory: Trajectory, reach: float, deadline: float | None = None
 ) -> FloatArray:
     """Smallest pair distance on each piece (P,) among pairs that can come within ``reach``
-    (inf on a piece where none can)."""
+    (inf on a piece where none can). Euclidean: a 3D trajectory comes in the ellipsoid metric
+    (:func:`metric_trajectory`)."""
     return _pair_minima(trajectory, reach, deadline)[0]
 
 
@@ -373,7 +379,7 @@ def _end_distances(points: FloatArray, vertices: FloatArray) -> FloatArray:
 
 def norm_bound(points: FloatArray, limit: float, deadline: float | None = None) -> FloatArray:
     """Upper bounds (M,) on |x(u)| over [0, 1] for Bézier curves with control points
-    (M, k, 2), refined by halving where the bound exceeds ``limit``."""
+    (M, k, D), refined by halving where the bound exceeds ``limit``."""
     if points.shape[1] == 0:
         return np.zeros(points.shape[0])
     return _refine(
@@ -388,6 +394,18 @@ def norm_bound(points: FloatArray, limit: float, deadline: float | None = None) 
 
 
 # --- the certificate -------------------------------------------------------------------------
+
+
+def metric_trajectory(problem: Problem, trajectory: Trajectory) -> Trajectory:
+    """``trajectory`` in the ellipsoid metric of ``problem``'s robots (z times R / H: the same
+    curve, scaled, on which separation is Euclidean); a planar trajectory itself."""
+    if trajectory.dim == 2:
+        return trajectory
+    return Trajectory(
+        trajectory.durations,
+        problem.robot.metric_coefficients(trajectory.coefficients),
+        trajectory.start_time,
+    )
 
 
 def certify_trajectory(
@@ -434,14 +452,15 @@ def certify_trajectory(
         if jump_v > REL_TOL * v_lim:
             violations.append(f"a velocity jumps {jump_v:.3g} m/s at a joint (not C1)")
 
-    sep, worst, when = pair_min_distance(trajectory, 2.0 * r, deadline)
+    apart = metric_trajectory(problem, trajectory)
+    sep, worst, when = pair_min_distance(apart, 2.0 * r, deadline)
     if not np.isfinite(sep) and problem.n > 1:
         # Nobody came near 2R: measure the true smallest separation for the report. It is no
         # larger than the closest pair at any breakpoint, so that distance bounds the search.
-        reach = smallest_distance(trajectory.evaluate(trajectory.times))
-        sep, worst, when = pair_min_distance(trajectory, reach * (1.0 + 1e-9), deadline)
-    cp = trajectory.control_points()  # (P, N, d+1, 2)
-    if sep < separation_floor(r, coordinate_scale(cp, radius=r)):
+        reach = smallest_distance(apart.evaluate(apart.times))
+        sep, worst, when = pair_min_distance(apart, reach * (1.0 + 1e-9), deadline)
+    cp = trajectory.control_points()  # (P, N, d+1, D)
+    if sep < separation_floor(r, coordinate_scale(apart.control_points(), radius=r)):
         k, i, j = worst if worst else (-1, -1, -1)
         violations.append(
             f"robots {i} and {j} come {sep:.10g} m apart (< 2R = {2 * r:.10g} m) on piece {k} "
@@ -454,11 +473,11 @@ def certify_trajectory(
         violations.append(f"a robot may come {clearance:.4g} m from an obstacle (< R = {r:.4g} m)")
 
     t = trajectory.durations[:, None, None, None]
-    rows = trajectory.pieces * trajectory.n
-    vel = derivative_points(cp) / t if trajectory.degree >= 1 else np.zeros((rows, 0, 2))
-    acc = derivative_points(vel) / t if trajectory.degree >= 2 else np.zeros((rows, 0, 2))
-    speed = norm_bound(vel.reshape(rows, -1, 2), v_lim * (1.0 + REL_TOL), deadline)
-    accel = norm_bound(acc.reshape(rows, -1, 2), a_lim * (1.0 + REL_TOL), deadline)
+    rows, dim = trajectory.pieces * trajectory.n, trajectory.dim
+    vel = derivative_points(cp) / t if trajectory.degree >= 1 else np.zeros((rows, 0, dim))
+    acc = derivative_points(vel) / t if trajectory.degree >= 2 else np.zeros((rows, 0, dim))
+    speed = norm_bound(vel.reshape(rows, -1, dim), v_lim * (1.0 + REL_TOL), deadline)
+    accel = norm_bound(acc.reshape(rows, -1, dim), a_lim * (1.0 + REL_TOL), deadline)
     vmax = float(speed.max()) if speed.size else 0.0
     amax = float(accel.max()) if accel.size else 0.0
     if vmax > v_lim * (1.0 + REL_TOL):
@@ -488,6 +507,6 @@ def _at_end(c: FloatArray, t: FloatArray | float) -> FloatArray:
 
 def _jump(before: FloatArray, after: FloatArray, t: FloatArray) -> float:
     """Largest |end of piece p - start of piece p+1| over robots and joints; ``before`` and
-    ``after`` (P-1, N, 2, d+1), ``t`` (P-1, 1, 1) the durations of the earlier pieces."""
+    ``after`` (P-1, N, D, d+1), ``t`` (P-1, 1, 1) the durations of the earlier pieces."""
     gap = _at_end(before, t) - after[..., 0]
     return float(np.linalg.norm(gap, axis=-1).max())

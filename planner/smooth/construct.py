@@ -1,7 +1,7 @@
 """From a certified linear plan to a smooth one that is safe by construction (the baseline).
 
 Every robot keeps its polyline, but the joint motion is retimed: on each straight stretch of the
-plan's *joint* path (the configuration of all N robots, a point of R^{2N}, moves on a straight
+plan's *joint* path (the configuration of all N robots, a point of R^{DN}, moves on a straight
 line), all robots follow one rest-to-rest time law ``s(u)``, u = tau / T, from 0 to 1:
 
     p_i(tau) = a_i + s(tau / T) (b_i - a_i).
@@ -17,7 +17,7 @@ and acceleration change. On a stretch, speed is ``s'(u) |b_i - a_i| / T`` and ac
 which meets both limits for the worst robot, with equality at the binding one. The law has
 s' = s'' = 0 at both ends, so velocity and acceleration are zero at every joint: the curve is C2
 (the septic law also C3). Consecutive segments merge into one stretch when their joint
-displacements point the same way in R^{2N} (every robot's displacement is the same positive
+displacements point the same way in R^{DN} (every robot's displacement is the same positive
 multiple of its previous one): a straight-line plan sampled at any number of times becomes one
 piece. A segment on which nobody moves is a pure wait and disappears.
 
@@ -37,7 +37,7 @@ from planner.errors import InvalidInputError
 from planner.problem import Plan, Problem
 from planner.smooth.trajectory import Trajectory
 
-#: Relative tolerance for "the same direction in R^{2N}" (round-off of a sampled straight line).
+#: Relative tolerance for "the same direction in R^{DN}" (round-off of a sampled straight line).
 MERGE_TOL = 1e-9
 
 
@@ -80,7 +80,7 @@ LAWS = {law.name: law for law in (QUINTIC, SEPTIC)}
 
 def straight_stretches(plan: Plan, tol: float = MERGE_TOL) -> list[tuple[int, int]]:
     """Waypoint index pairs (a, b), a < b, whose segments a..b-1 form one straight stretch of
-    the joint path in R^{2N}; pure waits are left out. Empty when nobody ever moves."""
+    the joint path in R^{DN}; pure waits are left out. Empty when nobody ever moves."""
     steps = np.diff(plan.positions, axis=0).reshape(plan.positions.shape[0] - 1, -1)
     norms = np.linalg.norm(steps, axis=1)
     scale = max(1.0, float(np.abs(plan.positions).max()))
@@ -101,11 +101,12 @@ def rest_to_rest_plan(problem: Problem, plan: Plan, law: TimeLaw = QUINTIC) -> T
     """A C2 trajectory along ``plan``'s joint path (see the module docstring), one piece of
     degree ``law.degree`` per straight stretch.
 
-    ``plan`` has times (K+1,) and positions (K+1, N, 2) for ``problem``'s N robots; it should be
+    ``plan`` has times (K+1,) and positions (K+1, N, D) for ``problem``'s N robots; it should be
     certified (then the result is safe by construction). If nobody moves, one still piece of the
     plan's duration."""
     n = problem.n
-    if plan.positions.shape[1:] != (n, 2):
+    dim = problem.dim
+    if plan.positions.shape[1:] != (n, dim):
         raise InvalidInputError(
             "plan", f"plan has {plan.positions.shape[1]} robots, problem has {n}"
         )
@@ -114,11 +115,11 @@ def rest_to_rest_plan(problem: Problem, plan: Plan, law: TimeLaw = QUINTIC) -> T
     law_c = np.asarray(law.coefficients)
     stretches = straight_stretches(plan)
     if not stretches:
-        coeffs = np.zeros((1, n, 2, law.degree + 1))
+        coeffs = np.zeros((1, n, dim, law.degree + 1))
         coeffs[0, :, :, 0] = pos[0]
         return Trajectory(np.array([plan.makespan]), coeffs, float(plan.times[0]))
     durations = np.empty(len(stretches))
-    coeffs = np.zeros((len(stretches), n, 2, law.degree + 1))
+    coeffs = np.zeros((len(stretches), n, dim, law.degree + 1))
     # Stretch p runs from ends[p] to ends[p+1]: waits (moves below MERGE_TOL) are dropped, so
     # each stretch starts exactly where the last one ended, and the first at the starts.
     ends = [pos[0]] + [pos[b] for _, b in stretches[:-1]] + [pos[-1]]

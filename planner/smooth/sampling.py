@@ -43,7 +43,7 @@ def sample_waypoints(
     deadline: float | None = None,
     max_positions: int | None = None,
 ) -> tuple[Plan, Certificate, float]:
-    """Waypoints ``(K+1, N, 2)`` m through ``trajectory`` at every breakpoint and at most
+    """Waypoints ``(K+1, N, D)`` m through ``trajectory`` at every breakpoint and at most
     ``max_step`` s apart (default :func:`default_sample_dt`), the step halved until they certify
     as a linear plan.
 

@@ -29,9 +29,9 @@ MERGE_TOL = 1e-12
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Piecewise polynomial motion of N robots in the plane.
+    """Piecewise polynomial motion of N robots in the plane or in space.
 
-    ``durations`` (P,) s, each > 0; ``coefficients`` (P, N, 2, d+1) monomial in each piece's
+    ``durations`` (P,) s, each > 0; ``coefficients`` (P, N, D, d+1), D = 2 or 3 axes, monomial in each piece's
     local time, ascending, d <= 7; ``start_time`` s is when piece 0 begins. Before the start and
     after the end every robot rests where its first piece starts or last piece ends.
     """
@@ -45,8 +45,10 @@ class Trajectory:
         c = np.array(self.coefficients, dtype=float)
         if t.ndim != 1 or t.shape[0] < 1:
             raise InvalidInputError("trajectory.durations", "must be (P,) with P >= 1")
-        if c.ndim != 4 or c.shape[0] != t.shape[0] or c.shape[2] != 2:
-            raise InvalidInputError("trajectory.coefficients", "must be (P, N, 2, d+1)")
+        if c.ndim != 4 or c.shape[0] != t.shape[0] or c.shape[2] not in (2, 3):
+            raise InvalidInputError(
+                "trajectory.coefficients", "must be (P, N, 2, d+1) or, in 3D, (P, N, 3, d+1)"
+            )
         if not 1 <= c.shape[3] <= MAX_DEGREE + 1:
             raise InvalidInputError(
                 "trajectory.coefficients", f"degree must be 0..{MAX_DEGREE}, got {c.shape[3] - 1}"
@@ -66,6 +68,11 @@ class Trajectory:
     @property
     def n(self) -> int:
         return int(self.coefficients.shape[1])
+
+    @property
+    def dim(self) -> int:
+        """Axes per robot: 2 (planar) or 3 (space)."""
+        return int(self.coefficients.shape[2])
 
     @property
     def degree(self) -> int:

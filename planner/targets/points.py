@@ -13,14 +13,14 @@ from planner.validation import as_points
 
 @dataclass(frozen=True)
 class PointsTarget:
-    """Explicit goals (M, 2) m; the assignment decides who takes which."""
+    """Explicit goals (M, D) m, D = 2 or 3; the assignment decides who takes which."""
 
     points: FloatArray
 
 
 @target_kind(PointsTarget, "points", assignment="min_sum")
 def points_target(target: PointsTarget, given: TargetInput) -> TargetPoints:
-    return TargetPoints(as_points(target.points, "target.points"))
+    return TargetPoints(as_points(target.points, "target.points", dims=(2, 3)))
 
 
 __all__ = ["PointsTarget", "points_target"]
