@@ -260,6 +260,8 @@ def check_spatial(req: s.TransformRequest) -> None:
         )
     if req.obstacles:
         raise InvalidInputError("obstacles", f"{NOT_YET_3D}: obstacles are planar polygons")
+    if req.planner.refine:
+        raise InvalidInputError("planner.refine", f"{NOT_YET_3D}: refinement is by planar SCP")
     if req.planner.smoothness != "smooth":
         raise InvalidInputError(
             "planner.smoothness",

@@ -42,6 +42,16 @@ def integrator_check(problem: Problem, trajectory: Plan, deadline: float | None)
     return Verdict("the integrator rejected the plan: " + "; ".join(report.violations), report)
 
 
+def linear_report(problem: Problem, plan: Plan, deadline: float | None) -> ValidationReport | None:
+    """The integrator's report of a linear candidate an answer shows without having accepted it
+    (a rejected or uncertified one), or None in 3D, where the waypoint integrator is not yet."""
+    from sim.integrator import simulate_plan
+
+    if problem.dim != 2:
+        return None
+    return simulate_plan(problem, plan, deadline=deadline)
+
+
 @dataclass(frozen=True)
 class SmoothOutcome:
     """What the smooth acceptance check found for one certified linear candidate: the
@@ -110,4 +120,4 @@ def smooth_check(sample_dt: float | None = None, c2: bool = False) -> AcceptFn:
     return check
 
 
-__all__ = ["SmoothOutcome", "integrator_check", "smooth_check"]
+__all__ = ["SmoothOutcome", "integrator_check", "linear_report", "smooth_check"]

@@ -13,7 +13,7 @@ from api.contract.convert import (
     smoothing_details,
     trajectory_schema,
 )
-from api.pipeline.checks import SmoothOutcome
+from api.pipeline.checks import SmoothOutcome, linear_report
 from planner.transformation import TransformationResult
 
 
@@ -54,10 +54,8 @@ def rejected_smooth_response(
     """A candidate the smooth check rejected: the linear plan and its integrator report (within
     ``deadline``, ``time.monotonic()`` s), and what the check found (trajectory certificate,
     tracking report) in ``details.smoothing``."""
-    from sim.integrator import simulate_plan
-
     assert result.result.plan is not None
-    report = simulate_plan(result.problem, result.result.plan, deadline=deadline)
+    report = linear_report(result.problem, result.result.plan, deadline)
     smoothing = smoothing_details(
         result.problem.robot,
         certificate=found.certificate,

@@ -22,7 +22,7 @@ from dataclasses import replace
 from api.contract import schemas as s
 from api.contract.convert import goals_response, plan_response, request_from_schema
 from api.contract.encode import encode
-from api.pipeline.checks import SmoothOutcome, integrator_check, smooth_check
+from api.pipeline.checks import SmoothOutcome, integrator_check, linear_report, smooth_check
 from api.pipeline.deadline import Deadline
 from api.pipeline.outcome import outcome_for
 from api.pipeline.plan_length import max_plan_s
@@ -61,8 +61,6 @@ def plan(request: s.TransformRequest, deadline: Deadline | None = None) -> s.Pla
     ``deadline`` is the request's one deadline (:mod:`api.pipeline.deadline`), made by the
     caller before it parsed the request; without one, it is ``planner.time_limit_s`` from now.
     Reading the obstacles, goals, planning, checking and sampling all watch it."""
-    from sim.integrator import simulate_plan
-
     if deadline is None:
         deadline = Deadline.start(request.planner.time_limit_s)
     smoothness = request.planner.smoothness
@@ -105,7 +103,7 @@ def plan(request: s.TransformRequest, deadline: Deadline | None = None) -> s.Pla
         # there is time left for it (past the deadline the answer is due now, without one).
         report = found
         if report is None and deadline.left() > 0:
-            report = simulate_plan(result.problem, linear, deadline=deadline.at)
+            report = linear_report(result.problem, linear, deadline.at)
         out = plan_response(result, report)
     if out.status != "ok":
         log.info("returning a %s plan: %s", out.status, out.reason)

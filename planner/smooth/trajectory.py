@@ -31,9 +31,9 @@ MERGE_TOL = 1e-12
 class Trajectory:
     """Piecewise polynomial motion of N robots in the plane or in space.
 
-    ``durations`` (P,) s, each > 0; ``coefficients`` (P, N, D, d+1), D = 2 or 3 axes, monomial in each piece's
-    local time, ascending, d <= 7; ``start_time`` s is when piece 0 begins. Before the start and
-    after the end every robot rests where its first piece starts or last piece ends.
+    ``durations`` (P,) s, each > 0; ``coefficients`` (P, N, D, d+1), D = 2 or 3 axes, monomial in
+    each piece's local time, ascending, d <= 7; ``start_time`` s is when piece 0 begins. Before the
+    start and after the end every robot rests where its first piece starts or last piece ends.
     """
 
     durations: FloatArray

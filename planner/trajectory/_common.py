@@ -70,7 +70,12 @@ def finished(
 def segment_segment_distance(
     a: NDArray[Any], b: NDArray[Any], c: NDArray[Any], d: NDArray[Any]
 ) -> NDArray[Any]:
-    """Distance between segments a-b and c-d, row-wise ((M, 2) each). Returns (M,)."""
+    """Distance between segments a-b and c-d, row-wise ((M, D) each, D = 2 or 3). Returns (M,).
+
+    The squared distance between ``a + s (b - a)`` and ``c + t (d - c)`` is convex in (s, t),
+    so its minimum on the unit square is on an edge (an endpoint's distance to the other
+    segment) or at the lines' closest points when both parameters are inside; in the plane
+    those lines meet there, which is the crossing test."""
     dist = np.minimum.reduce(
         [
             point_segment_distance(a, c, d),
@@ -79,16 +84,28 @@ def segment_segment_distance(
             point_segment_distance(d, a, b),
         ]
     )
-    return np.where(segments_intersect(a, b, c, d), 0.0, dist)
+    if a.shape[-1] == 2:
+        return np.where(segments_intersect(a, b, c, d), 0.0, dist)
+    u, w, r = b - a, d - c, a - c
+    uu, ww, uw = (u * u).sum(-1), (w * w).sum(-1), (u * w).sum(-1)
+    ur, wr = (u * r).sum(-1), (w * r).sum(-1)
+    det = uu * ww - uw * uw
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (uw * wr - ww * ur) / det
+        t = (uu * wr - uw * ur) / det
+    inside = (det > 1e-12 * np.maximum(uu * ww, 1e-300)) & (s > 0) & (s < 1) & (t > 0) & (t < 1)
+    gap = r + np.where(inside, s, 0.0)[..., None] * u - np.where(inside, t, 0.0)[..., None] * w
+    return np.where(inside, np.minimum(dist, np.linalg.norm(gap, axis=-1)), dist)
 
 
 def line_conflicts(problem: Problem, reach: float) -> NDArray[Any]:
-    """Pairs (M, 2), i < j, whose straight start-goal lines come within ``reach`` (m)."""
+    """Pairs (M, 2), i < j, whose straight start-goal lines come within ``reach`` (m), in 3D
+    in the ellipsoid metric."""
     n = problem.n
     i, j = np.triu_indices(n, 1)
     out = []
     block = 200_000
-    s, g = problem.starts, problem.goals
+    s, g = problem.robot.metric(problem.starts), problem.robot.metric(problem.goals)
     for lo in range(0, i.size, block):
         ii, jj = i[lo : lo + block], j[lo : lo + block]
         d = segment_segment_distance(s[ii], g[ii], s[jj], g[jj])
@@ -100,9 +117,11 @@ def line_conflicts(problem: Problem, reach: float) -> NDArray[Any]:
 def grid_pair_distance(pa: NDArray[Any], pb: NDArray[Any]) -> NDArray[Any]:
     """Continuous-time closest approach of trajectories sampled on one grid.
 
-    ``pa``, ``pb``: (K+1, M, 2) positions, linear between rows. Returns (M,) minima over time.
+    ``pa``, ``pb``: (K+1, M, D) positions, linear between rows (in 3D in the ellipsoid
+    metric). Returns (M,) minima over time.
     """
-    d0 = (pa[:-1] - pb[:-1]).reshape(-1, 2)
-    dv = ((pa[1:] - pb[1:]) - (pa[:-1] - pb[:-1])).reshape(-1, 2)
+    dim = pa.shape[-1]
+    d0 = (pa[:-1] - pb[:-1]).reshape(-1, dim)
+    dv = ((pa[1:] - pb[1:]) - (pa[:-1] - pb[:-1])).reshape(-1, dim)
     k, m = pa.shape[0] - 1, pa.shape[1]
     return closest_approach(d0, dv).reshape(k, m).min(axis=0)

@@ -55,7 +55,7 @@ from planner.trajectory._common import (
 )
 from planner.trajectory.options import PlanOptions
 from planner.trajectory.profile import trapezoid_progress
-from planner.trajectory.registry import register
+from planner.trajectory.registry import planar_only, register
 
 log = logging.getLogger(__name__)
 
@@ -516,7 +516,10 @@ def _rest_ok(others: FloatArray, point: FloatArray, sep: float) -> bool:
 
 
 @register(
-    METHOD, cost_rank=30, description="prioritised lanes around obstacles, robots wait in turn"
+    METHOD,
+    cost_rank=30,
+    description="prioritised lanes around obstacles, robots wait in turn",
+    why_not=planar_only(METHOD),
 )
 def plan_lanes_method(problem: Problem, options: PlanOptions) -> PlanResult:
     """Plan by prioritised lanes; see the module docstring."""

@@ -48,6 +48,9 @@ def refine_plan(problem: Problem, result: PlanResult, options: PlanOptions) -> P
         return result
     if result.solver.method in OPTIMISED or options.remaining() <= 0:
         return result
+    if problem.dim != 2:  # SCP is planar: a 3D plan stays as it was certified
+        attempts = result.solver.attempts + (("refine", "not yet in 3D"),)
+        return replace(result, solver=replace(result.solver, attempts=attempts))
     if result.solver.method in RETIMED:
         return retime_result(problem, result, options)
     x0 = resample(result.plan, STEPS)

@@ -47,7 +47,7 @@ from planner.trajectory._scploop import Check, iterate
 from planner.trajectory._scpqp import QpOutcome, QpSettings, close_pairs, solve_subproblem
 from planner.trajectory.options import PlanOptions
 from planner.trajectory.profile import trapezoid_progress
-from planner.trajectory.registry import register
+from planner.trajectory.registry import planar_only, register
 from planner.trajectory.symmetry import Symmetry, rotational_symmetry
 from planner.trajectory.symscp import plan_symmetric
 
@@ -393,7 +393,12 @@ def run_symmetric_scp(
     return finished(got[0], METHOD, started, iterations, **got[1])
 
 
-@register(METHOD, cost_rank=50, description="sequential convex programming (OSQP), horizon search")
+@register(
+    METHOD,
+    cost_rank=50,
+    description="sequential convex programming (OSQP), horizon search",
+    why_not=planar_only(METHOD),
+)
 def plan_scp(problem: Problem, options: PlanOptions) -> PlanResult:
     """SCP with the default settings; see the module docstring. A rotationally symmetric problem
     is first planned over its representatives, and in full only if that fails."""

@@ -57,7 +57,7 @@ def _positions(
     v: float,
     a: float,
 ) -> NDArray[Any]:
-    """Positions (K+1, M, 2) of robots ``idx`` started after ``delays`` (M,) s, on grid ``t``."""
+    """Positions (K+1, M, D) of robots ``idx`` started after ``delays`` (M,) s, on grid ``t``."""
     s0, g = problem.starts[idx], problem.goals[idx]
     length = np.linalg.norm(g - s0, axis=1)
     s = trapezoid_progress(t[:, None] - delays[None, :], length, v, a)
@@ -76,10 +76,11 @@ def swapping_pair(problem: Problem) -> tuple[int, int] | None:
     from scipy.spatial import cKDTree
 
     half = 0.5 * problem.robot.radius
-    dist, idx = cKDTree(problem.starts).query(problem.goals, distance_upper_bound=half)
+    starts, goals = problem.robot.metric(problem.starts), problem.robot.metric(problem.goals)
+    dist, idx = cKDTree(starts).query(goals, distance_upper_bound=half)
     for x in np.flatnonzero(np.isfinite(dist)):
         y = int(idx[x])
-        if y != x and np.linalg.norm(problem.goals[y] - problem.starts[x]) < half:
+        if y != x and np.linalg.norm(goals[y] - starts[x]) < half:
             return int(x), y
     return None
 
@@ -131,12 +132,15 @@ def plan_timing(problem: Problem, options: PlanOptions) -> PlanResult:
     on_goal = np.zeros(n)
     from planner.geometry import point_segment_distance
 
+    # Separation is judged in the ellipsoid metric (3D); the profiles run on the true lines.
+    metric = problem.robot.metric
+    starts, goals = metric(problem.starts), metric(problem.goals)
     for i, j in pairs:
         for x, y in ((i, j), (j, i)):
-            seg_a, seg_b = problem.starts[y], problem.goals[y]
-            if point_segment_distance(problem.starts[x], seg_a, seg_b) < sep:
+            seg_a, seg_b = starts[y], goals[y]
+            if point_segment_distance(starts[x], seg_a, seg_b) < sep:
                 on_start[x] += 1
-            if point_segment_distance(problem.goals[x], seg_a, seg_b) < sep:
+            if point_segment_distance(goals[x], seg_a, seg_b) < sep:
                 on_goal[x] += 1
     order = list(np.lexsort((-lengths, on_goal - on_start)))
 
@@ -146,7 +150,7 @@ def plan_timing(problem: Problem, options: PlanOptions) -> PlanResult:
     while True:
         delays = np.full(n, np.nan)
         planned: list[int] = []
-        traj = np.zeros((t.size, n, 2))
+        traj = np.zeros((t.size, n, problem.dim))  # planned robots, in the metric
         restart = False
         for j in order:
             if options.remaining() <= 0:
@@ -161,10 +165,10 @@ def plan_timing(problem: Problem, options: PlanOptions) -> PlanResult:
                 fixed = traj[:, others, :]
                 for lo in range(0, max_delay + 1, DELAY_CHUNK):
                     cand = np.arange(lo, min(lo + DELAY_CHUNK, max_delay + 1))
-                    pj = _positions(
-                        problem, np.full(cand.size, j), cand * dt, t, v, a
-                    )  # (K+1, D, 2)
-                    # Every candidate against every planned neighbour: (K+1, D*C, 2).
+                    pj = metric(
+                        _positions(problem, np.full(cand.size, j), cand * dt, t, v, a)
+                    )  # (K+1, C, D)
+                    # Every candidate against every planned neighbour: (K+1, C*M, D).
                     pa = np.repeat(pj, others.size, axis=1)
                     pb = np.tile(fixed, (1, cand.size, 1))
                     dmin = grid_pair_distance(pa, pb).reshape(cand.size, others.size).min(axis=1)
@@ -174,7 +178,7 @@ def plan_timing(problem: Problem, options: PlanOptions) -> PlanResult:
                         break
             if chosen < 0:
                 # Which planned neighbours pass through j's start while j waits there?
-                rest = np.repeat(problem.starts[j][None, None, :], t.size, axis=0)
+                rest = np.repeat(starts[j][None, None, :], t.size, axis=0)
                 blockers = [i for i in others if grid_pair_distance(rest, traj[:, [i], :])[0] < sep]
                 if not blockers or restarts >= max_restarts:
                     return failed(
@@ -193,7 +197,9 @@ def plan_timing(problem: Problem, options: PlanOptions) -> PlanResult:
                 restart = True
                 break
             delays[j] = chosen * dt
-            traj[:, j, :] = _positions(problem, np.array([j]), delays[[j]], t, v, a)[:, 0, :]
+            traj[:, j, :] = metric(
+                _positions(problem, np.array([j]), delays[[j]], t, v, a)[:, 0, :]
+            )
             planned.append(j)
         if not restart:
             break

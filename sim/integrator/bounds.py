@@ -70,8 +70,8 @@ def template_sup(
     rem: FloatArray,
     extra: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
-    """For a free response ``y(tau) = E11(tau) x0 + E12(tau) x1`` ((R, 2) each) on rows of
-    templates (:func:`command_template`'s ``quad``): its exact largest norm on the template,
+    """For a free response ``y(tau) = E11(tau) x0 + E12(tau) x1`` ((R, D) each, D = 2 or 3 axes) on
+    rows of templates (:func:`command_template`'s ``quad``): its exact largest norm on the template,
     and a sound bound on its sup over the template's span given ``rem`` (R, S-1), each window's
     ``width^2 / 8`` times a bound on ``|y''|`` there: between two template times ``y`` is within
     that of its chord, whose norm is at most the larger end's. (R,) each.
@@ -84,12 +84,18 @@ def template_sup(
     unlike ``sup|E11| |x0| + sup|E12| |x1|``. ``extra`` (R, S, 2): values of a polynomial
     added to ``y`` at the template times (the particular solution, for the error ``p + h``;
     ``rem`` then bounds the sum's second derivative)."""
-    yx = quad[..., 0] * x0[:, None, 0] + quad[..., 1] * x1[:, None, 0]  # (R, S)
-    yy = quad[..., 0] * x0[:, None, 1] + quad[..., 1] * x1[:, None, 1]
-    if extra is not None:
-        yx = yx + extra[..., 0]
-        yy = yy + extra[..., 1]
-    vals = np.sqrt(yx * yx + yy * yy)
+    if x0.shape[-1] == 2:  # the plane, axis by axis (the common case)
+        yx = quad[..., 0] * x0[:, None, 0] + quad[..., 1] * x1[:, None, 0]  # (R, S)
+        yy = quad[..., 0] * x0[:, None, 1] + quad[..., 1] * x1[:, None, 1]
+        if extra is not None:
+            yx = yx + extra[..., 0]
+            yy = yy + extra[..., 1]
+        vals = np.sqrt(yx * yx + yy * yy)
+    else:
+        y = quad[..., 0, None] * x0[:, None, :] + quad[..., 1, None] * x1[:, None, :]  # (R, S, D)
+        if extra is not None:
+            y = y + extra
+        vals = np.sqrt((y * y).sum(axis=-1))
     ends = np.maximum(vals[:, :-1], vals[:, 1:])
     bound = (ends + rem).max(axis=1)
     # Overflowed remainders (inf times 0) bound nothing: no bound rather than a wrong one.

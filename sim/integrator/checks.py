@@ -34,11 +34,12 @@ CLEARANCE_CHUNK = 50_000
 
 
 def box_pairs(lo: FloatArray, hi: FloatArray) -> IndexArray:
-    """Pairs (M, 2), i < j not guaranteed, of boxes ``lo``-``hi`` (N, 2) that overlap."""
+    """Pairs (M, 2), i < j not guaranteed, of boxes ``lo``-``hi`` (N, D) that overlap: sorted
+    and swept along the widest axis, then tested on the others."""
     n = lo.shape[0]
     ext = hi.max(axis=0) - lo.min(axis=0)
     ax = int(np.argmax(ext))
-    other = 1 - ax
+    other = [a for a in range(lo.shape[1]) if a != ax]
     order = np.argsort(lo[:, ax], kind="stable")
     los = lo[order, ax]
     end = np.searchsorted(los, hi[order, ax], side="right")
@@ -50,7 +51,9 @@ def box_pairs(lo: FloatArray, hi: FloatArray) -> IndexArray:
     first = np.cumsum(counts) - counts
     j_pos = i_pos + 1 + (np.arange(total) - np.repeat(first, counts))
     i, j = order[i_pos], order[j_pos]
-    keep = (lo[i, other] <= hi[j, other]) & (lo[j, other] <= hi[i, other])
+    keep = np.all(
+        (lo[i][:, other] <= hi[j][:, other]) & (lo[j][:, other] <= hi[i][:, other]), axis=1
+    )
     return np.stack([i[keep], j[keep]], axis=1)
 
 

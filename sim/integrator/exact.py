@@ -24,9 +24,9 @@ import time
 import numpy as np
 
 from planner._types import FloatArray
-from planner.errors import TimeLimitError
+from planner.errors import InvalidInputError, TimeLimitError
 from planner.problem import Plan, Problem
-from planner.smooth.certify import min_squared_distance, piece_clearances
+from planner.smooth.certify import metric_trajectory, min_squared_distance, piece_clearances
 from planner.smooth.trajectory import Trajectory
 from planner.tracking_margin import KD, KP
 from sim.integrator.bounds import SAT_TOL
@@ -125,7 +125,7 @@ def trajectory_intervals(trajectory: Trajectory, settle: float) -> PolyReference
 
 
 def piece_samples(trajectory: Trajectory) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Positions (P, S+1, N, 2), speeds and acceleration norms (P, S+1, N) of every piece at
+    """Positions (P, S+1, N, D), speeds and acceleration norms (P, S+1, N) of every piece at
     ``S = PIECE_SAMPLES`` uniform local times, both ends included, each piece on its own
     polynomial (one product with the pieces' Vandermonde matrices, no search)."""
     c = trajectory.coefficients
@@ -138,12 +138,12 @@ def piece_samples(trajectory: Trajectory) -> tuple[FloatArray, FloatArray, Float
     vel[..., : m - 1] = c[..., 1:] * k[1:]
     acc = np.zeros_like(c)
     acc[..., : m - 1] = vel[..., 1:] * k[1:]
-    pieces, n = c.shape[:2]
-    stacked = np.concatenate([c, vel, acc], axis=1).reshape(pieces, 6 * n, m)
-    values = np.matmul(stacked, vander.transpose(0, 2, 1)).reshape(pieces, 3, n, 2, -1)
+    pieces, n, dim = c.shape[:3]
+    stacked = np.concatenate([c, vel, acc], axis=1).reshape(pieces, 3 * dim * n, m)
+    values = np.matmul(stacked, vander.transpose(0, 2, 1)).reshape(pieces, 3, n, dim, -1)
     pos = values[:, 0].transpose(0, 3, 1, 2)
-    speed = np.sqrt(values[:, 1, :, 0] ** 2 + values[:, 1, :, 1] ** 2).transpose(0, 2, 1)
-    accel = np.sqrt(values[:, 2, :, 0] ** 2 + values[:, 2, :, 1] ** 2).transpose(0, 2, 1)
+    speed = np.sqrt(_sum_squares(values[:, 1], 2)).transpose(0, 2, 1)
+    accel = np.sqrt(_sum_squares(values[:, 2], 2)).transpose(0, 2, 1)
     return pos, speed, accel
 
 
@@ -156,17 +156,18 @@ def piece_minima(
     """The curve's exact smallest pair distance and a sound lower bound on the tracked one,
     over pairs whose control-point boxes come within ``reach`` on a piece (a pair beyond it
     counts at ``reach``): (reference, tracked, (piece, i, j)). ``err`` (P, N) bounds each
-    robot's tracking error on each piece.
+    robot's tracking error on each piece. Euclidean: a 3D curve comes in the ellipsoid metric
+    with its errors times ``RobotLimits.error_gain`` (and ``pos`` sampled from it).
 
     The candidate pairs of every piece go through one call of the core's exact
     :func:`planner.smooth.certify.min_squared_distance`, except those that cannot be the
-    smallest: with the pieces' samples ``pos`` (P, S+1, N, 2) given, a row's sampled distances
+    smallest: with the pieces' samples ``pos`` (P, S+1, N, D) given, a row's sampled distances
     bound its minimum from above, its control-point box gap from below, and a row whose gap is
     above the smallest sampled distance (reference, or tracked: minus the errors) is skipped."""
     n = trajectory.n
     if n < 2:
         return math.inf, math.inf, None
-    cp = trajectory.control_points()  # (P, N, d+1, 2)
+    cp = trajectory.control_points()  # (P, N, d+1, D)
     lo, hi = cp.min(axis=2), cp.max(axis=2)
     if n <= ALL_PAIRS_MAX_N:
         i, j = np.triu_indices(n, 1)
@@ -187,17 +188,17 @@ def piece_minima(
             np.maximum(0.0, np.maximum(lo[piece, i] - hi[piece, j], lo[piece, j] - hi[piece, i])),
             axis=1,
         )
-        ends = pos[:, :: PIECE_SAMPLES // 2]  # (P, 3, N, 2): both ends and the middle
+        ends = pos[:, :: PIECE_SAMPLES // 2]  # (P, 3, N, D): both ends and the middle
         if n <= ALL_PAIRS_MAX_N:  # rows piece-major over the same pairs: one dense pass
             pi, pj = i[: i.size // trajectory.pieces], j[: i.size // trajectory.pieces]
-            diff = ends[:, :, pi] - ends[:, :, pj]  # (P, 3, M, 2)
-            upper = np.sqrt((diff[..., 0] ** 2 + diff[..., 1] ** 2).min(axis=1)).ravel()
+            diff = ends[:, :, pi] - ends[:, :, pj]  # (P, 3, M, D)
+            upper = np.sqrt(_sum_squares(diff, -1).min(axis=1)).ravel()
         else:
             upper = np.empty(i.size)
             for s in range(0, i.size, PAIR_ROWS):
                 rows = slice(s, s + PAIR_ROWS)
                 diff = ends[piece[rows], :, i[rows]] - ends[piece[rows], :, j[rows]]
-                upper[rows] = np.sqrt((diff[..., 0] ** 2 + diff[..., 1] ** 2).min(axis=1))
+                upper[rows] = np.sqrt(_sum_squares(diff, -1).min(axis=1))
         best_ref, best_track = float(upper.min()), float((upper - slack).min())
         keep = np.flatnonzero((gap <= best_ref) | (gap - slack <= best_track))
         piece, i, j, slack = piece[keep], i[keep], j[keep], slack[keep]
@@ -215,6 +216,16 @@ def piece_minima(
         # Pairs whose boxes stay beyond ``reach`` were not measured: they count at ``reach``.
         ref_min, track_min = min(ref_min, reach), min(track_min, reach)
     return ref_min, track_min, (int(piece[w]), int(i[w]), int(j[w]))
+
+
+def _sum_squares(values: FloatArray, axis: int) -> FloatArray:
+    """Squared norms along ``axis`` (the spatial one): x^2 + y^2 (+ z^2), summed in that
+    order (a planar sum is what it always was, to the last bit)."""
+    parts = np.moveaxis(values, axis, 0)
+    out = parts[0] ** 2 + parts[1] ** 2
+    for part in parts[2:]:
+        out = out + part**2
+    return out
 
 
 def _finish(
@@ -381,6 +392,11 @@ def simulate_plan(
     """
     del dt
     _check_knobs(feedforward, accel_factor)
+    if problem.dim != 2:
+        raise InvalidInputError(
+            "plan.trajectory",
+            "the waypoint integrator is not yet in 3D: a 3D plan is validated on its trajectory",
+        )
     if plan.positions.shape[1:] != problem.starts.shape:
         raise ValueError(f"plan has {plan.positions.shape[1]} robots, problem has {problem.n}")
     r = problem.robot.radius
@@ -463,10 +479,17 @@ def simulate_trajectory(
     i, j``), when the caller has it from :func:`planner.smooth.certify_trajectory`: the tracked
     pairs are then at least that minus twice the largest tracking error, and only when that
     bound is not enough are the pieces' minima measured pair by pair.
+
+    In 3D the robots track on all three axes with the same law (the command saturated in norm),
+    and pairs are judged in the ellipsoid metric (:mod:`planner.ellipsoid`): the scaled curve's
+    exact minima minus the tracking errors times ``max(1, R / H)``, the most the scaling can
+    stretch a true error; speeds and accelerations stay true.
     """
     _check_knobs("smooth", accel_factor)
     if trajectory.n != problem.n:
         raise ValueError(f"trajectory has {trajectory.n} robots, problem has {problem.n}")
+    if trajectory.dim != problem.dim:
+        raise ValueError(f"trajectory has {trajectory.dim} axes, problem has {problem.dim}")
     r = problem.robot.radius
     lim = problem.robot
     violations: list[str] = []
@@ -502,14 +525,20 @@ def simulate_trajectory(
         ref_maxima=maxima,
     )
     err_piece = tracked.error_bound[:-1]  # (P, N)
-    reach = 4.0 * r + 4.0 * float(err_piece.max(initial=0.0))
+    # Pairs in the ellipsoid metric (3D): the curve scaled, each error by the most the scaling
+    # can stretch it. The plane's own curve, errors and samples otherwise.
+    gain = lim.error_gain(problem.dim)
+    err_pair = err_piece if gain == 1.0 else gain * err_piece
+    reach = 4.0 * r + 4.0 * float(err_pair.max(initial=0.0))
     quick = None
     if curve_separation is not None:
         known, at = curve_separation
-        bound = known - 2.0 * float(err_piece.max(initial=0.0))
+        bound = known - 2.0 * float(err_pair.max(initial=0.0))
         if bound >= 2.0 * r * (1.0 - TRACK_TOL):
             quick = (known, bound, at)
-    ref_sep, track_sep, worst = quick or piece_minima(trajectory, err_piece, reach, pos)
+    ref_sep, track_sep, worst = quick or piece_minima(
+        metric_trajectory(problem, trajectory), err_pair, reach, lim.metric(pos)
+    )
     late = deadline is not None and time.monotonic() > deadline
     clear_ref = clear_track = math.inf
     if problem.obstacles:

@@ -224,7 +224,7 @@ def _step_rows(
     aff = horner_rows(pieces.aff[js, robots], taus)
     hh = h[:, None]
     sat = np.zeros(robots.size)
-    path = np.empty((robots.size, steps + 1, 2))
+    path = np.empty((robots.size, steps + 1, x.shape[1]))
     vel = np.empty_like(path)
     acc = np.empty((robots.size, steps))
     path[:, 0], vel[:, 0] = x, v
@@ -232,13 +232,13 @@ def _step_rows(
     for s in range(steps):
         err = ref[:, s] - x
         # The position term: position_correction, its linear part inline (the common case).
-        size = np.sqrt(err[:, 0] * err[:, 0] + err[:, 1] * err[:, 1])
+        size = np.sqrt((err * err).sum(axis=1))
         if (size > switch).any():
             corr = position_correction(err, kp, kd, a_lim)
         else:
             corr = kp * err
         a = aff[:, s] + corr + kd * (vff[:, s] - v)
-        norm = np.sqrt(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1])
+        norm = np.sqrt((a * a).sum(axis=1))
         over = norm > a_lim
         if over.any():
             sat += over

@@ -37,9 +37,9 @@ class PolyReference:
     """Reference and feedforward of N robots on J consecutive intervals.
 
     ``durations`` (J,) s; ``position``, ``velocity`` (the velocity feedforward) and ``accel``
-    (the acceleration feedforward) (J, N, 2, m+1), ascending monomials in each interval's local
-    time; ``segment`` (J,) the reference segment each interval belongs to (the unit of the
-    separation and clearance checks), non-decreasing, in ``0..segments-1``."""
+    (the acceleration feedforward) (J, N, D, m+1), D = 2 or 3 axes, ascending monomials in
+    each interval's local time; ``segment`` (J,) the reference segment each interval belongs to
+    (the unit of the separation and clearance checks), non-decreasing, in ``0..segments-1``."""
 
     durations: FloatArray
     position: FloatArray
@@ -242,8 +242,8 @@ def templates(lengths: FloatArray, kp: float) -> FloatArray:
 
 
 def horner_rows(c: FloatArray, tau: FloatArray) -> FloatArray:
-    """Values (R, S, 2) of coefficients (R, 2, m+1) at each row's times ``tau`` (R, S)."""
-    out = np.zeros(tau.shape + (2,))
+    """Values (R, S, D) of coefficients (R, D, m+1) at each row's times ``tau`` (R, S)."""
+    out = np.zeros(tau.shape + (c.shape[-2],))
     t = tau[..., None]
     for k in range(c.shape[-1] - 1, -1, -1):
         out = out * t + c[:, None, :, k]

@@ -102,7 +102,7 @@ class StepLog:
             taus[0] = 0.0
             for w in range(windows):
                 taus[w * steps + 1 : (w + 1) * steps + 1] = lt[first_of[w], 1:]
-            path = np.empty((taus.size, group.size, 2))
+            path = np.empty((taus.size, group.size, lp.shape[-1]))
             at0 = k == 0
             path[0, col[at0]] = lp[sel[at0], 0]
             place = k[:, None] * steps + 1 + np.arange(steps)
@@ -120,7 +120,7 @@ class StepLog:
             all_resumed = bool(resumed.all())
             until = float(ends.max()) if all_resumed else length
             since = np.where(resumed, ends, until)
-            free = np.zeros((2, group.size, 2))
+            free = np.zeros((2, group.size, lp.shape[-1]))
             if resumed.any():
                 g = np.flatnonzero(resumed)
                 h = rh[back[g]]  # (m, 2, 2): rows h, h' at ``ends``

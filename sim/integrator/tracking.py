@@ -163,10 +163,11 @@ def exact_pass(
     js = np.arange(j0, count)
     n = idx.size
     offset = starts - j0
-    free = np.empty((js.size, 2, n, 2))
+    dim = x.shape[1]
+    free = np.empty((js.size, 2, n, dim))
     init = (np.stack([x, v], axis=1) - pieces.start[starts, :, idx]).transpose(1, 0, 2)
     late = {int(a): np.flatnonzero(offset == a) for a in np.unique(offset)}
-    h = np.zeros((2, n, 2))
+    h = np.zeros((2, n, dim))
     prop = pieces.prop
     gap = pieces.gap[j0:][:, :, idx]
     # The affine recursion of the free response from interval to interval: its only loop. A
@@ -310,7 +311,7 @@ def track(
     deadline: float | None = None,
     ref_maxima: tuple[FloatArray, FloatArray] | None = None,
 ) -> Tracking:
-    """Track ``ref`` from state ``x0``, ``v0`` (N, 2) at the start of its first interval.
+    """Track ``ref`` from state ``x0``, ``v0`` (N, D) at the start of its first interval.
 
     ``ref_maxima``: the reference's own largest sampled speed and acceleration (J, N) on every
     interval, if the caller has them. On a row with no forcing (``f`` and so ``p`` identically
@@ -328,7 +329,7 @@ def track(
     n = x0.shape[0]
     count = int(ref.durations.shape[0])
     out = Tracking(error_bound=np.zeros((ref.segments, n)))
-    out.free = np.zeros((count, 2, n, 2))
+    out.free = np.zeros((count, 2, n, x0.shape[1]))
     out.exact = np.zeros((count, n), dtype=bool)
     x = np.array(x0, dtype=float)
     v = np.array(v0, dtype=float)
