@@ -11,6 +11,13 @@ Sampled pair constraints are not continuous-time safe, so IPOPT's answer is then
 SCP subproblem (:mod:`planner.trajectory._scpqp`), which imposes one separating line per pair and
 segment at both segment ends; the certificate decides.
 
+In 3D (the SCP subproblem is planar) the pair constraints are in the ellipsoid metric and
+continuous-time safe by themselves: on a segment a pair's scaled offset moves linearly by at most
+``L = 2 g v dt`` (g = ``max(1, R / H)``), and a chord between two points at least ``D`` from the
+origin stays at least ``sqrt(D^2 - L^2 / 4)`` from it, so every inner waypoint keeps ``|d|^2 >=
+(2R)^2 + (g v dt)^2``. The guess flies conflicting lines above and below each other
+(:mod:`planner.trajectory.altitude`), and IPOPT's answer goes to the certificate as it is.
+
 The deadline is wall-clock time: IPOPT gets ``max_wall_time`` (and ``max_cpu_time``, the same) from
 the time left once the problem is built, plus an iteration callback that stops it at the deadline,
 since CasADi builds its derivatives before IPOPT's own clock starts. The NLP is not started when
@@ -34,6 +41,7 @@ from planner.problem import Plan, PlanResult, Problem, Status
 from planner.tracking_margin import tracking_error
 from planner.trajectory._common import failed, finished, out_of_time, precheck
 from planner.trajectory._scpqp import QpSettings, close_pairs, obstacle_halfplanes, solve_subproblem
+from planner.trajectory.altitude import altitude_guess
 from planner.trajectory.options import PlanOptions
 from planner.trajectory.registry import register
 from planner.trajectory.scp import choose_guess, tracking_check, tracking_details
@@ -91,12 +99,12 @@ def _solve_ipopt(
     Returns (waypoints (K+1, N, 2), makespan (s), IPOPT return status).
     """
     building = time.monotonic()
-    k_steps, n = x0.shape[0] - 1, x0.shape[1]
+    k_steps, n, dim = x0.shape[0] - 1, x0.shape[1], x0.shape[2]
     r = problem.robot.radius
     v = problem.robot.max_speed * LIMIT_MARGIN
     a = problem.robot.max_accel * LIMIT_MARGIN
     opti = ca.Opti()
-    X = [opti.variable(n, 2) for _ in range(k_steps + 1)]
+    X = [opti.variable(n, dim) for _ in range(k_steps + 1)]
     T = opti.variable()
     dt = T / k_steps
     opti.subject_to(X[0] == problem.starts)
@@ -115,7 +123,7 @@ def _solve_ipopt(
             acc = X[k + 1] - 2 * X[k] + X[k - 1]
         opti.subject_to(ca.sum2(acc**2) <= (a * dt * dt) ** 2)
         smooth = smooth + ca.sumsqr(acc)
-    _, ip, jp, _ = close_pairs(x0, 4.0 * 2.0 * r)
+    _, ip, jp, _ = close_pairs(problem.robot.metric(x0), 4.0 * 2.0 * r)
     pairs = sorted(set(zip(ip.tolist(), jp.tolist(), strict=True)))
     if pairs:
         # One constraint block per waypoint: Opti's cost is per call, not per row.
@@ -125,7 +133,12 @@ def _solve_ipopt(
             if time.monotonic() > deadline:
                 raise TimeLimitError("building the NLP")
             d = X[k][first, :] - X[k][second, :]
-            opti.subject_to(ca.sum2(d**2) >= (2.0 * r * SEP_MARGIN) ** 2)
+            if dim == 2:
+                opti.subject_to(ca.sum2(d**2) >= (2.0 * r * SEP_MARGIN) ** 2)
+            else:  # the ellipsoid metric, with the chord's dip between waypoints on top
+                d = ca.mtimes(d, ca.DM(np.diag(problem.robot.metric(np.ones(dim)))))
+                dip = problem.robot.error_gain(dim) * v * dt
+                opti.subject_to(ca.sum2(d**2) >= (2.0 * r * SEP_MARGIN) ** 2 + dip**2)
     for piece in (p for o in problem.obstacles for p in o.convex_parts):  # convex pieces
         if time.monotonic() > deadline:
             raise TimeLimitError("building the NLP")
@@ -165,7 +178,7 @@ def _solve_ipopt(
     try:
         sol = opti.solve()
         status = str(sol.stats().get("return_status", "Solve_Succeeded"))
-        x = np.stack([np.asarray(sol.value(X[k])).reshape(n, 2) for k in range(k_steps + 1)])
+        x = np.stack([np.asarray(sol.value(X[k])).reshape(n, dim) for k in range(k_steps + 1)])
         return x, float(sol.value(T)), status
     except RuntimeError:
         status = str(opti.stats().get("return_status", "unknown"))
@@ -190,7 +203,10 @@ def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
         )
     v, a = problem.robot.max_speed, problem.robot.max_accel
     t_lb = max(makespan_lower_bound(problem.starts, problem.goals, v, a), 1e-3)
-    guess_name, x0 = choose_guess(problem, STEPS)
+    if problem.dim == 2:
+        guess_name, x0 = choose_guess(problem, STEPS)
+    else:
+        guess_name, x0 = "altitude", altitude_guess(problem, STEPS)
     guess_len = float(np.linalg.norm(np.diff(x0, axis=0), axis=2).sum(axis=0).max())
     t0 = max(1.1 * t_lb, 1.05 * float(rest_to_rest_time(guess_len, v, a)))
     left = options.remaining()
@@ -206,6 +222,8 @@ def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
             Status.SOLVER_ERROR, METHOD, str(exc), started, solver_status=exc.solver_status
         )
     log.debug("nlp: IPOPT %s, T = %.3f (lower bound %.3f)", status, horizon, t_lb)
+    if problem.dim != 2:
+        return _spatial(problem, options, x, horizon, status, started, t_lb)
     settings = QpSettings()
     iterations = 1
     reason = "not refined"
@@ -273,5 +291,41 @@ def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
         f"IPOPT answered ({status}) but the continuous-time refinement did not certify: {reason}",
         started,
         iterations,
+        solver_status=status,
+    )
+
+
+def _spatial(
+    problem: Problem,
+    options: PlanOptions,
+    x: NDArray[Any],
+    horizon: float,
+    status: str,
+    started: float,
+    t_lb: float,
+) -> PlanResult:
+    """A 3D answer of IPOPT, certified as it is (see the module docstring): its waypoints at
+    ``horizon`` s, else a little slower (the geometry, and so every separation, is the same)."""
+    reason = "not certified"
+    for scale in (1.0, 1.03, 1.08):
+        plan = Plan(times=np.linspace(0.0, horizon * scale, STEPS + 1), positions=x)
+        cert = certify(problem, plan, options.deadline)
+        if cert.ok:
+            return finished(
+                plan,
+                METHOD,
+                started,
+                1,
+                ipopt_status=status,
+                guess="altitude",
+                horizon_factor=horizon * scale / t_lb,
+            )
+        reason = "; ".join(cert.violations)
+    return failed(
+        Status.NOT_CERTIFIED,
+        METHOD,
+        f"IPOPT answered ({status}) but its 3D plan did not certify: {reason}",
+        started,
+        1,
         solver_status=status,
     )

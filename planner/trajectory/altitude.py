@@ -1,0 +1,65 @@
+"""An initial guess in 3D that uses altitude: streams that would cross pass above and below each
+other.
+
+Every robot follows its straight synchronised line (:func:`planner.trajectory.scp.straight_guess`)
+plus a vertical bump ``sign_i * H * sin(pi * f)``, f the fraction of the line flown, so it starts
+and ends where it should and is ``H`` above or below its line half-way. The signs come from the
+graph of the pairs whose straight lines come within 2R (in the ellipsoid metric): it is coloured
+in two by breadth-first search, so two robots whose lines meet get opposite signs, ``2H`` apart
+half-way, as far as the graph allows (an odd cycle keeps one conflict; the optimiser resolves
+it). A robot that conflicts with nobody stays on its line.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.problem import Problem
+from planner.trajectory._common import line_conflicts
+from planner.trajectory.scp import straight_guess
+
+
+def conflict_signs(problem: Problem) -> NDArray[Any]:
+    """+1, -1 (the two colours of the conflict graph) or 0 (no conflict) per robot, (N,)."""
+    n = problem.n
+    pairs = line_conflicts(problem, 2.0 * problem.robot.radius)
+    neighbours: list[list[int]] = [[] for _ in range(n)]
+    for i, j in pairs.tolist():
+        neighbours[i].append(j)
+        neighbours[j].append(i)
+    signs = np.zeros(n)
+    for root in range(n):
+        if signs[root] != 0 or not neighbours[root]:
+            continue
+        signs[root] = 1.0
+        queue = deque([root])
+        while queue:
+            i = queue.popleft()
+            for j in neighbours[i]:
+                if signs[j] == 0:
+                    signs[j] = -signs[i]
+                    queue.append(j)
+    return signs
+
+
+def altitude_guess(problem: Problem, k_steps: int) -> NDArray[Any]:
+    """Waypoints (K+1, N, 3) at K+1 uniform times: straight lines with vertical bumps of height
+    ``H`` (the robots' vertical semi-axis), signed by :func:`conflict_signs`."""
+    x = straight_guess(problem, k_steps)
+    delta = problem.goals - problem.starts
+    lengths = np.linalg.norm(delta, axis=1)
+    longest = max(float(lengths.max()), 1e-12)
+    # The fraction flown at each waypoint (every robot's is the same: synchronised lines).
+    along = np.linalg.norm(x - problem.starts[None], axis=2).max(axis=1) / longest
+    bump = np.sin(np.pi * np.clip(along, 0.0, 1.0))  # (K+1,)
+    x = x.copy()
+    x[:, :, 2] += problem.robot.vertical * bump[:, None] * conflict_signs(problem)[None, :]
+    x[0], x[-1] = problem.starts, problem.goals
+    return x
+
+
+__all__ = ["altitude_guess", "conflict_signs"]
