@@ -4,8 +4,9 @@ The layout is what ``uav_trajectory.Trajectory.loadcsv`` reads (USC-ACTLab/crazy
 ``ros_ws/src/crazyswarm/scripts/uav_trajectory.py``: ``np.loadtxt(filename, delimiter=",",
 skiprows=1, ...)``, then per row ``Polynomial4D(row[0], row[1:9], row[9:17], row[17:25],
 row[25:33])``): a header row, then per piece its duration and the ascending monomial
-coefficients of x, y, z and yaw in the piece's local time, eight each. The plan is planar, so z
-is the constant ``altitude`` (z^0, the rest 0) and yaw is 0.
+coefficients of x, y, z and yaw in the piece's local time, eight each. A planar plan flies at
+the constant ``altitude`` (z^0, the rest 0); a 3D plan's z is its own planned z (``altitude`` is
+not used). Yaw is 0.
 
 Older copies of ``loadcsv`` call ``np.loadtxt`` without ``ndmin=2``, so a file of one row loads
 as a flat array and fails; a one-piece trajectory is therefore written as two pieces (the same
@@ -83,13 +84,17 @@ def at_least_two_pieces(trajectory: Trajectory) -> Trajectory:
 
 
 def piece_rows(trajectory: Trajectory, robot: int, altitude: float) -> FloatArray:
-    """Rows (P, 33) of robot ``robot``: duration, x^0..x^7, y^0..y^7, z^0..z^7, yaw^0..yaw^7."""
+    """Rows (P, 33) of robot ``robot``: duration, x^0..x^7, y^0..y^7, z^0..z^7, yaw^0..yaw^7;
+    z is the plan's own in 3D, else the constant ``altitude``."""
     if not 0 <= robot < trajectory.n:
         raise InvalidInputError("robot", f"must be in 0..{trajectory.n - 1}, got {robot}")
-    c = trajectory.padded_coefficients(MAX_DEGREE)[:, robot]  # (P, 2, 8)
+    c = trajectory.padded_coefficients(MAX_DEGREE)[:, robot]  # (P, D, 8)
     p = trajectory.pieces
-    z = np.zeros((p, MAX_DEGREE + 1))
-    z[:, 0] = altitude
+    if trajectory.dim == 3:
+        z = c[:, 2]
+    else:
+        z = np.zeros((p, MAX_DEGREE + 1))
+        z[:, 0] = altitude
     yaw = np.zeros((p, MAX_DEGREE + 1))
     return np.column_stack([trajectory.durations, c[:, 0], c[:, 1], z, yaw])
 
@@ -133,7 +138,7 @@ def robot_rows(trajectory: Trajectory, robot: int, options: ExportOptions) -> Fl
     """Rows (P', 33) of one robot: the take-off, the plan's pieces, the landing (as asked),
     absolute, or relative to the first row's starting point."""
     rows = piece_rows(trajectory, robot, options.altitude)
-    ends = trajectory.evaluate(trajectory.times[[0, -1]])[:, robot]  # (2, 2): start, goal
+    ends = trajectory.evaluate(trajectory.times[[0, -1]])[:, robot, :2]  # (2, 2): start, goal
     if options.takeoff is not None:
         rows = np.vstack([vertical_row(ends[0], options.takeoff, options.altitude, options), rows])
     if options.land:

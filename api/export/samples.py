@@ -1,6 +1,6 @@
 """A smooth plan sampled on a uniform grid: one CSV row per time and robot,
-``t, robot, x, y, vx, vy, ax, ay`` (s, index, m, m/s, m/s^2), evaluated from the polynomials
-themselves (not finite differences)."""
+``t, robot, x, y, vx, vy, ax, ay`` (s, index, m, m/s, m/s^2), in 3D ``t, robot, x, y, z, vx, vy,
+vz, ax, ay, az``, evaluated from the polynomials themselves (not finite differences)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from planner.errors import InvalidInputError
 from planner.smooth import Trajectory
 
 COLUMNS = ("t", "robot", "x", "y", "vx", "vy", "ax", "ay")
+COLUMNS_3D = ("t", "robot", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")
 FILE_NAME = "samples.csv"
 
 
@@ -28,19 +29,20 @@ def grid(trajectory: Trajectory, dt: float) -> FloatArray:
 
 
 def sample_rows(trajectory: Trajectory, dt: float) -> FloatArray:
-    """Rows (M*N, 8) in time order, robots in start order within each time."""
+    """Rows (M*N, 2 + 3D) in time order, robots in start order within each time."""
     t = grid(trajectory, dt)
     n = trajectory.n
     p, v, a = trajectory.evaluate(t), trajectory.velocity(t), trajectory.acceleration(t)
     robot = np.broadcast_to(np.arange(n, dtype=float), (t.size, n))
     times = np.broadcast_to(t[:, None], (t.size, n))
-    cols = [times, robot, p[..., 0], p[..., 1], v[..., 0], v[..., 1], a[..., 0], a[..., 1]]
+    axes = range(trajectory.dim)
+    cols = [times, robot] + [x[..., k] for x in (p, v, a) for k in axes]
     return np.stack([c.reshape(-1) for c in cols], axis=1)
 
 
 def samples_csv(trajectory: Trajectory, dt: float) -> str:
-    """The sampled CSV text (header ``t,robot,x,y,vx,vy,ax,ay``)."""
-    lines = [",".join(COLUMNS)]
+    """The sampled CSV text (header ``t,robot,x,y,vx,vy,ax,ay``, or with z in 3D)."""
+    lines = [",".join(COLUMNS if trajectory.dim == 2 else COLUMNS_3D)]
     for row in sample_rows(trajectory, dt):
         lines.append(
             ",".join([repr(float(row[0])), str(int(row[1]))] + [repr(float(v)) for v in row[2:]])

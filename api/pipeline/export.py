@@ -90,6 +90,11 @@ def export(body: s.ExportRequest) -> s.ExportResponse:
         warnings.append(f"exported with force: the plan is {status}, not ok")
     options = _options(body)
     trajectory = trajectory_from_schema(spec)
+    if trajectory.dim == 3 and (body.takeoff is not None or body.land):
+        raise InvalidInputError(
+            "takeoff" if body.takeoff is not None else "land",
+            "not yet in 3D: a 3D plan flies its own z; take off to its start altitudes first",
+        )
     refit = False
     certificate: s.CertificateReport | None = None
     vertical = body.takeoff is not None or body.land
