@@ -242,6 +242,13 @@ def test_invalid_input_gives_a_readable_message(page: Any) -> None:
     page.wait_for_function("window.formationViewer.message().startsWith('plan.times')")
 
 
+def test_a_3d_plan_is_refused_not_flattened(page: Any) -> None:
+    spatial = {"status": "ok", "times": [0, 1], "waypoints": [[[0, 0, 1]], [[1, 0, 1]]]}
+    drop(page, [("space.json", json.dumps(spatial))])
+    page.wait_for_function("window.formationViewer.message().startsWith('plan:')")
+    assert "not yet in 3D" in page.evaluate("window.formationViewer.message()")
+
+
 def test_invalid_request_shows_the_service_problem(page: Any) -> None:
     page.fill("#source", json.dumps({**REQUEST, "robot": {"radius": -1}}))
     page.click("#go")

@@ -51,6 +51,10 @@ def fly_plan(
     ``body.altitude`` (``workers`` processes, ``progress(done, n)`` as vehicles land). Raises
     InvalidInputError or UnavailableError (rotorpy is not installed)."""
     problem, trajectory = flight_problem(body)
+    if trajectory.dim != 2:
+        raise InvalidInputError(
+            "plan.trajectory", "not yet in 3D: the flight flies a planar plan at one altitude"
+        )
     report = fly(
         problem,
         trajectory,

@@ -223,7 +223,18 @@
     };
   }
 
+  /** The viewer draws the plane: a 3D plan (points [x, y, z]) is refused, not flattened. */
+  function refuseSpace(plan) {
+    const row = Array.isArray(plan.waypoints) && Array.isArray(plan.waypoints[0]) ? plan.waypoints[0] : null;
+    const point = row && Array.isArray(row[0]) ? row[0] : null;
+    const piece = plan.trajectory && Array.isArray(plan.trajectory.coefficients) ? plan.trajectory.coefficients[0] : null;
+    const axes = Array.isArray(piece) && Array.isArray(piece[0]) ? piece[0].length : 2;
+    if ((point && point.length === 3) || axes === 3)
+      fail("plan", "a 3D plan (points [x, y, z]): the viewer is not yet in 3D");
+  }
+
   function motionOf(plan) {
+    refuseSpace(plan);
     if (USE_TRAJECTORY && plan.trajectory != null) {
       const t0 = Array.isArray(plan.times) && isNumber(plan.times[0]) ? plan.times[0] : 0;
       return trajectoryMotion(plan.trajectory, t0);
