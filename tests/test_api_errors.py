@@ -70,8 +70,11 @@ def test_malformed_json_is_400(client: TestClient) -> None:
 
 
 def test_wrong_shape(client: TestClient) -> None:
-    req = request({"points": [[0, 0, 1], [1, 0]]}, {"points": [[0, 2], [1, 2]]})
+    req = request({"points": [[0, 0, 1, 2], [1, 0]]}, {"points": [[0, 2], [1, 2]]})
     assert_problem(client.post("/transform", json=req), 422, "start.points[0]")
+    # [x, y, z] is a point (contract 1.2), but one request has one dimension.
+    req = request({"points": [[0, 0, 1], [1, 0]]}, {"points": [[0, 2], [1, 2]]})
+    assert_problem(client.post("/transform", json=req), 422, "start.points[1]")
 
 
 def test_wrong_body_type(client: TestClient) -> None:

@@ -17,6 +17,7 @@ from api.contract.convert import parse_request, trajectory_from_schema
 from api.contract.encode import encode
 from api.pipeline.export import export
 from api.pipeline.run import plan
+from api.pipeline.validate import validate
 from planner.certificate import certify
 from planner.errors import InvalidInputError
 from planner.problem import Plan, Problem, RobotLimits, Status
@@ -234,6 +235,32 @@ def test_a_2d_request_ignores_height() -> None:
     a, b = plan(parse_request(planar)), plan(parse_request(tall))
     assert a.status == b.status == "ok"
     assert a.waypoints == b.waypoints and a.trajectory == b.trajectory
+
+
+def test_a_plan_of_the_wrong_dimension_is_refused_by_name() -> None:
+    doc = json.loads(encode(plan(parse_request(request()))))
+    planar = {
+        "start": {"points": [[0.0, 0.0], [2.0, 0.0]]},
+        "target": {"points": [[2.0, 0.0], [0.0, 0.0]]},
+        "robot": {"radius": R},
+    }
+    cases = [
+        ({"request": planar, "plan": doc}, "plan.waypoints"),
+        ({"request": request(), "plan": {**doc, "trajectory": None}}, "plan.trajectory"),
+        (
+            {"request": request(), "plan": {**doc, "waypoints": [[[0, 0, 1], [2, 0]]] * 2}},
+            "plan.waypoints",
+        ),
+    ]
+    for body, field in cases:
+        with pytest.raises(InvalidInputError) as err:
+            validate(s.ValidateRequest.model_validate(body))
+        assert err.value.field == field, body
+    planar_doc = json.loads(encode(plan(parse_request(planar))))
+    spatial_curve = {**planar_doc, "trajectory": doc["trajectory"]}
+    with pytest.raises(InvalidInputError) as err:
+        validate(s.ValidateRequest.model_validate({"request": planar, "plan": spatial_curve}))
+    assert err.value.field == "plan.trajectory.coefficients"
 
 
 def test_crazyswarm_export_writes_the_planned_z() -> None:

@@ -464,10 +464,14 @@ def trajectory_schema(trajectory: Trajectory) -> s.TrajectorySpec:
 
 
 def trajectory_from_schema(
-    spec: s.TrajectorySpec, n: int | None = None, field: str = "plan.trajectory"
+    spec: s.TrajectorySpec,
+    n: int | None = None,
+    field: str = "plan.trajectory",
+    dim: int | None = None,
 ) -> Trajectory:
-    """The planner's Trajectory of a parsed trajectory object, for ``n`` robots when given.
-    Raises InvalidInputError naming ``field`` (and the sub-field) when its shape is wrong."""
+    """The planner's Trajectory of a parsed trajectory object, for ``n`` robots and ``dim``
+    axes when given. Raises InvalidInputError naming ``field`` (and the sub-field) when its
+    shape is wrong."""
     p = len(spec.durations)
     if len(spec.coefficients) != p:
         raise InvalidInputError(
@@ -480,6 +484,13 @@ def trajectory_from_schema(
     if n is not None and count != n:
         raise InvalidInputError(
             f"{field}.coefficients", f"{count} robots per piece, the request has {n}"
+        )
+    axes = {len(robot) for piece in spec.coefficients for robot in piece}
+    if len(axes) != 1 or (dim is not None and axes != {dim}):
+        want = "the same number of axes for every robot" if dim is None else f"{dim} axes"
+        raise InvalidInputError(
+            f"{field}.coefficients",
+            f"needs {want} per robot (the request's points), got {sorted(axes)}",
         )
     lengths = {len(axis) for piece in spec.coefficients for robot in piece for axis in robot}
     if lengths != {spec.degree + 1}:

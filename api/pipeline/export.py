@@ -114,6 +114,7 @@ def export(body: s.ExportRequest) -> s.ExportResponse:
         )
     if body.request is not None:
         problem, waypoints = submitted_problem(body.request, body.plan)
+        trajectory_from_schema(spec, problem.n, dim=problem.dim)  # its shape, for the request
         if body.max_pieces is not None and too_many:
             before = trajectory
             trajectory = refit_within(problem, waypoints, body.max_pieces)

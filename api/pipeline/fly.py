@@ -28,7 +28,7 @@ def flight_problem(body: s.FlyRequest) -> tuple[Problem, Trajectory]:
         )
     if body.request is not None:
         problem, _ = submitted_problem(body.request, body.plan)
-        return problem, trajectory_from_schema(body.plan.trajectory, problem.n)
+        return problem, trajectory_from_schema(body.plan.trajectory, problem.n, dim=problem.dim)
     if body.radius is None:
         raise InvalidInputError(
             "request", "required (the robots' radius and the obstacles), or give radius"

@@ -16,9 +16,12 @@ from planner.problem import Plan, Problem
 
 
 def _array(value: Any, field: str, ndim: int) -> FloatArray:
-    out = np.asarray(value, dtype=float)
+    want = {1: "(K+1,)", 2: "(N, D)", 3: "(K+1, N, D)"}[ndim]
+    try:
+        out = np.asarray(value, dtype=float)
+    except ValueError:  # points of 2 and 3 coordinates mixed
+        raise InvalidInputError(field, f"must have shape {want}, D = 2 or 3 for all") from None
     if out.ndim != ndim:
-        want = {1: "(K+1,)", 2: "(N, 2)", 3: "(K+1, N, 2)"}[ndim]
         raise InvalidInputError(field, f"must have shape {want}, got {out.shape}")
     return out
 
@@ -44,6 +47,11 @@ def submitted_problem(request: s.TransformRequest, plan_in: s.PlanInput) -> tupl
     if waypoints.shape[1] != base.n:
         raise InvalidInputError(
             "plan.waypoints", f"{waypoints.shape[1]} robots per row, the request has {base.n}"
+        )
+    if waypoints.shape[2] != base.dim:
+        raise InvalidInputError(
+            "plan.waypoints",
+            f"points of {waypoints.shape[2]} coordinates, the request's have {base.dim}",
         )
     if goal_points.shape[0] != base.n:
         raise InvalidInputError(

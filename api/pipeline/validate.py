@@ -51,7 +51,7 @@ def validate(body: s.ValidateRequest) -> s.ValidationResponse:
         waypoints = without_repeats(waypoints)
         report = simulate_plan(problem, waypoints)
         return validation_response(report, certificate_schema(certify(problem, waypoints), robot))
-    trajectory = trajectory_from_schema(body.plan.trajectory, problem.n)
+    trajectory = trajectory_from_schema(body.plan.trajectory, problem.n, dim=problem.dim)
     report = simulate_trajectory(problem, trajectory)
     off = np.linalg.norm(trajectory.evaluate(waypoints.times) - waypoints.positions, axis=2)
     if float(off.max()) > ON_CURVE_TOL:

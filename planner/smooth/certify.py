@@ -425,6 +425,17 @@ def certify_trajectory(
             np.inf,
             (f"trajectory has {trajectory.n} robots, problem has {problem.n}",),
         )
+    if trajectory.dim != problem.dim:
+        return Certificate(
+            False,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            np.inf,
+            np.inf,
+            (f"trajectory has {trajectory.dim} axes, problem has {problem.dim}",),
+        )
     _check_deadline(deadline)
     violations: list[str] = []
     t0, t1 = trajectory.times[0], trajectory.times[-1]
