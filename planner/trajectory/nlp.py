@@ -11,12 +11,16 @@ Sampled pair constraints are not continuous-time safe, so IPOPT's answer is then
 SCP subproblem (:mod:`planner.trajectory._scpqp`), which imposes one separating line per pair and
 segment at both segment ends; the certificate decides.
 
-In 3D (the SCP subproblem is planar) the pair constraints are in the ellipsoid metric and
-continuous-time safe by themselves: on a segment a pair's scaled offset moves linearly by at most
-``L = 2 g v dt`` (g = ``max(1, R / H)``), and a chord between two points at least ``D`` from the
-origin stays at least ``sqrt(D^2 - L^2 / 4)`` from it, so every inner waypoint keeps ``|d|^2 >=
-(2R)^2 + (g v dt)^2``. The guess flies conflicting lines above and below each other
-(:mod:`planner.trajectory.altitude`), and IPOPT's answer goes to the certificate as it is.
+In 3D (the SCP subproblem is planar) the pair constraints are in the ellipsoid metric and hold
+between waypoints too: on a segment a pair's scaled offset moves on a chord of length at most
+``L = 2 g v dt`` (g = ``max(1, R / H)``), and ``|a + u (b - a)|^2 = (1 - u) |a|^2 + u |b|^2 -
+u (1 - u) |b - a|^2 >= min(|a|^2, |b|^2) - L^2 / 4``, so every inner waypoint keeps ``|d|^2 >=
+(2R)^2 + (g v dt)^2`` (the segments at the starts and goals, where robots leave and reach rest,
+are left to the certificate). Pairs the guess keeps apart are not constrained: where one comes
+close in IPOPT's answer, IPOPT solves again from the guess with it constrained too. The guess
+flies conflicting lines above and below each other, or turns the swarm about its centre,
+whichever collides less (:mod:`planner.trajectory.altitude`); IPOPT's answer goes to the
+certificate as it is.
 
 The deadline is wall-clock time: IPOPT gets ``max_wall_time`` (and ``max_cpu_time``, the same) from
 the time left once the problem is built, plus an iteration callback that stops it at the deadline,
@@ -41,7 +45,7 @@ from planner.problem import Plan, PlanResult, Problem, Status
 from planner.tracking_margin import tracking_error
 from planner.trajectory._common import failed, finished, out_of_time, precheck
 from planner.trajectory._scpqp import QpSettings, close_pairs, obstacle_halfplanes, solve_subproblem
-from planner.trajectory.altitude import altitude_guess
+from planner.trajectory.altitude import spatial_guess
 from planner.trajectory.options import PlanOptions
 from planner.trajectory.registry import register
 from planner.trajectory.scp import choose_guess, tracking_check, tracking_details
@@ -91,12 +95,17 @@ class _StopAtDeadline(ca.Callback):
 
 
 def _solve_ipopt(
-    problem: Problem, x0: NDArray[Any], t0: float, deadline: float
+    problem: Problem,
+    x0: NDArray[Any],
+    t0: float,
+    deadline: float,
+    also: frozenset[tuple[int, int]] = frozenset(),
 ) -> tuple[NDArray[Any], float, str]:
     """Minimum-time NLP from guess ``x0`` (K+1, N, 2) and horizon ``t0`` (s), stopped at
     ``deadline`` (a ``time.monotonic()`` instant) with TimeLimitError.
 
-    Returns (waypoints (K+1, N, 2), makespan (s), IPOPT return status).
+    Returns (waypoints (K+1, N, D), makespan (s), IPOPT return status). ``also``: pairs (i, j)
+    constrained besides those that come close in the guess.
     """
     building = time.monotonic()
     k_steps, n, dim = x0.shape[0] - 1, x0.shape[1], x0.shape[2]
@@ -124,7 +133,7 @@ def _solve_ipopt(
         opti.subject_to(ca.sum2(acc**2) <= (a * dt * dt) ** 2)
         smooth = smooth + ca.sumsqr(acc)
     _, ip, jp, _ = close_pairs(problem.robot.metric(x0), 4.0 * 2.0 * r)
-    pairs = sorted(set(zip(ip.tolist(), jp.tolist(), strict=True)))
+    pairs = sorted(set(zip(ip.tolist(), jp.tolist(), strict=True)) | also)
     if pairs:
         # One constraint block per waypoint: Opti's cost is per call, not per row.
         first = [i for i, _ in pairs]
@@ -206,12 +215,14 @@ def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
     if problem.dim == 2:
         guess_name, x0 = choose_guess(problem, STEPS)
     else:
-        guess_name, x0 = "altitude", altitude_guess(problem, STEPS)
+        guess_name, x0 = spatial_guess(problem, STEPS)
     guess_len = float(np.linalg.norm(np.diff(x0, axis=0), axis=2).sum(axis=0).max())
     t0 = max(1.1 * t_lb, 1.05 * float(rest_to_rest_time(guess_len, v, a)))
     left = options.remaining()
     if left <= 0:
         return out_of_time(options, METHOD, started, "setting up the NLP")
+    if problem.dim != 2:
+        return _spatial(problem, options, x0, t0, guess_name, started, t_lb)
     # IPOPT gets 70% of what is left, the SCP refinement the rest.
     try:
         x, horizon, status = _solve_ipopt(problem, x0, t0, time.monotonic() + 0.7 * left)
@@ -222,8 +233,6 @@ def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
             Status.SOLVER_ERROR, METHOD, str(exc), started, solver_status=exc.solver_status
         )
     log.debug("nlp: IPOPT %s, T = %.3f (lower bound %.3f)", status, horizon, t_lb)
-    if problem.dim != 2:
-        return _spatial(problem, options, x, horizon, status, started, t_lb)
     settings = QpSettings()
     iterations = 1
     reason = "not refined"
@@ -295,37 +304,63 @@ def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
     )
 
 
+#: 3D: IPOPT solves from the guess at most this many times, each time also constraining the pairs
+#: that came within 8R in the last answer; each solve gets this share of the time left.
+SPATIAL_ROUNDS = 3
+SPATIAL_SHARE = 0.6
+
+
 def _spatial(
     problem: Problem,
     options: PlanOptions,
-    x: NDArray[Any],
-    horizon: float,
-    status: str,
+    x0: NDArray[Any],
+    t0: float,
+    guess: str,
     started: float,
     t_lb: float,
 ) -> PlanResult:
-    """A 3D answer of IPOPT, certified as it is (see the module docstring): its waypoints at
-    ``horizon`` s, else a little slower (the geometry, and so every separation, is the same)."""
-    reason = "not certified"
-    for scale in (1.0, 1.03, 1.08):
-        plan = Plan(times=np.linspace(0.0, horizon * scale, STEPS + 1), positions=x)
-        cert = certify(problem, plan, options.deadline)
-        if cert.ok:
-            return finished(
-                plan,
-                METHOD,
-                started,
-                1,
-                ipopt_status=status,
-                guess="altitude",
-                horizon_factor=horizon * scale / t_lb,
-            )
-        reason = "; ".join(cert.violations)
+    """The 3D NLP (see the module docstring): IPOPT's answer certified as it is, at its horizon
+    or a little slower (the geometry, and so every separation, is the same); where a pair the
+    guess kept apart came close, solved again from the guess with that pair constrained too."""
+    r = problem.robot.radius
+    also: frozenset[tuple[int, int]] = frozenset()
+    status, reason = "not solved", "not certified"
+    for rounds in range(1, SPATIAL_ROUNDS + 1):
+        left = options.remaining()
+        if left <= 0:
+            return out_of_time(options, METHOD, started, "solving the NLP again")
+        try:
+            until = time.monotonic() + (left if rounds == SPATIAL_ROUNDS else SPATIAL_SHARE * left)
+            x, horizon, status = _solve_ipopt(problem, x0, t0, until, also)
+        except TimeLimitError as exc:
+            return out_of_time(options, METHOD, started, str(exc))
+        except SolverError as exc:
+            return failed(Status.SOLVER_ERROR, METHOD, str(exc), started, rounds, exc.solver_status)
+        log.debug("nlp 3D round %d: IPOPT %s, T = %.3f", rounds, status, horizon)
+        for scale in (1.0, 1.03, 1.08):
+            plan = Plan(times=np.linspace(0.0, horizon * scale, STEPS + 1), positions=x)
+            cert = certify(problem, plan, options.deadline)
+            if cert.ok:
+                return finished(
+                    plan,
+                    METHOD,
+                    started,
+                    rounds,
+                    ipopt_status=status,
+                    guess=guess,
+                    horizon_factor=horizon * scale / t_lb,
+                )
+            reason = "; ".join(cert.violations)
+        _, ip, jp, _ = close_pairs(problem.robot.metric(x), 8.0 * r)
+        near = also | set(zip(ip.tolist(), jp.tolist(), strict=True))
+        if near == also:
+            break
+        also = frozenset(near)
     return failed(
         Status.NOT_CERTIFIED,
         METHOD,
         f"IPOPT answered ({status}) but its 3D plan did not certify: {reason}",
         started,
-        1,
+        rounds,
         solver_status=status,
     )

@@ -90,19 +90,22 @@ def straight_guess(problem: Problem, k_steps: int) -> NDArray[Any]:
 
 def vortex_guess(problem: Problem, k_steps: int) -> NDArray[Any]:
     """Every robot turns counter-clockwise about the centre of starts and goals while its radius
-    changes linearly, shape (K+1, N, 2). A common turn keeps relative positions, which is what
-    swaps through the centre need."""
+    changes linearly, shape (K+1, N, D). A common turn keeps relative positions, which is what
+    swaps through the centre need. In 3D the turn is horizontal and z moves with the radius."""
     centre = 0.5 * (problem.starts.mean(axis=0) + problem.goals.mean(axis=0))
     rs, rg = problem.starts - centre, problem.goals - centre
     phi_s = np.arctan2(rs[:, 1], rs[:, 0])
     phi_g = np.arctan2(rg[:, 1], rg[:, 0])
     dphi = np.mod(phi_g - phi_s, 2 * np.pi)
-    rho_s, rho_g = np.linalg.norm(rs, axis=1), np.linalg.norm(rg, axis=1)
+    rho_s, rho_g = np.linalg.norm(rs[:, :2], axis=1), np.linalg.norm(rg[:, :2], axis=1)
     tau = np.linspace(0.0, 1.0, k_steps + 1)
     sig = (3 * tau**2 - 2 * tau**3)[:, None]
     phi = phi_s[None] + sig * dphi[None]
     rho = (1 - sig) * rho_s[None] + sig * rho_g[None]
-    x = centre + rho[..., None] * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
+    x = centre[:2] + rho[..., None] * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
+    if problem.dim == 3:
+        z = (1 - sig) * problem.starts[None, :, 2] + sig * problem.goals[None, :, 2]
+        x = np.concatenate([x, z[..., None]], axis=-1)
     x[0], x[-1] = problem.starts, problem.goals
     return x
 
