@@ -82,7 +82,7 @@ def run(name: str, spatial: bool) -> dict[str, Any]:
     if spatial and out.waypoints is not None:
         heights = np.asarray(out.waypoints)[..., 2]
         z = [float(heights.min()), float(heights.max())]
-    certificate = out.certificate
+    sep = None if out.certificate is None else out.certificate.min_separation
     return {
         "case": name,
         "dim": 3 if spatial else 2,
@@ -90,7 +90,7 @@ def run(name: str, spatial: bool) -> dict[str, Any]:
         "method": out.solver.method if out.solver else None,
         "makespan": out.metrics.makespan,
         "makespan_lower_bound": out.metrics.makespan_lower_bound,
-        "separation_over_2R": None if certificate is None else certificate.min_separation / (2 * R),
+        "separation_over_2R": None if sep is None else sep / (2 * R),
         "validated": None if out.validation is None else out.validation.ok,
         "z_range": z,
         "wall_s": wall,
