@@ -13,7 +13,8 @@ In 3D (positions with three columns, z up) robots are ellipsoids: separations ar
 the positions in the ellipsoid metric (``RobotLimits.metric``: z times R / H, docs/model.md
 section 6.1), where they are Euclidean and linear motion stays linear, so every test above is
 the same; speeds and accelerations are measured on the true positions. There are no obstacles in
-3D yet (the problem refuses them).
+3D yet (the problem refuses them). With a workspace (:mod:`planner.workspace`) every waypoint
+must lie in its box of centres, so every segment does.
 
 Given a deadline, :func:`certify` watches it between segments and obstacle chunks and raises
 :class:`~planner.errors.TimeLimitError` once it has passed: a check that did not finish never
@@ -252,6 +253,11 @@ def certify(problem: Problem, plan: Plan, deadline: float | None = None) -> Cert
     vertices = [o.vertices for o in problem.obstacles]
     if clearance < clearance_floor(r, coordinate_scale(plan.positions, *vertices, radius=r)):
         violations.append(f"a robot comes {clearance:.4g} m from an obstacle (< R = {r:.4g} m)")
+    if problem.workspace is not None:
+        # A box is convex: a segment stays in it when both its ends do.
+        inside = problem.workspace.margin(plan.positions)
+        if inside < problem.workspace.floor(plan.positions):
+            violations.append(f"a robot leaves the workspace by {-inside:.4g} m")
     speeds = np.linalg.norm(segment_velocities(plan), axis=2)
     vmax = float(speeds.max()) if speeds.size else 0.0
     if vmax > problem.robot.max_speed * (1.0 + REL_TOL):

@@ -24,6 +24,7 @@ from planner.pattern_path import MacroscopicPath
 from planner.polygon import convex_pieces, simple_polygon
 from planner.roundoff import clearance_floor, coordinate_scale
 from planner.validation import as_points, check_separation, positive
+from planner.workspace import Workspace
 
 #: How far (m) a pattern's path may end from the starts or goals it was built for (round-off).
 PATTERN_TOL = 1e-6
@@ -135,7 +136,8 @@ class Problem:
     collision.
 
     ``pattern`` is method 1's own path from the starts to the goals (robot i on slot i), when the
-    request gave one; the ``formation`` planner follows it, the others ignore it.
+    request gave one; the ``formation`` planner follows it, the others ignore it. ``workspace``
+    is the box every robot's centre stays in (:class:`planner.workspace.Workspace`), if any.
     """
 
     starts: FloatArray
@@ -143,6 +145,7 @@ class Problem:
     robot: RobotLimits
     obstacles: tuple[Obstacle, ...] = ()
     pattern: MacroscopicPath | None = None
+    workspace: Workspace | None = None
 
     @staticmethod
     def build(
@@ -153,6 +156,7 @@ class Problem:
         pattern: MacroscopicPath | None = None,
         *,
         separated: bool = False,
+        workspace: Workspace | None = None,
     ) -> Problem:
         """Validate and freeze: finite (N, D) arrays, D = 2 or 3 and the same for both, equal
         N, both sets at least 2R apart (in 3D in the ellipsoid metric; ``separated``: the
@@ -188,9 +192,11 @@ class Problem:
             )
         if pattern is not None:
             _check_pattern(pattern, s, g)
+        if workspace is not None:
+            _check_workspace(workspace, s, g)
         s.setflags(write=False)
         g.setflags(write=False)
-        return Problem(s, g, robot, obstacles, pattern)
+        return Problem(s, g, robot, obstacles, pattern, workspace)
 
     @property
     def n(self) -> int:
@@ -220,6 +226,18 @@ def check_starts_clear(starts: FloatArray, radius: float, obstacles: tuple[Obsta
                 "start",
                 f"robot {i}'s start is {where} obstacles[{k}] (closer than R = {radius:.4g} m)",
             )
+
+
+def _check_workspace(workspace: Workspace, starts: FloatArray, goals: FloatArray) -> None:
+    if workspace.dim != starts.shape[1]:
+        raise InvalidInputError(
+            "workspace",
+            f"has {workspace.dim} coordinates, the points {starts.shape[1]}",
+        )
+    for name, points in (("start", starts), ("target", goals)):
+        why = workspace.outside(points, "start" if name == "start" else "goal")
+        if why is not None:
+            raise InvalidInputError(name, why + " (its body, R and H from the walls)")
 
 
 def _check_pattern(pattern: MacroscopicPath, starts: FloatArray, goals: FloatArray) -> None:

@@ -29,6 +29,7 @@ from planner.targets import Target, TargetInput, kind_of
 from planner.trajectory import PlanOptions, plan_trajectory
 from planner.trajectory.options import AcceptFn
 from planner.validation import check_separation
+from planner.workspace import Workspace
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,7 @@ class TransformationRequest:
     #: refused before planning (:func:`check_plan_length`).
     max_plan_s: float | None = None
     case_tol: float = 1e-6
+    workspace: Workspace | None = None  # the box of centres (planner.workspace)
 
 
 @dataclass(frozen=True)
@@ -193,7 +195,13 @@ def plan_transformation(
     goals = resolve_goals(req, deadline)
     # resolve_goals has checked both sets for 2R: the problem need not check them again.
     problem = Problem.build(
-        req.start, goals.goals, req.robot, req.obstacles, goals.pattern_path, separated=True
+        req.start,
+        goals.goals,
+        req.robot,
+        req.obstacles,
+        goals.pattern_path,
+        separated=True,
+        workspace=req.workspace,
     )
     check_plan_length(problem, req.max_plan_s)
     options = PlanOptions(

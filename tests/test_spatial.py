@@ -23,7 +23,8 @@ from planner.errors import InvalidInputError
 from planner.problem import Plan, Problem, RobotLimits, Status
 from planner.smooth import Trajectory, certify_trajectory, rest_to_rest_plan, smooth_certified
 from planner.trajectory import plan_trajectory
-from sim.integrator import simulate_trajectory
+from planner.workspace import Workspace
+from sim.integrator import simulate_plan, simulate_trajectory
 from tests.servers import running_server
 
 #: A Crazyflie's ellipsoid: 0.12 m radius, 0.3 m vertical semi-axis (downwash).
@@ -304,3 +305,80 @@ def test_a_3d_request_over_http() -> None:
         assert checked.status_code == 200, checked.text
         assert checked.json()["ok"] and checked.json()["certificate"]["ok"]
         assert json.loads(httpx.get(url + "/version").text)["contract_version"] == "1.2.0"
+
+
+# --- the workspace ---------------------------------------------------------------------------
+
+
+def near_the_floor(**over: Any) -> dict[str, Any]:
+    """A head-on swap 0.4 m up: without a floor one robot would dip under it."""
+    body = request(
+        start={"points": [[0.0, 0.0, 0.4], [2.0, 0.0, 0.4]]},
+        target={"points": [[2.0, 0.0, 0.4], [0.0, 0.0, 0.4]]},
+        workspace={"min": [-1.0, -1.0, 0.0], "max": [3.0, 1.0, 2.0]},
+    )
+    body.update(over)
+    return body
+
+
+def test_a_swap_near_the_floor_stays_in_the_room() -> None:
+    out = plan(parse_request(near_the_floor()))
+    assert out.status == "ok", out.reason
+    assert out.trajectory is not None and out.validation is not None and out.validation.ok
+    trajectory = trajectory_from_schema(out.trajectory)
+    dense = trajectory.evaluate(np.linspace(trajectory.times[0], trajectory.times[-1], 20_001))
+    assert dense[..., 2].min() >= H - 1e-9  # the body never touches the floor
+    assert dense[..., 2].max() <= 2.0 - H + 1e-9
+    assert np.abs(dense[..., 1]).max() <= 1.0 - R + 1e-9
+    assert brute_min_separation(dense) >= 2 * R
+    unbounded = plan(parse_request({k: v for k, v in near_the_floor().items() if k != "workspace"}))
+    assert np.asarray(unbounded.waypoints)[..., 2].min() < H  # what the room prevents
+
+
+def test_the_certificates_and_the_integrator_keep_the_workspace() -> None:
+    room = Workspace.of_room([-1.0, -1.0, 0.0], [3.0, 1.0, 2.0], R, H)
+    starts, goals = np.array([[0, 0, 0.5], [0, 0.5, 1.5]]), np.array([[2, 0, 0.5], [2, 0.5, 1.5]])
+    problem = Problem.build(starts, goals, CRAZYFLIE, workspace=room)
+    # Robot 0 ducks to 0.2 m half-way: its body (H = 0.3) would go through the floor.
+    middle = np.array([[1, 0, 0.2], [1, 0.5, 1.5]])
+    waypoints = Plan(np.array([0.0, 3.0, 6.0]), np.stack([starts, middle, goals]))
+    assert any("workspace" in v for v in certify(problem, waypoints).violations)
+    trajectory = rest_to_rest_plan(problem, waypoints)
+    assert any("workspace" in v for v in certify_trajectory(problem, trajectory).violations)
+    report = simulate_trajectory(problem, trajectory)
+    assert not report.ok and any("workspace" in v for v in report.violations)
+    free = Problem.build(starts, goals, CRAZYFLIE)
+    assert certify_trajectory(free, trajectory).ok and simulate_trajectory(free, trajectory).ok
+
+
+@pytest.mark.parametrize(
+    ("room", "field"),
+    [
+        ({"min": [-1.0, -1.0, 0.5], "max": [3.0, 1.0, 2.0]}, "start"),  # starts' bodies too low
+        ({"min": [-1.0, -1.0, 0.0], "max": [3.0, 1.0, 0.5]}, "workspace.max"),  # under 2H high
+        ({"min": [-1.0, -1.0], "max": [3.0, 1.0]}, "workspace"),  # planar room, points in space
+        ({"min": [-1.0, -1.0, 0.0], "max": [3.0, 1.0]}, "workspace"),
+    ],
+)
+def test_a_bad_workspace_is_refused_naming_the_field(room: dict[str, Any], field: str) -> None:
+    with pytest.raises(InvalidInputError) as err:
+        plan(parse_request(near_the_floor(workspace=room)))
+    assert err.value.field == field
+
+
+def test_a_planar_workspace() -> None:
+    planar = {
+        "start": {"points": [[0.0, 0.0], [1.0, 0.0]]},
+        "target": {"points": [[0.0, 2.0], [1.0, 2.0]]},
+        "workspace": {"min": [-0.5, -0.5], "max": [1.5, 2.5]},
+    }
+    out = plan(parse_request(planar))
+    assert out.status == "ok" and out.validation is not None and out.validation.ok
+    problem = Problem.build(
+        [[0, 0], [1, 0]], [[0, 2], [1, 2]], RobotLimits(0.1, 1, 2),
+        workspace=Workspace.of_room([-0.5, -0.5], [1.5, 2.5], 0.1, 0.1),
+    )  # fmt: skip
+    detour = Plan(np.array([0.0, 2.0, 4.0]), np.array([[[0, 0], [1, 0]], [[-0.45, 1], [1, 1]],
+                                                       [[0, 2], [1, 2]]], dtype=float))  # fmt: skip
+    assert any("workspace" in v for v in certify(problem, detour).violations)
+    assert any("workspace" in v for v in simulate_plan(problem, detour).violations)

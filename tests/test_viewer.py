@@ -242,11 +242,24 @@ def test_invalid_input_gives_a_readable_message(page: Any) -> None:
     page.wait_for_function("window.formationViewer.message().startsWith('plan.times')")
 
 
-def test_a_3d_plan_is_refused_not_flattened(page: Any) -> None:
-    spatial = {"status": "ok", "times": [0, 1], "waypoints": [[[0, 0, 1]], [[1, 0, 1]]]}
-    drop(page, [("space.json", json.dumps(spatial))])
-    page.wait_for_function("window.formationViewer.message().startsWith('plan:')")
-    assert "not yet in 3D" in page.evaluate("window.formationViewer.message()")
+def test_a_3d_plan_is_seen_from_above_and_from_the_side(page: Any) -> None:
+    spatial = {
+        "status": "ok",
+        "times": [0, 2],
+        "waypoints": [[[0, 0, 1], [2, 0, 1.7]], [[2, 1, 1.5], [0, 1, 0.9]]],
+    }
+    request = {"robot": {"radius": 0.12, "height": 0.3}}
+    page.evaluate("([p, r]) => window.formationViewer.load(p, r)", [spatial, request])
+    page.evaluate("window.formationViewer.seek(1)")
+    assert page.evaluate("window.formationViewer.dimension()") == 3
+    top = page.evaluate("window.formationViewer.positions()")
+    assert np.allclose(top, [[1.0, 0.5], [1.0, 0.5]])
+    assert page.evaluate("window.formationViewer.closestPair()") is None  # not in a projection
+    page.evaluate("window.formationViewer.setProjection('side')")
+    side = page.evaluate("window.formationViewer.positions()")
+    assert np.allclose(side, [[1.0, 1.25], [1.0, 1.3]])
+    assert page.evaluate("window.formationViewer.time()") == pytest.approx(1.0)
+    assert not page.is_disabled("#projection")
 
 
 def test_invalid_request_shows_the_service_problem(page: Any) -> None:

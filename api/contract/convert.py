@@ -34,6 +34,7 @@ from planner.transformation import (
     TransformationResult,
     resolve_goals,
 )
+from planner.workspace import Workspace
 
 if TYPE_CHECKING:
     from sim.integrator import ValidationReport
@@ -241,6 +242,7 @@ def request_from_schema(
         method=req.planner.method,
         time_limit_s=req.planner.time_limit_s,
         refine=req.planner.refine,
+        workspace=None if req.workspace is None else workspace_of(req.workspace, robot),
     )
 
 
@@ -270,11 +272,22 @@ def check_spatial(req: s.TransformRequest) -> None:
         )
 
 
+def workspace_of(spec: s.WorkspaceSpec, robot: RobotLimits) -> Workspace:
+    """The box of centres of a request's ``workspace`` (the room shrunk by R, and by H on z)."""
+    return Workspace.of_room(spec.min, spec.max, robot.radius, robot.vertical)
+
+
 def problem_from_request(req: s.TransformRequest) -> Problem:
     """The Problem (starts, resolved goals, limits, obstacles) of a parsed request."""
     planner_req = request_from_schema(req)
     goals = resolve_goals(planner_req)
-    return Problem.build(planner_req.start, goals.goals, planner_req.robot, planner_req.obstacles)
+    return Problem.build(
+        planner_req.start,
+        goals.goals,
+        planner_req.robot,
+        planner_req.obstacles,
+        workspace=planner_req.workspace,
+    )
 
 
 def json_safe(value: Any) -> Any:

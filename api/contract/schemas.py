@@ -187,6 +187,14 @@ class ObstacleSpec(Model):
     polygon: Annotated[list[Point], Field(min_length=3, max_length=1000)]
 
 
+class WorkspaceSpec(Model):
+    """A room: every robot's body stays between ``min`` and ``max`` (its centre R from the walls,
+    and H from the floor and the ceiling in 3D)."""
+
+    min: SpacePoint
+    max: SpacePoint
+
+
 class PlannerSpec(Model):
     assignment: Literal["keep", "min_sum", "bottleneck"] | None = None
     method: Literal[
@@ -254,6 +262,13 @@ class TransformRequest(Model):
     target: Target
     robot: RobotSpec = RobotSpec()
     obstacles: Annotated[list[ObstacleSpec], Field(max_length=1000)] = []
+    workspace: WorkspaceSpec | None = Field(
+        default=None,
+        description=(
+            "a box the robots stay in: [x, y] or [x, y, z] corners, as the points; centres keep "
+            "R (H on z, in 3D) from its faces"
+        ),
+    )
     planner: PlannerSpec = PlannerSpec()
     output: OutputSpec = OutputSpec()
 

@@ -58,7 +58,9 @@ def submitted_problem(request: s.TransformRequest, plan_in: s.PlanInput) -> tupl
             "plan.goals", f"{goal_points.shape[0]} goals, the request has {base.n}"
         )
     try:
-        problem = Problem.build(base.starts, goal_points, base.robot, base.obstacles)
+        problem = Problem.build(
+            base.starts, goal_points, base.robot, base.obstacles, workspace=base.workspace
+        )
     except InvalidInputError as exc:
         # The plan's goals stand in for the request's target; any other field is the request's.
         if exc.field.startswith("target"):

@@ -35,6 +35,8 @@ It trusts nothing about how the trajectory was made. ``ok`` only if every check 
 In 3D (three axes, z up) the robots are ellipsoids: check 2 runs on the trajectory in the
 ellipsoid metric (:func:`metric_trajectory`: z times R / H, still polynomials of the same degree,
 where the separation is Euclidean), check 4 on the true curve; there are no obstacles in 3D yet.
+With a workspace (:mod:`planner.workspace`) every control point must lie in its box of centres:
+the curve lies in their hull, the box is convex.
 
 Past ``deadline`` (``time.monotonic()``) it raises :class:`planner.errors.TimeLimitError`.
 """
@@ -482,6 +484,12 @@ def certify_trajectory(
     vertices = [o.vertices for o in problem.obstacles]
     if clearance < clearance_floor(r, coordinate_scale(cp, *vertices, radius=r)):
         violations.append(f"a robot may come {clearance:.4g} m from an obstacle (< R = {r:.4g} m)")
+
+    if problem.workspace is not None:
+        # The curve lies in the hull of its control points, the box is convex.
+        inside = problem.workspace.margin(cp)
+        if inside < problem.workspace.floor(cp):
+            violations.append(f"a robot may leave the workspace by {-inside:.4g} m")
 
     t = trajectory.durations[:, None, None, None]
     rows, dim = trajectory.pieces * trajectory.n, trajectory.dim

@@ -28,6 +28,8 @@ from planner.trajectory.scp import straight_guess, vortex_guess
 
 #: Half-way height of the bumps, in vertical semi-axes H: opposite bumps pass 2.5 H apart.
 BUMP = 1.25
+#: How far inside the workspace's floor and ceiling the bumps stay, in H, where it allows.
+INSET = 0.1
 
 
 def conflict_signs(problem: Problem) -> NDArray[Any]:
@@ -55,7 +57,8 @@ def conflict_signs(problem: Problem) -> NDArray[Any]:
 
 def altitude_guess(problem: Problem, k_steps: int) -> NDArray[Any]:
     """Waypoints (K+1, N, 3) at K+1 uniform times: straight lines with vertical bumps of height
-    ``BUMP * H`` (H the robots' vertical semi-axis), signed by :func:`conflict_signs`."""
+    ``BUMP * H`` (H the robots' vertical semi-axis), signed by :func:`conflict_signs`, all
+    shifted alike to stay in the workspace when there is one."""
     x = straight_guess(problem, k_steps)
     delta = problem.goals - problem.starts
     lengths = np.linalg.norm(delta, axis=1)
@@ -64,8 +67,16 @@ def altitude_guess(problem: Problem, k_steps: int) -> NDArray[Any]:
     along = np.linalg.norm(x - problem.starts[None], axis=2).max(axis=1) / longest
     bump = np.sin(np.pi * np.clip(along, 0.0, 1.0))  # (K+1,)
     x = x.copy()
-    height = BUMP * problem.robot.vertical
-    x[:, :, 2] += height * bump[:, None] * conflict_signs(problem)[None, :]
+    amplitude = BUMP * problem.robot.vertical * conflict_signs(problem)
+    if problem.workspace is not None:
+        # One common shift of every amplitude keeps the half-way heights (and so, the lines'
+        # ends being inside, every height) in the box of centres where the box allows it.
+        mid = 0.5 * (problem.starts[:, 2] + problem.goals[:, 2]) + amplitude
+        inset = INSET * problem.robot.vertical  # strictly inside: IPOPT starts off the bounds
+        low = float((problem.workspace.lo[2] + inset - mid).max())
+        high = float((problem.workspace.hi[2] - inset - mid).min())
+        amplitude = amplitude + min(max(0.0, low), high) if low <= high else amplitude
+    x[:, :, 2] += bump[:, None] * amplitude[None, :]
     x[0], x[-1] = problem.starts, problem.goals
     return x
 

@@ -61,6 +61,13 @@ SEP_MARGIN = 1.02
 POLISH_STEPS = 4
 #: IPOPT's return statuses that mean it ran out of time (``User_Requested_Stop``: our callback).
 OUT_OF_TIME = ("Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded", "User_Requested_Stop")
+#: 3D: statuses whose last iterate is still worth certifying (IPOPT creeping along a degenerate
+#: optimum, a floor or a ceiling of the workspace, feasible all the while; or stopped at its share
+#: of the time), and IPOPT's iterations there (its iterate is feasible long before).
+LAST_ITERATE = ("Maximum_Iterations_Exceeded",)
+#: The workspace's box as the NLP sees it: this many R inside, past IPOPT's tolerance.
+BOX_INSET = 1e-2
+SPATIAL_MAX_ITER = 200
 
 
 class _StopAtDeadline(ca.Callback):
@@ -119,6 +126,12 @@ def _solve_ipopt(
     opti.subject_to(X[0] == problem.starts)
     opti.subject_to(X[-1] == problem.goals)
     opti.subject_to(T >= 1e-3)
+    if problem.workspace is not None:  # the box of centres, at every inner waypoint
+        inset = BOX_INSET * r  # IPOPT meets bounds to its tolerance: a little inside them
+        box = (problem.workspace.lo + inset, problem.workspace.hi - inset)
+        lo, hi = (ca.DM(np.tile(b, (n, 1))) for b in box)
+        for k in range(1, k_steps):
+            opti.subject_to(opti.bounded(lo, X[k], hi))
     for k in range(k_steps):
         d = X[k + 1] - X[k]
         opti.subject_to(ca.sum2(d**2) <= (v * dt) ** 2)
@@ -181,7 +194,7 @@ def _solve_ipopt(
             "sb": "yes",
             "max_wall_time": cap,
             "max_cpu_time": cap,
-            "max_iter": 500,
+            "max_iter": 500 if dim == 2 else SPATIAL_MAX_ITER,
         },
     )
     try:
@@ -191,6 +204,12 @@ def _solve_ipopt(
         return x, float(sol.value(T)), status
     except RuntimeError:
         status = str(opti.stats().get("return_status", "unknown"))
+        if dim != 2 and status in LAST_ITERATE + OUT_OF_TIME:
+            # No polish follows in 3D: the last iterate goes to the certificate as it is.
+            x = np.stack(
+                [np.asarray(opti.debug.value(X[k])).reshape(n, dim) for k in range(k_steps + 1)]
+            )
+            return x, float(opti.debug.value(T)), status
         if status in OUT_OF_TIME:
             raise TimeLimitError("IPOPT was solving") from None
         raise SolverError("ipopt", status, f"IPOPT stopped with status {status!r}") from None

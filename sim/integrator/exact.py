@@ -228,6 +228,21 @@ def _sum_squares(values: FloatArray, axis: int) -> FloatArray:
     return out
 
 
+def _leaves_workspace(problem: Problem, points: FloatArray, err: FloatArray) -> str | None:
+    """Why the tracked robots may leave the workspace, or None: ``points`` (J, N, M, D) hold, in
+    their convex hull, robot i's reference on segment (or piece) j, which the robot tracks
+    within ``err`` (J, N); the box is convex, so each robot stays within ``err`` of it."""
+    box = problem.workspace
+    if box is None:
+        return None
+    inside = np.minimum(points - box.lo, box.hi - points).min(axis=(2, 3)) - err
+    worst = float(inside.min())
+    if worst >= -TRACK_TOL * problem.robot.radius:
+        return None
+    j, i = (int(x) for x in np.unravel_index(int(np.argmin(inside)), inside.shape))
+    return f"tracked robot {i} may leave the workspace by {-worst:.4g} m (segment {j})"
+
+
 def _finish(
     problem: Problem,
     tracked: Tracking,
@@ -419,6 +434,9 @@ def simulate_plan(
     tracked = track(ref, x0, np.zeros_like(x0), kp=kp, kd=kd, a_lim=a_lim, deadline=deadline)
     a = np.concatenate([plan.positions[:-1], plan.positions[-1:]])
     b = np.concatenate([plan.positions[1:], plan.positions[-1:]])
+    leaves = _leaves_workspace(problem, np.stack([a, b], axis=2), tracked.error_bound)
+    if leaves is not None:
+        violations.append(leaves)
     ref_sep, _, worst, late = separations(a, b, np.zeros(a.shape[:2]), 3.0 * r, deadline)
     track_sep, pair, late_track = _tracked_pairs(
         problem, plan, ref, tracked, kp, kd, a_lim, deadline
@@ -525,6 +543,12 @@ def simulate_trajectory(
         ref_maxima=maxima,
     )
     err_piece = tracked.error_bound[:-1]  # (P, N)
+    settling = (last[None, :, None, :], tracked.error_bound[-1:])  # at rest at the goals
+    for hull, err in ((trajectory.control_points(), err_piece), settling):
+        leaves = _leaves_workspace(problem, hull, err)
+        if leaves is not None:
+            violations.append(leaves)
+            break
     # Pairs in the ellipsoid metric (3D): the curve scaled, each error by the most the scaling
     # can stretch it. The plane's own curve, errors and samples otherwise.
     gain = lim.error_gain(problem.dim)

@@ -16,7 +16,10 @@
  * window.formationViewer offers load(plan, request), seek(t), positions(), scale(), toPixel(x, y),
  * closestPair(), frameTime(frames), and for the view zoom(factor, [x, y]), pan(dx, dy), fit(),
  * view(), setLabels(mode), labels() (the indices drawn in the last frame), robotPixelRadius()
- * and warnings().
+ * and warnings(); for a 3D plan (points [x, y, z]) setProjection("top" | "side") and
+ * dimension(). A 3D plan is drawn from above (x, y) or from the side (x, z, robots as ellipses
+ * R wide and H tall); its separation is the certificate's (the viewer measures none in a
+ * projection, where distances are not the plan's).
  */
 (function () {
   "use strict";
@@ -54,6 +57,10 @@
     pos: null, // Float64Array (2N), positions at t
     closest: null, // {i, j, distance}
     separation: null, // {times, min}
+    dim: 2, // 3 for a plan of points [x, y, z]
+    projection: "top", // a 3D plan's view: "top" (x, y) or "side" (x, z)
+    axes: [0, 1], // the plan's axes drawn as the screen's x and y
+    aspect: 1, // drawn height over width of a robot (H / R from the side)
     view: { scale: 1, ox: 0, oy: 0, width: 0, height: 0, dpr: 1 },
     fit: { scale: 1, cx: 0, cy: 0 }, // the view of the whole plan (layout)
     camera: { k: 1, cx: null, cy: null }, // zoom relative to fit and the world point at the centre
@@ -76,8 +83,12 @@
     return typeof v === "number" && Number.isFinite(v);
   }
 
-  /** Waypoints (K+1, N, 2) as a flat Float64Array, checked against times (K+1,). */
+  /**
+   * Waypoints (K+1, N, 2) as a flat Float64Array, checked against times (K+1,); of a 3D plan
+   * (K+1, N, 3), the two axes of the view (`state.axes`: x, y from above, x, z from the side).
+   */
   function flattenWaypoints(times, waypoints) {
+    const [ax, ay] = state.axes;
     if (!Array.isArray(times) || times.length < 2) fail("plan.times", "needs at least 2 entries");
     if (!Array.isArray(waypoints) || waypoints.length !== times.length)
       fail("plan.waypoints", "needs one row per entry of times (" + times.length + ")");
@@ -91,10 +102,10 @@
       if (!Array.isArray(row) || row.length !== n) fail("plan.waypoints[" + k + "]", "needs " + n + " positions");
       for (let i = 0; i < n; i++) {
         const p = row[i];
-        if (!Array.isArray(p) || !isNumber(p[0]) || !isNumber(p[1]))
-          fail("plan.waypoints[" + k + "][" + i + "]", "not a point [x, y]");
-        flat[(k * n + i) * 2] = p[0];
-        flat[(k * n + i) * 2 + 1] = p[1];
+        if (!Array.isArray(p) || p.length !== state.dim || !isNumber(p[ax]) || !isNumber(p[ay]))
+          fail("plan.waypoints[" + k + "][" + i + "]", state.dim === 3 ? "not a point [x, y, z]" : "not a point [x, y]");
+        flat[(k * n + i) * 2] = p[ax];
+        flat[(k * n + i) * 2 + 1] = p[ay];
       }
     }
     return { times: Float64Array.from(times), flat: flat, n: n };
@@ -170,7 +181,7 @@
       if (!Array.isArray(piece) || piece.length !== n) fail("plan.trajectory.coefficients[" + p + "]", "needs " + n + " robots");
       for (let i = 0; i < n; i++) {
         for (let axis = 0; axis < 2; axis++) {
-          const c = piece[i] && piece[i][axis];
+          const c = piece[i] && piece[i][state.axes[axis]];
           if (!Array.isArray(c) || c.length !== D)
             fail("plan.trajectory.coefficients[" + p + "][" + i + "][" + axis + "]", "needs " + D + " coefficients");
           for (let j = 0; j < D; j++) {
@@ -223,18 +234,16 @@
     };
   }
 
-  /** The viewer draws the plane: a 3D plan (points [x, y, z]) is refused, not flattened. */
-  function refuseSpace(plan) {
+  /** 3 for a 3D plan (points [x, y, z], a trajectory with three axes), else 2. */
+  function dimOf(plan) {
     const row = Array.isArray(plan.waypoints) && Array.isArray(plan.waypoints[0]) ? plan.waypoints[0] : null;
-    const point = row && Array.isArray(row[0]) ? row[0] : null;
+    const point = row && Array.isArray(row[0]) ? row[0] : Array.isArray(plan.goals) ? plan.goals[0] : null;
     const piece = plan.trajectory && Array.isArray(plan.trajectory.coefficients) ? plan.trajectory.coefficients[0] : null;
     const axes = Array.isArray(piece) && Array.isArray(piece[0]) ? piece[0].length : 2;
-    if ((point && point.length === 3) || axes === 3)
-      fail("plan", "a 3D plan (points [x, y, z]): the viewer is not yet in 3D");
+    return (Array.isArray(point) && point.length === 3) || axes === 3 ? 3 : 2;
   }
 
   function motionOf(plan) {
-    refuseSpace(plan);
     if (USE_TRAJECTORY && plan.trajectory != null) {
       const t0 = Array.isArray(plan.times) && isNumber(plan.times[0]) ? plan.times[0] : 0;
       return trajectoryMotion(plan.trajectory, t0);
@@ -296,6 +305,20 @@
     el.className = "message" + (kind ? " " + kind : "");
   }
 
+  /** The vertical semi-axis H of a 3D request's robots (robot.height), else R. */
+  function heightOf(request, radius) {
+    const robot = request && request.robot;
+    return robot && isNumber(robot.height) && robot.height > 0 ? robot.height : radius;
+  }
+
+  /** One robot's outline at pixel (X, Y), horizontal radius r px: a disc, or seen from the
+   * side (3D) an ellipse H/R as tall (`state.aspect`). */
+  function robotShape(ctx, X, Y, r) {
+    ctx.moveTo(X + r, Y);
+    if (state.aspect === 1) ctx.arc(X, Y, r, 0, 2 * Math.PI);
+    else ctx.ellipse(X, Y, r, r * state.aspect, 0, 0, 2 * Math.PI);
+  }
+
   function radiusOf(request) {
     const robot = request && request.robot;
     return robot && isNumber(robot.radius) && robot.radius > 0 ? robot.radius : null;
@@ -315,16 +338,18 @@
   function load(plan, request) {
     if (plan === null || typeof plan !== "object" || Array.isArray(plan)) fail("plan", "must be a JSON object (a plan response)");
     if (request != null && (typeof request !== "object" || Array.isArray(request))) fail("request", "must be a JSON object");
+    state.dim = dimOf(plan);
+    state.axes = state.dim === 3 && state.projection === "side" ? [0, 2] : [0, 1];
     const motion = motionOf(plan);
-    const obstacles = obstaclesOf(request);
+    const obstacles = state.dim === 3 ? [] : obstaclesOf(request);
     const fromRequest = radiusOf(request);
     const n = motion ? motion.n : Array.isArray(plan.goals) ? plan.goals.length : 0;
     let goals = null;
     if (Array.isArray(plan.goals) && plan.goals.length === n) {
       goals = new Float64Array(2 * n);
       plan.goals.forEach(function (g, i) {
-        goals[2 * i] = g[0];
-        goals[2 * i + 1] = g[1];
+        goals[2 * i] = g[state.axes[0]];
+        goals[2 * i + 1] = g[state.axes[1]];
       });
     }
     state.plan = plan;
@@ -340,7 +365,10 @@
     $("radius-note").textContent = state.radiusFromRequest ? "from the request" : "no request: R assumed, set it here";
     state.pos = new Float64Array(2 * n);
     state.order = Array.from({ length: n }, (_, i) => i);
-    state.separation = motion && n >= 2 ? sampleSeparation(motion, n) : null;
+    // A projection's distances are not the plan's: a 3D plan's separation is its certificate's.
+    state.separation = motion && n >= 2 && state.dim === 2 ? sampleSeparation(motion, n) : null;
+    state.aspect = state.axes[1] === 2 ? heightOf(request, state.radius) / state.radius : 1;
+    $("projection").disabled = state.dim !== 3;
     state.rows = motion ? motion.paths() : null;
     state.camera = { k: 1, cx: null, cy: null };
     state.playing = false;
@@ -378,6 +406,7 @@
       ["robots", state.n],
       ["R", state.radius + " m" + (state.radiusFromRequest ? "" : " (assumed)")],
       ["motion", state.motion ? state.motion.kind : "none"],
+      ["view", state.dim === 3 ? (state.axes[1] === 2 ? "3D plan, side (x, z)" : "3D plan, top (x, y)") : "plane"],
     ];
     if (plan.solver) rows.push(["planner", plan.solver.method]);
     if (plan.assignment_method) rows.push(["assignment", plan.assignment_method]);
@@ -778,10 +807,7 @@
     ctx.beginPath();
     const start = rows[0];
     for (let i = 0; i < n; i++) {
-      const X = px(start[2 * i]);
-      const Y = py(start[2 * i + 1]);
-      ctx.moveTo(X + r, Y);
-      ctx.arc(X, Y, r, 0, 2 * Math.PI);
+      robotShape(ctx, px(start[2 * i]), py(start[2 * i + 1]), r);
     }
     ctx.stroke();
     const goals = state.goals || rows[rows.length - 1];
@@ -827,10 +853,7 @@
         ctx.fillStyle = COLOURS[c];
         ctx.beginPath();
         for (let i = c; i < n; i += COLOURS.length) {
-          const X = px(pos[2 * i]);
-          const Y = py(pos[2 * i + 1]);
-          ctx.moveTo(X + r, Y);
-          ctx.arc(X, Y, r, 0, 2 * Math.PI);
+          robotShape(ctx, px(pos[2 * i]), py(pos[2 * i + 1]), r);
         }
         ctx.fill();
       }
@@ -856,10 +879,7 @@
         ctx.lineWidth = 1;
         ctx.beginPath();
         for (let i = 0; i < n; i++) {
-          const X = px(pos[2 * i]);
-          const Y = py(pos[2 * i + 1]);
-          ctx.moveTo(X + r - 0.5, Y);
-          ctx.arc(X, Y, r - 0.5, 0, 2 * Math.PI);
+          robotShape(ctx, px(pos[2 * i]), py(pos[2 * i + 1]), r - 0.5);
         }
         ctx.stroke();
       }
@@ -976,7 +996,7 @@
     } else {
       state.t = Math.min(m.t1, Math.max(m.t0, Number.isFinite(t) ? t : m.t0));
       m.at(state.t, state.pos);
-      state.closest = closestPair(state.pos, state.n, state.order);
+      state.closest = state.dim === 2 ? closestPair(state.pos, state.n, state.order) : null;
     }
     draw();
     updateClock();
@@ -1148,12 +1168,25 @@
     canvas.addEventListener("dblclick", fitView);
     $("fit").addEventListener("click", fitView);
     $("labels").addEventListener("change", (e) => setLabels(e.target.value));
+    $("projection").addEventListener("change", (e) => setProjection(e.target.value));
     document.addEventListener("keydown", function (e) {
       if (e.target !== document.body) return;
       if (e.key === "+" || e.key === "=") zoom(1.5);
       else if (e.key === "-") zoom(1 / 1.5);
       else if (e.key === "0") fitView();
     });
+  }
+
+  /** A 3D plan's view: "top" (x, y) or "side" (x, z); the plan is loaded again, seen so. */
+  function setProjection(name) {
+    if (name !== "top" && name !== "side") throw new Error("view: top or side");
+    state.projection = name;
+    $("projection").value = name;
+    if (state.plan && state.dim === 3) {
+      const t = state.t;
+      load(state.plan, state.request);
+      seek(t);
+    }
   }
 
   function setLabels(mode) {
@@ -1206,6 +1239,8 @@
     },
     view: () => ({ scale: state.view.scale, zoom: state.camera.k, fitScale: state.fit.scale, ox: state.view.ox, oy: state.view.oy, width: state.view.width, height: state.view.height }),
     setLabels: setLabels,
+    setProjection: setProjection,
+    dimension: () => state.dim,
     labels: () => state.labelled.slice(),
     robotPixelRadius: robotPixelRadius,
     warnings: () => Array.from($("warnings").children, (li) => li.textContent.replace(/^\u26a0 /, "")),
