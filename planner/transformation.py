@@ -24,6 +24,7 @@ from planner.errors import InvalidInputError
 from planner.formation import Formation
 from planner.mobius import MobiusResult
 from planner.pattern_path import MacroscopicPath
+from planner.placement import Placement
 from planner.problem import Obstacle, PlanResult, Problem, RobotLimits
 from planner.targets import Target, TargetInput, kind_of
 from planner.trajectory import PlanOptions, plan_trajectory
@@ -51,6 +52,13 @@ class TransformationRequest:
     max_plan_s: float | None = None
     case_tol: float = 1e-6
     workspace: Workspace | None = None  # the box of centres (planner.workspace)
+    #: A polygon start placed in space: ``start`` stays the pattern's plane, where the targets
+    #: act, and :meth:`starts` are the placed points (planner.placement).
+    placement: Placement | None = None
+
+    def starts(self) -> FloatArray:
+        """The robots' starts as planned: ``start``, placed in space if there is a placement."""
+        return self.start if self.placement is None else self.placement.lift(self.start)
 
 
 @dataclass(frozen=True)
@@ -126,29 +134,33 @@ def with_warnings(result: TransformationResult, *warnings: str | None) -> Transf
 def resolve_goals(req: TransformationRequest, deadline: float | None = None) -> Goals:
     """Goals, assignment and case for ``req``; raises InvalidInputError / InfeasibleError, and
     TimeLimitError past ``deadline`` (``time.monotonic()``) where making goals can take long."""
-    check_separation(req.robot.metric(req.start), req.robot.radius, "start", req.robot.margin)
+    start = req.starts()
+    check_separation(req.robot.metric(start), req.robot.radius, "start", req.robot.margin)
     kind = kind_of(req.target)
     target = kind.points(
         req.target, TargetInput(req.start, req.start_formation, req.robot.radius, deadline)
     )
     points, path = target.points, target.path
-    if points.shape[1] != req.start.shape[1]:
+    if req.placement is not None:
+        # The target acted in the pattern's own plane (or gave points in space): placed alike.
+        if points.shape[1] == 2:
+            points = req.placement.lift(points)
+        path = None  # method 1's path is planar
+    if points.shape[1] != start.shape[1]:
         raise InvalidInputError(
             f"target.{kind.name}",
-            f"points have {points.shape[1]} coordinates, the starts {req.start.shape[1]}: "
+            f"points have {points.shape[1]} coordinates, the starts {start.shape[1]}: "
             "start and target need the same dimension",
         )
-    if points.shape != req.start.shape:
-        raise InvalidInputError(
-            "target", f"{points.shape[0]} goals for {req.start.shape[0]} robots"
-        )
+    if points.shape != start.shape:
+        raise InvalidInputError("target", f"{points.shape[0]} goals for {start.shape[0]} robots")
     check_separation(req.robot.metric(points), req.robot.radius, "target", req.robot.margin)
     method = req.assignment or kind.assignment
-    assignment = assign_goals(req.start, points, method)
+    assignment = assign_goals(start, points, method)
     goals = points[assignment]
     if path is not None and method != "keep":
         path = None  # the pattern's own path takes robot i to its own slot only
-    case = classify(req.start, goals, req.case_tol)
+    case = classify(start, goals, req.case_tol)
     return Goals(
         goals, assignment, case, method, target.details, path, target.mobius, target.warnings
     )
@@ -195,7 +207,7 @@ def plan_transformation(
     goals = resolve_goals(req, deadline)
     # resolve_goals has checked both sets for 2R: the problem need not check them again.
     problem = Problem.build(
-        req.start,
+        req.starts(),
         goals.goals,
         req.robot,
         req.obstacles,

@@ -112,4 +112,5 @@ def check_separation(points: FloatArray, radius: float, field: str, margin: floa
             )
         else:
             bound = f"closer than 2R = {2 * radius:.6g} m"
-        raise InvalidInputError(field, f"robots {i} and {j} are {d:.6g} m apart, {bound}")
+        metric = " in the ellipsoid metric (z times R / H)" if points.shape[1] == 3 else ""
+        raise InvalidInputError(field, f"robots {i} and {j} are {d:.6g} m apart{metric}, {bound}")

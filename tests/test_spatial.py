@@ -382,3 +382,55 @@ def test_a_planar_workspace() -> None:
                                                        [[0, 2], [1, 2]]], dtype=float))  # fmt: skip
     assert any("workspace" in v for v in certify(problem, detour).violations)
     assert any("workspace" in v for v in simulate_plan(problem, detour).violations)
+
+
+# --- a polygon placed in space ---------------------------------------------------------------
+
+
+def placed(placement: dict[str, Any], target: dict[str, Any], **polygon: Any) -> dict[str, Any]:
+    return {
+        "start": {"polygon": {"n": 6, "radius": 1.0, **polygon, "placement": placement}},
+        "target": target,
+        "robot": {"radius": R, "height": H},
+    }
+
+
+def test_a_pattern_placed_at_an_altitude_transforms_in_its_plane() -> None:
+    mobius = {"mobius": {"map": "circle_to_line"}}
+    flat = plan(parse_request({"start": {"polygon": {"n": 6, "radius": 1.0}}, "target": mobius,
+                               "robot": {"radius": R}}))  # fmt: skip
+    up = plan(parse_request(placed({"altitude": 1.2}, mobius)))
+    assert up.status == "ok", up.reason
+    goals = np.asarray(up.goals)
+    assert goals.shape == (6, 3) and np.allclose(goals[:, 2], 1.2)
+    assert np.allclose(goals[:, :2], np.asarray(flat.goals)) and up.case == flat.case
+    assert np.allclose(np.asarray(up.waypoints)[..., 2], 1.2)
+
+
+def test_a_pattern_placed_in_a_vertical_plane() -> None:
+    body = placed(
+        {"vertical": {"centroid_z": 2.0, "heading_deg": 90.0}},
+        {"elementary": {"rotate_deg": 45.0}},
+        n=8,
+        radius=1.5,
+        centroid=[1.0, -1.0],
+    )
+    out = plan(parse_request(body))
+    assert out.status == "ok", out.reason
+    waypoints = np.asarray(out.waypoints)
+    # Facing +y (heading 90 deg): the plane is y = -1, the pattern's x along -x.
+    assert np.allclose(waypoints[..., 1], -1.0)
+    start = waypoints[0]
+    assert np.allclose(start[0], [1.0 - 1.5, -1.0, 2.0])  # robot 0 at angle 0: local x = +1.5
+    assert out.case == 1  # a rotation, in the plane and in space
+
+
+def test_placement_errors_name_the_field() -> None:
+    tight = placed({"vertical": {"centroid_z": 2.0}}, {"elementary": {}}, n=12, radius=0.5)
+    with pytest.raises(InvalidInputError) as err:  # 2R apart in the plane, not 2H vertically
+        plan(parse_request(tight))
+    assert err.value.field == "start" and "ellipsoid" in err.value.reason
+    target = {"polygon": {"n": 6, "radius": 2.0, "placement": {"altitude": 1.0}}}
+    with pytest.raises(InvalidInputError) as err:
+        plan(parse_request(placed({"altitude": 1.2}, target)))
+    assert err.value.field == "target.polygon.placement"

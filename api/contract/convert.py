@@ -26,6 +26,7 @@ from api.contract.targets import (
 from api.pipeline.errors import MalformedBodyError
 from planner.certificate import Certificate
 from planner.errors import InvalidInputError, TimeLimitError
+from planner.placement import Placement
 from planner.problem import Obstacle, Plan, Problem, RobotLimits
 from planner.smooth import Trajectory
 from planner.transformation import (
@@ -210,13 +211,19 @@ def request_from_schema(
     and TimeLimitError once ``deadline`` (``time.monotonic()``) has passed between obstacles.
     Without ``obstacles`` the request's obstacles are left out (not even validated)."""
     formation = None
+    placement = None
     if isinstance(req.start, s.PolygonSpec):
         formation = formation_from_schema(req.start.polygon)
         start = formation.positions()
+        placement = placement_of(req.start.polygon)
     else:
         start = points_array(req.start.points, "start.points")
-    if start.shape[1] == 3:
-        check_spatial(req)
+    if isinstance(req.target, s.PolygonSpec) and req.target.polygon.placement is not None:
+        raise InvalidInputError(
+            "target.polygon.placement", "only a start is placed; the target follows it"
+        )
+    if start.shape[1] == 3 or placement is not None:
+        check_spatial(req, placed=placement is not None)
     robot = RobotLimits(
         req.robot.radius + req.robot.margin,
         req.robot.max_speed,
@@ -243,6 +250,7 @@ def request_from_schema(
         time_limit_s=req.planner.time_limit_s,
         refine=req.planner.refine,
         workspace=None if req.workspace is None else workspace_of(req.workspace, robot),
+        placement=placement,
     )
 
 
@@ -250,12 +258,25 @@ def request_from_schema(
 NOT_YET_3D = "not yet in 3D"
 
 
-def check_spatial(req: s.TransformRequest) -> None:
-    """Raise InvalidInputError naming the field of a 3D request (start points of [x, y, z])
-    that asks for what is not yet in 3D: a target other than explicit points, obstacles, or
-    linear plans (the waypoint integrator is planar)."""
+def placement_of(polygon: s.PolygonParams) -> Placement | None:
+    """The placement in space of a polygon start (``polygon.placement``), or None."""
+    spec = polygon.placement
+    if spec is None:
+        return None
+    if isinstance(spec, s.AltitudePlacement):
+        return Placement(spec.altitude)
+    centroid = (float(polygon.centroid[0]), float(polygon.centroid[1]))
+    heading = math.radians(spec.vertical.heading_deg)
+    return Placement(spec.vertical.centroid_z, True, centroid, heading)
+
+
+def check_spatial(req: s.TransformRequest, *, placed: bool = False) -> None:
+    """Raise InvalidInputError naming the field of a 3D request (start points of [x, y, z], or
+    a ``placed`` polygon start) that asks for what is not yet in 3D: with points, a target
+    other than explicit points (a placed pattern's targets act in its own plane); obstacles;
+    linear plans (the waypoint integrator is planar); refinement."""
     target = next(iter(type(req.target).model_fields))  # the target kind's one key
-    if target != "points":
+    if target != "points" and not placed:
         raise InvalidInputError(
             f"target.{target}",
             f"{NOT_YET_3D}: with [x, y, z] start points give the target as target.points",
@@ -282,7 +303,7 @@ def problem_from_request(req: s.TransformRequest) -> Problem:
     planner_req = request_from_schema(req)
     goals = resolve_goals(planner_req)
     return Problem.build(
-        planner_req.start,
+        planner_req.starts(),
         goals.goals,
         planner_req.robot,
         planner_req.obstacles,

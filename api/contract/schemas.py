@@ -54,6 +54,39 @@ class PointsSpec(Model):
     ]
 
 
+def _single_key(value: Any) -> str | None:
+    """The kind of a start or target: its one key (a spec model's one field)."""
+    if isinstance(value, BaseModel):
+        keys = list(type(value).model_fields)
+    elif isinstance(value, dict):
+        keys = list(value)
+    else:
+        return None
+    return str(keys[0]) if len(keys) == 1 else None
+
+
+class VerticalPlacementParams(Model):
+    centroid_z: Coord = Field(description="the height (m) of the pattern's centroid")
+    heading_deg: AngleDeg = Field(
+        default=0.0,
+        description="the direction the plane faces; the pattern's x runs horizontally across it",
+    )
+
+
+class AltitudePlacement(Model):
+    altitude: Coord = Field(description="the horizontal plane's height z (m)")
+
+
+class VerticalPlacement(Model):
+    vertical: VerticalPlacementParams
+
+
+Placement = Annotated[
+    Annotated[AltitudePlacement, Tag("altitude")] | Annotated[VerticalPlacement, Tag("vertical")],
+    Discriminator(_single_key),
+]
+
+
 class PolygonParams(Model):
     n: Annotated[int, Field(ge=2, le=MAX_ROBOTS, description="number of robots (vertices)")]
     radius: Annotated[Positive, Field(le=1e5, description="formation radius r (m)")]
@@ -62,6 +95,14 @@ class PolygonParams(Model):
     centroid: Point = [0.0, 0.0]
     theta_deg: Annotated[float, Field(gt=0, le=360, allow_inf_nan=False)] | None = Field(
         default=None, description="angular separation; 360/n when absent"
+    )
+    placement: Placement | None = Field(
+        default=None,
+        description=(
+            "a start placed in space (3D): {'altitude': z}, the horizontal plane at z, or "
+            "{'vertical': {'centroid_z': z, 'heading_deg': h}}, the vertical plane through the "
+            "centroid facing h; the target acts in the pattern's own plane, placed alike"
+        ),
     )
 
 
@@ -134,17 +175,6 @@ class MobiusParams(Model):
 
 class MobiusSpec(Model):
     mobius: MobiusParams
-
-
-def _single_key(value: Any) -> str | None:
-    """The kind of a start or target: its one key (a spec model's one field)."""
-    if isinstance(value, BaseModel):
-        keys = list(type(value).model_fields)
-    elif isinstance(value, dict):
-        keys = list(value)
-    else:
-        return None
-    return str(keys[0]) if len(keys) == 1 else None
 
 
 Start = Annotated[

@@ -33,5 +33,6 @@ def precheck(request: s.TransformRequest, *, obstacles: bool = True) -> None:
     """Raise InvalidInputError naming the field if ``request`` cannot be planned as given
     (without ``obstacles``, leaving the obstacles to the planning process)."""
     req = request_from_schema(request, obstacles=obstacles)
-    check_separation(req.robot.metric(req.start), req.robot.radius, "start", req.robot.margin)
-    check_starts_clear(req.start, req.robot.radius, req.obstacles)
+    start = req.starts()
+    check_separation(req.robot.metric(start), req.robot.radius, "start", req.robot.margin)
+    check_starts_clear(start, req.robot.radius, req.obstacles)
