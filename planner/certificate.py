@@ -12,8 +12,9 @@ what the pairs that can meet cost, not what the longest move does. A distance ma
 In 3D (positions with three columns, z up) robots are ellipsoids: separations are measured on
 the positions in the ellipsoid metric (``RobotLimits.metric``: z times R / H, docs/model.md
 section 6.1), where they are Euclidean and linear motion stays linear, so every test above is
-the same; speeds and accelerations are measured on the true positions. There are no obstacles in
-3D yet (the problem refuses them). With a workspace (:mod:`planner.workspace`) every waypoint
+the same; speeds and accelerations are measured on the true positions. Obstacles in 3D are vertical
+prisms: a robot clears one horizontally by R or vertically by H (:mod:`planner.prism`, exact per
+segment). With a workspace (:mod:`planner.workspace`) every waypoint
 must lie in its box of centres, so every segment does.
 
 Given a deadline, :func:`certify` watches it between segments and obstacle chunks and raises
@@ -37,6 +38,7 @@ from planner.geometry import (
     segment_polygon_distance,
     swept_box_pairs,
 )
+from planner.prism import band, segments_clearance
 from planner.problem import Plan, Problem
 from planner.roundoff import clearance_floor, coordinate_scale, separation_floor
 from planner.validation import smallest_distance
@@ -194,15 +196,20 @@ def obstacle_clearance(plan: Plan, problem: Problem, deadline: float | None = No
     Raises TimeLimitError past ``deadline`` (``time.monotonic()``)."""
     if not problem.obstacles:
         return float("inf")
-    a = plan.positions[:-1].reshape(-1, 2)
-    b = plan.positions[1:].reshape(-1, 2)
+    dim = problem.dim
+    a = plan.positions[:-1].reshape(-1, dim)
+    b = plan.positions[1:].reshape(-1, dim)
     best = np.inf
     for o in problem.obstacles:
+        z_range = band(o.z_min, o.z_max, problem.robot.vertical)
         # Bounded memory: segment-edge pairs in chunks of about CHUNK_PAIRS.
         step = max(1, CHUNK_PAIRS // len(o.vertices))
         for k in range(0, len(a), step):
             check_deadline(deadline, "obstacle clearance")
-            d = segment_polygon_distance(a[k : k + step], b[k : k + step], o.vertices)
+            if dim == 2:
+                d = segment_polygon_distance(a[k : k + step], b[k : k + step], o.vertices)
+            else:  # a prism: the horizontal distance while in its band (planner.prism)
+                d = segments_clearance(a[k : k + step], b[k : k + step], o.vertices, z_range)
             best = min(best, float(d.min()))
     return best
 

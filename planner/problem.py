@@ -22,6 +22,7 @@ from planner.errors import InvalidInputError
 from planner.geometry import points_polygon_distance
 from planner.pattern_path import MacroscopicPath
 from planner.polygon import convex_pieces, simple_polygon
+from planner.prism import band, points_clearance
 from planner.roundoff import clearance_floor, coordinate_scale
 from planner.validation import as_points, check_separation, positive
 from planner.workspace import Workspace
@@ -111,14 +112,34 @@ class Obstacle:
 
     vertices: FloatArray
     pieces: tuple[FloatArray, ...] = ()
+    #: In 3D, the prism's floor and top (m); infinite without (:mod:`planner.prism`).
+    z_min: float = -math.inf
+    z_max: float = math.inf
 
     @staticmethod
-    def from_points(points: Any, field_name: str = "obstacles") -> Obstacle:
+    def from_points(
+        points: Any,
+        field_name: str = "obstacles",
+        z_min: float | None = None,
+        z_max: float | None = None,
+    ) -> Obstacle:
         """Validate (see :func:`planner.polygon.simple_polygon`; errors name ``field_name``);
-        the convex pieces come later, when needed."""
+        the convex pieces come later, when needed. ``z_min``, ``z_max``: a 3D prism's floor
+        and top (None: unbounded)."""
         v = simple_polygon(points, field_name)
         v.setflags(write=False)
-        return Obstacle(vertices=v)
+        lo = -math.inf if z_min is None else float(z_min)
+        hi = math.inf if z_max is None else float(z_max)
+        if not lo < hi:
+            raise InvalidInputError(
+                field_name.replace("polygon", "z_max"), f"must be above z_min, got {hi!r}"
+            )
+        return Obstacle(vertices=v, z_min=lo, z_max=hi)
+
+    @property
+    def tall(self) -> bool:
+        """Whether the prism is infinitely tall (a planar obstacle, or no floor and no top)."""
+        return self.z_min == -math.inf and self.z_max == math.inf
 
     @cached_property
     def convex_parts(self) -> tuple[FloatArray, ...]:
@@ -177,11 +198,11 @@ class Problem:
             check_separation(robot.metric(s), robot.radius, "start", robot.margin)
             check_separation(robot.metric(g), robot.radius, "target", robot.margin)
         obstacles = tuple(obstacles)
-        if s.shape[1] == SPATIAL and obstacles:
-            raise InvalidInputError("obstacles", "obstacles are not yet in 3D")
+        if s.shape[1] != SPATIAL and not all(o.tall for o in obstacles):
+            raise InvalidInputError("obstacles", "z_min and z_max are for 3D points only")
         if s.shape[1] == SPATIAL and pattern is not None:
             raise InvalidInputError("pattern", "method 1's path is not yet in 3D")
-        check_starts_clear(s, robot.radius, obstacles)
+        check_starts_clear(s, robot, obstacles)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
             bound = makespan_lower_bound(s, g, robot.max_speed, robot.max_accel)
         if not math.isfinite(bound):
@@ -208,15 +229,30 @@ class Problem:
         return int(self.starts.shape[1])
 
 
-def check_starts_clear(starts: FloatArray, radius: float, obstacles: tuple[Obstacle, ...]) -> None:
-    """Raise unless every start keeps ``radius`` from every obstacle: no plan, not even standing
-    still, is safe otherwise. (Goals near an obstacle are an infeasible *answer*, since goals may
-    come from a formation the planner resolved; the planners report it as a status.)"""
+def obstacle_distances(points: FloatArray, obstacle: Obstacle, robot: RobotLimits) -> FloatArray:
+    """Each point's (M, D) distance to ``obstacle`` as the certificate measures it: to the
+    polygon in the plane; in 3D the horizontal distance while the point is in the prism's band,
+    inf outside it (:mod:`planner.prism`)."""
+    if points.shape[1] != SPATIAL:
+        return points_polygon_distance(points, obstacle.vertices)
+    z_range = band(obstacle.z_min, obstacle.z_max, robot.vertical)
+    return points_clearance(points, obstacle.vertices, z_range)
+
+
+def check_starts_clear(
+    starts: FloatArray, robot: RobotLimits, obstacles: tuple[Obstacle, ...]
+) -> None:
+    """Raise unless every start keeps R from every obstacle (in 3D: clears its prism): no plan,
+    not even standing still, is safe otherwise. (Goals near an obstacle are an infeasible
+    *answer*, since goals may come from a formation the planner resolved; the planners report it
+    as a status.)"""
+    radius = robot.radius
     for k, o in enumerate(obstacles):
         # Only starts within R of the bounding box can be within R of the polygon.
         lo, hi = o.vertices.min(axis=0) - radius, o.vertices.max(axis=0) + radius
-        near = np.flatnonzero(np.all((starts >= lo) & (starts <= hi), axis=1))
-        d = points_polygon_distance(starts[near], o.vertices)
+        xy = starts[:, :2]
+        near = np.flatnonzero(np.all((xy >= lo) & (xy <= hi), axis=1))
+        d = obstacle_distances(starts[near], o, robot)
         floor = clearance_floor(radius, coordinate_scale(starts, o.vertices, radius=radius))
         bad = np.flatnonzero(d < floor)
         if bad.size:

@@ -20,7 +20,9 @@ from api.pipeline.run import plan
 from api.pipeline.validate import validate
 from planner.certificate import certify
 from planner.errors import InvalidInputError
-from planner.problem import Plan, Problem, RobotLimits, Status
+from planner.geometry import points_polygon_distance
+from planner.prism import band, points_clearance, segments_clearance
+from planner.problem import Obstacle, Plan, Problem, RobotLimits, Status
 from planner.smooth import Trajectory, certify_trajectory, rest_to_rest_plan, smooth_certified
 from planner.trajectory import plan_trajectory
 from planner.workspace import Workspace
@@ -214,7 +216,6 @@ def test_a_3d_request_answers_three_columns() -> None:
         (request(start={"points": [[0.0, 0.0], [2.0, 0.0]]}), "target.points"),
         (request(start={"points": [[0.0, 0.0, 1.0], [2.0, 0.0]]}), "start.points[1]"),
         (request(target={"elementary": {"rotate_deg": 90}}), "target.elementary"),
-        (request(obstacles=[{"polygon": [[5, 5], [6, 5], [6, 6]]}]), "obstacles"),
         (request(planner={"smoothness": "linear"}), "planner.smoothness"),
         (request(planner={"refine": True}), "planner.refine"),
         (request(planner={"method": "scp"}), "planner.method"),
@@ -434,3 +435,77 @@ def test_placement_errors_name_the_field() -> None:
     with pytest.raises(InvalidInputError) as err:
         plan(parse_request(placed({"altitude": 1.2}, target)))
     assert err.value.field == "target.polygon.placement"
+
+
+# --- obstacles as vertical prisms ------------------------------------------------------------
+
+PILLAR = [[-0.2, -0.2], [0.2, -0.2], [0.2, 0.2], [-0.2, 0.2]]
+
+
+def test_prism_clearance_against_brute_force() -> None:
+    rng = np.random.default_rng(3)
+    vertices = np.asarray(PILLAR, dtype=float)
+    for z_min, z_max in ((-np.inf, np.inf), (-np.inf, 0.5), (0.8, 1.4)):
+        z_range = band(z_min, z_max, H)
+        a = rng.uniform([-1.5, -1, 0], [1.5, 1, 2], size=(300, 3))
+        b = rng.uniform([-1.5, -1, 0], [1.5, 1, 2], size=(300, 3))
+        exact = segments_clearance(a, b, vertices, z_range)
+        s_ = np.linspace(0.0, 1.0, 4001)
+        dense = a[:, None] + s_[None, :, None] * (b - a)[:, None]
+        brute = points_clearance(dense.reshape(-1, 3), vertices, z_range).reshape(300, -1)
+        brute = brute.min(axis=1)
+        assert np.all(exact <= brute + 1e-12)  # never above the true clearance
+        finite = np.isfinite(brute)
+        assert np.all(np.isfinite(exact) >= finite)
+        assert np.max(brute[finite] - exact[finite]) < 2e-3  # the sampling's resolution
+
+
+def prism_request(**obstacle: Any) -> dict[str, Any]:
+    return request(
+        start={"points": [[-1.5, 0.0, 1.0], [-1.5, 1.0, 1.0]]},
+        target={"points": [[1.5, 0.0, 1.0], [1.5, 1.0, 1.0]]},
+        obstacles=[{"polygon": PILLAR, **obstacle}],
+    )
+
+
+def test_robots_fly_over_a_low_box_and_around_a_tall_one() -> None:
+    over = plan(parse_request(prism_request(z_max=0.5)))  # 1.0 m up clears 0.5 + H
+    assert over.status == "ok" and over.solver is not None and over.solver.method == "straight"
+    assert over.certificate is not None and over.certificate.min_clearance is None  # never near
+    for tall in ({"z_max": 0.75}, {}, {"z_min": 1.2}):  # 0.75 + H and 1.2 - H reach z = 1
+        out = plan(parse_request(prism_request(**tall)))
+        assert out.status == "ok", (tall, out.reason)
+        assert out.solver is not None and out.solver.method != "straight"
+        assert out.trajectory is not None and out.validation is not None and out.validation.ok
+        clearance = None if out.certificate is None else out.certificate.min_clearance
+        assert clearance is not None and clearance >= R * (1 - 1e-9)
+        trajectory = trajectory_from_schema(out.trajectory)
+        dense = trajectory.evaluate(np.linspace(trajectory.times[0], trajectory.times[-1], 8001))
+        xy = dense.reshape(-1, 3)
+        assert points_polygon_distance(xy[:, :2], np.asarray(PILLAR, float)).min() >= R - 1e-9
+
+
+def test_a_prism_the_straight_line_clips_is_not_certified() -> None:
+    starts, goals = [[-1.5, 0.0, 1.0], [-1.5, 1.0, 1.0]], [[1.5, 0.0, 1.0], [1.5, 1.0, 1.0]]
+    box = Obstacle.from_points(PILLAR, "obstacles[0].polygon", None, 0.75)
+    problem = Problem.build(starts, goals, CRAZYFLIE, (box,))
+    straight = plan_trajectory(problem, "straight")
+    assert straight.status is Status.NOT_CERTIFIED and "obstacle" in (straight.reason or "")
+    low = Obstacle.from_points(PILLAR, "obstacles[0].polygon", None, 0.69)  # 0.69 + H < 1
+    assert plan_trajectory(Problem.build(starts, goals, CRAZYFLIE, (low,)), "straight").status is (
+        Status.OK
+    )
+    with pytest.raises(InvalidInputError) as err:
+        Problem.build([[0, 0, 0.6], [1, 1, 1.0]], [[2, 0, 1.0], [2, 1, 1.0]], CRAZYFLIE, (box,))
+    assert err.value.field == "start"  # robot 0 sits on the box's top (0.6 < 0.75 + H)
+
+
+def test_z_limits_need_points_in_space() -> None:
+    planar = {
+        "start": {"points": [[0.0, -1.0], [1.0, -1.0]]},
+        "target": {"points": [[0.0, 1.0], [1.0, 1.0]]},
+        "obstacles": [{"polygon": PILLAR, "z_max": 1.0}],
+    }
+    with pytest.raises(InvalidInputError) as err:
+        plan(parse_request(planar))
+    assert err.value.field == "obstacles[0].z_max"

@@ -238,7 +238,11 @@ def request_from_schema(
                 f"the time limit of {req.planner.time_limit_s:g} s ran out while reading "
                 f"obstacles[{k}] of {len(req.obstacles)}; raise planner.time_limit_s"
             )
-        walls.append(Obstacle.from_points(o.polygon, f"obstacles[{k}].polygon"))
+        if start.shape[1] != 3:
+            for name in ("z_min", "z_max"):
+                if getattr(o, name) is not None:
+                    raise InvalidInputError(f"obstacles[{k}].{name}", "only with [x, y, z] points")
+        walls.append(Obstacle.from_points(o.polygon, f"obstacles[{k}].polygon", o.z_min, o.z_max))
     return TransformationRequest(
         start=start,
         target=target_from_schema(req.target),
@@ -273,16 +277,14 @@ def placement_of(polygon: s.PolygonParams) -> Placement | None:
 def check_spatial(req: s.TransformRequest, *, placed: bool = False) -> None:
     """Raise InvalidInputError naming the field of a 3D request (start points of [x, y, z], or
     a ``placed`` polygon start) that asks for what is not yet in 3D: with points, a target
-    other than explicit points (a placed pattern's targets act in its own plane); obstacles;
-    linear plans (the waypoint integrator is planar); refinement."""
+    other than explicit points (a placed pattern's targets act in its own plane); linear plans
+    (the waypoint integrator is planar); refinement."""
     target = next(iter(type(req.target).model_fields))  # the target kind's one key
     if target != "points" and not placed:
         raise InvalidInputError(
             f"target.{target}",
             f"{NOT_YET_3D}: with [x, y, z] start points give the target as target.points",
         )
-    if req.obstacles:
-        raise InvalidInputError("obstacles", f"{NOT_YET_3D}: obstacles are planar polygons")
     if req.planner.refine:
         raise InvalidInputError("planner.refine", f"{NOT_YET_3D}: refinement is by planar SCP")
     if req.planner.smoothness != "smooth":

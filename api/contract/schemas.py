@@ -215,6 +215,12 @@ class RobotSpec(Model):
 
 class ObstacleSpec(Model):
     polygon: Annotated[list[Point], Field(min_length=3, max_length=1000)]
+    z_min: Coord | None = Field(
+        default=None, description="3D: the prism's floor (m); none: unbounded below"
+    )
+    z_max: Coord | None = Field(
+        default=None, description="3D: the prism's top (m); none: unbounded above"
+    )
 
 
 class WorkspaceSpec(Model):

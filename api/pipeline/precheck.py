@@ -35,4 +35,4 @@ def precheck(request: s.TransformRequest, *, obstacles: bool = True) -> None:
     req = request_from_schema(request, obstacles=obstacles)
     start = req.starts()
     check_separation(req.robot.metric(start), req.robot.radius, "start", req.robot.margin)
-    check_starts_clear(start, req.robot.radius, req.obstacles)
+    check_starts_clear(start, req.robot, req.obstacles)

@@ -34,7 +34,9 @@ It trusts nothing about how the trajectory was made. ``ok`` only if every check 
 
 In 3D (three axes, z up) the robots are ellipsoids: check 2 runs on the trajectory in the
 ellipsoid metric (:func:`metric_trajectory`: z times R / H, still polynomials of the same degree,
-where the separation is Euclidean), check 4 on the true curve; there are no obstacles in 3D yet.
+where the separation is Euclidean), check 4 on the true curve; check 3 measures each prism
+(:mod:`planner.prism`) from the pieces' control points: clear where their z are all above or all
+below its band, else the horizontal hull's distance, halved where that is below R.
 With a workspace (:mod:`planner.workspace`) every control point must lie in its box of centres:
 the curve lies in their hull, the box is convex.
 
@@ -55,6 +57,7 @@ from planner._types import FloatArray, IndexArray
 from planner.certificate import POS_TOL, REL_TOL, Certificate
 from planner.errors import TimeLimitError
 from planner.geometry import pair_indices, points_polygon_distance, segment_polygon_distance
+from planner.prism import band, hull_clearance, points_clearance
 from planner.problem import Problem
 from planner.roundoff import clearance_floor, coordinate_scale, separation_floor
 from planner.smooth.bezier import derivative_points, monomial_to_bernstein, split_half
@@ -337,20 +340,34 @@ def _refine(
 
 
 def piece_clearances(
-    problem: Problem, trajectory: Trajectory, deadline: float | None = None
+    problem: Problem, trajectory: Trajectory, deadline: float | None = None, widen: float = 0.0
 ) -> FloatArray:
     """Lower bounds (P,) on the smallest robot-to-obstacle distance on each piece (inf if there
-    are no obstacles)."""
+    are no obstacles). In 3D the distance to a prism is the horizontal one while in its band
+    (:mod:`planner.prism`), the band ``widen`` m wider on both sides (a tracked robot's error)."""
     best = np.full(trajectory.pieces, np.inf)
     if not problem.obstacles:
         return best
-    cp = trajectory.control_points().reshape(-1, trajectory.degree + 1, 2)
+    dim = trajectory.dim
+    cp = trajectory.control_points().reshape(-1, trajectory.degree + 1, dim)
     for o in problem.obstacles:
         _check_deadline(deadline)
+        if dim == 2:
+            measure = partial(hull_polygon_distance, vertices=o.vertices)
+            at_ends = partial(_end_distances, vertices=o.vertices)
+        else:
+            z_range = band(o.z_min, o.z_max, problem.robot.vertical, widen)
+            measure = partial(
+                hull_clearance,
+                vertices=o.vertices,
+                z_range=z_range,
+                hull_distance=hull_polygon_distance,
+            )
+            at_ends = partial(_end_clearances, vertices=o.vertices, z_range=z_range)
         bound = _refine(
             cp,
-            partial(hull_polygon_distance, vertices=o.vertices),
-            partial(_end_distances, vertices=o.vertices),
+            measure,
+            at_ends,
             clearance_floor(
                 problem.robot.radius,
                 coordinate_scale(cp, o.vertices, radius=problem.robot.radius),
@@ -368,6 +385,14 @@ def obstacle_clearance_bound(
 ) -> float:
     """Lower bound on the smallest robot-to-obstacle distance over the trajectory (inf if none)."""
     return float(piece_clearances(problem, trajectory, deadline).min())
+
+
+def _end_clearances(
+    points: FloatArray, vertices: FloatArray, z_range: tuple[float, float]
+) -> FloatArray:
+    """Clearances (M, 2) of the two ends of Bézier curves (M, k, 3) from a prism."""
+    ends = points[:, [0, -1]].reshape(-1, 3)
+    return points_clearance(ends, vertices, z_range).reshape(-1, 2)
 
 
 def _end_distances(points: FloatArray, vertices: FloatArray) -> FloatArray:

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from planner.geometry import points_polygon_distance
-from planner.problem import Problem
+from planner.problem import Problem, obstacle_distances
 from planner.roundoff import clearance_floor, coordinate_scale
 
 log = logging.getLogger(__name__)
@@ -40,9 +40,9 @@ def endpoint_obstacle_reason(problem: Problem) -> str | None:
     r = problem.robot.radius
     for o_idx, obstacle in enumerate(problem.obstacles):
         for label, pts in (("start", problem.starts), ("goal", problem.goals)):
-            near = np.flatnonzero(_near_box(pts, obstacle.vertices, r))
+            near = np.flatnonzero(_near_box(pts[:, :2], obstacle.vertices, r))
             d = np.full(pts.shape[0], np.inf)
-            d[near] = points_polygon_distance(pts[near], obstacle.vertices)
+            d[near] = obstacle_distances(pts[near], obstacle, problem.robot)
             floor = clearance_floor(r, coordinate_scale(pts, obstacle.vertices, radius=r))
             bad = np.flatnonzero(d < floor)
             if bad.size:
@@ -60,10 +60,14 @@ def unreachable_goal_reason(problem: Problem) -> str | None:
     Sound: a cell is kept whenever some point in it might be free, so a reported disconnection
     is a real one.
     """
-    if not problem.obstacles:
+    # In 3D only infinitely tall prisms wall anything off (a robot may fly over the others):
+    # the test runs on the plan's horizontal projection with those alone.
+    walls = tuple(o for o in problem.obstacles if o.tall)
+    if not walls:
         return None
     r = problem.robot.radius
-    pts = np.vstack([problem.starts, problem.goals] + [o.vertices for o in problem.obstacles])
+    starts, goals = problem.starts[:, :2], problem.goals[:, :2]
+    pts = np.vstack([starts, goals] + [o.vertices for o in walls])
     lo = pts.min(axis=0) - 4.0 * r
     hi = pts.max(axis=0) + 4.0 * r
     h = max(r / 4.0, float((hi - lo).max()) / MAX_CELLS_PER_SIDE)
@@ -79,7 +83,7 @@ def unreachable_goal_reason(problem: Problem) -> str | None:
     # Only centres near an obstacle's bounding box can be that close, so only those are measured.
     threshold = r - h / math.sqrt(2.0) - 1e-12
     dist = np.full(centres.shape[0], np.inf)
-    for obstacle in problem.obstacles:
+    for obstacle in walls:
         near = np.flatnonzero(_near_box(centres, obstacle.vertices, max(threshold, 0.0) + h))
         if near.size:
             d = points_polygon_distance(centres[near], obstacle.vertices)
@@ -93,7 +97,7 @@ def unreachable_goal_reason(problem: Problem) -> str | None:
         ij[:, 1] = np.clip(ij[:, 1], 0, ny - 1)
         return np.asarray(labels[ij[:, 0], ij[:, 1]])
 
-    ls, lg = cell_label(problem.starts), cell_label(problem.goals)
+    ls, lg = cell_label(starts), cell_label(goals)
     bad = np.flatnonzero((ls != lg) & (ls > 0) & (lg > 0))
     if bad.size:
         i = int(bad[0])

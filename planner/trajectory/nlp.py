@@ -164,15 +164,18 @@ def _solve_ipopt(
     for piece in (p for o in problem.obstacles for p in o.convex_parts):  # convex pieces
         if time.monotonic() > deadline:
             raise TimeLimitError("building the NLP")
-        a_pts = x0[:-1].reshape(-1, 2)
-        b_pts = x0[1:].reshape(-1, 2)
+        # In 3D a prism is kept off horizontally, as if it were infinitely tall (sound; flying
+        # over it is left to other plans).
+        a_pts = x0[:-1, :, :2].reshape(-1, 2)
+        b_pts = x0[1:, :, :2].reshape(-1, 2)
         nrm, c, dist = obstacle_halfplanes(a_pts, b_pts, piece)
         lhs, rhs = [], []
         for idx in np.flatnonzero(dist < 4.0 * r):
             k, i = divmod(int(idx), n)
             for kk in (k, k + 1):
                 if 0 < kk < k_steps:
-                    lhs.append(ca.mtimes(X[kk][i, :], ca.DM(nrm[idx])))
+                    xy = X[kk][i, :] if dim == 2 else X[kk][i, :2]
+                    lhs.append(ca.mtimes(xy, ca.DM(nrm[idx])))
                     rhs.append(float(c[idx]) + r * SEP_MARGIN)
         if lhs:
             opti.subject_to(ca.vertcat(*lhs) >= ca.DM(rhs))

@@ -25,6 +25,7 @@ import numpy as np
 
 from planner._types import FloatArray
 from planner.errors import InvalidInputError, TimeLimitError
+from planner.prism import band, segments_clearance
 from planner.problem import Plan, Problem
 from planner.smooth.certify import metric_trajectory, min_squared_distance, piece_clearances
 from planner.smooth.trajectory import Trajectory
@@ -226,6 +227,16 @@ def _sum_squares(values: FloatArray, axis: int) -> FloatArray:
     for part in parts[2:]:
         out = out + part**2
     return out
+
+
+def prism_clearance(problem: Problem, a: FloatArray, b: FloatArray) -> float:
+    """The exact smallest clearance of 3D chords ``a``-``b`` ((M, 3) each) from the problem's
+    prisms (:func:`planner.prism.segments_clearance`)."""
+    best = math.inf
+    for o in problem.obstacles:
+        z_range = band(o.z_min, o.z_max, problem.robot.vertical)
+        best = min(best, float(segments_clearance(a, b, o.vertices, z_range).min()))
+    return best
 
 
 def _leaves_workspace(problem: Problem, points: FloatArray, err: FloatArray) -> str | None:
@@ -567,13 +578,18 @@ def simulate_trajectory(
     clear_ref = clear_track = math.inf
     if problem.obstacles:
         err_chord = np.repeat(err_piece, PIECE_SAMPLES, axis=0)
-        a = pos[:, :-1].reshape(-1, problem.n, 2)
-        b = pos[:, 1:].reshape(-1, problem.n, 2)
-        clear_ref, _ = clearances(a, b, err_chord, problem.obstacles)
+        a = pos[:, :-1].reshape(-1, problem.n, problem.dim)
+        b = pos[:, 1:].reshape(-1, problem.n, problem.dim)
+        # In 3D a prism's band is widened by the largest error: a tracked robot inside the band
+        # has its reference within that of it (planner.prism).
+        widen = 0.0 if problem.dim == 2 else float(err_piece.max(initial=0.0))
+        if problem.dim == 2:
+            clear_ref, _ = clearances(a, b, err_chord, problem.obstacles)
+        else:
+            clear_ref = prism_clearance(problem, a.reshape(-1, 3), b.reshape(-1, 3))
         try:
-            clear_track = float(
-                np.min(piece_clearances(problem, trajectory, deadline) - err_piece.max(axis=1))
-            )
+            bounds = piece_clearances(problem, trajectory, deadline, widen)
+            clear_track = float(np.min(bounds - err_piece.max(axis=1)))
         except TimeLimitError:
             late = True
     tracked.timed_out = tracked.timed_out or late

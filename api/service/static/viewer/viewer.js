@@ -341,7 +341,8 @@
     state.dim = dimOf(plan);
     state.axes = state.dim === 3 && state.projection === "side" ? [0, 2] : [0, 1];
     const motion = motionOf(plan);
-    const obstacles = state.dim === 3 ? [] : obstaclesOf(request);
+    // Prisms are drawn from above (their polygons); not from the side.
+    const obstacles = state.dim === 3 && state.axes[1] === 2 ? [] : obstaclesOf(request);
     const fromRequest = radiusOf(request);
     const n = motion ? motion.n : Array.isArray(plan.goals) ? plan.goals.length : 0;
     let goals = null;
