@@ -27,6 +27,7 @@ import numpy as np
 
 from api.contract.convert import parse_request
 from api.pipeline.run import plan
+from bench.run import machine
 
 R, H = 0.12, 0.3
 ALTITUDE = 1.5
@@ -118,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
                 flush=True,
             )
     if args.out:
-        Path(args.out).write_text(json.dumps({"cases": rows}, indent=2) + "\n")
+        document = {"machine": machine(), "cases": rows}
+        Path(args.out).write_text(json.dumps(document, indent=2) + "\n")
     return 0
 
 
