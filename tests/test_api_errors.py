@@ -72,7 +72,7 @@ def test_malformed_json_is_400(client: TestClient) -> None:
 def test_wrong_shape(client: TestClient) -> None:
     req = request({"points": [[0, 0, 1, 2], [1, 0]]}, {"points": [[0, 2], [1, 2]]})
     assert_problem(client.post("/transform", json=req), 422, "start.points[0]")
-    # [x, y, z] is a point (contract 1.2), but one request has one dimension.
+    # [x, y, z] is a point (contract 1.3), but one request has one dimension.
     req = request({"points": [[0, 0, 1], [1, 0]]}, {"points": [[0, 2], [1, 2]]})
     assert_problem(client.post("/transform", json=req), 422, "start.points[1]")
 

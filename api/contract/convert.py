@@ -287,11 +287,11 @@ def check_spatial(req: s.TransformRequest, *, placed: bool = False) -> None:
         )
     if req.planner.refine:
         raise InvalidInputError("planner.refine", f"{NOT_YET_3D}: refinement is by planar SCP")
-    if req.planner.smoothness != "smooth":
+    if req.planner.smoothness == "linear":
         raise InvalidInputError(
             "planner.smoothness",
-            f"'{req.planner.smoothness}' is {NOT_YET_3D}: 3D plans are smooth (the waypoint "
-            "integrator is planar)",
+            f"'linear' is {NOT_YET_3D}: 3D plans are smooth or c2 (the waypoint integrator is "
+            "planar)",
         )
 
 
