@@ -67,7 +67,7 @@ class ScpSettings:
     max_factor: float = 6.0
     iterations_per_horizon: int = 6
     descents: int = 1
-    qp: QpSettings = QpSettings()
+    qp: QpSettings = QpSettings(eps=1e-3)
 
 
 #: Horizons tried past the first certified one for a plan whose tracked motion the tracking
