@@ -67,6 +67,8 @@ class ScpSettings:
     max_factor: float = 6.0
     iterations_per_horizon: int = 6
     descents: int = 1
+    # OSQP's tolerance: an iterate is only the next QP's linearisation point and the certificate
+    # judges it (docs/model.md section 6.3: 1e-4 took 2,300 iterations on one QP at n = 100).
     qp: QpSettings = QpSettings(eps=1e-3)
 
 
