@@ -334,6 +334,11 @@ def test_a_swap_near_the_floor_stays_in_the_room() -> None:
     assert brute_min_separation(dense) >= 2 * R
     unbounded = plan(parse_request({k: v for k, v in near_the_floor().items() if k != "workspace"}))
     assert np.asarray(unbounded.waypoints)[..., 2].min() < H  # what the room prevents
+    # ... and without the room the answer says so, with what to give (no floor is assumed)
+    (warning,) = [w for w in unbounded.warnings if "nothing bounds z" in w]
+    assert "below its lowest start or goal (z = 0.4 m)" in warning
+    assert "workspace.min[2]" in warning
+    assert not [w for w in out.warnings if "nothing bounds z" in w]
 
 
 def test_the_certificates_and_the_integrator_keep_the_workspace() -> None:

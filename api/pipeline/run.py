@@ -22,6 +22,7 @@ from dataclasses import replace
 from api.contract import schemas as s
 from api.contract.convert import goals_response, plan_response, request_from_schema
 from api.contract.encode import encode
+from api.pipeline.advice import plan_warnings
 from api.pipeline.checks import SmoothOutcome, integrator_check, linear_report, smooth_check
 from api.pipeline.deadline import Deadline
 from api.pipeline.outcome import outcome_for
@@ -30,17 +31,12 @@ from api.pipeline.responses import rejected_smooth_response, smooth_response
 from planner.errors import InfeasibleError, SolverError, TimeLimitError
 from planner.problem import Status
 from planner.transformation import (
-    long_plan_warning,
     plan_transformation,
     resolve_goals,
     with_warnings,
 )
 
 log = logging.getLogger(__name__)
-
-#: A "c2" curve longer than this times its linear plan is warned of (rest to rest at every
-#: waypoint, where the optimiser found nothing shorter in time).
-C2_SLOW = 1.5
 
 
 def goals(request: s.TransformRequest) -> s.PlanResponse:
@@ -81,19 +77,12 @@ def plan(request: s.TransformRequest, deadline: Deadline | None = None) -> s.Pla
     verdict = result.result.verdict
     found = verdict.report if verdict is not None else None
     if result.result.status is Status.OK:
-        # The makespan answered: the smooth curve's when it is the plan, else the linear plan's.
+        # The warnings of the plan answered: the smooth curve when it is the plan, else the
+        # linear plan.
         smooth_curve = found.trajectory if isinstance(found, SmoothOutcome) else None
-        makespan = linear.makespan if smooth_curve is None else smooth_curve.makespan
         lower = result.metrics.get("makespan_lower_bound")
-        slow_c2 = None
-        if smoothness == "c2" and makespan > C2_SLOW * linear.makespan:
-            slow_c2 = (
-                f"the C2 curve takes {makespan:.4g} s, {makespan / linear.makespan:.2f} times the "
-                f"linear plan's {linear.makespan:.4g} s: the curve optimiser found nothing "
-                "shorter than stopping at every waypoint in the time it had; a higher "
-                "planner.time_limit_s gives it more"
-            )
-        result = with_warnings(result, long_plan_warning(makespan, lower), slow_c2)
+        warned = plan_warnings(result.problem, smoothness, linear, smooth_curve, lower)
+        result = with_warnings(result, *warned)
     if isinstance(found, SmoothOutcome):
         if result.result.status is Status.OK:
             return smooth_response(result, found)
