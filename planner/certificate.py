@@ -72,6 +72,12 @@ class Certificate:
     violations: tuple[str, ...]
     worst_pair: tuple[int, int, int] | None = None  # (segment, i, j) of the closest approach
 
+    @classmethod
+    def refused(cls, reason: str) -> Certificate:
+        """The certificate of a plan that does not fit its problem (robots, axes): nothing is
+        measured, ``reason`` is the one violation."""
+        return cls(False, 0.0, 0.0, 0.0, 0.0, np.inf, np.inf, (reason,))
+
     def to_dict(self) -> dict[str, object]:
         return {
             "ok": self.ok,
@@ -223,15 +229,8 @@ def certify(problem: Problem, plan: Plan, deadline: float | None = None) -> Cert
     r = problem.robot.radius
     violations: list[str] = []
     if plan.positions.shape[1:] != problem.starts.shape:
-        return Certificate(
-            False,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            np.inf,
-            np.inf,
-            (f"plan has {plan.positions.shape[1]} robots, problem has {problem.n}",),
+        return Certificate.refused(
+            f"plan has {plan.positions.shape[1]} robots, problem has {problem.n}"
         )
     start_err = float(np.linalg.norm(plan.positions[0] - problem.starts, axis=1).max())
     goal_err = float(np.linalg.norm(plan.positions[-1] - problem.goals, axis=1).max())

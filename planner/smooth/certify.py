@@ -442,26 +442,10 @@ def certify_trajectory(
     r = problem.robot.radius
     v_lim, a_lim = problem.robot.max_speed, problem.robot.max_accel
     if trajectory.n != problem.n:
-        return Certificate(
-            False,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            np.inf,
-            np.inf,
-            (f"trajectory has {trajectory.n} robots, problem has {problem.n}",),
-        )
+        return Certificate.refused(f"trajectory has {trajectory.n} robots, problem has {problem.n}")
     if trajectory.dim != problem.dim:
-        return Certificate(
-            False,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            np.inf,
-            np.inf,
-            (f"trajectory has {trajectory.dim} axes, problem has {problem.dim}",),
+        return Certificate.refused(
+            f"trajectory has {trajectory.dim} axes, problem has {problem.dim}"
         )
     _check_deadline(deadline)
     violations: list[str] = []

@@ -262,6 +262,21 @@ def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
     # A certified plan whose tracked motion the tracking bound does not prove safe: answered
     # (with why) only if no refinement gives one that it does.
     fallback: tuple[Plan, float, str] | None = None
+
+    def answer(plan: Plan, scale: float, iterations: int, why: str | None = None) -> PlanResult:
+        """The refined ``plan`` at ``scale`` times IPOPT's horizon (``why`` the tracking bound
+        does not prove it, if it does not)."""
+        return finished(
+            plan,
+            METHOD,
+            started,
+            iterations,
+            ipopt_status=status,
+            guess=guess_name,
+            horizon_factor=horizon * scale / t_lb,
+            **tracking_details(problem, plan, why),
+        )
+
     for scale in (1.0, 1.03, 1.08):
         xi = x
         for _ in range(POLISH_STEPS):
@@ -285,16 +300,7 @@ def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
             if cert.ok:
                 why = check(plan)
                 if why is None:
-                    return finished(
-                        plan,
-                        METHOD,
-                        started,
-                        iterations,
-                        ipopt_status=status,
-                        guess=guess_name,
-                        horizon_factor=horizon * scale / t_lb,
-                        **tracking_details(problem, plan),
-                    )
+                    return answer(plan, scale, iterations)
                 if fallback is None:
                     fallback = (plan, scale, why)
                 reason = why
@@ -304,16 +310,7 @@ def plan_nlp(problem: Problem, options: PlanOptions) -> PlanResult:
             break
     if fallback is not None:
         plan, scale, why = fallback
-        return finished(
-            plan,
-            METHOD,
-            started,
-            iterations,
-            ipopt_status=status,
-            guess=guess_name,
-            horizon_factor=horizon * scale / t_lb,
-            **tracking_details(problem, plan, why),
-        )
+        return answer(plan, scale, iterations, why)
     if options.remaining() <= 0:
         return out_of_time(options, METHOD, started, "refining the IPOPT solution")
     return failed(
