@@ -21,7 +21,7 @@ import pytest
 from api.contract import schemas as s
 from api.contract.convert import parse_model, parse_request, trajectory_from_schema
 from api.export import FORMATS
-from api.export.crazyswarm import LAND_HEIGHT
+from api.export.vertical import LAND_HEIGHT
 from api.pipeline import run
 from api.pipeline.export import export as export_plan
 from planner.errors import InvalidInputError

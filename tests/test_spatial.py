@@ -279,8 +279,8 @@ def test_crazyswarm_export_writes_the_planned_z() -> None:
             z = np.polynomial.polynomial.polyval(tau, row[17:25])
             want = trajectory.evaluate(trajectory.times[0] + ends[k] + tau)[:, robot, 2]
             assert np.allclose(z, want, atol=1e-9)
-    with pytest.raises(InvalidInputError) as err:
-        export(body.model_copy(update={"takeoff": 0.2}))
+    with pytest.raises(InvalidInputError) as err:  # the starts are at 1 m: less than H above
+        export(body.model_copy(update={"takeoff": 0.8}))
     assert err.value.field == "takeoff"
 
 

@@ -23,6 +23,9 @@ vertically above its goal back to it (or to :data:`LAND_HEIGHT`), each a rest-to
 z no faster than the vertical limits. All robots climb at once, from their starts, and descend
 at once, at their goals: their horizontal distances stay those of the starts and goals, which
 the plan keeps at least 2R apart (the pipeline checks), so neither can collide.
+In 3D the first row climbs from the take-off height to the robot's own start z and the last
+descends from its own goal z, every robot in the same time (:mod:`api.export.vertical`), and the
+pipeline certifies the whole motion.
 
 The onboard limit: the Crazyflie firmware keeps uploaded trajectories in
 ``TRAJECTORY_MEMORY_SIZE 4096`` bytes ("4k allows us to store 31 poly4d pieces",
@@ -38,6 +41,12 @@ from math import comb
 import numpy as np
 
 from api.export.base import ExportOptions, register_format
+from api.export.vertical import (
+    bottom_of_landing,
+    quintic,
+    spatial_motion,
+    vertical_duration,
+)
 from planner._types import FloatArray
 from planner.errors import InvalidInputError
 from planner.smooth import MAX_DEGREE, Trajectory
@@ -48,8 +57,6 @@ POLY4D_BYTES = 4 * (MAX_DEGREE + 1) * 4 + 4
 #: The most pieces one Crazyflie holds: 31.
 CRAZYFLIE_MAX_PIECES = TRAJECTORY_MEMORY_BYTES // POLY4D_BYTES
 
-#: Height (m) a landing descends to without a take-off height: the firmware's ``land`` ends it.
-LAND_HEIGHT = 0.1
 AXES = ("x", "y", "z", "yaw")
 HEADER = ",".join(["Duration"] + [f"{a}^{k}" for a in AXES for k in range(MAX_DEGREE + 1)])
 
@@ -99,28 +106,6 @@ def piece_rows(trajectory: Trajectory, robot: int, altitude: float) -> FloatArra
     return np.column_stack([trajectory.durations, c[:, 0], c[:, 1], z, yaw])
 
 
-def vertical_duration(height: float, speed: float, accel: float) -> float:
-    """The shortest rest-to-rest quintic over ``height`` m within ``speed`` m/s and ``accel``
-    m/s^2 (its peak speed is 15/8 h/T, its peak acceleration 10/sqrt(3) h/T^2)."""
-    h = abs(height)
-    return max(15.0 / 8.0 * h / speed, (10.0 / np.sqrt(3.0) * h / accel) ** 0.5)
-
-
-def vertical_time(options: ExportOptions) -> float:
-    """Seconds the take-off and the landing of ``options`` add to every file (0 without)."""
-    total = 0.0
-    if options.takeoff is not None:
-        total += vertical_duration(
-            options.altitude - options.takeoff, options.vertical_speed, options.vertical_accel
-        )
-    if options.land:
-        bottom = options.takeoff if options.takeoff is not None else LAND_HEIGHT
-        total += vertical_duration(
-            options.altitude - bottom, options.vertical_speed, options.vertical_accel
-        )
-    return total
-
-
 def vertical_row(xy: FloatArray, z0: float, z1: float, options: ExportOptions) -> FloatArray:
     """One row (33,): hover above ``xy`` (2,) while z goes from ``z0`` to ``z1`` m."""
     duration = vertical_duration(z1 - z0, options.vertical_speed, options.vertical_accel)
@@ -128,22 +113,23 @@ def vertical_row(xy: FloatArray, z0: float, z1: float, options: ExportOptions) -
     k = MAX_DEGREE + 1
     row[0] = duration
     row[1], row[1 + k] = xy
-    h = z1 - z0
-    row[1 + 2 * k : 1 + 2 * k + 6] = [z0, 0.0, 0.0, 10 * h / duration**3, -15 * h / duration**4,
-                                      6 * h / duration**5]  # fmt: skip
+    row[1 + 2 * k : 1 + 2 * k + 6] = quintic(z0, z1 - z0, duration)
     return row
 
 
 def robot_rows(trajectory: Trajectory, robot: int, options: ExportOptions) -> FloatArray:
     """Rows (P', 33) of one robot: the take-off, the plan's pieces, the landing (as asked),
-    absolute, or relative to the first row's starting point."""
+    absolute, or relative to the first row's starting point. A 3D ``trajectory`` is the whole
+    motion already (:func:`api.export.vertical.spatial_motion`)."""
     rows = piece_rows(trajectory, robot, options.altitude)
-    ends = trajectory.evaluate(trajectory.times[[0, -1]])[:, robot, :2]  # (2, 2): start, goal
-    if options.takeoff is not None:
-        rows = np.vstack([vertical_row(ends[0], options.takeoff, options.altitude, options), rows])
-    if options.land:
-        bottom = options.takeoff if options.takeoff is not None else LAND_HEIGHT
-        rows = np.vstack([rows, vertical_row(ends[1], options.altitude, bottom, options)])
+    if trajectory.dim == 2:
+        ends = trajectory.evaluate(trajectory.times[[0, -1]])[:, robot, :2]  # (2, 2)
+        if options.takeoff is not None:
+            climb = vertical_row(ends[0], options.takeoff, options.altitude, options)
+            rows = np.vstack([climb, rows])
+        if options.land:
+            descent = vertical_row(ends[1], options.altitude, bottom_of_landing(options), options)
+            rows = np.vstack([rows, descent])
     if options.relative:
         k = MAX_DEGREE + 1
         first = rows[0, [1, 1 + k, 1 + 2 * k]].copy()  # every row's x^0, y^0, z^0 minus these
@@ -175,6 +161,8 @@ def crazyswarm_files(
     (see the module docstring)."""
     opts = options or ExportOptions()
     flyable = at_least_two_pieces(trajectory)
+    if flyable.dim == 3:
+        flyable = spatial_motion(flyable, opts)
     return {file_name(i, flyable.n): _csv(robot_rows(flyable, i, opts)) for i in range(flyable.n)}
 
 
