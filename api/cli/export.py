@@ -114,14 +114,14 @@ def register(subparsers: Any) -> None:
         default=None,
         metavar="Z",
         help="crazyswarm: begin with a vertical climb from Z m (> 0, below the altitude; where "
-        "the firmware's takeoff leaves the vehicle) to the altitude above each start; needs "
-        "--request",
+        "the firmware's takeoff leaves the vehicle) to the altitude above each start (3D: to "
+        "each start's own z, Z at least robot.height below it); needs --request",
     )
     p.add_argument(
         "--land",
         action="store_true",
-        help="crazyswarm: end with a vertical descent above each goal to the take-off height "
-        "(0.1 m without --takeoff); needs --request",
+        help="crazyswarm: end with a vertical descent above each goal (3D: from its own z) to "
+        "the take-off height (0.1 m without --takeoff); needs --request",
     )
     p.add_argument(
         "--relative",

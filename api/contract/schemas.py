@@ -803,14 +803,15 @@ class ExportRequest(Model):
         description=(
             "crazyswarm: start every file with a vertical climb above the robot's start from "
             "this height (m, > 0, below altitude: where the firmware's takeoff leaves it) to "
-            "the altitude; needs `request`"
+            "the altitude (3D: to each start's own z, at least robot.height above it); needs "
+            "`request`"
         ),
     )
     land: bool = Field(
         default=False,
         description=(
-            "crazyswarm: end every file with a vertical descent above the robot's goal to the "
-            "take-off height (0.1 m without one); needs `request`"
+            "crazyswarm: end every file with a vertical descent above the robot's goal (3D: "
+            "from its own z) to the take-off height (0.1 m without one); needs `request`"
         ),
     )
     relative: bool = Field(

@@ -19,10 +19,11 @@ from planner.smooth import Trajectory
 class ExportOptions:
     """``altitude`` m (the plan's constant height, > 0); ``dt`` s (sampled formats' step);
     ``takeoff`` m: start with a vertical climb from this height (> 0, below ``altitude``) to
-    ``altitude`` above each start, None for none; ``land``: end with a vertical descent at the
-    goals back to ``takeoff`` (or to ``LAND_HEIGHT`` without it); ``relative``: coordinates
-    relative to each robot's first point instead of absolute; ``vertical_speed`` m/s and
-    ``vertical_accel`` m/s^2 bound the climb and the descent."""
+    ``altitude`` above each start (3D: to each start's own z), None for none; ``land``: end
+    with a vertical descent at the goals (3D: from each goal's own z) back to ``takeoff`` (or
+    to ``LAND_HEIGHT`` without it); ``relative``: coordinates relative to each robot's first
+    point instead of absolute; ``vertical_speed`` m/s and ``vertical_accel`` m/s^2 bound the
+    climb and the descent."""
 
     altitude: float = 1.0
     dt: float = 0.1
