@@ -98,6 +98,11 @@ class RobotLimits:
         """The robot's own radius (m): ``radius`` without ``margin``."""
         return float(self.radius) - float(self.margin)
 
+    @property
+    def body_height(self) -> float:
+        """The robot's own vertical semi-axis (m) in 3D: :attr:`vertical` without ``margin``."""
+        return self.vertical - float(self.margin)
+
 
 @dataclass(frozen=True)
 class Obstacle:

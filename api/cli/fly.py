@@ -31,10 +31,12 @@ def table(report: s.FlightResponse) -> str:
         ),
     ]
     i, j = report.separation_pair
+    metric = " in the ellipsoid metric" if report.height is not None else ""
     clearance = "none" if report.min_clearance is None else f"{report.min_clearance:.4f} m"
     lines += [
         f"{'ok' if report.ok else 'NOT ok'} on {report.vehicle}: max tracking error "
-        f"{report.max_tracking_error:.4f} m, min separation {report.min_separation:.4f} m = "
+        f"{report.max_tracking_error:.4f} m, min separation{metric} "
+        f"{report.min_separation:.4f} m = "
         f"{report.min_separation_over_2R:.3f} x 2R (robots {i}, {j} at t = "
         f"{report.separation_time:.2f} s), obstacle clearance {clearance}",
         f"recommended robot.margin {report.recommended_margin:.3f} m (this plan's margin "
@@ -54,8 +56,9 @@ def cmd_fly(args: argparse.Namespace) -> int:
     body: dict[str, Any] = {
         "plan": {k: plan_doc[k] for k in PLAN_FIELDS if plan_doc.get(k) is not None},
         "vehicle": args.vehicle,
-        "altitude": args.altitude,
     }
+    if args.altitude is not None:
+        body["altitude"] = args.altitude
     if args.request is not None:
         body["request"] = load_json(args.request, "request")
     else:
@@ -96,7 +99,11 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--vehicle", default="crazyflie", help="vehicle model (default crazyflie)")
     p.add_argument(
-        "--altitude", type=float, default=1.0, help="constant flight height in m (default 1)"
+        "--altitude",
+        type=float,
+        default=None,
+        help="a planar plan's constant flight height in m (default 1); a 3D plan flies its "
+        "own z and refuses it",
     )
     p.add_argument("--out", default="-", help="write the JSON report here (default -: stdout)")
     p.add_argument(

@@ -878,8 +878,12 @@ class FlyRequest(Model):
     vehicle: Annotated[str, Field(min_length=1, max_length=64)] = Field(
         default="crazyflie", description="the vehicle model: 'crazyflie' (rotorpy's Crazyflie 2.x)"
     )
-    altitude: Annotated[Positive, Field(le=100)] = Field(
-        default=1.0, description="the constant flight height (m)"
+    altitude: Annotated[Positive, Field(le=100)] | None = Field(
+        default=None,
+        description=(
+            "a planar plan's constant flight height (m; null: 1 m); a 3D plan flies its own z "
+            "and refuses it"
+        ),
     )
 
 
@@ -894,28 +898,36 @@ class FlownRobot(BaseModel):
 
 
 class FlightResponse(BaseModel):
-    """What the flown vehicles did. ``ok``: every pair kept 2R horizontally at every step (R
-    the body's radius, without the margin), every vehicle R from every obstacle, and every
-    vehicle ended within 5 cm of its goal."""
+    """What the flown vehicles did. ``ok``: every pair kept 2R at every step (R the body's
+    radius, without the margin; horizontally for a planar plan, in the body's ellipsoid metric
+    for a 3D one), every vehicle R from every obstacle (in 3D: a prism's rule, R horizontally or
+    H above or below), and every vehicle ended within 5 cm of its goal."""
 
     ok: bool
     vehicle: str
     radius: float = Field(description="the body's radius R (m)")
+    height: float | None = Field(
+        default=None, description="a 3D plan's body height H (m, without the margin); null: planar"
+    )
     margin: float = Field(description="the margin the plan was made with (m)")
-    altitude: float = Field(description="m")
+    altitude: float | None = Field(description="a planar plan's flight height (m); null: 3D")
     dt: float = Field(description="the simulation step (s)")
     flown_s: float = Field(description="simulated time: the makespan plus settling (s)")
     makespan: float = Field(description="s")
     max_tracking_error: float = Field(description="m, over every vehicle and step")
     per_robot: list[FlownRobot]
-    min_separation: float = Field(description="smallest horizontal distance of two vehicles (m)")
+    min_separation: float = Field(
+        description="smallest distance of two vehicles (m): horizontal for a planar plan; for a "
+        "3D plan in the ellipsoid metric (z times R / H with the body's R and H), comparable to 2R"
+    )
     min_separation_over_2R: float
     separation_pair: list[int] = Field(description="the two robots of min_separation")
     separation_time: float = Field(description="when min_separation occurred (s)")
     min_clearance: float | None = Field(description="smallest obstacle clearance (m); null: none")
     recommended_margin: float = Field(
         description="robot.margin (m) to plan with so that these vehicles keep 2R: "
-        "1.25 x max_tracking_error + 0.01, rounded up to the millimetre"
+        "1.25 x max_tracking_error + 0.01, rounded up to the millimetre (in 3D 1.25 x the "
+        "margin added to R and H that covers max_tracking_error, a little more than it)"
     )
     violations: list[str]
     compute_time_s: float = Field(description="wall time of the flight simulation (s)")

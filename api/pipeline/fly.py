@@ -9,6 +9,7 @@ import numpy as np
 from api.contract import schemas as s
 from api.contract.convert import json_safe, trajectory_from_schema
 from api.pipeline.submitted import submitted_problem
+from planner.ellipsoid import SPATIAL
 from planner.errors import InvalidInputError
 from planner.problem import Problem, RobotLimits
 from planner.smooth import Trajectory
@@ -34,6 +35,10 @@ def flight_problem(body: s.FlyRequest) -> tuple[Problem, Trajectory]:
             "request", "required (the robots' radius and the obstacles), or give radius"
         )
     trajectory = trajectory_from_schema(body.plan.trajectory)
+    if trajectory.dim == SPATIAL:
+        raise InvalidInputError(
+            "request", "required for a 3D plan: the robots' height (robot.height) and obstacles"
+        )
     starts = trajectory.evaluate(trajectory.times[:1])[0]
     goals = (
         trajectory.evaluate(trajectory.times[-1:])[0]
@@ -47,14 +52,10 @@ def flight_problem(body: s.FlyRequest) -> tuple[Problem, Trajectory]:
 def fly_plan(
     body: s.FlyRequest, workers: int = 1, progress: Progress | None = None
 ) -> s.FlightResponse:
-    """The flight report of ``body``: every robot flown on ``body.vehicle`` at
-    ``body.altitude`` (``workers`` processes, ``progress(done, n)`` as vehicles land). Raises
-    InvalidInputError or UnavailableError (rotorpy is not installed)."""
+    """The flight report of ``body``: every robot flown on ``body.vehicle``, a planar plan at
+    ``body.altitude``, a 3D plan on its own z (``workers`` processes, ``progress(done, n)`` as
+    vehicles land). Raises InvalidInputError or UnavailableError (rotorpy is not installed)."""
     problem, trajectory = flight_problem(body)
-    if trajectory.dim != 2:
-        raise InvalidInputError(
-            "plan.trajectory", "not yet in 3D: the flight flies a planar plan at one altitude"
-        )
     report = fly(
         problem,
         trajectory,

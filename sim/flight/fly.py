@@ -1,21 +1,25 @@
 """Fly a smooth plan through rotorpy's multirotor model and SE(3) controller, every robot a
-vehicle at a constant altitude, and report what the flown vehicles did.
+vehicle (a planar plan at a constant altitude, a 3D plan on its own z), and report what the
+flown vehicles did.
 
-Each vehicle starts hovering at its start (``altitude`` m up, rotors at hover speed) and its
-controller (``rotorpy.controllers.quadrotor_control.SE3Control``, Lee et al. 2010) is given the
-plan's flat outputs at every step: position, velocity, acceleration, jerk and snap from the
-trajectory's own polynomials (z constant, yaw 0). The vehicle (``rotorpy.vehicles.multirotor.
-Multirotor``: rotor dynamics with the motor time constant, rotor drag, rotor speed limits) is
-stepped every ``dt`` s (rotorpy's ``solve_ivp`` per step) from the plan's first time to
-``settle_s`` after its last, so the final error is what is left once the vehicle has had time to
-settle. Vehicles do not interact (no downwash), so each flies on its own, in parallel processes
-when ``workers > 1``, and they are compared at equal times afterwards.
+Each vehicle starts hovering at its start (a planar plan's ``altitude`` m up, a 3D plan's own
+start; rotors at hover speed) and its controller (``rotorpy.controllers.quadrotor_control.
+SE3Control``, Lee et al. 2010) is given the plan's flat outputs at every step: position,
+velocity, acceleration, jerk and snap from the trajectory's own polynomials (on x and y and a
+constant z for a planar plan, on all three axes for a 3D one; yaw 0). The vehicle
+(``rotorpy.vehicles.multirotor.Multirotor``: rotor dynamics with the motor time constant, rotor
+drag, rotor speed limits) is stepped every ``dt`` s (rotorpy's ``solve_ivp`` per step) from the
+plan's first time to ``settle_s`` after its last, so the final error is what is left once the
+vehicle has had time to settle. Vehicles do not interact (no downwash), so each flies on its own,
+in parallel processes when ``workers > 1``, and they are compared at equal times afterwards.
 
 What is judged (:class:`~sim.flight.report.FlightReport`): the tracking error (3-D distance
-from the reference), the horizontal distance between every pair of flown vehicles at every step
-against 2R (the body's radius, without any planning margin), the horizontal clearance from every
-obstacle against R, and the distance from every vehicle's goal at the end (within
-:data:`GOAL_TOL`).
+from the reference), the distance between every pair of flown vehicles at every step against 2R
+(the body's radius, without any planning margin): horizontal for a planar plan, in the body's
+ellipsoid metric for a 3D one (z times R / H with the body's R and H, :mod:`planner.ellipsoid`),
+the clearance from every obstacle against R (horizontal; in 3D only while the vehicle is within
+the body's H of the prism's height, :mod:`planner.prism`), and the distance from every vehicle's
+goal at the end (within :data:`GOAL_TOL`).
 """
 
 from __future__ import annotations
@@ -31,8 +35,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner._types import FloatArray
+from planner.ellipsoid import SPATIAL, metric_points
 from planner.errors import InvalidInputError
 from planner.geometry import pair_indices, points_polygon_distance
+from planner.prism import band, points_clearance
 from planner.problem import Problem
 from planner.smooth import Trajectory
 from sim.flight.report import (
@@ -47,7 +53,7 @@ from sim.flight.vehicles import vehicle_params
 FLIGHT_DT = 0.01
 #: Time (s) flown after the plan ends, hovering at the goal, before the final error is measured.
 SETTLE_S = 2.0
-#: Default altitude (m): the plan's constant z.
+#: Default altitude (m): a planar plan's constant z (a 3D plan flies its own).
 DEFAULT_ALTITUDE = 1.0
 G = 9.81
 
@@ -61,21 +67,40 @@ def flight_times(trajectory: Trajectory, dt: float, settle_s: float) -> FloatArr
     return t0 + dt * np.arange(steps + 1)
 
 
+def lifted(points: FloatArray, altitude: float | None) -> FloatArray:
+    """Points (..., D) in space (..., 3): planar ones at z = ``altitude``, 3D ones as they are."""
+    if points.shape[-1] == SPATIAL:
+        return points
+    assert altitude is not None, "a planar plan flies at an altitude"
+    return np.concatenate([points, np.full((*points.shape[:-1], 1), altitude)], axis=-1)
+
+
+def flat_outputs(trajectory: Trajectory, times: FloatArray, altitude: float | None) -> FloatArray:
+    """The reference's derivatives of orders 0..4 (5, M, 3) of one robot (``trajectory`` of
+    N = 1) at ``times``: a planar plan's at z = ``altitude`` (its z derivatives 0), a 3D plan's
+    on all three axes."""
+    out = np.zeros((5, len(times), 3))
+    for order in range(5):
+        d = trajectory.derivative(times, order)[:, 0]
+        out[order, :, : d.shape[-1]] = d
+    if trajectory.dim != SPATIAL:
+        out[0] = lifted(out[0, :, :2], altitude)
+    return out
+
+
 def fly_vehicle(
-    vehicle: str, trajectory: Trajectory, times: FloatArray, altitude: float
+    vehicle: str, trajectory: Trajectory, times: FloatArray, altitude: float | None
 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-    """Fly one robot (``trajectory`` of N = 1) at ``times`` (M,) s: positions (M, 3) m, tilt (M,)
-    rad (the body z axis from vertical) and whether any rotor command was outside the rotors'
-    speed range at each step (M,); the last step has no command (False)."""
+    """Fly one robot (``trajectory`` of N = 1) at ``times`` (M,) s (``altitude``: a planar
+    plan's z, None for a 3D plan): positions (M, 3) m, tilt (M,) rad (the body z axis from
+    vertical) and whether any rotor command was outside the rotors' speed range at each step
+    (M,); the last step has no command (False)."""
     from rotorpy.controllers.quadrotor_control import SE3Control
     from rotorpy.vehicles.multirotor import Multirotor
 
     params = vehicle_params(vehicle)
     m = len(times)
-    ref = np.zeros((5, m, 3))
-    for order in range(5):
-        ref[order, :, :2] = trajectory.derivative(times, order)[:, 0]
-    ref[0, :, 2] = altitude
+    ref = flat_outputs(trajectory, times, altitude)
     rotors = int(params["num_rotors"])
     hover = math.sqrt(params["mass"] * G / (rotors * params["k_eta"]))
     state = {
@@ -117,7 +142,7 @@ def fly_vehicle(
 Flown = tuple[FloatArray, FloatArray, NDArray[np.bool_]]
 
 
-def _one(job: tuple[str, Trajectory, FloatArray, float]) -> tuple[Flown, float]:
+def _one(job: tuple[str, Trajectory, FloatArray, float | None]) -> tuple[Flown, float]:
     """:func:`fly_vehicle` of ``job`` and the CPU seconds it took (in whichever process)."""
     started = time.process_time()
     flown = fly_vehicle(*job)
@@ -134,24 +159,37 @@ def fly(
     trajectory: Trajectory,
     vehicle: str = "crazyflie",
     *,
-    altitude: float = DEFAULT_ALTITUDE,
+    altitude: float | None = None,
     dt: float = FLIGHT_DT,
     settle_s: float = SETTLE_S,
     workers: int = 1,
     progress: Progress | None = None,
 ) -> FlightReport:
     """Fly every robot of ``trajectory`` (the plan of ``problem``: starts, goals, the robots'
-    radius and obstacles) on ``vehicle`` at ``altitude`` m and report it (see the module
-    docstring). ``workers`` > 1 flies vehicles in that many processes; ``progress(done, n)`` is
-    called as vehicles land. Raises InvalidInputError (bad arguments, an unknown vehicle) or
-    UnavailableError (rotorpy is not installed)."""
+    radius, height and obstacles) on ``vehicle`` and report it (see the module docstring): a
+    planar plan at ``altitude`` m (None: :data:`DEFAULT_ALTITUDE`), a 3D plan on its own z (an
+    ``altitude`` is refused). ``workers`` > 1 flies vehicles in that many processes;
+    ``progress(done, n)`` is called as vehicles land. Raises InvalidInputError (bad arguments,
+    an unknown vehicle) or UnavailableError (rotorpy is not installed)."""
     started = time.perf_counter()
     if trajectory.n != problem.n:
         raise InvalidInputError(
             "plan.trajectory", f"{trajectory.n} robots, the problem has {problem.n}"
         )
-    if not (math.isfinite(altitude) and altitude > 0):
-        raise InvalidInputError("altitude", f"must be > 0 m, got {altitude!r}")
+    if trajectory.dim != problem.dim:
+        raise InvalidInputError(
+            "plan.trajectory",
+            f"{trajectory.dim} coordinates per point, the problem's have {problem.dim}",
+        )
+    if problem.dim == SPATIAL:
+        if altitude is not None:
+            raise InvalidInputError(
+                "altitude", "a 3D plan flies its own z: the altitude is for planar plans only"
+            )
+    else:
+        altitude = DEFAULT_ALTITUDE if altitude is None else altitude
+        if not (math.isfinite(altitude) and altitude > 0):
+            raise InvalidInputError("altitude", f"must be > 0 m, got {altitude!r}")
     if not (math.isfinite(dt) and 0 < dt <= 0.05):
         raise InvalidInputError("dt", f"must be in (0, 0.05] s, got {dt!r}")
     if not (math.isfinite(settle_s) and settle_s >= 0):
@@ -200,19 +238,20 @@ def judge(
     trajectory: Trajectory,
     vehicle: str,
     times: FloatArray,
-    altitude: float,
+    altitude: float | None,
     positions: FloatArray,
     tilts: FloatArray,
     saturated: NDArray[np.bool_],
     started: float,
 ) -> FlightReport:
-    """The report of flown ``positions`` (M, N, 3) m at ``times`` (M,) s against the plan."""
+    """The report of flown ``positions`` (M, N, 3) m at ``times`` (M,) s against the plan
+    (``altitude``: a planar plan's z, None for a 3D plan)."""
     radius = problem.robot.body_radius
-    reference = np.concatenate(
-        [trajectory.evaluate(times), np.full((len(times), problem.n, 1), altitude)], axis=2
-    )
+    spatial = problem.dim == SPATIAL
+    height = problem.robot.body_height if spatial else None
+    reference = lifted(trajectory.evaluate(times), altitude)
     error = np.linalg.norm(positions - reference, axis=2)  # (M, N)
-    goals = np.concatenate([problem.goals, np.full((problem.n, 1), altitude)], axis=1)
+    goals = lifted(problem.goals, altitude)
     final = np.linalg.norm(positions[-1] - goals, axis=1)
     steps = max(1, len(times) - 1)
     per_robot = tuple(
@@ -225,20 +264,28 @@ def judge(
         )
         for i in range(problem.n)
     )
-    xy = positions[..., :2]
+    # Planar: the horizontal distance; 3D: the body's ellipsoid metric (z times R / H).
+    measured = (
+        metric_points(positions, radius, height) if height is not None else positions[..., :2]
+    )
     i, j = pair_indices(problem.n)
-    sep = np.linalg.norm(xy[:, i] - xy[:, j], axis=2)  # (M, pairs)
+    sep = np.linalg.norm(measured[:, i] - measured[:, j], axis=2)  # (M, pairs)
     k, p = np.unravel_index(int(np.argmin(sep)), sep.shape)
     min_sep = float(sep[k, p])
     clearance = math.inf
     for o in problem.obstacles:
-        d = points_polygon_distance(xy.reshape(-1, 2), o.vertices)
+        if height is None:
+            d = points_polygon_distance(positions[..., :2].reshape(-1, 2), o.vertices)
+        else:  # a prism: the horizontal distance while within H of its floor and top
+            z_range = band(o.z_min, o.z_max, height)
+            d = points_clearance(positions.reshape(-1, 3), o.vertices, z_range)
         clearance = min(clearance, float(d.min()))
     violations = []
     if min_sep < 2.0 * radius:
         violations.append(
-            f"vehicles {int(i[p])} and {int(j[p])} came {min_sep:.4g} m apart at "
-            f"t = {times[k]:.3f} s, closer than 2R = {2 * radius:.4g} m"
+            f"vehicles {int(i[p])} and {int(j[p])} came {min_sep:.4g} m apart"
+            f"{' in the ellipsoid metric' if spatial else ''} at t = {times[k]:.3f} s, closer "
+            f"than 2R = {2 * radius:.4g} m"
         )
     if clearance < radius:
         violations.append(
@@ -255,6 +302,7 @@ def judge(
         ok=not violations,
         vehicle=vehicle,
         radius=radius,
+        height=height,
         margin=float(problem.robot.margin),
         altitude=altitude,
         dt=float(times[1] - times[0]) if len(times) > 1 else 0.0,
@@ -266,7 +314,7 @@ def judge(
         separation_pair=(int(i[p]), int(j[p])),
         separation_time=float(times[k]),
         min_clearance=clearance,
-        recommended_margin=recommended_margin(max_error),
+        recommended_margin=recommended_margin(max_error, radius, height),
         violations=tuple(violations),
         compute_time_s=time.perf_counter() - started,
     )
