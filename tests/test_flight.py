@@ -30,8 +30,10 @@ from tests.servers import ROOT, running_server
 
 pytest.importorskip("rotorpy")
 
+from api.pipeline.fly import fly_plan  # noqa: E402
 from sim.flight import GOAL_TOL, fly, recommended_margin  # noqa: E402
 from sim.flight.fly import fly_vehicle  # noqa: E402
+from sim.flight.report import covering_margin  # noqa: E402
 
 R = 0.1
 #: Two robots side by side, 1 m forward: a plan of about 2 s (kept short: tests fly it).
@@ -80,7 +82,7 @@ def test_a_short_plan_flies_ok_and_the_report_is_the_tracks_own() -> None:
     problem, trajectory = problem_of(plan), trajectory_from_schema(plan.trajectory)  # type: ignore[arg-type]
     report = fly(problem, trajectory, "crazyflie", workers=2)
     assert report.ok, report.violations
-    assert report.vehicle == "crazyflie" and report.altitude == 1.0
+    assert report.vehicle == "crazyflie" and report.altitude == 1.0 and report.height is None
     assert report.flown_s == pytest.approx(trajectory.makespan + 2.0, abs=0.011)
     # The swarm numbers are the per-robot ones; every vehicle settles at its goal.
     assert report.max_tracking_error == max(r.max_tracking_error for r in report.per_robot)
@@ -222,7 +224,94 @@ def test_post_fly_flies_one_plan_in_the_pool_and_refuses_past_the_time_limit() -
 
 def test_fly_request_parses_the_contract() -> None:
     body = parse_model({"plan": plan_fields(planned()), "radius": R}, s.FlyRequest)
-    assert body.vehicle == "crazyflie" and body.altitude == 1.0
+    assert body.vehicle == "crazyflie" and body.altitude is None  # a planar plan's: 1 m
     with pytest.raises(InvalidInputError) as err:
         parse_model({"plan": plan_fields(planned()), "altitude": -1}, s.FlyRequest)
     assert err.value.field == "altitude"
+
+
+#: A Crazyflie's ellipsoid (0.12 m radius, 0.3 m vertical semi-axis): a 1 m head-on swap 1 m up.
+R3, H3 = 0.12, 0.3
+SWAP3D: dict[str, Any] = {
+    "start": {"points": [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]]},
+    "target": {"points": [[1.0, 0.0, 1.0], [0.0, 0.0, 1.0]]},
+    "robot": {"radius": R3, "height": H3, "max_speed": 1.0, "max_accel": 2.0},
+    "planner": {"assignment": "keep"},
+}
+
+
+@cache
+def planned_3d() -> s.PlanResponse:
+    plan = run.plan(parse_request(SWAP3D))
+    assert plan.status == "ok" and plan.trajectory is not None
+    return plan
+
+
+def ellipsoid_distance(d: np.ndarray) -> np.ndarray:
+    """2R times the square root of the ellipsoid test's left side, written out: >= 2R apart."""
+    horizontal = (d[..., 0] ** 2 + d[..., 1] ** 2) / (2 * R3) ** 2
+    return 2 * R3 * np.sqrt(horizontal + d[..., 2] ** 2 / (2 * H3) ** 2)
+
+
+def test_a_3d_swap_flies_its_own_z_and_passes_above_and_below_in_the_metric() -> None:
+    body = parse_model({"plan": plan_fields(planned_3d()), "request": SWAP3D}, s.FlyRequest)
+    report = fly_plan(body, workers=2)
+    assert report.ok, report.violations
+    assert report.altitude is None and report.height == H3 and report.radius == R3
+    assert report.min_separation >= 2 * R3
+    assert all(r.final_tracking_error < GOAL_TOL for r in report.per_robot)
+    assert report.recommended_margin == recommended_margin(report.max_tracking_error, R3, H3)
+    # The vehicles, flown again one by one on the plan's own z: one passes above, one below,
+    # they meet head-on (horizontally at the same place), and the report's separation is the
+    # ellipsoid metric of their tracks.
+    trajectory = trajectory_from_schema(planned_3d().trajectory)  # type: ignore[arg-type]
+    times = np.arange(0, int(round(report.flown_s / report.dt)) + 1) * report.dt
+    tracks = []
+    for i in range(2):
+        alone = Trajectory(trajectory.durations, trajectory.coefficients[:, i : i + 1])
+        positions, _, _ = fly_vehicle("crazyflie", alone, times, None)
+        assert np.linalg.norm(positions[0] - SWAP3D["start"]["points"][i]) < 1e-9
+        tracks.append(positions)
+    a, b = tracks
+    assert max(a[:, 2].max(), b[:, 2].max()) > 1.0 + H3 / 2
+    assert min(a[:, 2].min(), b[:, 2].min()) < 1.0 - H3 / 2
+    assert np.linalg.norm(a[:, :2] - b[:, :2], axis=1).min() < 2 * R3  # closer than 2R flat
+    assert ellipsoid_distance(a - b).min() == pytest.approx(report.min_separation, rel=1e-9)
+
+
+def test_a_3d_plan_refuses_an_altitude_and_needs_its_request(tmp_path: Path) -> None:
+    fields = plan_fields(planned_3d())
+    body = parse_model({"plan": fields, "request": SWAP3D, "altitude": 1.0}, s.FlyRequest)
+    with pytest.raises(InvalidInputError) as err:
+        fly_plan(body)
+    assert err.value.field == "altitude" and "planar" in err.value.reason
+    without = parse_model({"plan": fields, "radius": R3}, s.FlyRequest)
+    with pytest.raises(InvalidInputError) as err:
+        fly_plan(without)
+    assert err.value.field == "request" and "robot.height" in err.value.reason
+    plan_path, req_path = tmp_path / "plan.json", tmp_path / "req.json"
+    plan_path.write_text(planned_3d().model_dump_json())
+    req_path.write_text(json.dumps(SWAP3D))
+    done = formation("fly", str(plan_path), "--request", str(req_path), "--altitude", "1.5")
+    assert done.returncode == 2 and "altitude" in done.stderr, done.stderr
+
+
+def test_the_3d_margin_covers_the_error_for_a_margin_on_r_and_h() -> None:
+    # In the plane the margin that covers an error is the error; in 3D, with the margin added to
+    # R and H, a slanted direction grows by less than the margin, so it takes a little more:
+    # the body ellipsoid grown by a ball of the error fits in the grown one (checked on many
+    # directions), and by no smaller margin.
+    assert covering_margin(0.05, R) == 0.05
+    assert recommended_margin(0.05) == recommended_margin(0.05, R) == 0.073
+    e = 0.05
+    m = covering_margin(e, R3, H3)
+    assert e < m < 1.15 * e
+    t = np.linspace(0.0, 1.0, 100_001)  # the squared horizontal part of a unit direction
+
+    def growth(margin: float) -> np.ndarray:
+        grown = np.sqrt((R3 + margin) ** 2 * t + (H3 + margin) ** 2 * (1 - t))
+        return grown - np.sqrt(R3**2 * t + H3**2 * (1 - t))
+
+    assert growth(m).min() >= e - 1e-9
+    assert growth(0.999 * m).min() < e
+    assert covering_margin(e, R3, R3) == pytest.approx(e)  # a sphere: the plane's rule
