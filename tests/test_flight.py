@@ -315,3 +315,21 @@ def test_the_3d_margin_covers_the_error_for_a_margin_on_r_and_h() -> None:
     assert growth(m).min() >= e - 1e-9
     assert growth(0.999 * m).min() < e
     assert covering_margin(e, R3, R3) == pytest.approx(e)  # a sphere: the plane's rule
+
+
+def test_a_3d_flight_counts_an_obstacle_only_within_h_of_its_floor_and_top() -> None:
+    # A box under the crossing: the lower vehicle (down to about 0.68 m) flies over one whose top
+    # is more than H below it, and over, but within H of, a taller one: clear, then not.
+    trajectory = trajectory_from_schema(planned_3d().trajectory)  # type: ignore[arg-type]
+    box = [[0.45, -0.05], [0.55, -0.05], [0.55, 0.05], [0.45, 0.05]]
+    robot = RobotLimits(R3, 1.0, 2.0, height=H3)
+    starts, goals = SWAP3D["start"]["points"], SWAP3D["target"]["points"]
+    for top, clear in ((0.15, True), (0.6, False)):
+        obstacle = Obstacle.from_points(box, z_min=0.0, z_max=top)
+        problem = Problem.build(starts, goals, robot, (obstacle,))
+        report = fly(problem, trajectory, workers=2)
+        assert report.ok is clear, (top, report.violations)
+        if clear:
+            assert report.min_clearance == math.inf
+        else:
+            assert report.min_clearance < R3 and any("obstacle" in v for v in report.violations)
