@@ -114,11 +114,24 @@ def read_results(path: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
+#: What an ok plan must repeat exactly whatever the machine's load: the curve optimiser is
+#: anytime (it improves a smooth plan on the time left, docs/model.md section 6.5), so a curve
+#: it improved may differ between runs; its goals, assignment, checks and status may not.
+REPEATED = ("id", "status", "reason", "field", "case", "goals", "assignment")
+
+
 def by_id(results: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for r in results:
         assert r["id"] not in out, f"id {r['id']} twice"
-        out[r["id"]] = normalise(r)
+        if r["status"] == "ok":
+            out[r["id"]] = {
+                **{k: r.get(k) for k in REPEATED},
+                "certified": r["certificate"]["ok"],
+                "validated": r["validation"]["ok"],
+            }
+        else:
+            out[r["id"]] = normalise(r)
     return out
 
 
