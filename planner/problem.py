@@ -187,8 +187,8 @@ class Problem:
         """Validate and freeze: finite (N, D) arrays, D = 2 or 3 and the same for both, equal
         N, both sets at least 2R apart (in 3D in the ellipsoid metric; ``separated``: the
         caller has just checked that, for these very points), every start at least R from every
-        obstacle, and ``pattern`` (if any) running from the starts to the goals. In 3D there are
-        no obstacles and no pattern yet."""
+        obstacle (in 3D a vertical prism, :mod:`planner.prism`), and ``pattern`` (if any) running
+        from the starts to the goals; in 3D there is no pattern yet."""
         s = as_points(starts, "start", dims=(2, SPATIAL))
         g = as_points(goals, "target", dims=(2, SPATIAL))
         if s.shape[1] != g.shape[1]:
