@@ -29,22 +29,23 @@ def slow_c2_warning(makespan: float, linear: Plan) -> str | None:
     )
 
 
-def floor_warning(problem: Problem, lowest_z: float) -> str | None:
+def floor_warning(problem: Problem, linear: Plan, curve: Trajectory | None) -> str | None:
     """A 3-D plan with no workspace that flies below its lowest start or goal: nothing bounds z
     then (no floor at z = 0 is assumed), and a vehicle may meet the ground."""
     if problem.dim != 3 or problem.workspace is not None:
         return None
+    lowest = _lowest_z(linear, curve)
     ends = float(min(problem.starts[:, 2].min(), problem.goals[:, 2].min()))
-    if not lowest_z < ends - FLOOR_SLACK:
+    if not lowest < ends - FLOOR_SLACK:
         return None
     return (
-        f"the plan flies as low as z = {lowest_z:.3g} m, {ends - lowest_z:.3g} m below its "
+        f"the plan flies as low as z = {lowest:.3g} m, {ends - lowest:.3g} m below its "
         f"lowest start or goal (z = {ends:.3g} m), and nothing bounds z without a workspace (no "
         "floor is assumed): give workspace.min[2] (the floor) to keep every robot above it"
     )
 
 
-def lowest_z(linear: Plan, curve: Trajectory | None) -> float:
+def _lowest_z(linear: Plan, curve: Trajectory | None) -> float:
     """The lowest centre height (m) of the plan answered: the curve's, on a fine sampling of
     it, or the linear plan's waypoints (linear in between, so its lowest is at one)."""
     if curve is None:
@@ -66,7 +67,7 @@ def plan_warnings(
     return [
         long_plan_warning(makespan, lower_bound),
         slow_c2_warning(makespan, linear) if smoothness == "c2" else None,
-        floor_warning(problem, lowest_z(linear, curve)) if problem.dim == 3 else None,
+        floor_warning(problem, linear, curve),
     ]
 
 
