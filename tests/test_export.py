@@ -133,6 +133,26 @@ def evaluate(rows: np.ndarray, order: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(times), np.concatenate(values)
 
 
+def assert_vertical_climb(
+    rows: np.ndarray,
+    xy: np.ndarray,
+    heights: tuple[float, float],
+    limits: tuple[float, float],
+    atol: float = 0.0,
+) -> None:
+    """The CSV ``rows`` climb straight up above ``xy`` from ``heights[0]`` to ``heights[1]``,
+    rest to rest, within the speed and acceleration ``limits`` (a take-off)."""
+    _, p = evaluate(rows)
+    np.testing.assert_allclose(p[:, :2], np.broadcast_to(xy, (len(p), 2)), atol=atol)
+    assert p[0, 2] == pytest.approx(heights[0]) and p[-1, 2] == pytest.approx(heights[1])
+    assert np.all(np.diff(p[:, 2]) >= 0)
+    _, v = evaluate(rows, 1)
+    _, a = evaluate(rows, 2)
+    assert abs(v[0, 2]) < 1e-12 and abs(v[-1, 2]) < 1e-9  # rest to rest
+    assert np.abs(v[:, 2]).max() <= limits[0] * (1 + 1e-6)
+    assert np.abs(a[:, 2]).max() <= limits[1] * (1 + 1e-6)
+
+
 def read_robots(files: dict[str, str]) -> list[np.ndarray]:
     names = sorted(files)
     for name in names:

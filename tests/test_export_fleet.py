@@ -25,7 +25,7 @@ from api.export.vertical import LAND_HEIGHT
 from api.pipeline import run
 from api.pipeline.export import export as export_plan
 from planner.errors import InvalidInputError
-from tests.test_export import evaluate, read_robots
+from tests.test_export import assert_vertical_climb, evaluate, read_robots
 
 ROOT = Path(__file__).resolve().parents[1]
 R, V_MAX, A_MAX = 0.1, 1.0, 2.0
@@ -75,15 +75,7 @@ def test_takeoff_and_landing_climb_and_descend_vertically_within_the_limits() ->
     ends = trajectory.evaluate(trajectory.times[[0, -1]])
     for i, rows in enumerate(robots):
         climb, descent = rows[:1], rows[-1:]
-        t, p = evaluate(climb)
-        np.testing.assert_allclose(p[:, :2], np.broadcast_to(ends[0, i], (len(t), 2)), atol=1e-12)
-        assert p[0, 2] == pytest.approx(0.3) and p[-1, 2] == pytest.approx(1.0)
-        assert np.all(np.diff(p[:, 2]) >= 0)
-        _, v = evaluate(climb, 1)
-        _, a = evaluate(climb, 2)
-        assert abs(v[0, 2]) < 1e-12 and abs(v[-1, 2]) < 1e-9  # rest to rest
-        assert np.abs(v[:, 2]).max() <= V_MAX * (1 + 1e-6)
-        assert np.abs(a[:, 2]).max() <= A_MAX * (1 + 1e-6)
+        assert_vertical_climb(climb, ends[0, i], (0.3, 1.0), (V_MAX, A_MAX), atol=1e-12)
         _, p = evaluate(descent)
         np.testing.assert_allclose(p[:, :2], np.broadcast_to(ends[1, i], (len(p), 2)), atol=1e-9)
         assert p[0, 2] == pytest.approx(1.0) and p[-1, 2] == pytest.approx(0.3)

@@ -20,7 +20,7 @@ from api.export.vertical import LAND_HEIGHT
 from api.pipeline.export import export as export_plan
 from api.pipeline.run import plan
 from planner.errors import InvalidInputError
-from tests.test_export import evaluate, read_robots
+from tests.test_export import assert_vertical_climb, evaluate, read_robots
 
 #: A Crazyflie's ellipsoid: 0.12 m radius, 0.3 m vertical semi-axis (downwash).
 R, H, V_MAX, A_MAX = 0.12, 0.3, 1.0, 2.0
@@ -71,15 +71,7 @@ def test_robots_at_their_own_heights_take_off_from_the_ground_and_land_on_it() -
     assert out.duration > out.makespan
     for i, rows in enumerate(robots):
         climb, descent = rows[:1], rows[-1:]
-        _, p = evaluate(climb)
-        np.testing.assert_allclose(p[:, :2], np.broadcast_to(STARTS[i][:2], (len(p), 2)))
-        assert p[0, 2] == pytest.approx(0.1) and p[-1, 2] == pytest.approx(STARTS[i][2])
-        assert np.all(np.diff(p[:, 2]) >= 0)
-        _, v = evaluate(climb, 1)
-        _, a = evaluate(climb, 2)
-        assert abs(v[0, 2]) < 1e-12 and abs(v[-1, 2]) < 1e-9  # rest to rest
-        assert np.abs(v[:, 2]).max() <= V_MAX * (1 + 1e-6)
-        assert np.abs(a[:, 2]).max() <= A_MAX * (1 + 1e-6)
+        assert_vertical_climb(climb, STARTS[i][:2], (0.1, STARTS[i][2]), (V_MAX, A_MAX))
         _, p = evaluate(descent)
         np.testing.assert_allclose(p[:, :2], np.broadcast_to(GOALS[i][:2], (len(p), 2)), atol=1e-9)
         assert p[0, 2] == pytest.approx(GOALS[i][2]) and p[-1, 2] == pytest.approx(0.1)
