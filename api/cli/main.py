@@ -112,7 +112,15 @@ def exit_now(code: int) -> NoReturn:
     """Exit with ``code`` without the interpreter's finalisation. After a Ctrl-C the command has
     already stopped its planning processes and committed its results; finalisation resets the
     signal handlers and, now and then, dies of the very interrupt already answered (exit -2
-    instead of 130)."""
+    instead of 130).
+
+    The one part of finalisation kept is multiprocessing's own (its finalisers of priority 0 and
+    up): it unlinks the planning pool's named semaphores, which the resource tracker, left alone,
+    reports on stderr as "leaked" after our one line."""
+    if "multiprocessing.util" in sys.modules:
+        from multiprocessing import util
+
+        util._run_finalizers(0)  # type: ignore[attr-defined]  # noqa: SLF001 - as exit does
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)
