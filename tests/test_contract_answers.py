@@ -252,7 +252,7 @@ def test_openapi_describes_every_field_of_every_json_answer() -> None:
         assert f"#/components/schemas/{model}" in json.dumps(plan[name]), name
     assert defs["JobStatus"]["properties"]["status"] == {"$ref": "#/components/schemas/JobState"}
     assert set(defs["PlanStatus"]["enum"]) == {x.value for x in s.PlanStatus}
-    assert doc["info"]["version"] == s.CONTRACT_VERSION == "1.3.0"
+    assert doc["info"]["version"] == s.CONTRACT_VERSION == "1.4.0"
 
 
 def test_plan_input_takes_every_field_of_a_plan_answer() -> None:

@@ -305,7 +305,7 @@ def test_a_3d_request_over_http() -> None:
         )
         assert checked.status_code == 200, checked.text
         assert checked.json()["ok"] and checked.json()["certificate"]["ok"]
-        assert json.loads(httpx.get(url + "/version").text)["contract_version"] == "1.3.0"
+        assert json.loads(httpx.get(url + "/version").text)["contract_version"] == "1.4.0"
 
 
 # --- the workspace ---------------------------------------------------------------------------

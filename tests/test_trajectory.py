@@ -63,7 +63,16 @@ def check_ok(problem: Problem, method: str) -> Plan:
 def test_registry_order() -> None:
     load_planners()
     methods = available_methods()
-    assert methods == ["identity", "formation", "straight", "lanes", "timing", "scp", "nlp"]
+    assert methods == [
+        "identity",
+        "formation",
+        "straight",
+        "altitude",
+        "lanes",
+        "timing",
+        "scp",
+        "nlp",
+    ]
 
 
 def still_problem() -> Problem:

@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
 
 from planner.validation import MAX_ROBOTS
 
-CONTRACT_VERSION = "1.3.0"
+CONTRACT_VERSION = "1.4.0"
 
 Coord = Annotated[float, Field(allow_inf_nan=False, ge=-1e6, le=1e6)]
 Point = Annotated[list[Coord], Field(min_length=2, max_length=2)]
@@ -234,7 +234,7 @@ class WorkspaceSpec(Model):
 class PlannerSpec(Model):
     assignment: Literal["keep", "min_sum", "bottleneck"] | None = None
     method: Literal[
-        "auto", "identity", "formation", "straight", "lanes", "timing", "scp", "nlp"
+        "auto", "identity", "formation", "straight", "altitude", "lanes", "timing", "scp", "nlp"
     ] = "auto"
     time_limit_s: Annotated[float, Field(gt=0, le=3600, allow_inf_nan=False)] = 10.0
     refine: bool = Field(

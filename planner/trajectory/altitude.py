@@ -2,40 +2,75 @@
 other (:func:`altitude_guess`), or the common horizontal turn of
 :func:`planner.trajectory.scp.vortex_guess` where that collides less (:func:`spatial_guess`).
 
-Every robot follows its straight synchronised line (:func:`planner.trajectory.scp.straight_guess`)
-plus a vertical bump ``sign_i * BUMP * H * sin(pi * f)``, f the fraction of the line flown, so it
-starts and ends where it should and is ``BUMP * H`` above or below its line half-way. The signs come
-from the graph of the pairs whose straight lines come within 2R (in the ellipsoid metric): it is
-coloured in two by breadth-first search, so two robots whose lines meet get opposite signs,
-``2 BUMP H`` apart half-way (clear of each other's ellipsoid, ``2H``), as far as the graph allows
-(an odd cycle keeps one conflict; the optimiser resolves it). A robot that conflicts with nobody
-stays on its line.
+Every robot follows its straight synchronised line (:func:`planner.trajectory.scp.straight_guess`,
+all robots at the same fraction ``f`` of their lines at every time) plus a vertical offset
+``sign_i * BUMP * H * b_i(f)``. Two robots conflict when their synchronised lines come within 2R
+(in the ellipsoid metric): their offset ``d0 + f dv`` is linear in ``f``, so the fractions where
+it is within 2R are one interval, the roots of a quadratic. The conflict graph is coloured in two
+by breadth-first search, so two robots that conflict get opposite signs (an odd cycle keeps one
+conflict; the optimiser resolves it), and a robot that conflicts with nobody stays on its line.
+
+``b_i`` is 1 over the hull of robot i's conflict intervals and ramps (a half cosine) from 0 and
+back to 0 over a rest-to-rest climb's share of the plan before and after it, so two robots in
+conflict are ``2 BUMP H`` apart vertically whenever they are within 2R horizontally: clear of each
+other's ellipsoid (``2H``). Two robots with one sign move up and down together, so their offset
+is that of their lines. Where the climb does not fit before a conflict (one near a start) the ramp
+is steeper.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.bounds import path_length_lower_bound
+from planner.bounds import makespan_lower_bound, path_length_lower_bound, rest_to_rest_time
 from planner.problem import Problem
-from planner.trajectory._common import line_conflicts
 from planner.trajectory._scpqp import close_pairs
 from planner.trajectory.scp import straight_guess, vortex_guess
 
-#: Half-way height of the bumps, in vertical semi-axes H: opposite bumps pass 2.5 H apart.
+#: Height of the bumps, in vertical semi-axes H: opposite bumps pass 2.5 H apart.
 BUMP = 1.25
 #: How far inside the workspace's floor and ceiling the bumps stay, in H, where it allows.
 INSET = 0.1
+#: A pair conflicts where its synchronised lines come within this many times 2R.
+REACH = 1.05
+#: Pairs examined per block (memory: a few arrays of this length).
+BLOCK = 200_000
 
 
-def conflict_signs(problem: Problem) -> NDArray[Any]:
+def conflict_windows(problem: Problem) -> tuple[NDArray[Any], NDArray[Any]]:
+    """Pairs (M, 2), i < j, whose synchronised straight lines come within ``REACH`` 2R in the
+    ellipsoid metric, and for each the interval of fractions (M, 2) where they do."""
+    metric = problem.robot.metric
+    s, g = metric(problem.starts), metric(problem.goals)
+    reach = 2.0 * problem.robot.radius * REACH
+    i, j = np.triu_indices(problem.n, 1)
+    pairs, windows = [], []
+    for lo in range(0, i.size, BLOCK):
+        ii, jj = i[lo : lo + BLOCK], j[lo : lo + BLOCK]
+        d0, dv = s[ii] - s[jj], (g[ii] - s[ii]) - (g[jj] - s[jj])
+        # |d0 + f dv|^2 < reach^2  <=>  A f^2 + 2 B f + C < 0.
+        a, b, c = (dv * dv).sum(1), (d0 * dv).sum(1), (d0 * d0).sum(1) - reach * reach
+        disc = b * b - a * c
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = np.sqrt(np.maximum(disc, 0.0))
+            f1 = np.where(a > 0, (-b - root) / a, 0.0)
+            f2 = np.where(a > 0, (-b + root) / a, 1.0)
+        meets = np.where(a > 0, (disc > 0) & (f2 > 0) & (f1 < 1), c < 0)
+        pairs.append(np.stack([ii[meets], jj[meets]], axis=1))
+        windows.append(np.clip(np.stack([f1[meets], f2[meets]], axis=1), 0.0, 1.0))
+    return np.concatenate(pairs), np.concatenate(windows)
+
+
+def conflict_signs(problem: Problem, pairs: NDArray[Any] | None = None) -> NDArray[Any]:
     """+1, -1 (the two colours of the conflict graph) or 0 (no conflict) per robot, (N,)."""
     n = problem.n
-    pairs = line_conflicts(problem, 2.0 * problem.robot.radius)
+    if pairs is None:
+        pairs = conflict_windows(problem)[0]
     neighbours: list[list[int]] = [[] for _ in range(n)]
     for i, j in pairs.tolist():
         neighbours[i].append(j)
@@ -55,28 +90,55 @@ def conflict_signs(problem: Problem) -> NDArray[Any]:
     return signs
 
 
+def bump_profiles(problem: Problem, along: NDArray[Any]) -> NDArray[Any]:
+    """``b_i(f)`` (K+1, N) at the fractions ``along`` (K+1,): 1 over robot i's conflicts, half
+    cosine ramps of a rest-to-rest climb of ``BUMP H`` (at half the acceleration limit) around
+    them, 0 for a robot without conflicts."""
+    pairs, windows = conflict_windows(problem)
+    n = problem.n
+    lo, hi = np.full(n, np.inf), np.full(n, -np.inf)
+    for col in (0, 1):
+        np.minimum.at(lo, pairs[:, col], windows[:, 0])
+        np.maximum.at(hi, pairs[:, col], windows[:, 1])
+    lim = problem.robot
+    total = makespan_lower_bound(problem.starts, problem.goals, lim.max_speed, lim.max_accel)
+    climb = float(
+        rest_to_rest_time(np.array(BUMP * lim.vertical), lim.max_speed, 0.5 * lim.max_accel)
+    )
+    ramp = min(0.5, climb / max(total, 1e-12))
+    b = np.zeros((along.size, n))
+    for i in np.flatnonzero(np.isfinite(lo)):
+        up = max(lo[i] - ramp, 0.0)
+        down = min(hi[i] + ramp, 1.0)
+        rise = np.clip((along - up) / max(lo[i] - up, 1e-9), 0.0, 1.0)
+        fall = np.clip((down - along) / max(down - hi[i], 1e-9), 0.0, 1.0)
+        b[:, i] = 0.5 - 0.5 * np.cos(math.pi * np.minimum(rise, fall))
+    return b
+
+
 def altitude_guess(problem: Problem, k_steps: int) -> NDArray[Any]:
-    """Waypoints (K+1, N, 3) at K+1 uniform times: straight lines with vertical bumps of height
-    ``BUMP * H`` (H the robots' vertical semi-axis), signed by :func:`conflict_signs`, all
-    shifted alike to stay in the workspace when there is one."""
+    """Waypoints (K+1, N, 3) at K+1 uniform times: straight synchronised lines with vertical
+    bumps of height ``BUMP * H`` (H the robots' vertical semi-axis) signed by
+    :func:`conflict_signs` and shaped by :func:`bump_profiles`, all shifted alike to stay in
+    the workspace when there is one."""
     x = straight_guess(problem, k_steps)
     delta = problem.goals - problem.starts
     lengths = np.linalg.norm(delta, axis=1)
     longest = max(float(lengths.max()), 1e-12)
     # The fraction flown at each waypoint (every robot's is the same: synchronised lines).
-    along = np.linalg.norm(x - problem.starts[None], axis=2).max(axis=1) / longest
-    bump = np.sin(np.pi * np.clip(along, 0.0, 1.0))  # (K+1,)
+    along = np.clip(np.linalg.norm(x - problem.starts[None], axis=2).max(axis=1) / longest, 0, 1)
     x = x.copy()
     amplitude = BUMP * problem.robot.vertical * conflict_signs(problem)
     if problem.workspace is not None:
-        # One common shift of every amplitude keeps the half-way heights (and so, the lines'
-        # ends being inside, every height) in the box of centres where the box allows it.
-        mid = 0.5 * (problem.starts[:, 2] + problem.goals[:, 2]) + amplitude
+        # One common shift of every amplitude keeps the bumps' tops (and so, the lines' ends
+        # being inside, every height) in the box of centres where the box allows it.
+        mid = np.maximum(problem.starts[:, 2], problem.goals[:, 2]) + np.maximum(amplitude, 0)
+        low_mid = np.minimum(problem.starts[:, 2], problem.goals[:, 2]) + np.minimum(amplitude, 0)
         inset = INSET * problem.robot.vertical  # strictly inside: IPOPT starts off the bounds
-        low = float((problem.workspace.lo[2] + inset - mid).max())
+        low = float((problem.workspace.lo[2] + inset - low_mid).max())
         high = float((problem.workspace.hi[2] - inset - mid).min())
         amplitude = amplitude + min(max(0.0, low), high) if low <= high else amplitude
-    x[:, :, 2] += bump[:, None] * amplitude[None, :]
+    x[:, :, 2] += bump_profiles(problem, along) * amplitude[None, :]
     x[0], x[-1] = problem.starts, problem.goals
     return x
 
@@ -98,4 +160,4 @@ def spatial_guess(problem: Problem, k_steps: int) -> tuple[str, NDArray[Any]]:
     return best[1], best[2]
 
 
-__all__ = ["altitude_guess", "conflict_signs", "spatial_guess"]
+__all__ = ["altitude_guess", "bump_profiles", "conflict_signs", "conflict_windows", "spatial_guess"]

@@ -13,8 +13,9 @@ wins; the check's report travels with the result as ``PlanResult.verdict``. With
 
 A second opinion: a certified plan from a planner that searches for the shortest makespan
 (:data:`SEARCHERS`) that is more than :data:`SECOND_OPINION_GAIN` times the makespan lower bound
-waits, unchecked, when the next planner is a searcher too, while that one runs on at most
-:data:`SECOND_OPINION_SHARE` of the time left; then
+waits, unchecked, when the next planner is a searcher too, and so does every plan of
+:data:`ALTITUDE` (in 3D), while the planners after it run, each on at most
+:data:`SECOND_OPINION_SHARE` of the time left, until one certifies a plan; then
 the shorter of the certified plans is checked first and the other is the fallback (its attempt
 says ``longer`` if it was not needed). (SCP's plan
 of ten robots exchanging places can be 2.5 times the bound where the NLP's is 1.01: the plan a
@@ -40,6 +41,9 @@ log = logging.getLogger(__name__)
 
 #: The planners that search for the shortest makespan (not the identity: nobody moves).
 SEARCHERS = frozenset({"scp", "nlp"})
+#: Planners whose certified plan always waits for the next planner's (3D: crossing streams
+#: passing above and below each other).
+ALTITUDE = frozenset({"altitude"})
 #: A certified plan of a SEARCHER longer than this times the makespan lower bound waits for the
 #: next planner's, when that is a SEARCHER too (the module docstring) ...
 SECOND_OPINION_GAIN = 1.3
@@ -122,6 +126,20 @@ def _makespan(result: PlanResult) -> float:
 def _lower_bound(problem: Problem) -> float:
     lim = problem.robot
     return float(makespan_lower_bound(problem.starts, problem.goals, lim.max_speed, lim.max_accel))
+
+
+def _wants_second_opinion(problem: Problem, name: str, following: str, result: PlanResult) -> bool:
+    """Whether ``name``'s certified ``result`` waits for the plan of the planner that follows:
+    a SEARCHER's long plan when a SEARCHER follows, and always :data:`ALTITUDE`'s (passing
+    above and below costs 2H of climb where passing beside costs 2R: which is shorter depends on
+    the crossing, so the next plan decides)."""
+    if name in ALTITUDE:
+        return True
+    return (
+        name in SEARCHERS
+        and following in SEARCHERS
+        and _makespan(result) > SECOND_OPINION_GAIN * _lower_bound(problem) > 0.0
+    )
 
 
 def _second_opinion_options(options: PlanOptions) -> PlanOptions:
@@ -225,15 +243,15 @@ def _plan_trajectory(problem: Problem, method: str, options: PlanOptions) -> Pla
         if (
             candidates
             and not held
-            and name in SEARCHERS
             and k + 1 < len(names)
-            and names[k + 1] in SEARCHERS
-            and _makespan(result) > SECOND_OPINION_GAIN * _lower_bound(problem) > 0.0
+            and _wants_second_opinion(problem, name, names[k + 1], result)
         ):
             held, candidates = candidates, []
             attempts[-1] = (name, HELD)
             continue
         if held:
+            if not candidates and k + 1 < len(names):
+                continue  # no second opinion yet: the one after may give it
             candidates, held = candidates + held, []
         if candidates:
             found = check(candidates)

@@ -73,6 +73,7 @@ PLANNER_MODULES = (
     "planner.trajectory.identity",
     "planner.trajectory.pattern",
     "planner.trajectory.straight",
+    "planner.trajectory.overpass",
     "planner.trajectory.timing",
     "planner.trajectory.lanes",
     "planner.trajectory.scp",
