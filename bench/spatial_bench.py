@@ -1,16 +1,27 @@
-"""The same exchanges planned in the plane and in space (issue 21, first slice): each case through
-the whole request (plan, smooth, certify on the curve, track), with the Crazyflie's ellipsoid in
-3D (R = 0.12 m, H = 0.3 m; in 2D discs of R), limits 1 m/s and 2 m/s^2, the default 10 s limit.
+"""The same exchanges planned in the plane and in space, and the spatial cases of issue 21: each
+case through the whole request (plan, smooth, certify on the curve, track), with the Crazyflie's
+ellipsoid in 3D (R = 0.12 m, H = 0.3 m; in 2D discs of R), limits 1 m/s and 2 m/s^2, the default
+10 s limit.
 
     python -m bench.spatial_bench [--cases NAME ...] [--out FILE]
 
-Cases: ``swap2`` (two robots 2 m apart exchange places head on), ``antipodal20`` (20 robots on a
-2 m circle to the opposite point), ``columns2x10`` (two queues of 10, 0.5 m apart, crossing at
-right angles). 3D starts and goals are the planar ones at z = 1.5 m; nothing bounds z yet (no
-workspace), so a 3D plan may use any altitude. Prints, per case and dimension, the status, the
-planner, the curve's makespan, the certified smallest separation over 2R (in the ellipsoid
-metric in 3D), the z range flown and the wall time; writes JSON with ``--out``. The machine's
-load counts: compare runs on the same machine.
+Planned in 2D and in 3D (3D: the planar points at z = 1.5 m with a 1 m vertical band, a workspace
+whose box of centres is z in [1.0, 2.0]):
+- ``swap2``: two robots 2 m apart exchange places head on;
+- ``antipodal20``, ``antipodal50``: 20 robots on a 2 m circle, 50 on a 4 m one, to the opposite
+  point;
+- ``columns2x10``: two queues of 10, 0.5 m apart, crossing at right angles;
+- ``pillar10``: a line of 10 robots, 0.4 m apart, 6 m past a 1 m square pillar in their way (in 3D
+  1.6 m tall: the band lets them fly over it, at least H above its top).
+Only in 3D (a room of 6 x 6 x 4 m, floor at z = 0):
+- ``takeoff16``: a 4 x 4 ground grid (0.5 m, centres at z = H) to a vertical ring of 16 (radius
+  1.6 m, centre 2 m up, facing x);
+- ``box30``: a random exchange of 30 in a 4 x 4 x 2 m box (the box's own room; starts and goals
+  at least 0.35 m apart in the ellipsoid metric, seed 30).
+Prints, per case and dimension, the status, the planner, the curve's makespan and the rest-to-rest
+bound, the certified smallest separation over 2R (in the ellipsoid metric in 3D), the z range flown
+and the wall time; writes JSON with ``--out``. The machine's load counts: compare runs on the same
+machine.
 """
 
 from __future__ import annotations
@@ -20,6 +31,7 @@ import json
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -31,51 +43,114 @@ from bench.run import machine
 
 R, H = 0.12, 0.3
 ALTITUDE = 1.5
+#: Half the vertical band of the lifted planar cases (centres within ALTITUDE +- BAND).
+BAND = 0.5
+FAR = 50.0  # the band's horizontal extent: no wall
 
 
-def swap2() -> tuple[np.ndarray, np.ndarray]:
-    return np.array([[0.0, 0.0], [2.0, 0.0]]), np.array([[2.0, 0.0], [0.0, 0.0]])
+@dataclass(frozen=True)
+class Case:
+    """Starts and goals (N, 2) lifted to ALTITUDE in 3D, or (N, 3) for a case only in 3D."""
+
+    starts: np.ndarray
+    goals: np.ndarray
+    obstacles: list[dict[str, Any]] = field(default_factory=list)
+    workspace: dict[str, list[float]] | None = None  # 3D only; None: the band
+
+    @property
+    def planar(self) -> bool:
+        return self.starts.shape[1] == 2
 
 
-def antipodal20() -> tuple[np.ndarray, np.ndarray]:
-    a = 2 * np.pi * np.arange(20) / 20
-    p = 2.0 * np.column_stack([np.cos(a), np.sin(a)])
-    return p, -p
+def swap2() -> Case:
+    return Case(np.array([[0.0, 0.0], [2.0, 0.0]]), np.array([[2.0, 0.0], [0.0, 0.0]]))
 
 
-def columns2x10(k: int = 10, gap: float = 0.5, start: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+def antipodal(n: int, radius: float) -> Case:
+    a = 2 * np.pi * np.arange(n) / n
+    p = radius * np.column_stack([np.cos(a), np.sin(a)])
+    return Case(p, -p)
+
+
+def columns2x10(k: int = 10, gap: float = 0.5, start: float = 2.0) -> Case:
     """Column A on y = 0 heading +x, column B on x = 0 heading +y, both through the origin."""
     i = np.arange(k)
     travel = 2 * start + (k - 1) * gap
     a0 = np.column_stack([-start - i * gap, np.zeros(k)])
     b0 = np.column_stack([np.zeros(k), -start - i * gap])
-    return np.vstack([a0, b0]), np.vstack([a0 + [travel, 0.0], b0 + [0.0, travel]])
+    return Case(np.vstack([a0, b0]), np.vstack([a0 + [travel, 0.0], b0 + [0.0, travel]]))
 
 
-CASES: dict[str, Callable[[], tuple[np.ndarray, np.ndarray]]] = {
+def pillar10() -> Case:
+    y = 0.4 * (np.arange(10) - 4.5)
+    starts = np.column_stack([np.full(10, -3.0), y])
+    square = [[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]
+    return Case(starts, starts + [6.0, 0.0], [{"polygon": square, "z_max": 1.6}])
+
+
+ROOM = {"min": [-3.0, -3.0, 0.0], "max": [3.0, 3.0, 4.0]}
+
+
+def takeoff16() -> Case:
+    g = 0.5 * (np.arange(4) - 1.5)
+    gx, gy = np.meshgrid(g, g, indexing="ij")
+    starts = np.column_stack([gx.ravel(), gy.ravel(), np.full(16, H)])
+    a = 2 * np.pi * np.arange(16) / 16
+    ring = np.column_stack([np.zeros(16), 1.6 * np.cos(a), 2.0 + 1.6 * np.sin(a)])
+    return Case(starts, ring, workspace=ROOM)
+
+
+def box30(n: int = 30, seed: int = 30, gap: float = 0.35) -> Case:
+    rng = np.random.default_rng(seed)
+    lo = np.array([-2.0 + R, -2.0 + R, H])
+    hi = np.array([2.0 - R, 2.0 - R, 2.0 - H])
+    scale = np.array([1.0, 1.0, R / H])
+
+    def spread() -> np.ndarray:
+        points: list[np.ndarray] = []
+        while len(points) < n:
+            p = rng.uniform(lo, hi)
+            if all(np.linalg.norm((p - q) * scale) >= gap for q in points):
+                points.append(p)
+        return np.array(points)
+
+    return Case(spread(), spread(), workspace={"min": [-2.0, -2.0, 0.0], "max": [2.0, 2.0, 2.0]})
+
+
+CASES: dict[str, Callable[[], Case]] = {
     "swap2": swap2,
-    "antipodal20": antipodal20,
+    "antipodal20": lambda: antipodal(20, 2.0),
+    "antipodal50": lambda: antipodal(50, 4.0),
     "columns2x10": columns2x10,
+    "pillar10": pillar10,
+    "takeoff16": takeoff16,
+    "box30": box30,
 }
 
 
-def request(starts: np.ndarray, goals: np.ndarray, spatial: bool) -> dict[str, Any]:
+def request(case: Case, spatial: bool) -> dict[str, Any]:
+    """The request of ``case``, planar (discs of R) or in space (the Crazyflie's ellipsoid)."""
     robot: dict[str, Any] = {"radius": R, "max_speed": 1.0, "max_accel": 2.0}
+    starts, goals = case.starts, case.goals
+    body: dict[str, Any] = {"planner": {"assignment": "keep"}}
+    obstacles = case.obstacles
     if spatial:
-        starts = np.column_stack([starts, np.full(len(starts), ALTITUDE)])
-        goals = np.column_stack([goals, np.full(len(goals), ALTITUDE)])
         robot["height"] = H
-    return {
-        "start": {"points": starts.tolist()},
-        "target": {"points": goals.tolist()},
-        "robot": robot,
-        "planner": {"assignment": "keep"},
-    }
+        if case.planar:
+            starts = np.column_stack([starts, np.full(len(starts), ALTITUDE)])
+            goals = np.column_stack([goals, np.full(len(goals), ALTITUDE)])
+        low, high = ALTITUDE - BAND - H, ALTITUDE + BAND + H
+        body["workspace"] = case.workspace or {"min": [-FAR, -FAR, low], "max": [FAR, FAR, high]}
+    else:
+        obstacles = [{"polygon": o["polygon"]} for o in obstacles]  # a wall, however tall
+    if obstacles:
+        body["obstacles"] = obstacles
+    body.update(start={"points": starts.tolist()}, target={"points": goals.tolist()}, robot=robot)
+    return body
 
 
 def run(name: str, spatial: bool) -> dict[str, Any]:
-    starts, goals = CASES[name]()
-    body = parse_request(request(starts, goals, spatial))
+    body = parse_request(request(CASES[name](), spatial))
     began = time.monotonic()
     out = plan(body)
     wall = time.monotonic() - began
@@ -89,12 +164,15 @@ def run(name: str, spatial: bool) -> dict[str, Any]:
         "dim": 3 if spatial else 2,
         "status": str(out.status),
         "method": out.solver.method if out.solver else None,
+        "attempts": [list(a) for a in out.solver.attempts] if out.solver else [],
         "makespan": out.metrics.makespan,
+        "linear_makespan": out.metrics.linear_makespan,
         "makespan_lower_bound": out.metrics.makespan_lower_bound,
         "separation_over_2R": None if sep is None else sep / (2 * R),
         "validated": None if out.validation is None else out.validation.ok,
         "z_range": z,
         "wall_s": wall,
+        "reason": out.reason,
     }
 
 
@@ -107,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'case':<12} dim {'status':<14} {'method':<8} {'makespan':>9} {'lb':>6} "
           f"{'sep/2R':>7} {'z range':>14} {'wall s':>7}")  # fmt: skip
     for name in args.cases:
-        for spatial in (False, True):
+        for spatial in (False, True) if CASES[name]().planar else (True,):
             row = run(name, spatial)
             rows.append(row)
             mk = "-" if row["makespan"] is None else f"{row['makespan']:.3f}"

@@ -110,3 +110,37 @@ def test_a_planar_request_cannot_ask_for_altitude_and_lines_that_never_meet_say_
     starts = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 1.0]])
     out = plan(parse_request(body(starts, starts + [2.0, 0, 0], method="altitude")))
     assert str(out.status) == "not_certified" and "nothing to pass" in (out.reason or "")
+
+
+def pillar_body(z_max: float | None, ceiling: float, **planner: Any) -> dict[str, Any]:
+    """Ten robots abreast, 0.4 m apart at z = 1.5, 6 m past a 1 m square pillar; a room."""
+    y = 0.4 * (np.arange(10) - 4.5)
+    starts = np.column_stack([np.full(10, -3.0), y, np.full(10, ALTITUDE)])
+    out = body(starts, starts + [6.0, 0.0, 0.0], **planner)
+    square = [[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]
+    out["obstacles"] = [{"polygon": square, **({} if z_max is None else {"z_max": z_max})}]
+    out["workspace"] = {"min": [-9.0, -9.0, 0.0], "max": [9.0, 9.0, ceiling]}
+    return out
+
+
+def test_robots_in_a_pillars_way_fly_over_it_and_the_others_stay_level() -> None:
+    out = plan(parse_request(pillar_body(1.6, ALTITUDE + 0.5 + H)))
+    assert str(out.status) == "ok" and out.solver is not None
+    assert out.solver.method == "altitude"
+    assert out.validation is not None and out.validation.ok
+    assert out.certificate is not None and out.certificate.min_clearance >= R
+    w = np.asarray(out.waypoints)
+    over = np.abs(w[0, :, 1]) < 0.5 + R  # the four whose lines cross the pillar
+    assert over.sum() == 4
+    above = w[:, over][np.abs(w[:, over, 0]) < 0.5 + R]  # where they are above the pillar
+    assert above.size and above[:, 2].min() >= 1.6 + H
+    assert np.allclose(w[:, ~over, 2], ALTITUDE)
+    assert out.metrics.makespan <= 1.15 * out.metrics.makespan_lower_bound
+
+
+def test_a_pillar_without_a_top_or_under_the_ceiling_is_not_flown_over() -> None:
+    tall = plan(parse_request(pillar_body(None, 4.0, method="altitude")))
+    assert str(tall.status) == "not_certified" and "nothing to pass" in (tall.reason or "")
+    # Its top 1.8 m: clearing it by H needs centres at 2.1 m, the room's ceiling allows 2.0 m.
+    low_ceiling = plan(parse_request(pillar_body(1.8, ALTITUDE + 0.5 + H, method="altitude")))
+    assert str(low_ceiling.status) == "not_certified" and "workspace" in (low_ceiling.reason or "")

@@ -16,6 +16,11 @@ conflict are ``2 BUMP H`` apart vertically whenever they are within 2R horizonta
 other's ellipsoid (``2H``). Two robots with one sign move up and down together, so their offset
 is that of their lines. Where the climb does not fit before a conflict (one near a start) the ramp
 is steeper.
+
+A robot whose line passes within R (horizontally) of a prism with a top (``z_max``) is lifted
+over it: over the fractions where its line is that close, its height is at least
+``z_max + LIFT H``, ramped in and out like a bump (:func:`obstacle_lifts`); the lift adds to its
+bump. A prism without a top is not flown over (the planners that go around it do that).
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.bounds import makespan_lower_bound, path_length_lower_bound, rest_to_rest_time
+from planner.geometry import points_polygon_distance
 from planner.problem import Problem
 from planner.trajectory._scpqp import close_pairs
 from planner.trajectory.scp import straight_guess, vortex_guess
@@ -40,6 +46,10 @@ INSET = 0.1
 REACH = 1.05
 #: Pairs examined per block (memory: a few arrays of this length).
 BLOCK = 200_000
+#: A lift over a prism clears its top by this many H (1 is touching).
+LIFT = 1.1
+#: Fractions at which a line's horizontal distance from a prism is sampled.
+SAMPLES = 400
 
 
 def conflict_windows(problem: Problem) -> tuple[NDArray[Any], NDArray[Any]]:
@@ -90,6 +100,26 @@ def conflict_signs(problem: Problem, pairs: NDArray[Any] | None = None) -> NDArr
     return signs
 
 
+def _ramped(
+    problem: Problem, along: NDArray[Any], lo: NDArray[Any], hi: NDArray[Any], rise: NDArray[Any]
+) -> NDArray[Any]:
+    """(K+1, N) profiles at the fractions ``along``: 1 over ``[lo_i, hi_i]`` and half-cosine
+    ramps around it as long as a rest-to-rest climb of ``rise_i`` m takes at half the
+    acceleration limit (shorter where the line's ends come first); 0 where ``lo_i`` is inf."""
+    lim = problem.robot
+    total = makespan_lower_bound(problem.starts, problem.goals, lim.max_speed, lim.max_accel)
+    climb = rest_to_rest_time(np.abs(rise), lim.max_speed, 0.5 * lim.max_accel)
+    ramp = np.minimum(0.5, climb / max(total, 1e-12))
+    b = np.zeros((along.size, problem.n))
+    for i in np.flatnonzero(np.isfinite(lo)):
+        up = max(lo[i] - ramp[i], 0.0)
+        down = min(hi[i] + ramp[i], 1.0)
+        rising = np.clip((along - up) / max(lo[i] - up, 1e-9), 0.0, 1.0)
+        falling = np.clip((down - along) / max(down - hi[i], 1e-9), 0.0, 1.0)
+        b[:, i] = 0.5 - 0.5 * np.cos(math.pi * np.minimum(rising, falling))
+    return b
+
+
 def bump_profiles(problem: Problem, along: NDArray[Any]) -> NDArray[Any]:
     """``b_i(f)`` (K+1, N) at the fractions ``along`` (K+1,): 1 over robot i's conflicts, half
     cosine ramps of a rest-to-rest climb of ``BUMP H`` (at half the acceleration limit) around
@@ -100,20 +130,35 @@ def bump_profiles(problem: Problem, along: NDArray[Any]) -> NDArray[Any]:
     for col in (0, 1):
         np.minimum.at(lo, pairs[:, col], windows[:, 0])
         np.maximum.at(hi, pairs[:, col], windows[:, 1])
-    lim = problem.robot
-    total = makespan_lower_bound(problem.starts, problem.goals, lim.max_speed, lim.max_accel)
-    climb = float(
-        rest_to_rest_time(np.array(BUMP * lim.vertical), lim.max_speed, 0.5 * lim.max_accel)
-    )
-    ramp = min(0.5, climb / max(total, 1e-12))
-    b = np.zeros((along.size, n))
-    for i in np.flatnonzero(np.isfinite(lo)):
-        up = max(lo[i] - ramp, 0.0)
-        down = min(hi[i] + ramp, 1.0)
-        rise = np.clip((along - up) / max(lo[i] - up, 1e-9), 0.0, 1.0)
-        fall = np.clip((down - along) / max(down - hi[i], 1e-9), 0.0, 1.0)
-        b[:, i] = 0.5 - 0.5 * np.cos(math.pi * np.minimum(rise, fall))
-    return b
+    return _ramped(problem, along, lo, hi, np.full(n, BUMP * problem.robot.vertical))
+
+
+def obstacle_lifts(problem: Problem, along: NDArray[Any]) -> NDArray[Any]:
+    """Vertical offsets (K+1, N) at the fractions ``along`` that lift every robot whose straight
+    line passes within R (times 1.05) horizontally of a prism with a top to ``LIFT H`` above
+    that top, over the fractions where it does (sampled at :data:`SAMPLES` fractions, widened
+    by one sample), ramped in and out; 0 for the others."""
+    n = problem.n
+    lift = np.zeros((along.size, n))
+    tops = [o for o in problem.obstacles if math.isfinite(o.z_max)]
+    if not tops or problem.dim != 3:
+        return lift
+    f = np.linspace(0.0, 1.0, SAMPLES + 1)
+    line = problem.starts[None] + f[:, None, None] * (problem.goals - problem.starts)[None]
+    step = 1.0 / SAMPLES
+    for obstacle in tops:
+        dist = points_polygon_distance(line[..., :2].reshape(-1, 2), obstacle.vertices)
+        near = dist.reshape(f.size, n) < REACH * problem.robot.radius
+        hit = near.any(axis=0)
+        if not hit.any():
+            continue
+        lo = np.where(hit, np.where(near, f[:, None], np.inf).min(axis=0) - step, np.inf)
+        hi = np.where(hit, np.where(near, f[:, None], -np.inf).max(axis=0) + step, -np.inf)
+        top = obstacle.z_max + LIFT * problem.robot.vertical
+        low = np.where(near, line[..., 2], np.inf).min(axis=0)  # the line's lowest there
+        rise = np.where(hit, np.maximum(top - low, 0.0), 0.0)
+        lift = np.maximum(lift, _ramped(problem, along, lo, hi, rise) * rise[None])
+    return lift
 
 
 def altitude_guess(problem: Problem, k_steps: int) -> NDArray[Any]:
@@ -138,7 +183,9 @@ def altitude_guess(problem: Problem, k_steps: int) -> NDArray[Any]:
         low = float((problem.workspace.lo[2] + inset - low_mid).max())
         high = float((problem.workspace.hi[2] - inset - mid).min())
         amplitude = amplitude + min(max(0.0, low), high) if low <= high else amplitude
-    x[:, :, 2] += bump_profiles(problem, along) * amplitude[None, :]
+    x[:, :, 2] += bump_profiles(problem, along) * amplitude[None, :] + obstacle_lifts(
+        problem, along
+    )
     x[0], x[-1] = problem.starts, problem.goals
     return x
 
@@ -160,4 +207,11 @@ def spatial_guess(problem: Problem, k_steps: int) -> tuple[str, NDArray[Any]]:
     return best[1], best[2]
 
 
-__all__ = ["altitude_guess", "bump_profiles", "conflict_signs", "conflict_windows", "spatial_guess"]
+__all__ = [
+    "altitude_guess",
+    "bump_profiles",
+    "conflict_signs",
+    "conflict_windows",
+    "obstacle_lifts",
+    "spatial_guess",
+]

@@ -13,9 +13,10 @@ wins; the check's report travels with the result as ``PlanResult.verdict``. With
 
 A second opinion: a certified plan from a planner that searches for the shortest makespan
 (:data:`SEARCHERS`) that is more than :data:`SECOND_OPINION_GAIN` times the makespan lower bound
-waits, unchecked, when the next planner is a searcher too, and so does every plan of
-:data:`ALTITUDE` (in 3D), while the planners after it run, each on at most
-:data:`SECOND_OPINION_SHARE` of the time left, until one certifies a plan; then
+waits, unchecked, when the next planner is a searcher too, and so does a plan of
+:data:`ALTITUDE` (in 3D) more than :data:`ALTITUDE_GAIN` times the bound, while the planners
+after it run, each on at most :data:`SECOND_OPINION_SHARE` of the time left, until one certifies
+a plan; then
 the shorter of the certified plans is checked first and the other is the fallback (its attempt
 says ``longer`` if it was not needed). (SCP's plan
 of ten robots exchanging places can be 2.5 times the bound where the NLP's is 1.01: the plan a
@@ -44,6 +45,8 @@ SEARCHERS = frozenset({"scp", "nlp"})
 #: Planners whose certified plan always waits for the next planner's (3D: crossing streams
 #: passing above and below each other).
 ALTITUDE = frozenset({"altitude"})
+#: ... unless it is within this factor of the makespan lower bound: no plan is shorter by more.
+ALTITUDE_GAIN = 1.05
 #: A certified plan of a SEARCHER longer than this times the makespan lower bound waits for the
 #: next planner's, when that is a SEARCHER too (the module docstring) ...
 SECOND_OPINION_GAIN = 1.3
@@ -130,11 +133,11 @@ def _lower_bound(problem: Problem) -> float:
 
 def _wants_second_opinion(problem: Problem, name: str, following: str, result: PlanResult) -> bool:
     """Whether ``name``'s certified ``result`` waits for the plan of the planner that follows:
-    a SEARCHER's long plan when a SEARCHER follows, and always :data:`ALTITUDE`'s (passing
-    above and below costs 2H of climb where passing beside costs 2R: which is shorter depends on
-    the crossing, so the next plan decides)."""
+    a SEARCHER's long plan when a SEARCHER follows, and :data:`ALTITUDE`'s unless it is within
+    :data:`ALTITUDE_GAIN` of the bound (passing above and below costs 2H of climb where passing
+    beside costs 2R: which is shorter depends on the crossing, so the next plan decides)."""
     if name in ALTITUDE:
-        return True
+        return _makespan(result) > ALTITUDE_GAIN * _lower_bound(problem)
     return (
         name in SEARCHERS
         and following in SEARCHERS

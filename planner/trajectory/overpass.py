@@ -8,7 +8,9 @@ every segment and the discrete acceleration at every waypoint, rest before and a
 with 1/dt and 1/dt^2), then each segment is shortened as far as its own limits allow
 (:func:`planner.trajectory.retime.retime`, which keeps every pair's closest approach). Cheap and
 near the rest-to-rest bound where the conflict graph is two-coloured (two crossing columns);
-where it is not (an antipodal swap) the certificate refuses it and ``auto`` goes on.
+where it is not (an antipodal swap) the certificate refuses it and ``auto`` goes on. A robot whose
+line passes a prism with a top is lifted over it
+(:func:`planner.trajectory.altitude.obstacle_lifts`).
 """
 
 from __future__ import annotations
@@ -20,10 +22,11 @@ import numpy as np
 
 from planner.problem import Plan, PlanResult, Problem, Status
 from planner.trajectory._common import failed, finished, out_of_time, precheck
-from planner.trajectory.altitude import altitude_guess, conflict_windows
+from planner.trajectory.altitude import altitude_guess
 from planner.trajectory.options import PlanOptions
 from planner.trajectory.registry import register
 from planner.trajectory.retime import retime
+from planner.trajectory.scp import straight_guess
 
 METHOD = "altitude"
 #: Waypoints of the plan, less one.
@@ -67,15 +70,15 @@ def plan_altitude(problem: Problem, options: PlanOptions) -> PlanResult:
     infeasible = precheck(problem, METHOD, started)
     if infeasible is not None:
         return infeasible
-    if not conflict_windows(problem)[0].size:
+    x = altitude_guess(problem, STEPS)
+    if np.array_equal(x, straight_guess(problem, STEPS)):
         return failed(
             Status.NOT_CERTIFIED,
             METHOD,
-            "no two straight lines come within 2R of each other: there is nothing to pass "
-            "above or below (straight plans these lines)",
+            "no two straight lines come within 2R of each other and none passes a prism with a "
+            "top: there is nothing to pass above or below (straight plans these lines)",
             started,
         )
-    x = altitude_guess(problem, STEPS)
     lim = problem.robot
     plan = Plan(uniform_times(x, lim.max_speed, lim.max_accel), x)
     plan = retime(plan, lim, deadline=options.deadline)
