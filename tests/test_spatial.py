@@ -20,7 +20,6 @@ from api.pipeline.run import plan
 from api.pipeline.validate import validate
 from planner.certificate import certify
 from planner.errors import InvalidInputError
-from planner.geometry import points_polygon_distance
 from planner.prism import band, points_clearance, segments_clearance
 from planner.problem import Obstacle, Plan, Problem, RobotLimits, Status
 from planner.smooth import Trajectory, certify_trajectory, rest_to_rest_plan, smooth_certified
@@ -215,7 +214,13 @@ def test_a_3d_request_answers_three_columns() -> None:
         (request(target={"points": [[2.0, 0.0], [0.0, 0.0]]}), "target.points"),
         (request(start={"points": [[0.0, 0.0], [2.0, 0.0]]}), "target.points"),
         (request(start={"points": [[0.0, 0.0, 1.0], [2.0, 0.0]]}), "start.points[1]"),
-        (request(target={"elementary": {"rotate_deg": 90}}), "target.elementary"),
+        (  # a method target acts in the points' plane: a tilted one is neither level nor upright
+            request(
+                start={"points": [[0, 0, 1.0], [2, 0, 1.0], [0, 2, 1.5]]},
+                target={"elementary": {"rotate_deg": 90}},
+            ),
+            "start.points",
+        ),  # fmt: skip
         (request(planner={"smoothness": "linear"}), "planner.smoothness"),
         (request(planner={"refine": True}), "planner.refine"),
         (request(planner={"method": "scp"}), "planner.method"),
@@ -473,7 +478,7 @@ def prism_request(**obstacle: Any) -> dict[str, Any]:
     )
 
 
-def test_robots_fly_over_a_low_box_and_around_a_tall_one() -> None:
+def test_robots_fly_over_a_low_box_and_around_or_over_a_taller_one() -> None:
     over = plan(parse_request(prism_request(z_max=0.5)))  # 1.0 m up clears 0.5 + H
     assert over.status == "ok" and over.solver is not None and over.solver.method == "straight"
     assert over.certificate is not None and over.certificate.min_clearance is None  # never near
@@ -486,8 +491,11 @@ def test_robots_fly_over_a_low_box_and_around_a_tall_one() -> None:
         assert clearance is not None and clearance >= R * (1 - 1e-9)
         trajectory = trajectory_from_schema(out.trajectory)
         dense = trajectory.evaluate(np.linspace(trajectory.times[0], trajectory.times[-1], 8001))
-        xy = dense.reshape(-1, 3)
-        assert points_polygon_distance(xy[:, :2], np.asarray(PILLAR, float)).min() >= R - 1e-9
+        xyz = dense.reshape(-1, 3)
+        # The prism rule on the flown curve: R away horizontally, or H above its top (the
+        # altitude planner flies over the 0.75 m box) or below its floor.
+        z_range = band(tall.get("z_min", -np.inf), tall.get("z_max", np.inf), H)
+        assert points_clearance(xyz, np.asarray(PILLAR, float), z_range).min() >= R - 1e-9
 
 
 def test_a_prism_the_straight_line_clips_is_not_certified() -> None:

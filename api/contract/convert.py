@@ -24,9 +24,10 @@ from api.contract.targets import (
     target_from_schema,
 )
 from api.pipeline.errors import MalformedBodyError
+from planner._types import FloatArray
 from planner.certificate import Certificate
 from planner.errors import InvalidInputError, TimeLimitError
-from planner.placement import Placement
+from planner.placement import Placement, fit_placement
 from planner.problem import Obstacle, Plan, Problem, RobotLimits
 from planner.smooth import Trajectory
 from planner.transformation import (
@@ -218,6 +219,8 @@ def request_from_schema(
         placement = placement_of(req.start.polygon)
     else:
         start = points_array(req.start.points, "start.points")
+        if start.shape[1] == 3 and not isinstance(req.target, s.PointsSpec):
+            start, placement = pattern_plane(start, req)
     if isinstance(req.target, s.PolygonSpec) and req.target.polygon.placement is not None:
         raise InvalidInputError(
             "target.polygon.placement", "only a start is placed; the target follows it"
@@ -238,7 +241,7 @@ def request_from_schema(
                 f"the time limit of {req.planner.time_limit_s:g} s ran out while reading "
                 f"obstacles[{k}] of {len(req.obstacles)}; raise planner.time_limit_s"
             )
-        if start.shape[1] != 3:
+        if start.shape[1] != 3 and placement is None:
             for name in ("z_min", "z_max"):
                 if getattr(o, name) is not None:
                     raise InvalidInputError(f"obstacles[{k}].{name}", "only with [x, y, z] points")
@@ -274,11 +277,28 @@ def placement_of(polygon: s.PolygonParams) -> Placement | None:
     return Placement(spec.vertical.centroid_z, True, centroid, heading)
 
 
+def pattern_plane(start: FloatArray, req: s.TransformRequest) -> tuple[FloatArray, Placement]:
+    """[x, y, z] start points as a pattern in its own plane and its placement, for a target that
+    acts in that plane (macroscopic, Möbius, elementary, polygon): the points must lie in one
+    horizontal or vertical plane (:func:`planner.placement.fit_placement`)."""
+    fitted = fit_placement(start)
+    if fitted is None:
+        target = next(iter(type(req.target).model_fields))
+        raise InvalidInputError(
+            "start.points",
+            f"target.{target} acts in the pattern's own plane: [x, y, z] start points must lie "
+            "in one horizontal plane (one z) or one vertical plane (their x, y on one line); "
+            "give the target as target.points otherwise",
+        )
+    placement, pattern = fitted
+    return pattern, placement
+
+
 def check_spatial(req: s.TransformRequest, *, placed: bool = False) -> None:
     """Raise InvalidInputError naming the field of a 3D request (start points of [x, y, z], or
-    a ``placed`` polygon start) that asks for what is not yet in 3D: with points, a target
-    other than explicit points (a placed pattern's targets act in its own plane); linear plans
-    (the waypoint integrator is planar); refinement."""
+    a ``placed`` polygon start) that asks for what is not yet in 3D: with points that are not
+    a placed pattern, a target other than explicit points (a placed pattern's targets act in its
+    own plane); linear plans (the waypoint integrator is planar); refinement."""
     target = next(iter(type(req.target).model_fields))  # the target kind's one key
     if target != "points" and not placed:
         raise InvalidInputError(
