@@ -184,12 +184,11 @@ def test_timing_waits_for_a_crossing_robot_in_3d() -> None:
 
 def test_planar_planners_refuse_3d_by_name() -> None:
     problem = Problem.build([[0, 0, 1.0], [2, 0, 1.0]], [[2, 0, 1.0], [0, 0, 1.0]], CRAZYFLIE)
-    for method in ("scp", "lanes"):
-        with pytest.raises(InvalidInputError) as err:
-            plan_trajectory(problem, method)
-        assert err.value.field == "planner.method" and "not yet in 3D" in err.value.reason
+    with pytest.raises(InvalidInputError) as err:
+        plan_trajectory(problem, "scp")
+    assert err.value.field == "planner.method" and "not yet in 3D" in err.value.reason
     attempts = dict(plan_trajectory(problem, "auto").solver.attempts)
-    assert "scp" not in attempts and "lanes" not in attempts
+    assert "scp" not in attempts  # (lanes plans level problems: tests/test_level.py)
 
 
 # --- the contract ----------------------------------------------------------------------------

@@ -53,9 +53,10 @@ from planner.trajectory._common import (
     precheck,
     segment_segment_distance,
 )
+from planner.trajectory.level import level_only, on_level
 from planner.trajectory.options import PlanOptions
 from planner.trajectory.profile import trapezoid_progress
-from planner.trajectory.registry import planar_only, register
+from planner.trajectory.registry import register
 
 log = logging.getLogger(__name__)
 
@@ -519,8 +520,9 @@ def _rest_ok(others: FloatArray, point: FloatArray, sep: float) -> bool:
     METHOD,
     cost_rank=30,
     description="prioritised lanes around obstacles, robots wait in turn",
-    why_not=planar_only(METHOD),
+    why_not=level_only(METHOD),
 )
+@on_level
 def plan_lanes_method(problem: Problem, options: PlanOptions) -> PlanResult:
     """Plan by prioritised lanes; see the module docstring."""
     started = time.perf_counter()

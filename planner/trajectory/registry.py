@@ -32,7 +32,9 @@ def planar_only(method: str) -> WhyNotFn:
     def why_not(problem: Problem) -> str | None:
         if problem.dim == 2:
             return None
-        return f"{method} is not yet in 3D; auto (or straight, timing, nlp) plans 3D points"
+        return (
+            f"{method} is not yet in 3D; auto (or straight, altitude, timing, nlp) plans 3D points"
+        )
 
     return why_not
 
