@@ -19,7 +19,10 @@ def test_a_planar_answer_is_as_recorded(key: str) -> None:
     got, want = answer(cases()[name], smoothness), RECORDED[key]
     assert (got["status"], got["method"]) == (want["status"], want["method"]), key
     assert np.allclose(got["goals"], want["goals"], rtol=0, atol=1e-9)
-    assert got["linear_makespan"] == pytest.approx(want["linear_makespan"], rel=1e-9)
+    if want["linear_makespan"] is None:  # a linear answer: its waypoints are the plan
+        assert got["linear_makespan"] is None
+    else:
+        assert got["linear_makespan"] == pytest.approx(want["linear_makespan"], rel=1e-9)
     if smoothness == "linear" and want["waypoints"] is not None:
         # Round-off of another machine's BLAS may move a waypoint by far less than a micrometre.
         assert np.allclose(got["times"], want["times"], rtol=0, atol=1e-9)
