@@ -2,7 +2,9 @@
 that the macroscopic transformation makes (:mod:`planner.macroscopic`), a :class:`Problem` may
 carry (``Problem.pattern``) and method 1's own planner runs (:mod:`planner.trajectory.pattern`).
 
-Robot i is at ``(h + s_x*cos(phi + i*theta), k + s_y*sin(phi + i*theta))``.
+Robot i is at ``(h + s_x*cos(phi + i*theta), k + s_y*sin(phi + i*theta))`` in the pattern's
+plane; a pattern placed in space (:mod:`planner.placement`) moves in its plane, placed: the
+placement is rigid, so the path keeps its shape, its speeds and its accelerations.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import numpy as np
 
 from planner._types import FloatArray
 from planner.formation import ellipse_positions
+from planner.placement import Placement
 
 
 @dataclass(frozen=True)
@@ -29,12 +32,14 @@ class MacroscopicPath:
     """A continuous path through the primitives: linear in ``(phi, s_x, s_y)`` between keyframes.
 
     ``keyframes`` are the states at the phase boundaries (start, rotated, deflated, corrected).
+    ``placement``: where the pattern's plane is in space (None: the plane itself).
     """
 
     n: int
     theta: float
     centroid: tuple[float, float]
     keyframes: tuple[PatternState, ...]
+    placement: Placement | None = None
 
     @property
     def phases(self) -> int:
@@ -47,12 +52,13 @@ class MacroscopicPath:
         )
 
     def positions(self, state: PatternState) -> FloatArray:
-        """Robot positions (n, 2) m in ``state``."""
+        """Robot positions (n, 2) m in ``state``, or (n, 3) placed in space."""
         angles = state.phi + np.arange(self.n) * self.theta
-        return ellipse_positions(angles, state.s_x, state.s_y, self.centroid)
+        flat = ellipse_positions(angles, state.s_x, state.s_y, self.centroid)
+        return flat if self.placement is None else self.placement.lift(flat)
 
     def sample_phase(self, phase: int, u: FloatArray) -> FloatArray:
-        """Positions (len(u), n, 2) at parameters ``u`` in [0, 1] of ``phase``."""
+        """Positions (len(u), n, D) at parameters ``u`` in [0, 1] of ``phase``."""
         return np.stack([self.positions(self.state_at(phase, float(x))) for x in u])
 
     @property

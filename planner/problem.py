@@ -188,7 +188,7 @@ class Problem:
         N, both sets at least 2R apart (in 3D in the ellipsoid metric; ``separated``: the
         caller has just checked that, for these very points), every start at least R from every
         obstacle (in 3D a vertical prism, :mod:`planner.prism`), and ``pattern`` (if any) running
-        from the starts to the goals; in 3D there is no pattern yet."""
+        from the starts to the goals (in 3D, a pattern placed in space)."""
         s = as_points(starts, "start", dims=(2, SPATIAL))
         g = as_points(goals, "target", dims=(2, SPATIAL))
         if s.shape[1] != g.shape[1]:
@@ -205,8 +205,6 @@ class Problem:
         obstacles = tuple(obstacles)
         if s.shape[1] != SPATIAL and not all(o.tall for o in obstacles):
             raise InvalidInputError("obstacles", "z_min and z_max are for 3D points only")
-        if s.shape[1] == SPATIAL and pattern is not None:
-            raise InvalidInputError("pattern", "method 1's path is not yet in 3D")
         check_starts_clear(s, robot, obstacles)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
             bound = makespan_lower_bound(s, g, robot.max_speed, robot.max_accel)

@@ -145,7 +145,8 @@ def resolve_goals(req: TransformationRequest, deadline: float | None = None) -> 
         # The target acted in the pattern's own plane (or gave points in space): placed alike.
         if points.shape[1] == 2:
             points = req.placement.lift(points)
-        path = None  # method 1's path is planar
+        if path is not None:  # method 1's path moves the pattern in its plane, placed alike
+            path = replace(path, placement=req.placement)
     if points.shape[1] != start.shape[1]:
         raise InvalidInputError(
             f"target.{kind.name}",

@@ -92,3 +92,30 @@ def test_prisms_go_with_a_placed_pattern() -> None:
     placed = {"polygon": {"n": 6, "radius": 1.5, "placement": {"altitude": 1.2}}}
     req = {**req, "start": placed}
     assert str(plan(parse_request(req)).status) == "ok"
+
+
+@pytest.mark.parametrize(
+    "placement",
+    [{"altitude": 1.2}, {"vertical": {"centroid_z": 2.5, "heading_deg": 30.0}}],
+)
+def test_method_1_moves_a_placed_pattern_along_its_own_path_in_its_plane(
+    placement: dict[str, Any],
+) -> None:
+    macroscopic = {"macroscopic": {"rotation_deg": 60.0, "shaping_radii": [1.5, 0.6]}}
+    start = {"polygon": {"n": 6, "radius": 1.0}}
+    flat = plan(parse_request({"start": start, "target": macroscopic, "robot": {"radius": R}}))
+    placed = {"polygon": {**start["polygon"], "placement": placement}}
+    up = plan(parse_request({"start": placed, "target": macroscopic,
+                             "robot": {"radius": R, "height": H}}))  # fmt: skip
+    assert str(up.status) == "ok" and up.solver is not None and up.solver.method == "formation"
+    assert flat.solver is not None and flat.solver.method == "formation"
+    assert up.validation is not None and up.validation.ok
+    # The placement is rigid: the same path, timed alike, in the pattern's plane in space.
+    assert up.metrics.linear_makespan == pytest.approx(flat.metrics.linear_makespan, rel=1e-9)
+    spec = placement.get("vertical")
+    where = (
+        Placement(placement["altitude"])
+        if spec is None
+        else Placement(spec["centroid_z"], True, (0.0, 0.0), math.radians(spec["heading_deg"]))
+    )
+    assert np.allclose(np.asarray(up.goals), where.lift(np.asarray(flat.goals)), atol=1e-9)
