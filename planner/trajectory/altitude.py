@@ -26,6 +26,7 @@ bump. A prism without a top is not flown over (the planners that go around it do
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from typing import Any
 
@@ -33,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.bounds import makespan_lower_bound, path_length_lower_bound, rest_to_rest_time
+from planner.errors import TimeLimitError
 from planner.geometry import points_polygon_distance
 from planner.problem import Problem
 from planner.trajectory._scpqp import close_pairs
@@ -133,11 +135,15 @@ def bump_profiles(problem: Problem, along: NDArray[Any]) -> NDArray[Any]:
     return _ramped(problem, along, lo, hi, np.full(n, BUMP * problem.robot.vertical))
 
 
-def obstacle_lifts(problem: Problem, along: NDArray[Any]) -> NDArray[Any]:
+def obstacle_lifts(
+    problem: Problem, along: NDArray[Any], deadline: float | None = None
+) -> NDArray[Any]:
     """Vertical offsets (K+1, N) at the fractions ``along`` that lift every robot whose straight
     line passes within R (times 1.05) horizontally of a prism with a top to ``LIFT H`` above
     that top, over the fractions where it does (sampled at :data:`SAMPLES` fractions, widened
-    by one sample), ramped in and out; 0 for the others."""
+    by one sample), ramped in and out; 0 for the others. Only lines whose bounding box comes
+    that close to the prism's are sampled; past ``deadline`` (``time.monotonic()``),
+    TimeLimitError."""
     n = problem.n
     lift = np.zeros((along.size, n))
     tops = [o for o in problem.obstacles if math.isfinite(o.z_max)]
@@ -145,10 +151,21 @@ def obstacle_lifts(problem: Problem, along: NDArray[Any]) -> NDArray[Any]:
         return lift
     f = np.linspace(0.0, 1.0, SAMPLES + 1)
     line = problem.starts[None] + f[:, None, None] * (problem.goals - problem.starts)[None]
+    low_corner = np.minimum(problem.starts, problem.goals)[:, :2]
+    high_corner = np.maximum(problem.starts, problem.goals)[:, :2]
+    reach = REACH * problem.robot.radius
     step = 1.0 / SAMPLES
     for obstacle in tops:
-        dist = points_polygon_distance(line[..., :2].reshape(-1, 2), obstacle.vertices)
-        near = dist.reshape(f.size, n) < REACH * problem.robot.radius
+        if deadline is not None and time.monotonic() > deadline:
+            raise TimeLimitError("lifting robots over the prisms")
+        box_lo, box_hi = obstacle.vertices.min(axis=0), obstacle.vertices.max(axis=0)
+        gap = np.maximum(np.maximum(box_lo - high_corner, low_corner - box_hi), 0.0)
+        candidates = np.flatnonzero(np.linalg.norm(gap, axis=1) < reach)
+        near = np.zeros((f.size, n), dtype=bool)
+        if candidates.size:
+            points = line[:, candidates, :2].reshape(-1, 2)
+            dist = points_polygon_distance(points, obstacle.vertices)
+            near[:, candidates] = dist.reshape(f.size, candidates.size) < reach
         hit = near.any(axis=0)
         if not hit.any():
             continue
@@ -161,11 +178,11 @@ def obstacle_lifts(problem: Problem, along: NDArray[Any]) -> NDArray[Any]:
     return lift
 
 
-def altitude_guess(problem: Problem, k_steps: int) -> NDArray[Any]:
+def altitude_guess(problem: Problem, k_steps: int, deadline: float | None = None) -> NDArray[Any]:
     """Waypoints (K+1, N, 3) at K+1 uniform times: straight synchronised lines with vertical
     bumps of height ``BUMP * H`` (H the robots' vertical semi-axis) signed by
     :func:`conflict_signs` and shaped by :func:`bump_profiles`, all shifted alike to stay in
-    the workspace when there is one."""
+    the workspace when there is one. Past ``deadline``, TimeLimitError."""
     x = straight_guess(problem, k_steps)
     delta = problem.goals - problem.starts
     lengths = np.linalg.norm(delta, axis=1)

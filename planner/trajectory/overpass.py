@@ -70,7 +70,7 @@ def plan_altitude(problem: Problem, options: PlanOptions) -> PlanResult:
     infeasible = precheck(problem, METHOD, started)
     if infeasible is not None:
         return infeasible
-    x = altitude_guess(problem, STEPS)
+    x = altitude_guess(problem, STEPS, options.deadline)
     if np.array_equal(x, straight_guess(problem, STEPS)):
         return failed(
             Status.NOT_CERTIFIED,
