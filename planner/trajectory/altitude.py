@@ -200,9 +200,8 @@ def altitude_guess(problem: Problem, k_steps: int, deadline: float | None = None
         low = float((problem.workspace.lo[2] + inset - low_mid).max())
         high = float((problem.workspace.hi[2] - inset - mid).min())
         amplitude = amplitude + min(max(0.0, low), high) if low <= high else amplitude
-    x[:, :, 2] += bump_profiles(problem, along) * amplitude[None, :] + obstacle_lifts(
-        problem, along
-    )
+    lifts = obstacle_lifts(problem, along, deadline)
+    x[:, :, 2] += bump_profiles(problem, along) * amplitude[None, :] + lifts
     x[0], x[-1] = problem.starts, problem.goals
     return x
 
