@@ -298,7 +298,7 @@ def check_spatial(req: s.TransformRequest, *, placed: bool = False) -> None:
     """Raise InvalidInputError naming the field of a 3D request (start points of [x, y, z], or
     a ``placed`` polygon start) that asks for what is not yet in 3D: with points that are not
     a placed pattern, a target other than explicit points (a placed pattern's targets act in its
-    own plane); linear plans (the waypoint integrator is planar); refinement."""
+    own plane); refinement."""
     target = next(iter(type(req.target).model_fields))  # the target kind's one key
     if target != "points" and not placed:
         raise InvalidInputError(
@@ -307,12 +307,6 @@ def check_spatial(req: s.TransformRequest, *, placed: bool = False) -> None:
         )
     if req.planner.refine:
         raise InvalidInputError("planner.refine", f"{NOT_YET_3D}: refinement is by planar SCP")
-    if req.planner.smoothness == "linear":
-        raise InvalidInputError(
-            "planner.smoothness",
-            f"'linear' is {NOT_YET_3D}: 3D plans are smooth or c2 (the waypoint integrator is "
-            "planar)",
-        )
 
 
 def workspace_of(spec: s.WorkspaceSpec, robot: RobotLimits) -> Workspace:

@@ -44,11 +44,9 @@ def integrator_check(problem: Problem, trajectory: Plan, deadline: float | None)
 
 def linear_report(problem: Problem, plan: Plan, deadline: float | None) -> ValidationReport | None:
     """The integrator's report of a linear candidate an answer shows without having accepted it
-    (a rejected or uncertified one), or None in 3D, where the waypoint integrator is not yet."""
+    (a rejected or uncertified one)."""
     from sim.integrator import simulate_plan
 
-    if problem.dim != 2:
-        return None
     return simulate_plan(problem, plan, deadline=deadline)
 
 

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from planner._types import FloatArray, IndexArray
 from planner.geometry import closest_approach, segment_polygon_distance
+from planner.prism import band, segments_clearance
 from planner.problem import Obstacle
 from sim.integrator.bounds import SUP_MARGIN
 from sim.integrator.propagation import propagator
@@ -123,7 +124,8 @@ def _all_pairs(
         sa, sb = a[k0 : k0 + step], b[k0 : k0 + step]
         d0 = sa[:, i] - sa[:, j]
         dv = sb[:, i] - sb[:, j] - d0
-        d = closest_approach(d0.reshape(-1, 2), dv.reshape(-1, 2)).reshape(d0.shape[:2])
+        dim = d0.shape[-1]
+        d = closest_approach(d0.reshape(-1, dim), dv.reshape(-1, dim)).reshape(d0.shape[:2])
         tracked = d - err[k0 : k0 + step, i] - err[k0 : k0 + step, j]
         if pair_bound is not None:
             for kk in np.unique(np.nonzero(tracked < refine_below)[0]):
@@ -148,8 +150,9 @@ def separations(
     pair_bound: PairBound | None = None,
     refine_below: float = -math.inf,
 ) -> tuple[float, float, tuple[int, int, int] | None, bool]:
-    """Smallest reference distance and tracked lower bound over segments ``a``-``b`` (K, N, 2)
-    with error bounds ``err`` (K, N): (reference, tracked, (segment, i, j), timed_out).
+    """Smallest reference distance and tracked lower bound over segments ``a``-``b`` (K, N, D)
+    with error bounds ``err`` (K, N): (reference, tracked, (segment, i, j), timed_out). Euclidean:
+    a 3D plan comes in the ellipsoid metric, its errors times ``RobotLimits.error_gain``.
 
     Where ``d - err_i - err_j`` is below ``refine_below`` the tracked bound is sharpened with
     ``pair_bound`` (a bound on ``|e_i - e_j|``)."""
@@ -158,7 +161,7 @@ def separations(
     if a.shape[1] <= ALL_PAIRS_MAX_N:
         return (*_all_pairs(a, b, err, pair_bound, refine_below), False)
     ref_min, tracked_min, worst = math.inf, math.inf, None
-    span = float(np.ptp(np.concatenate([a, b]).reshape(-1, 2), axis=0).max())
+    span = float(np.ptp(np.concatenate([a, b]).reshape(-1, a.shape[-1]), axis=0).max())
     for k in range(a.shape[0]):
         if deadline is not None and time.monotonic() > deadline:
             return ref_min, tracked_min, worst, True
@@ -221,15 +224,25 @@ WINDOW_SAMPLES = 9
 TRACK_ROWS = 100_000
 
 
-def _approach(
-    ax: FloatArray, ay: FloatArray, vx: FloatArray, vy: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """Min over s in [0, 1] of |a + s v| and the s where it is reached, componentwise arrays."""
-    vv = vx * vx + vy * vy
+def _dot(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a . b`` along the last (spatial) axis, summed x, y (, z) in that order."""
+    out = a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
+    for k in range(2, a.shape[-1]):
+        out = out + a[..., k] * b[..., k]
+    return out
+
+
+def _approach(a: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Min over s in [0, 1] of |a + s v| and the s where it is reached, for offsets ``a`` and
+    motions ``v`` (..., D) (D = 2: the planar formula, to the last bit)."""
+    vv = _dot(v, v)
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(vv > 0.0, -(ax * vx + ay * vy) / vv, 0.0)
+        s = np.where(vv > 0.0, -_dot(a, v) / vv, 0.0)
     s = np.clip(s, 0.0, 1.0)
-    return np.hypot(ax + s * vx, ay + s * vy), s
+    p = a + s[..., None] * v
+    if p.shape[-1] == 2:
+        return np.hypot(p[..., 0], p[..., 1]), s
+    return np.sqrt(_dot(p, p)), s
 
 
 def window_sups(kp: float, kd: float) -> FloatArray:
@@ -249,7 +262,7 @@ def window_sups(kp: float, kd: float) -> FloatArray:
 
 def _bend(h: FloatArray, wsup: FloatArray, kp: float, kd: float) -> FloatArray:
     """Bounds (M, W) on the free response's acceleration ``|h''|`` on every window of
-    :func:`window_sups` for free responses starting at ``(h, h')`` = ``h`` (M, 2, 2): the better
+    :func:`window_sups` for free responses starting at ``(h, h')`` = ``h`` (M, 2, D): the better
     of ``sup|kp E11 + kd E21| |h0| + ...`` and, since ``w = -h''`` solves the same equation
     (``w = E11 w0 + E12 w1``, ``w0 = kp h0 + kd h0'``, ``w1 = kp h0' - kd w0``), of
     ``sup|E11| |w0| + sup|E12| |w1|``, which keeps the cancellation between ``h0`` and ``h0'``."""
@@ -274,7 +287,7 @@ def _closed_rows(
     refine_below: float,
 ) -> tuple[FloatArray, FloatArray]:
     """Lower bounds (M,) on ``|d0 + d1 tau + h(tau)|`` for tau in [start, stop] (M,), where
-    ``h`` is a free response from ``start`` with ``(h, h')(start)`` = ``h`` (M, 2, 2), and the
+    ``h`` is a free response from ``start`` with ``(h, h')(start)`` = ``h`` (M, 2, D), and the
     local time where each is reached.
 
     Coarse first: the closest approach of the polynomial part minus the free response's sup.
@@ -284,9 +297,8 @@ def _closed_rows(
     polynomial part is linear), which keeps the direction of a large early free response."""
     omega = math.sqrt(kp)
     g = np.linalg.norm(h, axis=2)  # (M, 2)
-    ax, ay = d0[:, 0] + d1[:, 0] * start, d0[:, 1] + d1[:, 1] * start
     span = stop - start
-    dist, s = _approach(ax, ay, d1[:, 0] * span, d1[:, 1] * span)
+    dist, s = _approach(d0 + d1 * start[:, None], d1 * span[:, None])
     total = wsup.max(axis=0)
     floor = dist - (total[0] * g[:, 0] + total[1] * g[:, 1])
     at = start + s * span
@@ -295,18 +307,16 @@ def _closed_rows(
         rel = np.minimum(PAIR_WINDOWS[None] / omega, span[low, None])
         rel = np.concatenate([rel, span[low, None]], axis=1)  # (L, W+1) from ``start``
         ends = start[low, None] + rel
-        px = d0[low, 0, None] + d1[low, 0, None] * ends
-        py = d0[low, 1, None] + d1[low, 1, None] * ends
+        pos = d0[low, None] + d1[low, None] * ends[..., None]  # (L, W+1, D)
         gl = g[low]
         # Triangle bound per window.
-        wd, ws = _approach(px[:, :-1], py[:, :-1], np.diff(px, axis=1), np.diff(py, axis=1))
+        wd, ws = _approach(pos[:, :-1], np.diff(pos, axis=1))
         tri = wd - (wsup[None, :, 0] * gl[:, 0, None] + wsup[None, :, 1] * gl[:, 1, None])
         # Chord bound per window: exact ends, curvature from the free response only.
         big_e = propagator(rel, kp, kd)  # (L, W+1, 2, 2)
-        hl = h[low]  # (L, 2, 2): rows h, h'
-        qx = px + big_e[..., 0, 0] * hl[:, None, 0, 0] + big_e[..., 0, 1] * hl[:, None, 1, 0]
-        qy = py + big_e[..., 0, 0] * hl[:, None, 0, 1] + big_e[..., 0, 1] * hl[:, None, 1, 1]
-        cd, cs = _approach(qx[:, :-1], qy[:, :-1], np.diff(qx, axis=1), np.diff(qy, axis=1))
+        hl = h[low]  # (L, 2, D): rows h, h'
+        q = pos + big_e[..., 0, 0, None] * hl[:, None, 0] + big_e[..., 0, 1, None] * hl[:, None, 1]
+        cd, cs = _approach(q[:, :-1], np.diff(q, axis=1))
         width = np.diff(rel, axis=1)
         bend = _bend(hl, wsup, kp, kd)
         with np.errstate(over="ignore", invalid="ignore"):  # NaN (inf times 0): not used
@@ -328,10 +338,9 @@ def _sampled_rows(
     path: FloatArray, taus: FloatArray, a: IndexArray, b: IndexArray, slack: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """Smallest distance (M,) between the polygonal paths ``path[:, a]`` and ``path[:, b]``
-    ((S+1, n, 2) at ``taus``), minus ``slack`` (M,), and the local time of each."""
-    rel = path[:, a] - path[:, b]  # (S+1, M, 2)
-    dv = np.diff(rel, axis=0)
-    d, s = _approach(rel[:-1, :, 0], rel[:-1, :, 1], dv[..., 0], dv[..., 1])  # (S, M)
+    ((S+1, n, D) at ``taus``), minus ``slack`` (M,), and the local time of each."""
+    rel = path[:, a] - path[:, b]  # (S+1, M, D)
+    d, s = _approach(rel[:-1], np.diff(rel, axis=0))  # (S, M)
     k = np.argmin(d, axis=0)
     m = np.arange(a.size)
     at = taus[k] + s[k, m] * (taus[k + 1] - taus[k])
@@ -345,15 +354,15 @@ def _interval_state(
 ]:
     """For interval ``k`` with stepped robots: the time T from which every robot with a
     representation is exact, the grid times (S+1,) on [0, T] and every such robot's positions
-    there (S+1, N, 2), which robots have one (N,), every robot's free response at T
-    (2, N, 2), and which robots are exact somewhere on [0, T] (N,) (the others move on the
+    there (S+1, N, D), which robots have one (N,), every robot's free response at T
+    (2, N, D), and which robots are exact somewhere on [0, T] (N,) (the others move on the
     grid's polygon). (T = 0 and no grid when nothing was stepped.)"""
     pieces = tracked.pieces
     assert pieces is not None
-    n = pieces.r.shape[1]
+    n, dim = pieces.r.shape[1:3]
     exact = tracked.exact[k]
     records = tracked.stepped.get(k, [])
-    free0 = tracked.free[k]  # (2, N, 2)
+    free0 = tracked.free[k]  # (2, N, D)
     if not records:
         return 0.0, None, None, exact.copy(), free0, exact.copy()
     longest = max(records, key=lambda rec: rec.taus.size)
@@ -361,7 +370,7 @@ def _interval_state(
     until = max(rec.until for rec in records)
     known = exact.copy()
     curved = np.ones(n, dtype=bool)
-    path = np.zeros((taus.size, n, 2))
+    path = np.zeros((taus.size, n, dim))
     r, p = pieces.r[k], pieces.p[k]
 
     def centre(idx: IndexArray, t: FloatArray) -> FloatArray:
@@ -375,7 +384,7 @@ def _interval_state(
     e_idx = np.flatnonzero(exact)
     if e_idx.size:
         path[:, e_idx] = centre(e_idx, taus) + free_at(free0[:, e_idx], taus)
-    state = np.zeros((2, n, 2))
+    state = np.zeros((2, n, dim))
     big_e = propagator(np.array([until]), kp, kd)[0]
     state[:, e_idx] = np.einsum("ab,bnc->anc", big_e, free0[:, e_idx])
     for rec in records:
@@ -474,7 +483,7 @@ def tracked_separation(
         k, a, b = ek[rows], ei[rows], ej[rows]
         d0 = centre[k, a, :, 0] - centre[k, b, :, 0]
         d1 = centre[k, a, :, 1] - centre[k, b, :, 1]
-        hij = h[k, :, a] - h[k, :, b]  # (M, 2, 2)
+        hij = h[k, :, a] - h[k, :, b]  # (M, 2, D)
         return _closed_rows(d0, d1, np.zeros(k.size), lengths[k], hij, wsup, kp, kd, below)
 
     # Every row's coarse bound, then the windows on the rows of the smallest first, as long as
@@ -515,7 +524,7 @@ def tracked_separation(
             u, w = a[~ok], b[~ok]
             d0 = a0[k, u] - a0[k, w]
             dv = a1[k, u] - a1[k, w] - d0
-            dist, s = _approach(d0[:, 0], d0[:, 1], dv[:, 0], dv[:, 1])
+            dist, s = _approach(d0, dv)
             consider(dist - seg_err[k, u] - seg_err[k, w], s * lengths[k], kr[~ok], u, w)
         a, b = a[ok], b[ok]
         if a.size == 0:
@@ -531,7 +540,7 @@ def tracked_separation(
         if until < lengths[k]:
             d0 = centre[k, a, :, 0] - centre[k, b, :, 0]
             d1 = centre[k, a, :, 1] - centre[k, b, :, 1]
-            hij = (state[:, a] - state[:, b]).transpose(1, 0, 2)  # (M, 2, 2)
+            hij = (state[:, a] - state[:, b]).transpose(1, 0, 2)  # (M, 2, D)
             floor, at = _closed_rows(
                 d0,
                 d1,
@@ -549,6 +558,50 @@ def tracked_separation(
     return best, where, when, False
 
 
+#: The clearance (M,) of chords ``a``-``b`` ((M, D) each) from one obstacle, for robots up to
+#: ``widen`` m off them (a prism's band widens by it; a planar polygon ignores it).
+ChordClearance = Callable[[FloatArray, FloatArray, Obstacle, float], FloatArray]
+
+
+def planar_clearance(a: FloatArray, b: FloatArray, obstacle: Obstacle, widen: float) -> FloatArray:
+    """The exact distance of planar chords from a simple polygon (``widen`` plays no part)."""
+    del widen
+    return segment_polygon_distance(a, b, obstacle.vertices)
+
+
+def prism_distance(height: float) -> ChordClearance:
+    """The exact clearance of 3D chords from a vertical prism (:mod:`planner.prism`) for robots
+    of vertical semi-axis ``height``: the horizontal distance of the part of the chord inside
+    the prism's band, the band widened by ``widen`` (a robot within ``widen`` of the chord and
+    inside the band has its chord point inside the widened one)."""
+
+    def clearance(a: FloatArray, b: FloatArray, obstacle: Obstacle, widen: float) -> FloatArray:
+        z_range = band(obstacle.z_min, obstacle.z_max, height, widen)
+        return segments_clearance(a, b, obstacle.vertices, z_range)
+
+    return clearance
+
+
+def _bows(
+    h: FloatArray, width: FloatArray, wsup: FloatArray, kp: float, kd: float
+) -> tuple[FloatArray, float]:
+    """How far a tracked robot may leave its chord on each window of width ``width``, its free
+    response starting at ``h`` (M, 2, D): horizontally (M, W), ``width^2 / 8`` times the bound
+    of :func:`_bend` on the first two axes' part, and vertically (D = 3), the largest such bound
+    on the z part (the linear rest of the motion bends no axis). 0 vertically in the plane."""
+    with np.errstate(invalid="ignore"):  # NaN (inf times 0): an overflowed bound, not used
+        side = 0.125 * width * width * _bend(h[..., :2], wsup, kp, kd)
+        up = 0.125 * width * width * _bend(h[..., 2:], wsup, kp, kd) if h.shape[-1] > 2 else None
+    return side, (0.0 if up is None else _widest(up))
+
+
+def _widest(bow: FloatArray) -> float:
+    """The largest of the offsets ``bow`` (a NaN, an overflowed bound, counts as infinite)."""
+    if bow.size == 0:
+        return 0.0
+    return float(np.where(np.isnan(bow), np.inf, bow).max())
+
+
 def tracked_clearances(
     tracked: Tracking,
     kp: float,
@@ -556,6 +609,7 @@ def tracked_clearances(
     obstacles: tuple[Obstacle, ...],
     refine_below: float,
     accel_bound: float,
+    distance: ChordClearance = planar_clearance,
 ) -> float:
     """A sound lower bound on the tracked robots' clearance from ``obstacles`` over every
     interval of a degree-1 reference tracked by :func:`sim.integrator.tracking.track`.
@@ -565,26 +619,32 @@ def tracked_clearances(
     interval is then bounded window by window (:data:`PAIR_WINDOWS`): the tracked position's
     exact values at the window's ends make a chord, whose distance to the polygon, minus
     ``width^2 / 8`` times the sup of the free response's acceleration (the rest of the motion,
-    ``r + p``, is linear), bounds the window; the better of the two bounds counts."""
+    ``r + p``, is linear), bounds the window; the better of the two bounds counts.
+
+    ``distance`` measures a chord against one obstacle (:data:`ChordClearance`): a planar
+    polygon by default, a prism (:func:`prism_distance`) in 3D, whose band is then widened by
+    the most the robot may be off it vertically in that call: the largest error bound, the
+    largest vertical bow of a window's chord (:func:`_bows`: a robot flying level has none),
+    or a stepped polygon's bow; what is taken off the distance is the horizontal part."""
     if not obstacles:
         return math.inf
     pieces = tracked.pieces
     assert pieces is not None and pieces.r.shape[-1] <= 2, "a degree-1 reference is expected"
-    count, n = pieces.r.shape[:2]
+    count, n, dim = pieces.r.shape[:3]
     pad = [(0, 0)] * 3 + [(0, 2 - pieces.r.shape[-1])]
     ref = np.pad(pieces.r, pad)
     lengths = pieces.lengths
-    a = ref[..., 0].reshape(-1, 2)
-    b = (ref[..., 0] + ref[..., 1] * lengths[:, None, None]).reshape(-1, 2)
+    a = ref[..., 0].reshape(-1, dim)
+    b = (ref[..., 0] + ref[..., 1] * lengths[:, None, None]).reshape(-1, dim)
     err = tracked.error_bound[pieces.segment].reshape(-1)
     exact = tracked.exact.reshape(-1)
-    centre = (ref + np.pad(pieces.p, pad)).reshape(-1, 2, 2)
-    free = tracked.free.transpose(0, 2, 1, 3).reshape(-1, 2, 2)  # (J*N, 2 (h, h'), 2)
+    centre = (ref + np.pad(pieces.p, pad)).reshape(-1, dim, 2)
+    free = tracked.free.transpose(0, 2, 1, 3).reshape(-1, 2, dim)  # (J*N, 2 (h, h'), D)
     rows_len = np.repeat(lengths, n)
     wsup = window_sups(kp, kd)
     best = math.inf
     for obstacle in obstacles:
-        bound = segment_polygon_distance(a, b, obstacle.vertices) - err
+        bound = distance(a, b, obstacle, _widest(err)) - err
         low = np.flatnonzero(exact & (bound < refine_below))
         for s0 in range(0, low.size, CLEARANCE_CHUNK):
             rows = low[s0 : s0 + CLEARANCE_CHUNK]
@@ -597,13 +657,12 @@ def tracked_clearances(
                 + centre[rows, None, :, 1] * rel[..., None]
                 + big_e[..., 0, 0, None] * h[:, None, 0]
                 + big_e[..., 0, 1, None] * h[:, None, 1]
-            )  # (M, W+1, 2)
-            d = segment_polygon_distance(
-                q[:, :-1].reshape(-1, 2), q[:, 1:].reshape(-1, 2), obstacle.vertices
+            )  # (M, W+1, D)
+            bow, lift = _bows(h, np.diff(rel, axis=1), wsup, kp, kd)
+            d = distance(
+                q[:, :-1].reshape(-1, dim), q[:, 1:].reshape(-1, dim), obstacle, lift
             ).reshape(rows.size, -1)
-            width = np.diff(rel, axis=1)
-            bend = _bend(h, wsup, kp, kd)
-            window = (d - 0.125 * width * width * bend).min(axis=1)
+            window = (d - bow).min(axis=1)
             bound[rows] = np.maximum(bound[rows], window)
         # Rows with a stepped robot: its polygon on the fallback's grid (an exact robot's chord
         # bowed by at most step^2 / 8 * |x''|), then the windows from where all are exact.
@@ -621,29 +680,29 @@ def tracked_clearances(
             window = np.full(robots.size, math.inf)
             if taus.size > 1:
                 step = float(np.diff(taus).max())
-                seg_a = path[:-1, robots].reshape(-1, 2)
-                seg_b = path[1:, robots].reshape(-1, 2)
-                d = segment_polygon_distance(seg_a, seg_b, obstacle.vertices)
+                seg_a = path[:-1, robots].reshape(-1, dim)
+                seg_b = path[1:, robots].reshape(-1, dim)
+                sag = 0.125 * step * step * accel_bound * curved[robots]
+                d = distance(seg_a, seg_b, obstacle, _widest(sag))
                 d = d.reshape(taus.size - 1, robots.size).min(axis=0)
-                window = d - 0.125 * step * step * accel_bound * curved[robots]
+                window = d - sag
             if until < lengths[k]:
                 span = lengths[k] - until
                 rel = np.concatenate([np.minimum(PAIR_WINDOWS / math.sqrt(kp), span), [span]])
                 big_e = propagator(rel, kp, kd)  # (W+1, 2, 2)
                 c = centre[base + robots]
-                h = state[:, robots].transpose(1, 0, 2)  # (m, 2, 2)
+                h = state[:, robots].transpose(1, 0, 2)  # (m, 2, D)
                 q = (
                     c[:, None, :, 0]
                     + c[:, None, :, 1] * (until + rel)[None, :, None]
                     + big_e[None, :, 0, 0, None] * h[:, None, 0]
                     + big_e[None, :, 0, 1, None] * h[:, None, 1]
                 )
-                d = segment_polygon_distance(
-                    q[:, :-1].reshape(-1, 2), q[:, 1:].reshape(-1, 2), obstacle.vertices
+                bow, lift = _bows(h, np.diff(rel), wsup, kp, kd)
+                d = distance(
+                    q[:, :-1].reshape(-1, dim), q[:, 1:].reshape(-1, dim), obstacle, lift
                 ).reshape(robots.size, -1)
-                width = np.diff(rel)
-                bend = _bend(h, wsup, kp, kd)
-                window = np.minimum(window, (d - 0.125 * width * width * bend).min(axis=1))
+                window = np.minimum(window, (d - bow).min(axis=1))
             bound[base + robots] = np.maximum(bound[base + robots], window)
         best = min(best, float(bound.min()))
     return best

@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from planner._types import FloatArray
-from planner.errors import InvalidInputError, TimeLimitError
+from planner.errors import TimeLimitError
 from planner.prism import band, segments_clearance
 from planner.problem import Plan, Problem
 from planner.smooth.certify import metric_trajectory, min_squared_distance, piece_clearances
@@ -33,15 +33,18 @@ from planner.tracking_margin import KD, KP
 from sim.integrator.bounds import SAT_TOL
 from sim.integrator.checks import (
     ALL_PAIRS_MAX_N,
+    ChordClearance,
     box_pairs,
     clearances,
+    planar_clearance,
+    prism_distance,
     separations,
     tracked_clearances,
     tracked_separation,
 )
 from sim.integrator.fallback import FALLBACK_STEP
 from sim.integrator.propagation import PolyReference, derivative
-from sim.integrator.record import Tracking
+from sim.integrator.record import Tracking, scaled
 from sim.integrator.report import REF_TOL, TRACK_TOL, ValidationReport
 from sim.integrator.tracking import track
 
@@ -352,17 +355,23 @@ def _tracked_pairs(
 ) -> tuple[float, str, bool]:
     """:func:`sim.integrator.checks.tracked_separation` of a tracked plan, the reach doubled
     until the smallest bound lies within it (so the minimum reported is the true bound), and
-    where it is reached, for the report."""
+    where it is reached, for the report. In 3D the pairs are measured on the run in the
+    ellipsoid metric (:func:`sim.integrator.record.scaled`), where a robot's acceleration is at
+    most ``RobotLimits.error_gain`` times its true one."""
     r = problem.robot.radius
-    span = float(np.ptp(plan.positions.reshape(-1, 2), axis=0).max())
+    dim = problem.dim
+    gain = problem.robot.error_gain(dim)
+    apart = tracked if dim == 2 else scaled(tracked, problem.robot.metric(np.ones(dim)))
+    where_ = plan.positions if dim == 2 else problem.robot.metric(plan.positions)
+    span = float(np.ptp(where_.reshape(-1, dim), axis=0).max())
     reach = 3.0 * r
     while True:
         bound, worst, tau, late = tracked_separation(
-            tracked,
+            apart,
             kp,
             kd,
             reach,
-            accel_bound=a_lim * (1.0 + SAT_TOL),
+            accel_bound=gain * a_lim * (1.0 + SAT_TOL),
             deadline=deadline,
         )
         # A small swarm has every pair measured whatever the reach: one call is the answer.
@@ -418,11 +427,6 @@ def simulate_plan(
     """
     del dt
     _check_knobs(feedforward, accel_factor)
-    if problem.dim != 2:
-        raise InvalidInputError(
-            "plan.trajectory",
-            "the waypoint integrator is not yet in 3D: a 3D plan is validated on its trajectory",
-        )
     if plan.positions.shape[1:] != problem.starts.shape:
         raise ValueError(f"plan has {plan.positions.shape[1]} robots, problem has {problem.n}")
     r = problem.robot.radius
@@ -448,16 +452,26 @@ def simulate_plan(
     leaves = _leaves_workspace(problem, np.stack([a, b], axis=2), tracked.error_bound)
     if leaves is not None:
         violations.append(leaves)
-    ref_sep, _, worst, late = separations(a, b, np.zeros(a.shape[:2]), 3.0 * r, deadline)
+    lim = problem.robot
+    # Pairs in the ellipsoid metric (3D: z times R / H), the plane's own segments otherwise.
+    ma, mb = (a, b) if problem.dim == 2 else (lim.metric(a), lim.metric(b))
+    ref_sep, _, worst, late = separations(ma, mb, np.zeros(a.shape[:2]), 3.0 * r, deadline)
     track_sep, pair, late_track = _tracked_pairs(
         problem, plan, ref, tracked, kp, kd, a_lim, deadline
     )
     tracked.timed_out = tracked.timed_out or late or late_track
     where = f"near t = {plan.times[min(worst[0], len(plan.times) - 1)]:.4g} s" if worst else ""
-    clear_ref, _ = clearances(a, b, np.zeros(a.shape[:2]), problem.obstacles)
+    distance: ChordClearance = planar_clearance
+    if problem.dim == 2:
+        clear_ref, _ = clearances(a, b, np.zeros(a.shape[:2]), problem.obstacles)
+    else:  # vertical prisms: a tracked robot's band widened by what is taken off (planner.prism)
+        clear_ref = prism_clearance(problem, a.reshape(-1, 3), b.reshape(-1, 3))
+        distance = prism_distance(lim.vertical)
     clear = (
         clear_ref,
-        tracked_clearances(tracked, kp, kd, problem.obstacles, r, a_lim * (1.0 + SAT_TOL)),
+        tracked_clearances(
+            tracked, kp, kd, problem.obstacles, r, a_lim * (1.0 + SAT_TOL), distance
+        ),
     )
     report = _finish(
         problem,

@@ -5,7 +5,7 @@ checks (:mod:`sim.integrator.checks`) read."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -139,4 +139,61 @@ class StepLog:
         return out
 
 
-__all__ = ["StepLog", "Stepped", "Tracking"]
+def scaled(tracked: Tracking, factors: FloatArray) -> Tracking:
+    """The same run with every coordinate of axis ``k`` times ``factors[k]`` (D,): in 3D with
+    ``(1, 1, R / H)``, the tracked motion in the ellipsoid metric (docs/model.md section 6.1),
+    where pair separations are Euclidean (for :func:`sim.integrator.checks.tracked_separation`).
+
+    The law is linear and acts on every axis alike, so the scaled motion is exactly the scaled
+    reference plus the scaled particular solution and free response: the polynomials, states
+    and stepped paths are scaled axis by axis, and every norm bound (the error bounds, ``|p|``,
+    ``|q|``, ``|r' + p'|``) is multiplied by the largest factor, the most the scaling can
+    stretch a vector. The propagator and its sups do not change. The run's maxima (tracking
+    error, speed, acceleration) stay the true ones: only the geometry is scaled."""
+    pieces = tracked.pieces
+    assert pieces is not None
+    f = np.asarray(factors, dtype=float)
+    gain = float(f.max())
+    axis = f[:, None]  # coefficients (J, N, D, m+1)
+
+    def poly(c: FloatArray) -> FloatArray:
+        return c * axis
+
+    def state(s: FloatArray) -> FloatArray:  # (..., D)
+        return s * f
+
+    view = replace(
+        pieces,
+        r=poly(pieces.r),
+        rd=poly(pieces.rd),
+        vff=poly(pieces.vff),
+        aff=poly(pieces.aff),
+        p=poly(pieces.p),
+        pd=poly(pieces.pd),
+        q=poly(pieces.q),
+        start=state(pieces.start),
+        gap=state(pieces.gap),
+        end=state(pieces.end),
+        p_bound=gain * pieces.p_bound,
+        q_bound=gain * pieces.q_bound,
+        v_bound=gain * pieces.v_bound,
+        ref_speed=None if pieces.ref_speed is None else gain * pieces.ref_speed,
+        ref_accel=None if pieces.ref_accel is None else gain * pieces.ref_accel,
+        sharp={},
+    )
+    stepped = {
+        j: [replace(rec, path=state(rec.path), free=state(rec.free)) for rec in records]
+        for j, records in tracked.stepped.items()
+    }
+    return replace(
+        tracked,
+        error_bound=gain * tracked.error_bound,
+        x=state(tracked.x),
+        v=state(tracked.v),
+        free=state(tracked.free),
+        pieces=view,
+        stepped=stepped,
+    )
+
+
+__all__ = ["StepLog", "Stepped", "Tracking", "scaled"]
