@@ -20,8 +20,12 @@ from planner.certificate import certify
 from planner.prism import band, points_clearance
 from planner.problem import Obstacle, Plan, Problem, RobotLimits
 from planner.trajectory import PlanOptions, plan_trajectory
+from planner.workspace import Workspace
 from sim.integrator import TRACK_TOL, simulate_plan
+from sim.integrator.checks import tracked_box_margins
+from sim.integrator.exact import plan_intervals
 from sim.integrator.law import plan_reference, position_correction
+from sim.integrator.tracking import track
 from tests.stepping_reference import _smooth_feedforward
 
 #: A Crazyflie's ellipsoid: 0.12 m radius, 0.3 m vertical semi-axis.
@@ -58,6 +62,13 @@ CASES: dict[str, dict[str, Any]] = {
         [[1.5, 0.0, Z], [1.5, 1.0, Z]],
         obstacles=[{"polygon": PILLAR}],
     ),
+    # Over a box under a ceiling: centres at most 1.4 - H = 1.1 m up, the box's top 0.75 m.
+    "room": request(
+        [[-1.5, 0.0, 1.0], [-1.5, 1.0, 1.0]],
+        [[1.5, 0.0, 1.0], [1.5, 1.0, 1.0]],
+        obstacles=[{"polygon": PILLAR, "z_max": 0.75}],
+        workspace={"min": [-2.0, -1.0, 0.0], "max": [2.0, 2.0, 1.4]},
+    ),
 }
 
 
@@ -71,7 +82,11 @@ def answered(name: str) -> tuple[s.PlanResponse, Problem, Plan]:
         Obstacle.from_points(o["polygon"], "o", o.get("z_min"), o.get("z_max"))
         for o in body.get("obstacles", [])
     )
-    problem = Problem.build(body["start"]["points"], body["target"]["points"], ROBOT, obstacles)
+    room = body.get("workspace")
+    box = None if room is None else Workspace.of_room(room["min"], room["max"], R, H)
+    problem = Problem.build(
+        body["start"]["points"], body["target"]["points"], ROBOT, obstacles, workspace=box
+    )
     return out, problem, Plan(np.asarray(out.times), np.asarray(out.waypoints))
 
 
@@ -196,6 +211,31 @@ def test_a_certified_plan_whose_tracking_dips_onto_a_prism_is_not_validated() ->
         assert certify(problem, ok_plan).ok and report.ok, report.violations
         dense = stepped(ok_plan, report.settle_time)
         assert report.min_clearance <= _clearance(problem, dense[:, 0]) + 1e-4
+
+
+def test_a_certified_plan_whose_tracking_overshoots_the_ceiling_is_not_validated() -> None:
+    # Up to exactly the highest centre the room allows, then level: the certificate's waypoints
+    # are in the box, the tracker overshoots the climb by centimetres. The window-by-window
+    # bound on the tracked margin is sound and close; 5 cm lower the plan is validated.
+    room = Workspace.of_room([-2.0, -1.0, 0.0], [2.0, 2.5, 1.6], R, H)  # centres up to 1.3 m
+    for top, leaves in ((1.3, True), (1.25, False)):
+        pts = np.array([[-1.5, 0, 1.0], [-0.4, 0, top], [1.5, 0, top]])
+        times = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        positions = np.stack([pts, pts + [0.0, 1.5, 0.0]], axis=1)
+        problem = Problem.build(positions[0], positions[-1], ROBOT, workspace=room)
+        climb = Plan(times / 0.6, positions)
+        assert certify(problem, climb).ok
+        report = simulate_plan(problem, climb)
+        assert report.ok is not leaves
+        assert any("workspace" in v for v in report.violations) is leaves
+        dense = stepped(climb, report.settle_time)
+        truth = float(np.minimum(dense - room.lo, room.hi - dense).min())
+        assert (truth < 0) is leaves
+        ref = plan_intervals(climb, "smooth", report.settle_time)
+        x0 = climb.positions[0]
+        run = track(ref, x0, np.zeros_like(x0), kp=25.0, kd=10.0, a_lim=ROBOT.max_accel)
+        bound = float(tracked_box_margins(run, 25.0, 10.0, room.lo, room.hi, 2.0).min())
+        assert bound <= truth + 1e-4 and truth - bound < 0.005
 
 
 def _planar_case() -> tuple[Problem, Plan]:

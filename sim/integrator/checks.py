@@ -582,16 +582,24 @@ def prism_distance(height: float) -> ChordClearance:
     return clearance
 
 
-def _bows(
+def _bends(
     h: FloatArray, width: FloatArray, wsup: FloatArray, kp: float, kd: float
-) -> tuple[FloatArray, float]:
+) -> tuple[FloatArray, FloatArray | None]:
     """How far a tracked robot may leave its chord on each window of width ``width``, its free
     response starting at ``h`` (M, 2, D): horizontally (M, W), ``width^2 / 8`` times the bound
-    of :func:`_bend` on the first two axes' part, and vertically (D = 3), the largest such bound
-    on the z part (the linear rest of the motion bends no axis). 0 vertically in the plane."""
+    of :func:`_bend` on the first two axes' part, and vertically (M, W) the same on the z part
+    (None in the plane); the linear rest of the motion bends no axis."""
     with np.errstate(invalid="ignore"):  # NaN (inf times 0): an overflowed bound, not used
         side = 0.125 * width * width * _bend(h[..., :2], wsup, kp, kd)
         up = 0.125 * width * width * _bend(h[..., 2:], wsup, kp, kd) if h.shape[-1] > 2 else None
+    return side, up
+
+
+def _bows(
+    h: FloatArray, width: FloatArray, wsup: FloatArray, kp: float, kd: float
+) -> tuple[FloatArray, float]:
+    """:func:`_bends`, the vertical part as its largest value (0 in the plane)."""
+    side, up = _bends(h, width, wsup, kp, kd)
     return side, (0.0 if up is None else _widest(up))
 
 
@@ -706,3 +714,95 @@ def tracked_clearances(
             bound[base + robots] = np.maximum(bound[base + robots], window)
         best = min(best, float(bound.min()))
     return best
+
+
+def tracked_box_margins(
+    tracked: Tracking,
+    kp: float,
+    kd: float,
+    lo: FloatArray,
+    hi: FloatArray,
+    accel_bound: float,
+) -> FloatArray:
+    """Sound lower bounds (J, N) on how far inside the box ``lo``-``hi`` (D,) every tracked
+    robot stays on every interval of a degree-1 reference (negative: it may leave by that much).
+
+    The box is convex and its margin ``min_k min(x_k - lo_k, hi_k - x_k)`` concave, so on a
+    chord it is at least the smaller of its ends'. Every row starts at the reference chord's ends
+    minus the segment's error bound; a row below zero whose robot was exact on the whole interval
+    is then bounded window by window (:data:`PAIR_WINDOWS`): the margins of the tracked
+    position's exact values at the window's ends, axis by axis, minus how far the robot may
+    leave that chord on the axis (:func:`_bends`: the horizontal bow on x and y, the vertical on
+    z). A row with a stepped robot is bounded on the fallback's grid (its polygon, an exact
+    robot's chords bowed by at most ``step^2 / 8`` times ``accel_bound``) and by the windows from
+    where it is exact again, as in :func:`tracked_clearances`."""
+    pieces = tracked.pieces
+    assert pieces is not None and pieces.r.shape[-1] <= 2, "a degree-1 reference is expected"
+    count, n, dim = pieces.r.shape[:3]
+    pad = [(0, 0)] * 3 + [(0, 2 - pieces.r.shape[-1])]
+    ref = np.pad(pieces.r, pad)
+    lengths = pieces.lengths
+    ends = np.stack([ref[..., 0], ref[..., 0] + ref[..., 1] * lengths[:, None, None]], axis=2)
+    inside = np.minimum(ends - lo, hi - ends).min(axis=(2, 3))  # (J, N)
+    bound = (inside - tracked.error_bound[pieces.segment]).reshape(-1)
+    low = np.flatnonzero(tracked.exact.reshape(-1) & (bound < 0.0))
+    centre = (ref + np.pad(pieces.p, pad)).reshape(-1, dim, 2)
+    free = tracked.free.transpose(0, 2, 1, 3).reshape(-1, 2, dim)
+    rows_len = np.repeat(lengths, n)
+    wsup = window_sups(kp, kd)
+    for s0 in range(0, low.size, CLEARANCE_CHUNK):
+        rows = low[s0 : s0 + CLEARANCE_CHUNK]
+        rel = np.minimum(PAIR_WINDOWS[None] / math.sqrt(kp), rows_len[rows, None])
+        rel = np.concatenate([rel, rows_len[rows, None]], axis=1)  # (M, W+1)
+        big_e = propagator(rel, kp, kd)
+        h = free[rows]
+        q = (
+            centre[rows, None, :, 0]
+            + centre[rows, None, :, 1] * rel[..., None]
+            + big_e[..., 0, 0, None] * h[:, None, 0]
+            + big_e[..., 0, 1, None] * h[:, None, 1]
+        )  # (M, W+1, D)
+        margin = np.minimum(q - lo, hi - q)
+        both = np.minimum(margin[:, :-1], margin[:, 1:])  # (M, W, D): each window's chord
+        side, up = _bends(h, np.diff(rel, axis=1), wsup, kp, kd)
+        window = both[..., :2].min(axis=2) - side
+        if up is not None:
+            window = np.minimum(window, both[..., 2:].min(axis=2) - up)
+        bound[rows] = np.maximum(bound[rows], window.min(axis=1))
+    exact = tracked.exact.reshape(-1)
+    for k in sorted(tracked.stepped):
+        base = k * n
+        robots = np.flatnonzero(~exact[base : base + n] & (bound[base : base + n] < 0.0))
+        if robots.size == 0:
+            continue
+        until, taus, path, known, state, curved = _interval_state(tracked, k, kp, kd)
+        robots = robots[known[robots]]
+        if robots.size == 0 or taus is None or path is None:
+            continue
+        at = path[:, robots]  # (S+1, m, D)
+        sag = 0.0
+        if taus.size > 1:
+            step = float(np.diff(taus).max())
+            sag = 0.125 * step * step * accel_bound
+        polygon = np.minimum(at - lo, hi - at).min(axis=(0, 2)) - sag * curved[robots]
+        if until < lengths[k]:
+            span = lengths[k] - until
+            rel = np.concatenate([np.minimum(PAIR_WINDOWS / math.sqrt(kp), span), [span]])
+            big_e = propagator(rel, kp, kd)  # (W+1, 2, 2)
+            c = centre[base + robots]
+            h = state[:, robots].transpose(1, 0, 2)  # (m, 2, D)
+            q = (
+                c[:, None, :, 0]
+                + c[:, None, :, 1] * (until + rel)[None, :, None]
+                + big_e[None, :, 0, 0, None] * h[:, None, 0]
+                + big_e[None, :, 0, 1, None] * h[:, None, 1]
+            )
+            margin = np.minimum(q - lo, hi - q)
+            both = np.minimum(margin[:, :-1], margin[:, 1:])
+            side, up = _bends(h, np.diff(rel), wsup, kp, kd)
+            window = both[..., :2].min(axis=2) - side
+            if up is not None:
+                window = np.minimum(window, both[..., 2:].min(axis=2) - up)
+            polygon = np.minimum(polygon, window.min(axis=1))
+        bound[base + robots] = np.maximum(bound[base + robots], polygon)
+    return bound.reshape(count, n)

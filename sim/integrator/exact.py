@@ -39,6 +39,7 @@ from sim.integrator.checks import (
     planar_clearance,
     prism_distance,
     separations,
+    tracked_box_margins,
     tracked_clearances,
     tracked_separation,
 )
@@ -257,6 +258,23 @@ def _leaves_workspace(problem: Problem, points: FloatArray, err: FloatArray) -> 
     return f"tracked robot {i} may leave the workspace by {-worst:.4g} m (segment {j})"
 
 
+def _leaves_tracked(
+    problem: Problem, tracked: Tracking, kp: float, kd: float, accel_bound: float
+) -> str | None:
+    """Why the tracked robots of a waypoint plan may leave the workspace, or None, window by
+    window (:func:`sim.integrator.checks.tracked_box_margins`): for a plan the segments' error
+    bounds say may leave it."""
+    box = problem.workspace
+    assert box is not None and tracked.pieces is not None
+    inside = tracked_box_margins(tracked, kp, kd, box.lo, box.hi, accel_bound)
+    worst = float(inside.min())
+    if worst >= -TRACK_TOL * problem.robot.radius:
+        return None
+    k, i = (int(x) for x in np.unravel_index(int(np.argmin(inside)), inside.shape))
+    j = int(tracked.pieces.segment[k])
+    return f"tracked robot {i} may leave the workspace by {-worst:.4g} m (segment {j})"
+
+
 def _finish(
     problem: Problem,
     tracked: Tracking,
@@ -450,6 +468,8 @@ def simulate_plan(
     a = np.concatenate([plan.positions[:-1], plan.positions[-1:]])
     b = np.concatenate([plan.positions[1:], plan.positions[-1:]])
     leaves = _leaves_workspace(problem, np.stack([a, b], axis=2), tracked.error_bound)
+    if leaves is not None:  # the segments' error bounds are coarse: window by window
+        leaves = _leaves_tracked(problem, tracked, kp, kd, a_lim * (1.0 + SAT_TOL))
     if leaves is not None:
         violations.append(leaves)
     lim = problem.robot
