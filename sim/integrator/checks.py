@@ -9,6 +9,12 @@ reference segment's exact distance to the (simple, possibly concave) polygon
 from swept bounding boxes (sort and sweep along the wider axis): a pair whose boxes, grown by the
 errors, stay more than ``reach`` apart cannot come within ``reach``, and ``reach`` doubles until the
 smallest distances found lie within it, so the reported minima are the true ones.
+
+The tracked bounds (:func:`tracked_separation`, :func:`tracked_clearances`,
+:func:`tracked_box_margins`) work on D = 2 or 3 axes: pairs are Euclidean (a 3D run comes in the
+ellipsoid metric, :func:`sim.integrator.record.scaled`), obstacles are measured by a
+:data:`ChordClearance` (a planar polygon, or a vertical prism whose band is widened by the
+vertical part of what a robot may be off its chord). The planar formulas are kept to the bit.
 """
 
 from __future__ import annotations

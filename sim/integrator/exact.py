@@ -420,8 +420,9 @@ def simulate_plan(
     """Track ``plan`` with one PD-controlled double integrator per robot and check the result.
 
     Args:
-        problem: starts/goals (N, 2) m, robot radius and limits, obstacles (simple polygons).
-        plan: ``times`` (K+1,) s and ``positions`` (K+1, N, 2) m, linear in between.
+        problem: starts/goals (N, D) m, robot radius and limits, obstacles (simple polygons; in
+            3D vertical prisms), an optional workspace.
+        plan: ``times`` (K+1,) s and ``positions`` (K+1, N, D) m, linear in between.
         dt: ignored (kept for compatibility): the motion is exact per interval, and the fine
             step where the command may saturate is ``0.1 / sqrt(kp)``.
         kp, kd: PD gains on position (1/s^2) and velocity (1/s) error; the defaults are critically
@@ -442,6 +443,12 @@ def simulate_plan(
         A :class:`ValidationReport`: ``ok`` follows docs/model.md section 7.1; ``steps`` counts
         the intervals processed plus any fine steps; ``min_separation`` and ``min_clearance`` are
         sound lower bounds on the tracked motion.
+
+    In 3D (D = 3) every axis tracks with the same law, the command saturated in norm; pairs are
+    measured on the tracked run in the ellipsoid metric (z times R / H, the run scaled exactly:
+    :func:`sim.integrator.record.scaled`), obstacles as prisms (:mod:`planner.prism`), and the
+    separations reported are in that metric, as the certificate's. A plan at one height gives
+    the planar numbers.
     """
     del dt
     _check_knobs(feedforward, accel_factor)
