@@ -163,6 +163,25 @@ def _times(plan_: Plan, dense: np.ndarray, dt: float = 2e-4) -> np.ndarray:
     return plan_.times[0] + dt * np.arange(dense.shape[0])
 
 
+def test_a_pair_stacked_at_exactly_2h_is_measured_on_the_scaled_run() -> None:
+    # Robot 1 dips 2H under robot 0 where their lines cross (the plan's ellipsoid distance is
+    # exactly 2R there), both lagging their plan by up to 0.2 m: on the scaled run the tracked
+    # pair is bounded to micrometres of the stepped one, and validated, where the reference's
+    # separation minus both robots' errors would say nothing.
+    over = np.array([[-2.0, 0, Z], [-0.6, 0, Z], [0.6, 0, Z], [2.0, 0, Z]])
+    under = np.array([[0, -2.0, Z], [0, -0.6, Z - 2 * H], [0, 0.6, Z - 2 * H], [0, 2.0, Z]])
+    times = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(under, axis=0), axis=1))])
+    positions = np.stack([over, under], axis=1)
+    problem = Problem.build(positions[0], positions[-1], ROBOT)
+    stack = Plan(times / 0.7, positions)
+    cert = certify(problem, stack)
+    assert cert.ok and cert.min_separation == pytest.approx(2 * R, abs=1e-12)
+    report = simulate_plan(problem, stack)
+    assert report.ok and report.tracking_error > 0.15
+    brute = ellipsoid_min(stepped(stack, report.settle_time))
+    assert report.min_separation <= brute + 1e-4 and brute - report.min_separation < 1e-3
+
+
 def test_the_tracked_clearance_bounds_the_stepped_motion() -> None:
     _, problem, waypoints = answered("prism")
     report = simulate_plan(problem, waypoints)
