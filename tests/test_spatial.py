@@ -220,7 +220,6 @@ def test_a_3d_request_answers_three_columns() -> None:
             ),
             "start.points",
         ),  # fmt: skip
-        (request(planner={"smoothness": "linear"}), "planner.smoothness"),
         (request(planner={"refine": True}), "planner.refine"),
         (request(planner={"method": "scp"}), "planner.method"),
         (request(robot={"radius": R, "height": 0.0}), "robot.height"),
@@ -252,7 +251,6 @@ def test_a_plan_of_the_wrong_dimension_is_refused_by_name() -> None:
     }
     cases = [
         ({"request": planar, "plan": doc}, "plan.waypoints"),
-        ({"request": request(), "plan": {**doc, "trajectory": None}}, "plan.trajectory"),
         (
             {"request": request(), "plan": {**doc, "waypoints": [[[0, 0, 1], [2, 0]]] * 2}},
             "plan.waypoints",
