@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from planner._types import FloatArray
 from planner.geometry import closest_approach, segment_polygon_distance, swept_box_pairs
+from planner.prism import band, segments_clearance
 from planner.problem import Plan, Problem
 
 #: The tracker's gains on position (1/s^2) and velocity (1/s) error: critically damped, 5 rad/s.
@@ -53,9 +54,9 @@ class TrackedError:
     """The tracking error of every robot on a grid over the plan and a settle window after it.
 
     ``times`` (G+1,) s; ``segment`` (G,) the plan segment of each grid interval (K for the settle
-    window, the robots' references at rest at the goals); ``reference`` and ``error`` (G+1, N, 2)
+    window, the robots' references at rest at the goals); ``reference`` and ``error`` (G+1, N, D)
     m, the plan and the error ``e = x - r`` at the nodes; ``chord`` (G, N) m, how far ``e`` may
-    leave the chord between two nodes; ``end_error``, ``end_rate`` (N, 2): ``e``, ``e'`` at the
+    leave the chord between two nodes; ``end_error``, ``end_rate`` (N, D): ``e``, ``e'`` at the
     last node, after which the error is the free response. ``command`` bounds the linear law's
     command (m/s^2), ``largest`` the error's norm (m), over the whole motion; ``commands`` and
     ``feedback`` (2K+1, N) bound, per half-segment (the settle window last) and robot, the
@@ -190,9 +191,10 @@ def tracking_error(plan: Plan, radius: float) -> TrackedError:
     subs = np.maximum(np.ceil(all_lengths / h_target), 1).astype(int)
     cache: dict[tuple[float, int], FloatArray] = {}
     pos = plan.positions
-    times, segment, ref, err, chord = [plan.times[:1]], [], [pos[:1]], [np.zeros((1, n, 2))], []
-    e = np.zeros((n, 2))
-    de = np.zeros((n, 2))
+    dim = pos.shape[2]
+    times, segment, ref, err, chord = [plan.times[:1]], [], [pos[:1]], [np.zeros((1, n, dim))], []
+    e = np.zeros((n, dim))
+    de = np.zeros((n, dim))
     commands: list[FloatArray] = []
     feedback: list[FloatArray] = []
     t0 = float(plan.times[0])
@@ -210,7 +212,7 @@ def tracking_error(plan: Plan, radius: float) -> TrackedError:
         if j < count:
             w_j, a_j, v_j = w_start[j], acc[j], rate[j]
         else:
-            w_j = a_j = v_j = np.zeros((n, 2))
+            w_j = a_j = v_j = np.zeros((n, dim))
         state = np.stack([e, de, a_j + KD * w_j, KD * a_j], axis=-1)  # (N, 2, 4)
         z = np.einsum("mab,ndb->mnda", prop[:, :2], state)  # (q+1, N, 2, 2)
         s = np.linspace(0.0, length, q + 1)
@@ -306,12 +308,16 @@ class TrackingCheck:
 def _pair_minimum(tracked: TrackedError, problem: Problem, plan: Plan) -> tuple[float, str, float]:
     """Lower bound on every tracked pair's distance, where, and the largest relative-error
     bound on a segment among the pairs that come within ``2R`` plus twice the largest robot's
-    error bound on it."""
+    error bound on it. In 3D all of it in the ellipsoid metric: positions scaled, and every
+    error bound times ``max(1, R / H)``, the most the scaling stretches a true error."""
     r = problem.robot.radius
-    bound = tracked.robot_bound()  # (K+1, N)
-    pos = plan.positions
+    gain = problem.robot.error_gain(plan.positions.shape[2])  # 1.0 in the plane
+    bound = gain * tracked.robot_bound()  # (K+1, N)
+    chord = gain * tracked.chord
+    pos = problem.robot.metric(plan.positions)
+    dim = pos.shape[2]
     k_seg = pos.shape[0] - 1
-    x = tracked.reference + tracked.error
+    x = problem.robot.metric(tracked.reference + tracked.error)
     best, where, margin = np.inf, "", 0.0
     for k in range(k_seg + 1):
         a, b = (pos[k], pos[k + 1]) if k < k_seg else (pos[-1], pos[-1])
@@ -326,7 +332,7 @@ def _pair_minimum(tracked: TrackedError, problem: Problem, plan: Plan) -> tuple[
             if within.size:
                 seg = np.full(within.size, k)
                 found = pair_margins(tracked, seg, i[within], j[within])
-                margin = max(margin, float(found.max()))
+                margin = max(margin, gain * float(found.max()))
         apart = plan_d - bound[k, i] - bound[k, j]
         near = apart < 2.0 * r
         if not near.all():
@@ -335,12 +341,12 @@ def _pair_minimum(tracked: TrackedError, problem: Problem, plan: Plan) -> tuple[
         if i.size == 0:
             continue
         g0, g1 = _nodes(tracked, k)
-        rel = x[g0 : g1 + 1, i] - x[g0 : g1 + 1, j]  # (nodes, M, 2)
-        d = closest_approach(rel[:-1].reshape(-1, 2), np.diff(rel, axis=0).reshape(-1, 2))
-        d = d.reshape(g1 - g0, -1) - (tracked.chord[g0:g1, i] + tracked.chord[g0:g1, j])
+        rel = x[g0 : g1 + 1, i] - x[g0 : g1 + 1, j]  # (nodes, M, D)
+        d = closest_approach(rel[:-1].reshape(-1, dim), np.diff(rel, axis=0).reshape(-1, dim))
+        d = d.reshape(g1 - g0, -1) - (chord[g0:g1, i] + chord[g0:g1, j])
         if k == k_seg:
             gap = np.linalg.norm(pos[-1, i] - pos[-1, j], axis=1)
-            d = np.vstack([d, (gap - tracked.tail(i, j))[None]])
+            d = np.vstack([d, (gap - gain * tracked.tail(i, j))[None]])
         at = np.unravel_index(int(np.argmin(d)), d.shape)
         if d[at] < best:
             best = float(d[at])
@@ -357,6 +363,8 @@ def _clearance(tracked: TrackedError, problem: Problem, plan: Plan) -> float:
     """Lower bound on every tracked robot's distance from every obstacle."""
     if not problem.obstacles:
         return float("inf")
+    if plan.positions.shape[2] != 2:
+        return _prism_clearance(tracked, problem, plan)
     r = problem.robot.radius
     bound = tracked.robot_bound()
     pos = plan.positions
@@ -381,6 +389,25 @@ def _clearance(tracked: TrackedError, problem: Problem, plan: Plan) -> float:
             best = min(best, float(d.min()))
             if k == k_seg:
                 best = min(best, float((plan_d[near] - tail[near]).min()))
+    return best
+
+
+def _prism_clearance(tracked: TrackedError, problem: Problem, plan: Plan) -> float:
+    """3D :func:`_clearance`: a lower bound on every tracked robot's clearance from every prism
+    (:mod:`planner.prism`). A tracked robot inside a prism's band has its reference within its
+    error bound ``b`` of it, so inside the band widened by ``b``, and horizontally within ``b`` of
+    it: the exact clearance of the plan's segment from the widened band, minus ``b``."""
+    bound = tracked.robot_bound()  # (K+1, N), the settle window's tail in the last row
+    pos = plan.positions
+    k_seg = pos.shape[0] - 1
+    height = problem.robot.vertical
+    best = np.inf
+    for o in problem.obstacles:
+        for k in range(k_seg + 1):
+            a, b = (pos[k], pos[k + 1]) if k < k_seg else (pos[-1], pos[-1])
+            z_range = band(o.z_min, o.z_max, height, float(bound[k].max()))
+            d = segments_clearance(a, b, o.vertices, z_range) - bound[k]
+            best = min(best, float(d.min()))
     return best
 
 

@@ -298,15 +298,13 @@ def check_spatial(req: s.TransformRequest, *, placed: bool = False) -> None:
     """Raise InvalidInputError naming the field of a 3D request (start points of [x, y, z], or
     a ``placed`` polygon start) that asks for what is not yet in 3D: with points that are not
     a placed pattern, a target other than explicit points (a placed pattern's targets act in its
-    own plane); refinement."""
+    own plane)."""
     target = next(iter(type(req.target).model_fields))  # the target kind's one key
     if target != "points" and not placed:
         raise InvalidInputError(
             f"target.{target}",
             f"{NOT_YET_3D}: with [x, y, z] start points give the target as target.points",
         )
-    if req.planner.refine:
-        raise InvalidInputError("planner.refine", f"{NOT_YET_3D}: refinement is by planar SCP")
 
 
 def workspace_of(spec: s.WorkspaceSpec, robot: RobotLimits) -> Workspace:

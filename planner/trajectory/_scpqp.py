@@ -42,6 +42,8 @@ from scipy.spatial import cKDTree
 
 from planner.errors import SolverError
 from planner.geometry import closest_approach, segment_polygon_distance
+from planner.limit_polytope import turned_rows
+from planner.prism import band, segments_clearance
 from planner.problem import Problem
 from planner.tracking_margin import TrackedError, pair_margins
 
@@ -63,12 +65,13 @@ class QpSettings:
     proximal: float = 1.0  # weight of |x - x_prev|^2 / R^2 against the acceleration cost
     slack_weight: float = 1e2  # weight of slack / R
     eps: float = 1e-4  # OSQP tolerances
+    box_inset: float = 1e-2  # 3D: the workspace's box as the QP sees it, this many R inside
     max_iter: int = 4000  # OSQP iterations; an unfinished point is still a usable iterate
 
 
 @dataclass(frozen=True)
 class QpOutcome:
-    """Waypoints ``x`` (K+1, N, 2), largest slack (m), OSQP status and iteration count."""
+    """Waypoints ``x`` (K+1, N, D), largest slack (m), OSQP status and iteration count."""
 
     x: NDArray[Any]
     max_slack: float
@@ -78,8 +81,10 @@ class QpOutcome:
     obstacle_rows: int
 
 
-def _col(k: NDArray[Any], i: NDArray[Any], d: int | NDArray[Any], n: int) -> NDArray[Any]:
-    return (k * n + i) * 2 + d
+def _col(
+    k: NDArray[Any], i: NDArray[Any], d: int | NDArray[Any], n: int, dim: int = 2
+) -> NDArray[Any]:
+    return (k * n + i) * dim + d
 
 
 def _polygon_rows(
@@ -118,24 +123,24 @@ def _directions(vec: NDArray[Any], fallback: NDArray[Any]) -> NDArray[Any]:
     return np.where(small, np.broadcast_to(fallback, ang.shape), ang)
 
 
-def _acceleration_operator(k_steps: int, n: int) -> sp.csr_matrix:
+def _acceleration_operator(k_steps: int, n: int, dim: int = 2) -> sp.csr_matrix:
     """Sparse D with (D x) = dt^2 * acceleration at every waypoint and coordinate, rest-padded."""
     rows, cols, vals = [], [], []
     grid = np.meshgrid(np.arange(k_steps + 1), np.arange(n), indexing="ij")
     kk, ii = (g.ravel() for g in grid)
-    for d in (0, 1):
-        r = _col(kk, ii, d, n)
+    for d in range(dim):
+        r = _col(kk, ii, d, n, dim)
         for off, coeff in ((-1, 1.0), (0, -2.0), (1, 1.0)):
             kn = kk + off
             ok = (kn >= 0) & (kn <= k_steps)
             rows.append(r[ok])
-            cols.append(_col(kn[ok], ii[ok], d, n))
+            cols.append(_col(kn[ok], ii[ok], d, n, dim))
             # At the ends the missing neighbour is the robot itself at rest, over a mean step
             # of dt/2: 2 (p[1] - p[0]) and 2 (p[K-1] - p[K]).
             end = (kk[ok] == 0) | (kk[ok] == k_steps)
             c = np.where(end, 2.0 * (-1.0 if off == 0 else 1.0), coeff)
             vals.append(c)
-    size = (k_steps + 1) * n * 2
+    size = (k_steps + 1) * n * dim
     return sp.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size)
     )
@@ -185,7 +190,8 @@ def pair_normals(
     The direction of p_i - p_j at the pair's closest approach; on the first and last segment the
     direction at the fixed start or goal (so the fixed end satisfies its own constraint). When
     the pair coincides, the relative velocity turned by +90 degrees (every pair passes on the same
-    side) or, failing that, the x axis.
+    side; in 3D its horizontal part about the vertical) or, failing that, the x axis. In 3D ``x``
+    is in the metric's coordinates (z times R / H) and so are the directions.
     """
     k_steps = x.shape[0] - 1
     a0, a1 = x[k, i] - x[k, j], x[k + 1, i] - x[k + 1, j]
@@ -199,9 +205,10 @@ def pair_normals(
     n, norm = _unit(d)
     tiny = norm < 1e-9
     if tiny.any():
-        perp = np.stack([-dv[:, 1], dv[:, 0]], axis=1)
+        level = [np.zeros(dv.shape[0])] * (dv.shape[1] - 2)  # 3D: turned about the vertical
+        perp = np.stack([-dv[:, 1], dv[:, 0], *level], axis=1)
         pn, pnorm = _unit(perp)
-        fallback = np.where((pnorm > 1e-12)[:, None], pn, np.array([[1.0, 0.0]]))
+        fallback = np.where((pnorm > 1e-12)[:, None], pn, np.eye(dv.shape[1])[:1])
         n = np.where(tiny[:, None], fallback, n)
     return n
 
@@ -291,6 +298,111 @@ def limit_rows(
     ]
 
 
+def _polytope_rows(
+    centres: NDArray[Any],
+    stencil: list[tuple[int, float]],
+    bound: float | NDArray[Any],
+    direction: NDArray[Any],
+) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]:
+    """3D :func:`_polygon_rows`: rows ``n_f . sum_s coeff_s p[k + off_s, i] <= bound c_f`` for
+    every centre k, robot i and facet f of the polytope inscribed in the ball of radius
+    ``bound`` (:func:`planner.limit_polytope.turned_rows`), turned so that one vertex points
+    along ``direction`` (len(centres), N, 3). Returns (row, col, value, h) in COO form."""
+    n = direction.shape[1]
+    normals, offsets = turned_rows(direction.reshape(-1, 3))  # (C * N, F, 3), (F,)
+    f = offsets.size
+    grid = np.meshgrid(np.arange(centres.size), np.arange(n), np.arange(f), indexing="ij")
+    kk, ii, ff = (g.ravel() for g in grid)
+    c = normals[kk * n + ii, ff]  # (C * N * F, 3)
+    kc = centres[kk]
+    row = np.arange(kk.size)
+    rows, cols, vals = [], [], []
+    for off, coeff in stencil:
+        for d in range(3):
+            rows.append(row)
+            cols.append(_col(kc + off, ii, d, n, 3))
+            vals.append(coeff * c[:, d])
+    h = np.broadcast_to(bound, direction.shape[:2])[kk, ii] * offsets[ff]
+    return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), h
+
+
+def _expected(vec: NDArray[Any], fallback: NDArray[Any]) -> NDArray[Any]:
+    """3D :func:`_directions`: ``vec`` (..., N, 3), ``fallback`` (N, 3) where ``vec`` is ~0."""
+    small = np.linalg.norm(vec, axis=-1) < 1e-9
+    return np.where(small[..., None], np.broadcast_to(fallback, vec.shape), vec)
+
+
+def spatial_limit_rows(
+    problem: Problem,
+    x_prev: NDArray[Any],
+    travel: NDArray[Any],
+    dt: float,
+    lim: float,
+    headroom: NDArray[Any] | None = None,
+) -> list[tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]]:
+    """3D :func:`limit_rows`: the speed and acceleration of the robots of ``x_prev`` (K+1, M, 3)
+    inside polytopes inscribed in ``lim`` times the limit balls, turned along the previous
+    iterate's directions (``travel`` (M, 3) where it does not move; zero keeps the polytope
+    unturned), with the tracker's ``headroom`` kept free as in the plane."""
+    k_steps = x_prev.shape[0] - 1
+    v_bound = problem.robot.max_speed * dt * lim
+    a_max = problem.robot.max_accel * lim
+    if headroom is None:
+        a_bound: float | NDArray[Any] = a_max * dt * dt
+    else:
+        a_bound = np.maximum(a_max - headroom, 0.5 * a_max) * dt * dt
+    seg_dir = _expected(np.diff(x_prev, axis=0), travel)  # (K, M, 3)
+    acc_dir = _expected(x_prev[2:] - 2.0 * x_prev[1:-1] + x_prev[:-2], travel)  # (K-1, M, 3)
+    inner = _rows(a_bound, 1, -1)
+    first, last = 0.5 * _rows(a_bound, 0, 1), 0.5 * _rows(a_bound, -1, None)
+    return [
+        _polytope_rows(np.arange(k_steps), [(0, -1.0), (1, 1.0)], v_bound, seg_dir),
+        _polytope_rows(np.arange(1, k_steps), [(-1, 1.0), (0, -2.0), (1, 1.0)], inner, acc_dir),
+        _polytope_rows(np.array([0]), [(0, -1.0), (1, 1.0)], first, seg_dir[:1]),
+        _polytope_rows(np.array([k_steps]), [(-1, -1.0), (0, 1.0)], last, seg_dir[-1:]),
+    ]
+
+
+def prism_planes(
+    a: NDArray[Any],
+    b: NDArray[Any],
+    vertices: NDArray[Any],
+    z_span: tuple[float, float],
+    radius: float,
+    height: float,
+) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any]]:
+    """A plane ``n . p = c`` (true coordinates, ``|n| = 1``) with the prism ``vertices`` (V, 2)
+    x ``z_span`` on the side ``n . p <= c`` for each segment a-b ((M, 3) each), and the support
+    ``R |n_xy| + H |n_z|`` of the robot's cylinder (radius R, half-height H) along ``n``: normals
+    (M, 3), offsets (M,), supports (M,).
+
+    A centre with ``n . p >= c + support`` is outside the prism grown by the cylinder, which is
+    the set of centres a prism refuses (:mod:`planner.prism`). Three candidates: the
+    horizontal line of :func:`obstacle_halfplanes` (support R), the top ``z = z_max`` (normal
+    up, support H) and the floor ``z = z_min`` (down, H) where they are finite; each segment
+    takes the one its worse end clears by most."""
+    nh, ch, _ = obstacle_halfplanes(a[:, :2], b[:, :2], vertices)
+    z_min, z_max = z_span
+    m = a.shape[0]
+    scores = np.stack(
+        [
+            np.minimum(np.einsum("md,md->m", nh, a[:, :2]), np.einsum("md,md->m", nh, b[:, :2]))
+            - ch
+            - radius,
+            np.minimum(a[:, 2], b[:, 2]) - z_max - height,
+            z_min - height - np.maximum(a[:, 2], b[:, 2]),
+        ],
+        axis=1,
+    )
+    pick = np.argmax(scores, axis=1)  # an infinite top or floor scores -inf
+    normals = np.zeros((m, 3))
+    normals[:, :2] = np.where((pick == 0)[:, None], nh, 0.0)
+    normals[:, 2] = np.where(pick == 1, 1.0, np.where(pick == 2, -1.0, 0.0))
+    offsets = np.where(pick == 0, ch, np.where(pick == 1, z_max, -z_min))
+    supports = np.where(pick == 0, radius, height)
+    return normals, offsets, supports
+
+
 def _rows(bound: float | NDArray[Any], lo: int, hi: int | None) -> float | NDArray[Any]:
     """Waypoints ``lo:hi`` of a per-waypoint ``bound`` (a number stays a number)."""
     return bound if isinstance(bound, float) else bound[lo:hi]
@@ -337,7 +449,7 @@ def solve_subproblem(
     time_limit: float,
     tracking: TrackedError | None = None,
 ) -> QpOutcome:
-    """One convex subproblem around ``x_prev`` (K+1, N, 2) for makespan ``horizon`` (s).
+    """One convex subproblem around ``x_prev`` (K+1, N, D) for makespan ``horizon`` (s).
 
     ``tracking``, if given, is the tracker's error on ``x_prev`` (:mod:`planner.tracking_margin`):
     every pair then keeps, on top of 2R, the bound on its relative tracking error on that
@@ -345,12 +457,16 @@ def solve_subproblem(
     acceleration the tracker's feedback free below the limit (so that the command does not
     saturate and the bound stays the tracker's).
 
+    In 3D (docs/model.md section 6.6) the pairs' rows are in the ellipsoid metric, the obstacles'
+    planes keep the robots off the prisms, the limits are polytopes inscribed in balls and every
+    inner waypoint stays in the workspace's box.
+
     Raises :class:`SolverError` with OSQP's status if OSQP returns no usable point.
     """
-    k_steps, n = x_prev.shape[0] - 1, x_prev.shape[1]
+    k_steps, n, dim = x_prev.shape[0] - 1, x_prev.shape[1], x_prev.shape[2]
     r = problem.robot.radius
     dt = horizon / k_steps
-    nx = (k_steps + 1) * n * 2
+    nx = (k_steps + 1) * n * dim
     lim = settings.limit_margin
 
     g_rows, g_cols, g_vals, h_parts = [], [], [], []
@@ -364,19 +480,29 @@ def solve_subproblem(
         h_parts.append(hh)
         row0 += hh.size
 
-    travel = _directions(problem.goals - problem.starts, np.zeros(n))
     headroom = tracking.headroom() if tracking is not None else None
-    for part in limit_rows(problem, x_prev, travel, dt, lim, headroom):
+    if dim == 2:
+        travel = _directions(problem.goals - problem.starts, np.zeros(n))
+        limits = limit_rows(problem, x_prev, travel, dt, lim, headroom)
+    else:
+        travel = problem.goals - problem.starts
+        limits = spatial_limit_rows(problem, x_prev, travel, dt, lim, headroom)
+    for part in limits:
         add(*part)
 
-    # Separation: one slack per (pair, segment), two rows (both segment ends).
+    # Separation: one slack per (pair, segment), two rows (both segment ends). In 3D the rows
+    # are on the scaled coordinates, n . S (p_i - p_j), still linear in p.
     n_slack = 0
-    kp, ip, jp, _ = close_pairs(x_prev, settings.pair_reach * 2.0 * r)
+    scaled = problem.robot.metric(x_prev)  # x_prev itself in the plane
+    kp, ip, jp, _ = close_pairs(scaled, settings.pair_reach * 2.0 * r)
     pair_rows = 0
     if kp.size:
-        normals = pair_normals(x_prev, kp, ip, jp)
+        normals = pair_normals(scaled, kp, ip, jp)
         extra = pair_margins(tracking, kp, ip, jp) if tracking is not None else None
-        rhs = separation_rhs(x_prev, kp, ip, jp, normals, r, settings.sep_margin, extra)
+        if extra is not None and dim != 2:
+            extra = extra * problem.robot.error_gain(dim)  # a true error's scaled length
+        rhs = separation_rhs(scaled, kp, ip, jp, normals, r, settings.sep_margin, extra)
+        coeff = normals if dim == 2 else normals * problem.robot.metric(np.ones(dim))
         slack_idx = nx + np.arange(kp.size)
         n_slack = kp.size
         for end in (0, 1):
@@ -384,44 +510,56 @@ def solve_subproblem(
             free = (kk != 0) & (kk != k_steps)
             m = int(free.sum())
             rr = np.arange(m)
-            nn = normals[free]
-            rows = [rr, rr, rr, rr, rr]
+            nn = coeff[free]
+            rows = [rr] * (2 * dim + 1)
             cols = [
-                _col(kk[free], ip[free], 0, n),
-                _col(kk[free], ip[free], 1, n),
-                _col(kk[free], jp[free], 0, n),
-                _col(kk[free], jp[free], 1, n),
+                *(_col(kk[free], ip[free], d, n, dim) for d in range(dim)),
+                *(_col(kk[free], jp[free], d, n, dim) for d in range(dim)),
                 slack_idx[free],
             ]
-            vals = [-nn[:, 0], -nn[:, 1], nn[:, 0], nn[:, 1], -np.ones(m)]
+            vals = [*(-nn[:, d] for d in range(dim)), *(nn[:, d] for d in range(dim)), -np.ones(m)]
             add(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), -rhs[free])
             pair_rows += m
 
     # Obstacles: one slack per (robot, segment, convex piece of an obstacle), two rows. The
     # separating line is sound for any polygon but tight only for a convex one, so a concave
-    # obstacle is kept out piece by piece (their union is the polygon).
+    # obstacle is kept out piece by piece (their union is the polygon). In 3D a piece is a
+    # prism and the line a plane (:func:`prism_planes`).
     obstacle_rows = 0
     own = tracking.robot_bound() if tracking is not None else None
-    for piece in (p for o in problem.obstacles for p in o.convex_parts):
+    for obstacle, piece in ((o, p) for o in problem.obstacles for p in o.convex_parts):
         a = x_prev[:-1].copy()
         b = x_prev[1:].copy()
         # First and last segment: the line must hold at the fixed start or goal, so take it
         # from that point alone.
         b[0] = a[0]
         a[-1] = b[-1]
-        a, b = a.reshape(-1, 2), b.reshape(-1, 2)
-        nrm, c, dist = obstacle_halfplanes(a, b, piece)
-        near = np.flatnonzero(dist < settings.obstacle_reach * r)
-        if near.size == 0:
-            continue
+        a, b = a.reshape(-1, dim), b.reshape(-1, dim)
+        if dim == 2:
+            nrm, c, dist = obstacle_halfplanes(a, b, piece)
+            near = np.flatnonzero(dist < settings.obstacle_reach * r)
+            if near.size == 0:
+                continue
+            nn, c_near, support = nrm[near], c[near], np.full(near.size, r)
+        else:
+            height = problem.robot.vertical
+            widen = (settings.obstacle_reach - 1.0) * height
+            z_span = (obstacle.z_min, obstacle.z_max)
+            dist = segments_clearance(a, b, piece, band(*z_span, height, widen))
+            near = np.flatnonzero(dist < settings.obstacle_reach * r)
+            if near.size == 0:
+                continue
+            nn, c_near, support = prism_planes(a[near], b[near], piece, z_span, r, height)
         kk0, ii = np.divmod(near, n)
-        nn, cc = nrm[near], c[near] + r * (1.0 + settings.obstacle_margin)
+        cc = c_near + support * (1.0 + settings.obstacle_margin)
         if own is not None:
             cc = cc + own[kk0, ii]
         fixed_end = (kk0 == 0) | (kk0 == k_steps - 1)
         if fixed_end.any():
-            have = np.einsum("md,md->m", nn, a[near]) - c[near]
-            cc = np.where(fixed_end, c[near] + np.minimum(cc - c[near], np.maximum(have, r)), cc)
+            have = np.einsum("md,md->m", nn, a[near]) - c_near
+            cc = np.where(
+                fixed_end, c_near + np.minimum(cc - c_near, np.maximum(have, support)), cc
+            )
         slack_idx = nx + n_slack + np.arange(near.size)
         n_slack += near.size
         for end in (0, 1):
@@ -430,15 +568,11 @@ def solve_subproblem(
             m = int(free.sum())
             rr = np.arange(m)
             add(
-                np.concatenate([rr, rr, rr]),
+                np.concatenate([rr] * (dim + 1)),
                 np.concatenate(
-                    [
-                        _col(kk[free], ii[free], 0, n),
-                        _col(kk[free], ii[free], 1, n),
-                        slack_idx[free],
-                    ]
+                    [*(_col(kk[free], ii[free], d, n, dim) for d in range(dim)), slack_idx[free]]
                 ),
-                np.concatenate([-nn[free, 0], -nn[free, 1], -np.ones(m)]),
+                np.concatenate([*(-nn[free, d] for d in range(dim)), -np.ones(m)]),
                 -cc[free],
             )
             obstacle_rows += m
@@ -449,10 +583,21 @@ def solve_subproblem(
     )
     h = np.concatenate(h_parts)
 
-    sol, status, iters = solve_proximal_qp(problem, settings, G, h, x_prev, n_slack, dt, time_limit)
-    x = sol[:nx].reshape(k_steps + 1, n, 2).copy()
+    # 3D: every inner waypoint in the workspace's box, a little inside it for OSQP's tolerance,
+    # then clipped to it (a box is convex: the segments between stay inside).
+    room = problem.workspace if dim != 2 else None
+    box = None
+    if room is not None:
+        inset = np.minimum(settings.box_inset * r, 0.25 * (room.hi - room.lo))
+        box = (room.lo + inset, room.hi - inset)
+    sol, status, iters = solve_proximal_qp(
+        problem, settings, G, h, x_prev, n_slack, dt, time_limit, box
+    )
+    x = sol[:nx].reshape(k_steps + 1, n, dim).copy()
     x[0] = x_prev[0]
     x[-1] = x_prev[-1]
+    if room is not None:
+        x[1:-1] = np.clip(x[1:-1], room.lo, room.hi)
     max_slack = float(sol[nx:].max()) if n_slack else 0.0
     return QpOutcome(x, max_slack, status, iters, pair_rows, obstacle_rows)
 
@@ -466,16 +611,18 @@ def solve_proximal_qp(
     n_slack: int,
     dt: float,
     time_limit: float,
+    box: tuple[NDArray[Any], NDArray[Any]] | None = None,
 ) -> tuple[NDArray[Any], str, int]:
-    """One SCP step's QP over waypoints ``prev`` (K+1, m, 2) and ``n_slack`` slacks: minimise the
+    """One SCP step's QP over waypoints ``prev`` (K+1, m, D) and ``n_slack`` slacks: minimise the
     squared discrete accelerations (scaled by ``max_accel * dt**2``) plus a proximal term that
     keeps the step near ``prev`` plus the slacks' penalty, subject to ``G [x; s] <= h``, the
-    first and last waypoints fixed at ``prev``'s and the slacks non-negative. Returns OSQP's
-    point, status and iterations (:func:`run_osqp`)."""
-    k_steps, m = prev.shape[0] - 1, prev.shape[1]
+    first and last waypoints fixed at ``prev``'s, the inner ones in ``box`` (lo, hi (D,)) if
+    given, and the slacks non-negative. Returns OSQP's point, status and iterations
+    (:func:`run_osqp`)."""
+    k_steps, m, dim = prev.shape[0] - 1, prev.shape[1], prev.shape[2]
     ny = prev.size
     r = problem.robot.radius
-    D = _acceleration_operator(k_steps, m)
+    D = _acceleration_operator(k_steps, m, dim)
     w_acc = 1.0 / (problem.robot.max_accel * dt * dt) ** 2
     w_prox = settings.proximal / r**2
     P_pos = (2.0 * w_acc) * (D.T @ D) + (2.0 * w_prox) * sp.eye(ny)
@@ -484,8 +631,12 @@ def solve_proximal_qp(
     q = np.concatenate([-2.0 * w_prox * yp, np.full(n_slack, settings.slack_weight / r)])
     lb = np.full(ny + n_slack, -np.inf)
     ub = np.full(ny + n_slack, np.inf)
+    if box is not None:
+        inner = slice(m * dim, k_steps * m * dim)
+        lb[inner] = np.tile(box[0], (k_steps - 1) * m)
+        ub[inner] = np.tile(box[1], (k_steps - 1) * m)
     for kf in (0, k_steps):
-        sl = slice(kf * m * 2, (kf + 1) * m * 2)
+        sl = slice(kf * m * dim, (kf + 1) * m * dim)
         lb[sl] = yp[sl]
         ub[sl] = yp[sl]
     lb[ny:] = 0.0

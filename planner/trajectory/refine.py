@@ -2,7 +2,8 @@
 
 The cheap planners (lanes, timing) stop at corners and wait; SCP started from their plan, resampled
 on a uniform time grid, keeps the same homotopy (who passes whom, which side of each wall) and
-searches the horizon down to what the limits allow. The certificate judges the result and the
+searches the horizon down to what the limits allow (in 3D too: SCP's 3D rows, docs/model.md
+section 6.6). The certificate judges the result and the
 shorter certified plan wins; the original is kept if refinement fails or runs out of time.
 
 Method 1's own path (``formation``) is the answer itself, so its waypoints stay: only its segment
@@ -34,7 +35,7 @@ RETIMED = frozenset({"formation"})
 
 
 def resample(plan: Plan, steps: int) -> FloatArray:
-    """Positions (steps+1, N, 2) of ``plan`` at ``steps + 1`` uniform times."""
+    """Positions (steps+1, N, D) of ``plan`` at ``steps + 1`` uniform times."""
     t = np.linspace(plan.times[0], plan.times[-1], steps + 1)
     k = np.clip(np.searchsorted(plan.times, t, side="right") - 1, 0, len(plan.times) - 2)
     u = (t - plan.times[k]) / (plan.times[k + 1] - plan.times[k])
@@ -48,9 +49,6 @@ def refine_plan(problem: Problem, result: PlanResult, options: PlanOptions) -> P
         return result
     if result.solver.method in OPTIMISED or options.remaining() <= 0:
         return result
-    if problem.dim != 2:  # SCP is planar: a 3D plan stays as it was certified
-        attempts = result.solver.attempts + (("refine", "not yet in 3D"),)
-        return replace(result, solver=replace(result.solver, attempts=attempts))
     if result.solver.method in RETIMED:
         return retime_result(problem, result, options)
     x0 = resample(result.plan, STEPS)

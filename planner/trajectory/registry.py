@@ -33,7 +33,8 @@ def planar_only(method: str) -> WhyNotFn:
         if problem.dim == 2:
             return None
         return (
-            f"{method} is not yet in 3D; auto (or straight, altitude, timing, nlp) plans 3D points"
+            f"{method} is not yet in 3D; auto (or straight, altitude, timing, scp, nlp) plans 3D "
+            "points"
         )
 
     return why_not

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -47,7 +48,7 @@ from planner.trajectory._scploop import Check, iterate
 from planner.trajectory._scpqp import QpOutcome, QpSettings, close_pairs, solve_subproblem
 from planner.trajectory.options import PlanOptions
 from planner.trajectory.profile import trapezoid_progress
-from planner.trajectory.registry import planar_only, register
+from planner.trajectory.registry import register
 from planner.trajectory.symmetry import Symmetry, rotational_symmetry
 from planner.trajectory.symscp import plan_symmetric
 
@@ -113,9 +114,22 @@ def vortex_guess(problem: Problem, k_steps: int) -> NDArray[Any]:
 
 
 def _collisions(problem: Problem, x: NDArray[Any]) -> int:
-    """Number of (segment, pair) closer than 2R on the waypoints ``x``."""
-    k, _, _, d = close_pairs(x, 2.0 * problem.robot.radius)
+    """Number of (segment, pair) closer than 2R on the waypoints ``x`` (in 3D in the ellipsoid
+    metric)."""
+    k, _, _, d = close_pairs(problem.robot.metric(x), 2.0 * problem.robot.radius)
     return int(k.size)
+
+
+def _guesses(problem: Problem) -> tuple[tuple[str, Callable[[Problem, int], NDArray[Any]]], ...]:
+    """The initial guesses by name: straight and vortex, and in 3D the altitude guess too
+    (crossing streams pass above and below each other, :mod:`planner.trajectory.altitude`)."""
+    planar = (("straight", straight_guess), ("vortex", vortex_guess))
+    if problem.dim == 2:
+        return planar
+    # Imported here: the altitude guess builds on this module's straight and vortex guesses.
+    from planner.trajectory.altitude import altitude_guess
+
+    return (*planar, ("altitude", altitude_guess))
 
 
 def ranked_guesses(problem: Problem, k_steps: int) -> list[tuple[str, NDArray[Any]]]:
@@ -123,7 +137,7 @@ def ranked_guesses(problem: Problem, k_steps: int) -> list[tuple[str, NDArray[An
     relative extra path length."""
     lb = max(path_length_lower_bound(problem.starts, problem.goals), 1e-12)
     scored: list[tuple[float, str, NDArray[Any]]] = []
-    for name, fn in (("straight", straight_guess), ("vortex", vortex_guess)):
+    for name, fn in _guesses(problem):
         x = fn(problem, k_steps)
         length = float(np.linalg.norm(np.diff(x, axis=0), axis=2).sum())
         score = _collisions(problem, x) + problem.n * (length / lb - 1.0)
@@ -246,11 +260,22 @@ def run_scp(
         if options.remaining() < 2.0 * spent:
             break
         capped = replace(settings, max_factor=found / settings.growth)
-        alt = search(problem, options, capped, x_other, other, method)
+        alt = search(
+            problem, _alternative_options(problem, options, spent), capped, x_other, other, method
+        )
         if alt.status is Status.OK and alt.plan is not None and _better(alt, result):
             result = alt
     spent = time.perf_counter() - started
     return replace(result, solver=replace(result.solver, solve_time_s=spent))
+
+
+def _alternative_options(problem: Problem, options: PlanOptions, spent: float) -> PlanOptions:
+    """The options another guess is searched with after the first took ``spent`` s: in 3D at
+    most twice that (its QPs are larger, and a search from a poor guess would otherwise take
+    the time the answer's own checks need); in the plane the same options."""
+    if problem.dim == 2:
+        return options
+    return replace(options, deadline=time.monotonic() + min(options.remaining(), 2.0 * spent))
 
 
 def _better(a: PlanResult, b: PlanResult) -> bool:
@@ -402,13 +427,12 @@ def run_symmetric_scp(
     METHOD,
     cost_rank=50,
     description="sequential convex programming (OSQP), horizon search",
-    why_not=planar_only(METHOD),
 )
 def plan_scp(problem: Problem, options: PlanOptions) -> PlanResult:
     """SCP with the default settings; see the module docstring. A rotationally symmetric problem
     is first planned over its representatives, and in full only if that fails."""
     settings = ScpSettings()
-    sym = rotational_symmetry(problem)
+    sym = rotational_symmetry(problem) if problem.dim == 2 else None  # symscp is planar
     if sym is not None:
         result = run_symmetric_scp(problem, options, settings, sym)
         log.debug("scp: symmetric attempt %s (%s)", result.status.value, result.reason)
