@@ -233,3 +233,23 @@ def test_planar_scp_is_unchanged() -> None:
     assert tunnel.status is Status.OK and tunnel.extra["guess"] == "straight"
     assert tunnel.extra["horizon_factor"] == pytest.approx(1.08 * 1.12, rel=1e-12)
     assert tunnel.plan is not None and tunnel.plan.makespan == pytest.approx(4.2336, rel=1e-12)
+
+
+def test_an_antipodal_climb_is_planned_over_its_symmetry() -> None:
+    # Eight robots on a circle at z = 1 to the opposite points at z = 2: the turn about the
+    # vertical through the centre maps the problem onto itself, so SCP plans one robot per orbit
+    # (each lane horizontal, z moving along it) and turns its path into the others.
+    ring = 1.0 * np.column_stack(
+        [np.cos(2 * np.pi * np.arange(8) / 8), np.sin(2 * np.pi * np.arange(8) / 8)]
+    )
+    starts = np.column_stack([ring, np.full(8, 1.0)])
+    goals = np.column_stack([-ring, np.full(8, 2.0)])
+    problem = Problem.build(starts, goals, CRAZYFLIE)
+    result = plan_trajectory(problem, "scp")
+    assert result.status is Status.OK, result.reason
+    assert result.extra["guess"] == "roundabout" and result.extra["symmetry"] == 8
+    assert result.certificate.ok and result.certificate.min_separation >= 2 * R
+    assert result.plan is not None
+    z = result.plan.positions[..., 2]
+    assert np.allclose(z, z[:, :1])  # every copy at its representative's height
+    assert z.min() >= 1.0 - 1e-9 and z.max() <= 2.0 + 1e-9

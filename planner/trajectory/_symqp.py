@@ -39,15 +39,17 @@ from planner.trajectory._scpqp import (
     pair_normals,
     separation_rhs,
     solve_proximal_qp,
+    spatial_limit_rows,
 )
 from planner.trajectory.symmetry import Symmetry, rotate
 
 
 def separated(problem: Problem, sym: Symmetry, x: NDArray[Any]) -> bool:
-    """Whether every pair of the symmetric waypoints ``x`` (K+1, N, 2) keeps 2R in continuous
-    time, to the certificate's round-off slack: a cheap screen before the full certificate."""
+    """Whether every pair of the symmetric waypoints ``x`` (K+1, N, D) keeps 2R in continuous
+    time (in 3D in the ellipsoid metric), to the certificate's round-off slack: a cheap screen
+    before the full certificate."""
     r = problem.robot.radius
-    _, _, _, d = rep_pairs(sym, x, 2.0 * r)
+    _, _, _, d = rep_pairs(sym, problem.robot.metric(x), 2.0 * r)
     return bool(d.size == 0 or d.min() >= separation_floor(r, coordinate_scale(x, radius=r)))
 
 
@@ -113,16 +115,22 @@ def solve_symmetric_subproblem(
 
     Raises :class:`~planner.errors.SolverError` if OSQP returns no usable point.
     """
-    k_steps, m = y_prev.shape[0] - 1, y_prev.shape[1]
+    k_steps, m, dim = y_prev.shape[0] - 1, y_prev.shape[1], y_prev.shape[2]
     r = problem.robot.radius
     dt = horizon / k_steps
-    ny = (k_steps + 1) * m * 2
+    ny = (k_steps + 1) * m * dim
     reps = sym.reps
     rows_parts: list[tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]] = []
-    travel = _directions(problem.goals[reps] - problem.starts[reps], np.zeros(m))
-    rows_parts.extend(limit_rows(problem, y_prev, travel, dt, settings.limit_margin))
+    if dim == 2:
+        travel = _directions(problem.goals[reps] - problem.starts[reps], np.zeros(m))
+        rows_parts.extend(limit_rows(problem, y_prev, travel, dt, settings.limit_margin))
+    else:
+        travel_3d = problem.goals[reps] - problem.starts[reps]
+        lim = settings.limit_margin
+        rows_parts.extend(spatial_limit_rows(problem, y_prev, travel_3d, dt, lim))
 
-    x_full = expand(sym, y_prev)
+    # In 3D on the metric's coordinates: a turn about the vertical commutes with scaling z.
+    x_full = problem.robot.metric(expand(sym, y_prev))
     kp, ip, jp, _ = rep_pairs(sym, x_full, settings.pair_reach * 2.0 * r)
     keep = _pair_classes(sym, kp, ip, jp)
     kp, ip, jp = kp[keep], ip[keep], jp[keep]
@@ -133,6 +141,8 @@ def solve_symmetric_subproblem(
         rhs = separation_rhs(x_full, kp, ip, jp, normals, r, settings.sep_margin)
         na = rotate(normals, -sym.angles[ip])  # n . Rot(b) y = (Rot(-b) n) . y
         nb = rotate(normals, -sym.angles[jp])
+        if dim != 2:  # n . S Rot(b) y = (S Rot(-b) n) . y
+            na, nb = (problem.robot.metric(v) for v in (na, nb))
         ra, rb = sym.rep_of[ip], sym.rep_of[jp]
         slack_idx = ny + np.arange(n_slack)
         for end in (0, 1):
@@ -141,12 +151,12 @@ def solve_symmetric_subproblem(
             cnt = int(free.sum())
             rr = np.arange(cnt)
             kf = kk[free]
-            cols = [_col(kf, ra[free], d, m) for d in (0, 1)]
-            cols += [_col(kf, rb[free], d, m) for d in (0, 1)]
-            vals = [-na[free, 0], -na[free, 1], nb[free, 0], nb[free, 1]]
+            cols = [_col(kf, ra[free], d, m, dim) for d in range(dim)]
+            cols += [_col(kf, rb[free], d, m, dim) for d in range(dim)]
+            vals = [*(-na[free, d] for d in range(dim)), *(nb[free, d] for d in range(dim))]
             rows_parts.append(
                 (
-                    np.concatenate([rr] * 5),
+                    np.concatenate([rr] * (2 * dim + 1)),
                     np.concatenate([*cols, slack_idx[free]]),
                     np.concatenate([*vals, -np.ones(cnt)]),
                     -rhs[free],
@@ -169,7 +179,7 @@ def solve_symmetric_subproblem(
     h = np.concatenate([part[3] for part in rows_parts])
 
     sol, status, iters = solve_proximal_qp(problem, settings, G, h, y_prev, n_slack, dt, time_limit)
-    y = sol[:ny].reshape(k_steps + 1, m, 2).copy()
+    y = sol[:ny].reshape(k_steps + 1, m, dim).copy()
     y[0], y[-1] = y_prev[0], y_prev[-1]
     max_slack = float(sol[ny:].max()) if n_slack else 0.0
     return QpOutcome(y, max_slack, status, iters, pair_rows, 0)

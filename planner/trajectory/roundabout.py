@@ -75,16 +75,26 @@ def lane_path(start: NDArray[Any], goal: NDArray[Any], rho: float) -> NDArray[An
 def _at_lengths(path: NDArray[Any], s: NDArray[Any]) -> NDArray[Any]:
     """Points of the polyline ``path`` at arc lengths ``s``."""
     cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-    return np.stack([np.interp(s, cum, path[:, d]) for d in (0, 1)], axis=1)
+    return np.stack([np.interp(s, cum, path[:, d]) for d in range(path.shape[1])], axis=1)
 
 
 def _paths(problem: Problem, sym: Symmetry) -> list[NDArray[Any]]:
-    """Each representative's lane path, in centred coordinates."""
+    """Each representative's lane path, in centred coordinates; in 3D the lane is horizontal and
+    z moves linearly along it (copies at one instant share their z, so the lanes' horizontal
+    spacing keeps them apart)."""
     reps = sym.reps
     starts = problem.starts[reps] - sym.centre
     goals = problem.goals[reps] - sym.centre
     radii = lane_radii(problem, sym)
-    return [lane_path(s, g, rho) for s, g, rho in zip(starts, goals, radii, strict=True)]
+    if problem.dim == 2:
+        return [lane_path(s, g, rho) for s, g, rho in zip(starts, goals, radii, strict=True)]
+    paths = []
+    for s, g, rho in zip(starts, goals, radii, strict=True):
+        flat = lane_path(s[:2], g[:2], rho)
+        cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(flat, axis=0), axis=1))])
+        along = cum / max(float(cum[-1]), 1e-12)
+        paths.append(np.column_stack([flat, s[2] + along * (g[2] - s[2])]))
+    return paths
 
 
 def _length(path: NDArray[Any]) -> float:
@@ -97,7 +107,7 @@ def path_lengths(problem: Problem, sym: Symmetry) -> NDArray[Any]:
 
 
 def roundabout_guess(problem: Problem, sym: Symmetry, k_steps: int, horizon: float) -> NDArray[Any]:
-    """The representatives' centred waypoints (K+1, M, 2) at K+1 uniform times over
+    """The representatives' centred waypoints (K+1, M, D) at K+1 uniform times over
     ``horizon`` (s): each on its lane, all at the same fraction of their paths, under the
     trapezoid of the longest path slowed to last ``horizon``."""
     paths = _paths(problem, sym)

@@ -432,7 +432,9 @@ def plan_scp(problem: Problem, options: PlanOptions) -> PlanResult:
     """SCP with the default settings; see the module docstring. A rotationally symmetric problem
     is first planned over its representatives, and in full only if that fails."""
     settings = ScpSettings()
-    sym = rotational_symmetry(problem) if problem.dim == 2 else None  # symscp is planar
+    # In 3D the turn is about the vertical; the symmetric QP has no rows for a room's box.
+    spatial_room = problem.dim != 2 and problem.workspace is not None
+    sym = None if spatial_room else rotational_symmetry(problem)
     if sym is not None:
         result = run_symmetric_scp(problem, options, settings, sym)
         log.debug("scp: symmetric attempt %s (%s)", result.status.value, result.reason)

@@ -8,6 +8,8 @@ set of representatives (one per orbit). So a planner may choose the paths of the
 only and turn them into the rest: the search space shrinks by the factor m
 (:mod:`planner.trajectory._symqp`). Only free symmetries count (every orbit has m robots, nobody
 sits on the centre), and only problems without obstacles (a wall is not turned with the robots).
+In 3D the turn is about the vertical through the centre (z kept), so only the horizontal means of
+starts and goals must agree, and a robot on that vertical is on the centre.
 """
 
 from __future__ import annotations
@@ -58,10 +60,15 @@ class Symmetry:
 
 
 def rotate(points: FloatArray, angles: FloatArray | float) -> FloatArray:
-    """``points`` (..., 2) turned counter-clockwise by ``angles`` (broadcast over ``...``)."""
+    """``points`` (..., 2) turned counter-clockwise by ``angles`` (broadcast over ``...``);
+    points (..., 3) turned about the vertical, z kept."""
     c, s = np.cos(angles), np.sin(angles)
     x, y = points[..., 0], points[..., 1]
-    return np.stack([c * x - s * y, s * x + c * y], axis=-1)
+    turned = np.stack([c * x - s * y, s * x + c * y], axis=-1)
+    if points.shape[-1] == 2:
+        return turned
+    z = np.broadcast_to(points[..., 2:], turned.shape[:-1] + (points.shape[-1] - 2,))
+    return np.concatenate([turned, z], axis=-1)
 
 
 def _image(
@@ -101,11 +108,11 @@ def rotational_symmetry(problem: Problem) -> Symmetry | None:
         return None
     s, g = problem.starts, problem.goals
     centre = s.mean(axis=0)
-    if np.linalg.norm(g.mean(axis=0) - centre) > MATCH_TOL * problem.robot.radius:
+    if np.linalg.norm((g.mean(axis=0) - centre)[:2]) > MATCH_TOL * problem.robot.radius:
         return None
     tol = MATCH_TOL * max(problem.robot.radius, float(np.abs(s - centre).max()))
-    if float(np.linalg.norm(s - centre, axis=1).min()) <= tol:
-        return None  # a robot on the centre: the symmetry is not free
+    if float(np.linalg.norm((s - centre)[:, :2], axis=1).min()) <= tol:
+        return None  # a robot on the centre (in 3D the vertical through it): not free
     tree = cKDTree(s)
     for order in (m for m in range(n, MIN_ORDER - 1, -1) if n % m == 0):
         perm = _image(tree, s, centre, order, tol)
