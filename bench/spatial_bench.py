@@ -3,7 +3,7 @@ case through the whole request (plan, smooth, certify on the curve, track), with
 ellipsoid in 3D (R = 0.12 m, H = 0.3 m; in 2D discs of R), limits 1 m/s and 2 m/s^2, the default
 10 s limit.
 
-    python -m bench.spatial_bench [--cases NAME ...] [--out FILE]
+    python -m bench.spatial_bench [--cases NAME ...] [--method NAME] [--out FILE]
 
 Planned in 2D and in 3D (3D: the planar points at z = 1.5 m with a 1 m vertical band, a workspace
 whose box of centres is z in [1.0, 2.0]):
@@ -18,9 +18,10 @@ Only in 3D (a room of 6 x 6 x 4 m, floor at z = 0):
   1.6 m, centre 2 m up, facing x);
 - ``box30``: a random exchange of 30 in a 4 x 4 x 2 m box (the box's own room; starts and goals
   at least 0.35 m apart in the ellipsoid metric, seed 30).
-Prints, per case and dimension, the status, the planner, the curve's makespan and the rest-to-rest
-bound, the certified smallest separation over 2R (in the ellipsoid metric in 3D), the z range flown
-and the wall time; writes JSON with ``--out``. The machine's load counts: compare runs on the same
+``--method`` names the planner (``planner.method``, default ``auto``). Prints, per case and
+dimension, the status, the planner, the curve's makespan and the rest-to-rest bound, the certified
+smallest separation over 2R (in the ellipsoid metric in 3D), the z range flown and the wall time;
+writes JSON with ``--out``. The machine's load counts: compare runs on the same
 machine.
 """
 
@@ -128,11 +129,11 @@ CASES: dict[str, Callable[[], Case]] = {
 }
 
 
-def request(case: Case, spatial: bool) -> dict[str, Any]:
+def request(case: Case, spatial: bool, method: str = "auto") -> dict[str, Any]:
     """The request of ``case``, planar (discs of R) or in space (the Crazyflie's ellipsoid)."""
     robot: dict[str, Any] = {"radius": R, "max_speed": 1.0, "max_accel": 2.0}
     starts, goals = case.starts, case.goals
-    body: dict[str, Any] = {"planner": {"assignment": "keep"}}
+    body: dict[str, Any] = {"planner": {"assignment": "keep", "method": method}}
     obstacles = case.obstacles
     if spatial:
         robot["height"] = H
@@ -149,8 +150,8 @@ def request(case: Case, spatial: bool) -> dict[str, Any]:
     return body
 
 
-def run(name: str, spatial: bool) -> dict[str, Any]:
-    body = parse_request(request(CASES[name](), spatial))
+def run(name: str, spatial: bool, method: str = "auto") -> dict[str, Any]:
+    body = parse_request(request(CASES[name](), spatial, method))
     began = time.monotonic()
     out = plan(body)
     wall = time.monotonic() - began
@@ -179,6 +180,7 @@ def run(name: str, spatial: bool) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.spatial_bench", description=__doc__)
     parser.add_argument("--cases", nargs="+", choices=list(CASES), default=list(CASES))
+    parser.add_argument("--method", default="auto", help="the planner (planner.method)")
     parser.add_argument("--out", help="write the results as JSON here")
     args = parser.parse_args(argv)
     rows = []
@@ -186,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{'sep/2R':>7} {'z range':>14} {'wall s':>7}")  # fmt: skip
     for name in args.cases:
         for spatial in (False, True) if CASES[name]().planar else (True,):
-            row = run(name, spatial)
+            row = run(name, spatial, args.method)
             rows.append(row)
             mk = "-" if row["makespan"] is None else f"{row['makespan']:.3f}"
             sep = "-" if row["separation_over_2R"] is None else f"{row['separation_over_2R']:.3f}"

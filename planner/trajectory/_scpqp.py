@@ -66,6 +66,9 @@ class QpSettings:
     slack_weight: float = 1e2  # weight of slack / R
     eps: float = 1e-4  # OSQP tolerances
     box_inset: float = 1e-2  # 3D: the workspace's box as the QP sees it, this many R inside
+    # 3D: OSQP's initial step size rho (the plane keeps OSQP's default, 0.1): with the limit
+    # polytopes' rows, 1.0 took a third to a half of the iterations on crossing columns.
+    spatial_rho: float = 1.0
     max_iter: int = 4000  # OSQP iterations; an unfinished point is still a usable iterate
 
 
@@ -641,16 +644,23 @@ def solve_proximal_qp(
         ub[sl] = yp[sl]
     lb[ny:] = 0.0
     init = np.concatenate([yp, np.zeros(n_slack)])
-    return run_osqp(qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub), init, settings, time_limit)
+    rho = None if dim == 2 else settings.spatial_rho
+    return run_osqp(qpsolvers.Problem(P, q, G, h, lb=lb, ub=ub), init, settings, time_limit, rho)
 
 
 def run_osqp(
-    qp: qpsolvers.Problem, init: NDArray[Any], settings: QpSettings, time_limit: float
+    qp: qpsolvers.Problem,
+    init: NDArray[Any],
+    settings: QpSettings,
+    time_limit: float,
+    rho: float | None = None,
 ) -> tuple[NDArray[Any], str, int]:
-    """OSQP's point, status and iteration count for ``qp``, warm-started at ``init``.
+    """OSQP's point, status and iteration count for ``qp``, warm-started at ``init``; ``rho``, if
+    given, OSQP's initial step size (else its default).
 
     Raises :class:`SolverError` with OSQP's status if OSQP returns no usable point.
     """
+    step = {} if rho is None else {"rho": rho}
     sol = qpsolvers.solve_problem(
         qp,
         solver="osqp",
@@ -662,6 +672,7 @@ def run_osqp(
         max_iter=settings.max_iter,
         time_limit=max(time_limit, 1e-3),
         verbose=False,
+        **step,
     )
     info = sol.extras.get("info") if sol.extras else None
     status = str(getattr(info, "status", "unknown"))
