@@ -253,3 +253,15 @@ def test_an_antipodal_climb_is_planned_over_its_symmetry() -> None:
     z = result.plan.positions[..., 2]
     assert np.allclose(z, z[:, :1])  # every copy at its representative's height
     assert z.min() >= 1.0 - 1e-9 and z.max() <= 2.0 + 1e-9
+
+
+def test_a_level_problem_in_space_takes_the_planar_horizon() -> None:
+    # Crossing columns all at one z: nothing calls for a climb, and the 3D rows (the limit
+    # polytope's equator is the planar octagon) allow the horizon the plane does.
+    starts, goals = columns(4)
+    spatial = plan_trajectory(Problem.build(starts, goals, CRAZYFLIE), "scp")
+    planar_robot = RobotLimits(R, 1.0, 2.0)
+    planar = plan_trajectory(Problem.build(starts[:, :2], goals[:, :2], planar_robot), "scp")
+    assert spatial.status is Status.OK and planar.status is Status.OK
+    assert spatial.plan is not None and planar.plan is not None
+    assert spatial.plan.makespan == pytest.approx(planar.plan.makespan, rel=1e-12)
