@@ -235,16 +235,21 @@ def test_planar_scp_is_unchanged() -> None:
     assert tunnel.plan is not None and tunnel.plan.makespan == pytest.approx(4.2336, rel=1e-12)
 
 
-def test_an_antipodal_climb_is_planned_over_its_symmetry() -> None:
+@pytest.mark.parametrize("in_a_room", [False, True])
+def test_an_antipodal_climb_is_planned_over_its_symmetry(in_a_room: bool) -> None:
     # Eight robots on a circle at z = 1 to the opposite points at z = 2: the turn about the
     # vertical through the centre maps the problem onto itself, so SCP plans one robot per orbit
-    # (each lane horizontal, z moving along it) and turns its path into the others.
+    # (each lane horizontal, z moving along it) and turns its path into the others; in a room
+    # whose floor and ceiling are the starts' and goals' heights too (rows a turn keeps).
     ring = 1.0 * np.column_stack(
         [np.cos(2 * np.pi * np.arange(8) / 8), np.sin(2 * np.pi * np.arange(8) / 8)]
     )
     starts = np.column_stack([ring, np.full(8, 1.0)])
     goals = np.column_stack([-ring, np.full(8, 2.0)])
-    problem = Problem.build(starts, goals, CRAZYFLIE)
+    room = (
+        Workspace.of_room([-1.5, -1.5, 1.0 - H], [1.5, 1.5, 2.0 + H], R, H) if in_a_room else None
+    )
+    problem = Problem.build(starts, goals, CRAZYFLIE, workspace=room)
     result = plan_trajectory(problem, "scp")
     assert result.status is Status.OK, result.reason
     assert result.extra["guess"] == "roundabout" and result.extra["symmetry"] == 8

@@ -20,6 +20,7 @@ slack-free solution collision-free in continuous time; the certificate still jud
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -42,6 +43,48 @@ from planner.trajectory._scpqp import (
     spatial_limit_rows,
 )
 from planner.trajectory.symmetry import Symmetry, rotate
+
+#: Sides of the polygon about the centre a representative's horizontal offset stays in, in a room.
+ROOM_SIDES = 8
+
+
+def room_reach(problem: Problem, sym: Symmetry, inset: float) -> float:
+    """In 3D with a workspace, how far (m) from the centre every representative's horizontal
+    offset may go so that every turned copy stays in the room's box: the inradius of the regular
+    :data:`ROOM_SIDES`-gon inscribed in the largest disc about the centre inside the box's
+    horizontal rectangle, less ``inset`` (a turn keeps the distance from the centre, so the disc
+    holds every copy of a point of the polygon); inf in the plane or without a room."""
+    room = problem.workspace
+    if room is None or problem.dim == 2:
+        return math.inf
+    c = sym.centre[:2]
+    disc = min(float((c - room.lo[:2]).min()), float((room.hi[:2] - c).min())) - inset
+    return disc * math.cos(math.pi / ROOM_SIDES)
+
+
+def room_allows(problem: Problem, sym: Symmetry, inset: float) -> bool:
+    """Whether every start and goal is strictly inside :func:`room_reach` (always without a
+    room), so the room's rows of the symmetric QP leave its fixed ends feasible."""
+    reach = room_reach(problem, sym, inset)
+    if math.isinf(reach):
+        return True
+    ends = np.concatenate([problem.starts, problem.goals])[:, :2] - sym.centre[:2]
+    return bool(np.linalg.norm(ends, axis=1).max() < reach)
+
+
+def _room_rows(
+    problem: Problem, sym: Symmetry, k_steps: int, m: int, reach: float
+) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]:
+    """COO rows keeping every representative's inner waypoints' horizontal offsets inside the
+    regular polygon of inradius ``reach`` (:func:`room_reach`)."""
+    grid = np.meshgrid(np.arange(1, k_steps), np.arange(m), np.arange(ROOM_SIDES), indexing="ij")
+    kk, ii, ss = (g.ravel() for g in grid)
+    ang = 2.0 * math.pi * ss / ROOM_SIDES
+    row = np.arange(kk.size)
+    rows = np.concatenate([row, row])
+    cols = np.concatenate([_col(kk, ii, 0, m, 3), _col(kk, ii, 1, m, 3)])
+    vals = np.concatenate([np.cos(ang), np.sin(ang)])
+    return rows, cols, vals, np.full(kk.size, reach)
 
 
 def separated(problem: Problem, sym: Symmetry, x: NDArray[Any]) -> bool:
@@ -164,6 +207,24 @@ def solve_symmetric_subproblem(
             )
             pair_rows += cnt
 
+    # 3D in a room: the horizontal offsets in a polygon every turn keeps in the box, and z (which
+    # a turn keeps) between the floor and the ceiling, a little inside them.
+    inset = settings.box_inset * r
+    reach = room_reach(problem, sym, inset)
+    box = None
+    z_room = (-math.inf, math.inf)
+    if not math.isinf(reach) and problem.workspace is not None:
+        rows_parts.append(_room_rows(problem, sym, k_steps, m, reach))
+        z_room = (
+            float(problem.workspace.lo[2] - sym.centre[2]),
+            float(problem.workspace.hi[2] - sym.centre[2]),
+        )
+        z_inset = min(inset, 0.25 * (z_room[1] - z_room[0]))
+        box = (
+            np.array([-math.inf, -math.inf, z_room[0] + z_inset]),
+            np.array([math.inf, math.inf, z_room[1] - z_inset]),
+        )
+
     offsets = np.cumsum([0] + [part[3].size for part in rows_parts])[:-1]
     nv = ny + n_slack
     G = sp.csc_matrix(
@@ -178,8 +239,12 @@ def solve_symmetric_subproblem(
     )
     h = np.concatenate([part[3] for part in rows_parts])
 
-    sol, status, iters = solve_proximal_qp(problem, settings, G, h, y_prev, n_slack, dt, time_limit)
+    sol, status, iters = solve_proximal_qp(
+        problem, settings, G, h, y_prev, n_slack, dt, time_limit, box
+    )
     y = sol[:ny].reshape(k_steps + 1, m, dim).copy()
     y[0], y[-1] = y_prev[0], y_prev[-1]
+    if box is not None:  # the room's floor and ceiling, to OSQP's tolerance
+        y[1:-1, :, 2] = np.clip(y[1:-1, :, 2], z_room[0], z_room[1])
     max_slack = float(sol[ny:].max()) if n_slack else 0.0
     return QpOutcome(y, max_slack, status, iters, pair_rows, 0)

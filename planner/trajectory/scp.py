@@ -46,6 +46,7 @@ from planner.trajectory._common import (
 )
 from planner.trajectory._scploop import Check, iterate
 from planner.trajectory._scpqp import QpOutcome, QpSettings, close_pairs, solve_subproblem
+from planner.trajectory._symqp import room_allows
 from planner.trajectory.options import PlanOptions
 from planner.trajectory.profile import trapezoid_progress
 from planner.trajectory.registry import register
@@ -432,9 +433,13 @@ def plan_scp(problem: Problem, options: PlanOptions) -> PlanResult:
     """SCP with the default settings; see the module docstring. A rotationally symmetric problem
     is first planned over its representatives, and in full only if that fails."""
     settings = ScpSettings()
-    # In 3D the turn is about the vertical; the symmetric QP has no rows for a room's box.
-    spatial_room = problem.dim != 2 and problem.workspace is not None
-    sym = None if spatial_room else rotational_symmetry(problem)
+    # In 3D the turn is about the vertical, and a room's box is kept by rows a turn keeps
+    # (:func:`planner.trajectory._symqp.room_reach`), where the starts and goals allow them.
+    sym = rotational_symmetry(problem)
+    if sym is not None and not room_allows(
+        problem, sym, settings.qp.box_inset * problem.robot.radius
+    ):
+        sym = None
     if sym is not None:
         result = run_symmetric_scp(problem, options, settings, sym)
         log.debug("scp: symmetric attempt %s (%s)", result.status.value, result.reason)
