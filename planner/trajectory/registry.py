@@ -26,20 +26,6 @@ def applies_always(problem: Problem) -> str | None:
     return None
 
 
-def planar_only(method: str) -> WhyNotFn:
-    """A ``why_not`` for a planner that is not yet in 3D: it names the planner and says so."""
-
-    def why_not(problem: Problem) -> str | None:
-        if problem.dim == 2:
-            return None
-        return (
-            f"{method} is not yet in 3D; auto (or straight, altitude, timing, scp, nlp) plans 3D "
-            "points"
-        )
-
-    return why_not
-
-
 @dataclass(frozen=True)
 class PlannerEntry:
     name: str
@@ -98,6 +84,5 @@ __all__ = [
     "WhyNotFn",
     "available_methods",
     "load_planners",
-    "planar_only",
     "register",
 ]
