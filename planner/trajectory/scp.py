@@ -121,24 +121,32 @@ def _collisions(problem: Problem, x: NDArray[Any]) -> int:
     return int(k.size)
 
 
-def _guesses(problem: Problem) -> tuple[tuple[str, Callable[[Problem, int], NDArray[Any]]], ...]:
+def _guesses(
+    problem: Problem, deadline: float | None
+) -> tuple[tuple[str, Callable[[Problem, int], NDArray[Any]]], ...]:
     """The initial guesses by name: straight and vortex, and in 3D the altitude guess too
-    (crossing streams pass above and below each other, :mod:`planner.trajectory.altitude`)."""
+    (crossing streams pass above and below each other, lifted over prisms with a top,
+    :mod:`planner.trajectory.altitude`; it watches ``deadline`` and raises TimeLimitError)."""
     planar = (("straight", straight_guess), ("vortex", vortex_guess))
     if problem.dim == 2:
         return planar
     # Imported here: the altitude guess builds on this module's straight and vortex guesses.
     from planner.trajectory.altitude import altitude_guess
 
-    return (*planar, ("altitude", altitude_guess))
+    def altitude(p: Problem, k_steps: int) -> NDArray[Any]:
+        return altitude_guess(p, k_steps, deadline)
+
+    return (*planar, ("altitude", altitude))
 
 
-def ranked_guesses(problem: Problem, k_steps: int) -> list[tuple[str, NDArray[Any]]]:
+def ranked_guesses(
+    problem: Problem, k_steps: int, deadline: float | None = None
+) -> list[tuple[str, NDArray[Any]]]:
     """The initial guesses, lower score first: colliding pair-segments plus N times the
     relative extra path length."""
     lb = max(path_length_lower_bound(problem.starts, problem.goals), 1e-12)
     scored: list[tuple[float, str, NDArray[Any]]] = []
-    for name, fn in _guesses(problem):
+    for name, fn in _guesses(problem, deadline):
         x = fn(problem, k_steps)
         length = float(np.linalg.norm(np.diff(x, axis=0), axis=2).sum())
         score = _collisions(problem, x) + problem.n * (length / lb - 1.0)
@@ -247,7 +255,7 @@ def run_scp(
     if x0 is not None:
         return search(problem, options, settings, x0, "given", method)
     k_steps = settings.steps_with_obstacles if problem.obstacles else settings.steps
-    ranked = ranked_guesses(problem, k_steps)
+    ranked = ranked_guesses(problem, k_steps, options.deadline)
     name, x = ranked[0]
     result = search(problem, options, settings, x, name, method)
     if result.status is not Status.OK or result.plan is None:
