@@ -230,13 +230,14 @@ def test_fly_request_parses_the_contract() -> None:
     assert err.value.field == "altitude"
 
 
-#: A Crazyflie's ellipsoid (0.12 m radius, 0.3 m vertical semi-axis): a 1 m head-on swap 1 m up.
+#: A Crazyflie's ellipsoid (0.12 m radius, 0.3 m vertical semi-axis): a 1 m head-on swap 1 m up,
+#: planned by nlp, whose robots pass above and below each other (auto's scp passes aside).
 R3, H3 = 0.12, 0.3
 SWAP3D: dict[str, Any] = {
     "start": {"points": [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]]},
     "target": {"points": [[1.0, 0.0, 1.0], [0.0, 0.0, 1.0]]},
     "robot": {"radius": R3, "height": H3, "max_speed": 1.0, "max_accel": 2.0},
-    "planner": {"assignment": "keep"},
+    "planner": {"assignment": "keep", "method": "nlp"},
 }
 
 
