@@ -14,7 +14,8 @@ from api.pipeline.run import plan
 from planner.bounds import makespan_lower_bound
 from planner.geometry import points_polygon_distance
 from planner.prism import band, segments_clearance
-from planner.problem import Problem, RobotLimits, Status
+from planner.problem import Plan, Problem, RobotLimits, Status
+from planner.tracking_margin import check_tracking
 from planner.trajectory import plan_trajectory
 from planner.trajectory._scpqp import QpSettings, prism_planes, solve_subproblem
 from planner.trajectory.altitude import altitude_guess
@@ -270,3 +271,30 @@ def test_a_level_problem_in_space_takes_the_planar_horizon() -> None:
     assert spatial.status is Status.OK and planar.status is Status.OK
     assert spatial.plan is not None and planar.plan is not None
     assert spatial.plan.makespan == pytest.approx(planar.plan.makespan, rel=1e-12)
+
+
+def test_the_tracking_bound_of_a_level_plan_is_the_planar_one() -> None:
+    # A planar SCP plan lifted to z = 1: the tracker's error is the same on x and y and zero on
+    # z, so with H >= R (no stretch) the 3D bound is the plane's; with H < R every error bound
+    # counts R / H times in the metric, and the bound is lower.
+    planar_problem = problems.crossing_pair()
+    result = plan_trajectory(planar_problem, "scp")
+    assert result.plan is not None
+    planar = check_tracking(planar_problem, result.plan)
+    lifted = Plan(
+        result.plan.times,
+        np.concatenate(
+            [result.plan.positions, np.ones((*result.plan.positions.shape[:2], 1))], axis=2
+        ),
+    )
+    starts, goals = lifted.positions[0], lifted.positions[-1]
+    for height, same in ((0.3, True), (0.05, False)):
+        robot = RobotLimits(planar_problem.robot.radius, 1.0, 2.0, height=height)
+        spatial = check_tracking(Problem.build(starts, goals, robot), lifted)
+        assert spatial.command == pytest.approx(planar.command, rel=1e-12)
+        assert spatial.largest == pytest.approx(planar.largest, rel=1e-12)
+        if same:
+            assert spatial.min_separation == pytest.approx(planar.min_separation, rel=1e-12)
+            assert spatial.margin == pytest.approx(planar.margin, rel=1e-12)
+        else:
+            assert spatial.min_separation < planar.min_separation
