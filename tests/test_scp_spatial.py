@@ -298,3 +298,16 @@ def test_the_tracking_bound_of_a_level_plan_is_the_planar_one() -> None:
             assert spatial.margin == pytest.approx(planar.margin, rel=1e-12)
         else:
             assert spatial.min_separation < planar.min_separation
+
+
+def test_a_linear_3d_plan_by_scp_is_tracked_in_the_metric() -> None:
+    # The waypoints are the answer: SCP's tracking margin (pairs in the metric) is what the 3D
+    # waypoint integrator then judges.
+    starts, goals = columns(3)
+    body = scp_request(starts.tolist(), goals.tolist())
+    body["planner"]["smoothness"] = "linear"
+    out = plan(parse_request(body))
+    assert out.status == "ok", out.reason
+    assert out.solver is not None and out.solver.method == "scp"
+    assert out.trajectory is None and out.validation is not None and out.validation.ok
+    assert out.validation.min_separation >= 2 * R
