@@ -142,9 +142,8 @@ def test_a_pair_stacked_closer_than_2h_is_refused() -> None:
 
 def test_a_swap_passes_above_and_below_certified_and_validated() -> None:
     problem = Problem.build([[0, 0, 1.0], [2, 0, 1.0]], [[2, 0, 1.0], [0, 0, 1.0]], CRAZYFLIE)
-    result = plan_trajectory(problem, "auto")
+    result = plan_trajectory(problem, "nlp")  # (auto's scp passes aside)
     assert result.status is Status.OK, result.reason
-    assert result.solver.method == "nlp"
     assert result.plan is not None and result.certificate.ok
     z = result.plan.positions[:, :, 2]
     assert z[:, 0].max() > 1.0 + H / 2 and z[:, 1].min() < 1.0 - H / 2  # one above, one below
@@ -183,12 +182,13 @@ def test_timing_waits_for_a_crossing_robot_in_3d() -> None:
 
 
 def test_planar_planners_refuse_3d_by_name() -> None:
-    problem = Problem.build([[0, 0, 1.0], [2, 0, 1.0]], [[2, 0, 1.0], [0, 0, 1.0]], CRAZYFLIE)
+    # lanes, outside level problems (tests/test_level.py); scp plans in 3D (tests/test_scp_spatial)
+    problem = Problem.build([[0, 0, 1.0], [2, 0, 1.2]], [[2, 0, 1.0], [0, 0, 1.2]], CRAZYFLIE)
     with pytest.raises(InvalidInputError) as err:
-        plan_trajectory(problem, "scp")
-    assert err.value.field == "planner.method" and "not yet in 3D" in err.value.reason
+        plan_trajectory(problem, "lanes")
+    assert err.value.field == "planner.method" and "at one height" in err.value.reason
     attempts = dict(plan_trajectory(problem, "auto").solver.attempts)
-    assert "scp" not in attempts  # (lanes plans level problems: tests/test_level.py)
+    assert "lanes" not in attempts
 
 
 # --- the contract ----------------------------------------------------------------------------
@@ -220,8 +220,6 @@ def test_a_3d_request_answers_three_columns() -> None:
             ),
             "start.points",
         ),  # fmt: skip
-        (request(planner={"refine": True}), "planner.refine"),
-        (request(planner={"method": "scp"}), "planner.method"),
         (request(robot={"radius": R, "height": 0.0}), "robot.height"),
     ],
 )
@@ -334,7 +332,10 @@ def test_a_swap_near_the_floor_stays_in_the_room() -> None:
     assert dense[..., 2].max() <= 2.0 - H + 1e-9
     assert np.abs(dense[..., 1]).max() <= 1.0 - R + 1e-9
     assert brute_min_separation(dense) >= 2 * R
-    unbounded = plan(parse_request({k: v for k, v in near_the_floor().items() if k != "workspace"}))
+    # nlp's altitude guess sends one robot under the other (auto's scp passes aside)
+    nlp = {"assignment": "keep", "method": "nlp"}
+    free = {k: v for k, v in near_the_floor(planner=nlp).items() if k != "workspace"}
+    unbounded = plan(parse_request(free))
     assert np.asarray(unbounded.waypoints)[..., 2].min() < H  # what the room prevents
     # ... and without the room the answer says so, with what to give (no floor is assumed)
     (warning,) = [w for w in unbounded.warnings if "nothing bounds z" in w]
