@@ -352,3 +352,28 @@ def test_the_cli_silences_osqp_here_and_in_spawned_planning_processes(silenced: 
         assert "OSQP" not in out.stderr, out.stderr
     else:  # without the filters the warning is there (in this process and in the child)
         assert out.stderr.count("UserWarning: OSQP exited") == 2, out.stderr
+
+
+def test_a_ctrl_c_inside_an_extensions_import_is_still_one_line_and_130(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # pybind11 modules (osqp, parts of scipy) turn a KeyboardInterrupt during their
+    # initialisation into ImportError("initialization failed") from it: a fresh-clone CI run
+    # printed its traceback instead of "interrupted" when Ctrl-C landed during that import.
+    from api.cli import main as cli
+
+    def interrupted_import(argv: list[str] | None) -> int:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise ImportError("initialization failed") from exc
+
+    monkeypatch.setattr(cli, "_main", interrupted_import)
+    monkeypatch.setattr(cli.signal, "signal", lambda *a: None)  # keep pytest's own handler
+    assert cli.main(["plan", "x.json"]) == 130
+    assert capsys.readouterr().err.splitlines() == ["interrupted"]
+    plain = ImportError("no module named x")
+    assert not cli.caused_by_interrupt(plain)
+    monkeypatch.setattr(cli, "_main", lambda argv: (_ for _ in ()).throw(plain))
+    with pytest.raises(ImportError):
+        cli.main(["plan", "x.json"])

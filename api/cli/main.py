@@ -103,9 +103,27 @@ def main(argv: list[str] | None = None) -> int:
         return _main(argv)
     except KeyboardInterrupt:
         code = interrupted()
-        if argv is None:  # the program itself, not a caller in Python
-            exit_now(code)
-        return code
+    except Exception as exc:
+        if not caused_by_interrupt(exc):
+            raise
+        code = interrupted()
+    if argv is None:  # the program itself, not a caller in Python
+        exit_now(code)
+    return code
+
+
+def caused_by_interrupt(exc: BaseException) -> bool:
+    """Whether a Ctrl-C is behind ``exc``: pybind11 extensions (osqp, parts of scipy) turn an
+    exception in their module's initialisation into ``ImportError("initialization failed")``
+    from it, so a Ctrl-C while one is imported arrives as that ImportError."""
+    seen: set[int] = set()
+    cause: BaseException | None = exc
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return True
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return False
 
 
 def exit_now(code: int) -> NoReturn:
@@ -153,6 +171,8 @@ def _main(argv: list[str] | None) -> int:
         os.dup2(devnull, sys.stdout.fileno())
         return 141
     except Exception as exc:  # noqa: BLE001 - every failure is one line, per the error table
+        if caused_by_interrupt(exc):
+            raise  # a Ctrl-C: main() answers it
         answer = answer_for(exc)
         if answer.http_status == 500:
             exc = internal_error(exc, f"running `formation {args.command}`")
