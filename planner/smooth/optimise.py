@@ -47,6 +47,16 @@ of the step within a known distance of the previous one, so a pair whose control
 grown by that distance, stay 2R apart cannot touch (a k-d tree over the boxes finds the rest).
 Whatever the argument, a curve is used only if :func:`planner.smooth.certify_trajectory` passes it.
 
+In 3D (docs/model.md, "The curve optimiser in space"): the pairs, their normals, the trust
+region (``trust * R`` per scaled coordinate), the proximal term and the pruning are in the
+ellipsoid metric, ``n . S (c[p,i,k] - c[p,j,k]) >= 2R (1 + sep_margin)`` with ``S = diag(1, 1,
+R / H)`` (the scaled relative curve lies in the hull of the scaled relative control points); a
+prism gets ``n . c[p,i,k] >= max_v n . v + (R |n_xy| + H |n_z|)(1 + obstacle_margin)``, the
+support function of the prism grown by the robot's cylinder (outside it a centre clears the
+prism: :mod:`planner.smooth.optimise_spatial`); the workspace bounds every control point; the
+limit rows are the polytope of :func:`planner.limit_polytope.turned_rows` (48 rows a point),
+and ``spatial_rows`` caps the pieces by those rows.
+
 Solving. One OSQP solver (:class:`WarmSolver`) serves the whole search: each QP starts from the
 last one's primal and dual point, row by row where the rows stand for the same constraint.
 
@@ -75,7 +85,7 @@ import time
 from dataclasses import dataclass
 from functools import lru_cache
 from math import comb
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import osqp
@@ -87,8 +97,16 @@ from planner._types import FloatArray
 from planner.bounds import makespan_lower_bound
 from planner.certificate import Certificate
 from planner.errors import SolverError, TimeLimitError
+from planner.limit_polytope import turned_rows, unit_polytope
 from planner.problem import Plan, Problem
 from planner.smooth.certify import certify_trajectory
+from planner.smooth.optimise_spatial import (
+    body_support,
+    perpendicular,
+    prism_near,
+    prism_planes,
+    triangle_points,
+)
 from planner.smooth.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -104,6 +122,7 @@ class CurveSettings:
     piece_variables: int = 1800  # ... or more, while the QP has at most this many free variables
     max_variables: int = 5000  # a QP with more cannot be set up in time: fewer pieces, or none
     max_pieces: int = 30  # ... and are never more than this (a Crazyflie holds 31)
+    spatial_rows: int = 45000  # in 3D, at most this many limit rows (48 per hodograph point)
     sides: int = 8  # the limit polygons' sides
     limit_margin: float = 0.995  # limit polygons inscribed in this fraction of the discs
     sep_margin: float = 1e-2  # separation demanded: 2R (1 + sep_margin)
@@ -154,54 +173,58 @@ def _joint_rows(degree: int) -> tuple[tuple[tuple[int, float], ...], ...]:
     )
 
 
-def _free_index(p: Any, i: Any, m: Any, c: Any, n: int, free: int) -> Any:
-    return ((p * n + i) * free + m) * 2 + c
+def _free_index(p: Any, i: Any, m: Any, c: Any, n: int, free: int, dim: int = 2) -> Any:
+    return ((p * n + i) * free + m) * dim + c
 
 
-def _cp_index(p: Any, i: Any, k: Any, c: Any, n: int, d: int) -> Any:
-    return ((p * n + i) * (d + 1) + k) * 2 + c
+def _cp_index(p: Any, i: Any, k: Any, c: Any, n: int, d: int, dim: int = 2) -> Any:
+    return ((p * n + i) * (d + 1) + k) * dim + c
 
 
 def control_map(
     pieces: int, n: int, degree: int, starts: FloatArray, goals: FloatArray
 ) -> tuple[sp.csr_matrix, FloatArray]:
-    """``(E, e)`` with control points ``c = E z + e`` flattened as (P, N, d+1, 2), for the free
-    variables z (P, N, d-2, 2) (see the module docstring). The goal's points are constants of
-    the last piece; z's entries there are unused (fixed by bounds at the goal)."""
+    """``(E, e)`` with control points ``c = E z + e`` flattened as (P, N, d+1, D), for the free
+    variables z (P, N, d-2, D), D the starts' axes (see the module docstring). The goal's
+    points are constants of the last piece; z's entries there are unused (fixed by bounds at
+    the goal)."""
     d, free = degree, degree - 2
-    size = pieces * n * (d + 1) * 2
+    dim = int(starts.shape[1])
+    size = pieces * n * (d + 1) * dim
     rows: list[NDArray[Any]] = []
     cols: list[NDArray[Any]] = []
     vals: list[NDArray[Any]] = []
     const = np.zeros(size)
-    grid = np.meshgrid(np.arange(pieces), np.arange(n), np.arange(2), indexing="ij")
+    grid = np.meshgrid(np.arange(pieces), np.arange(n), np.arange(dim), indexing="ij")
     pp, ii, cc = (g.ravel() for g in grid)
     for m in range(free):  # c[p, 3+m] = z[p, m]
-        rows.append(_cp_index(pp, ii, 3 + m, cc, n, d))
-        cols.append(_free_index(pp, ii, m, cc, n, free))
+        rows.append(_cp_index(pp, ii, 3 + m, cc, n, d, dim))
+        cols.append(_free_index(pp, ii, m, cc, n, free, dim))
         vals.append(np.ones(pp.size))
     first = pp == 0
     for k in range(3):
-        const[_cp_index(pp[first], ii[first], k, cc[first], n, d)] = starts[ii[first], cc[first]]
+        const[_cp_index(pp[first], ii[first], k, cc[first], n, d, dim)] = starts[
+            ii[first], cc[first]
+        ]
     later = ~first
     for k, terms in enumerate(_joint_rows(d)):
         for src, coeff in terms:
             # the previous piece's control point d-2+src is z[p-1, d-2+src-3]
-            rows.append(_cp_index(pp[later], ii[later], k, cc[later], n, d))
-            cols.append(_free_index(pp[later] - 1, ii[later], d - 5 + src, cc[later], n, free))
+            rows.append(_cp_index(pp[later], ii[later], k, cc[later], n, d, dim))
+            cols.append(_free_index(pp[later] - 1, ii[later], d - 5 + src, cc[later], n, free, dim))
             vals.append(np.full(int(later.sum()), coeff))
     e = sp.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-        shape=(size, pieces * n * free * 2),
+        shape=(size, pieces * n * free * dim),
     )
     return e, const
 
 
 def free_bounds(
-    z_prev: FloatArray, goals: FloatArray, trust: float
+    z_prev: FloatArray, goals: FloatArray, trust: float | FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """Bounds on z (P, N, d-2, 2): within ``trust`` of ``z_prev``, the last piece at the
-    goals."""
+    """Bounds on z (P, N, d-2, D): within ``trust`` of ``z_prev`` (one value, or one per axis
+    (D,)), the last piece at the goals."""
     lo = z_prev - trust
     hi = z_prev + trust
     lo[-1] = goals[:, None, :]
@@ -213,17 +236,21 @@ def free_bounds(
 
 
 def hull_min_norm(points: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """For point sets (M, K, 2): the point of each set's convex hull closest to the origin
-    (M, 2) and whether the origin lies outside the hull (M,)."""
-    m, k, _ = points.shape
+    """For point sets (M, K, D): the point of each set's convex hull closest to the origin
+    (M, D) and whether the origin lies outside the hull (M,). Candidates: the points, the
+    closest points of the segments between them and, in 3D, of their triangles
+    (:func:`planner.smooth.optimise_spatial.triangle_points`)."""
+    m, k, dim = points.shape
     a_idx, b_idx = np.triu_indices(k, 1)
-    a, b = points[:, a_idx], points[:, b_idx]  # (M, S, 2)
+    a, b = points[:, a_idx], points[:, b_idx]  # (M, S, D)
     ab = b - a
     den = np.einsum("msd,msd->ms", ab, ab)
     with np.errstate(invalid="ignore", divide="ignore"):
         t = np.where(den > 0, -np.einsum("msd,msd->ms", a, ab) / den, 0.0)
     q = a + np.clip(t, 0.0, 1.0)[..., None] * ab
     cand = np.concatenate([points, q], axis=1)
+    if dim == 3:
+        cand = np.concatenate([cand, triangle_points(points)], axis=1)
     norms = np.einsum("mcd,mcd->mc", cand, cand)
     best = cand[np.arange(m), np.argmin(norms, axis=1)]
     w2 = np.einsum("md,md->m", best, best)
@@ -240,14 +267,18 @@ def _unit(v: FloatArray, fallback: FloatArray) -> FloatArray:
 
 
 def separating_normals(rel: FloatArray) -> FloatArray:
-    """Unit normals n (M, 2) for relative point sets (M, K, 2) with n . x as large as possible
+    """Unit normals n (M, D) for relative point sets (M, K, D) with n . x as large as possible
     over the set's minimum: the direction of the hull's closest point to the origin; where the
-    hull holds the origin, the direction of the set's mean (then its perpendicular, then x)."""
+    hull holds the origin, the direction of the set's mean (then its perpendicular, horizontal
+    in 3D, then x)."""
     best, outside = hull_min_norm(rel)
     mean = rel.mean(axis=1)
     span = rel[:, -1] - rel[:, 0]
-    perp = np.stack([-span[:, 1], span[:, 0]], axis=1)
-    fallback = _unit(perp, np.array([[1.0, 0.0]]))
+    if rel.shape[2] == 2:
+        perp = np.stack([-span[:, 1], span[:, 0]], axis=1)
+        fallback = _unit(perp, np.array([[1.0, 0.0]]))
+    else:
+        fallback = _unit(perpendicular(span), np.array([[1.0, 0.0, 0.0]]))
     fallback = _unit(mean, fallback)
     return np.where(outside[:, None], _unit(best, fallback), fallback)
 
@@ -257,24 +288,31 @@ def obstacle_lines(points: FloatArray, vertices: FloatArray) -> tuple[FloatArray
     (M, K, 2), chosen among the polygon's edge normals and the directions from each polygon
     vertex to each point as the one that leaves the set farthest off: normals (M, 2), c (M,).
     Sound for any polygon (c is a maximum over its vertices)."""
+    cands = line_candidates(points, vertices)
+    reach = np.einsum("mkd,mcd->mck", points, cands).min(axis=2)
+    top = np.einsum("vd,mcd->mcv", vertices, cands).max(axis=2)
+    best = np.argmax(reach - top, axis=1)
+    rows = np.arange(points.shape[0])
+    return cands[rows, best], top[rows, best]
+
+
+def line_candidates(points: FloatArray, vertices: FloatArray) -> FloatArray:
+    """The candidate normals (M, C, 2) of :func:`obstacle_lines` for point sets (M, K, 2) and
+    the polygon (V, 2): its outward edge normals and the directions from each vertex to each
+    point."""
     m = points.shape[0]
     e = np.roll(vertices, -1, axis=0) - vertices
     edge_n = _unit(np.stack([e[:, 1], -e[:, 0]], axis=1), np.array([[1.0, 0.0]]))
     if _signed_area(vertices) < 0:
         edge_n = -edge_n
     to_points = points[:, :, None, :] - vertices[None, None]  # (M, K, V, 2)
-    cands = np.concatenate(
+    return np.concatenate(
         [
             np.broadcast_to(edge_n[None], (m, *edge_n.shape)),
             _unit(to_points.reshape(m, -1, 2), np.array([[1.0, 0.0]])),
         ],
         axis=1,
-    )  # (M, C, 2)
-    reach = np.einsum("mkd,mcd->mck", points, cands).min(axis=2)
-    top = np.einsum("vd,mcd->mcv", vertices, cands).max(axis=2)
-    best = np.argmax(reach - top, axis=1)
-    rows = np.arange(m)
-    return cands[rows, best], top[rows, best]
+    )
 
 
 def _signed_area(v: FloatArray) -> float:
@@ -303,12 +341,12 @@ def _difference(d: int, order: int) -> FloatArray:
     return out
 
 
-def jerk_form(pieces: int, n: int, d: int, h: float) -> sp.csr_matrix:
+def jerk_form(pieces: int, n: int, d: int, h: float, dim: int = 2) -> sp.csr_matrix:
     """Q with x^T Q x = sum over pieces and robots of the integral of |jerk|^2 (s), for control
-    points x flattened as (P, N, d+1, 2)."""
+    points x flattened as (P, N, d+1, D), D = ``dim`` axes."""
     dd = _difference(d, 3) * (d * (d - 1) * (d - 2) / h**3)
     local = h * dd.T @ _bernstein_gram(d - 3) @ dd  # (d+1, d+1) per coordinate
-    block = np.kron(local, np.eye(2))
+    block = np.kron(local, np.eye(dim))
     return sp.block_diag([sp.csr_matrix(block)] * (pieces * n), format="csr")
 
 
@@ -326,16 +364,23 @@ def _limit_rows(
 ) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]:
     """Rows (row, col, value, rhs, group) in control-point columns keeping the ``order``-th
     difference of every piece's control points inside the polygon of radius ``bound`` (the
-    limit in units of that difference) along the previous iterate; a row's group is its piece
-    and robot, ``p * N + i``."""
-    pieces, n, k1, _ = cp_prev.shape
+    limit in units of that difference) along the previous iterate, in 3D inside the polytope
+    of :func:`planner.limit_polytope.turned_rows` (``sides`` is the plane's); a row's group is
+    its piece and robot, ``p * N + i``."""
+    pieces, n, k1, dim = cp_prev.shape
     d = k1 - 1
     diff = _difference(d, order)  # (q, d+1)
     q = diff.shape[0]
-    prev = np.einsum("qk,pnkc->pnqc", diff, cp_prev).reshape(-1, 2)
-    fallback = np.broadcast_to(travel[None, :, None, :], (pieces, n, q, 2)).reshape(-1, 2)
+    prev = np.einsum("qk,pnkc->pnqc", diff, cp_prev).reshape(-1, dim)
+    fallback = np.broadcast_to(travel[None, :, None, :], (pieces, n, q, dim)).reshape(-1, dim)
     prev = np.where(np.linalg.norm(prev, axis=1, keepdims=True) > 1e-9 * bound, prev, fallback)
-    normals, rhs = _polygon(prev, sides, bound)  # (M, S, 2)
+    rhs: float | FloatArray
+    if dim == 2:
+        normals, rhs = _polygon(prev, sides, bound)  # (M, S, 2)
+    else:
+        normals, offsets = turned_rows(prev)  # (M, F, 3)
+        sides = normals.shape[1]
+        rhs = np.tile(bound * offsets, prev.shape[0])
     grid = np.meshgrid(np.arange(pieces), np.arange(n), np.arange(q), indexing="ij")
     pp, ii, qq = (g.ravel() for g in grid)
     m = pp.size
@@ -346,15 +391,15 @@ def _limit_rows(
         nz = w != 0
         if not nz.any():
             continue
-        for c in (0, 1):
+        for c in range(dim):
             rows.append(row[nz].ravel())
-            cols.append(np.repeat(_cp_index(pp[nz], ii[nz], k, c, n, d), sides))
+            cols.append(np.repeat(_cp_index(pp[nz], ii[nz], k, c, n, d, dim), sides))
             vals.append((w[nz, None] * normals[nz, :, c]).ravel())
     return (
         np.concatenate(rows),
         np.concatenate(cols),
         np.concatenate(vals),
-        np.full(m * sides, rhs),
+        np.full(m * sides, rhs) if isinstance(rhs, float) else rhs,
         np.repeat(pp * n + ii, sides),
     )
 
@@ -362,7 +407,7 @@ def _limit_rows(
 def candidate_pairs(
     cp_prev: FloatArray, grow: float, reach: float
 ) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any]]:
-    """(piece, i, j) of the pairs whose control-point boxes (of ``cp_prev`` (P, N, K, 2), grown
+    """(piece, i, j) of the pairs whose control-point boxes (of ``cp_prev`` (P, N, K, D), grown
     by ``grow`` m on every side) come within ``reach``."""
     pieces, n = cp_prev.shape[:2]
     lo = cp_prev.min(axis=2) - grow
@@ -502,9 +547,100 @@ def _key(family: int, local: Any) -> NDArray[np.int64]:
     return (np.int64(family) << np.int64(KEY_SHIFT)) + np.asarray(local, dtype=np.int64)
 
 
+#: The family of the workspace's rows and slacks in 3D (after any obstacle part's).
+WORKSPACE_FAMILY = BOUND_FAMILY - 1
+
+
+class _AddRows(Protocol):
+    def __call__(
+        self, rr: Any, cc: Any, vv: Any, hh: Any, slack: Any, tol: float, scale: float, key: Any
+    ) -> None: ...
+
+
+def _spatial_rows(
+    problem: Problem,
+    cp_ref: FloatArray,
+    d: int,
+    grow: FloatArray,
+    settings: CurveSettings,
+    add: _AddRows,
+    slack_keys: list[NDArray[Any]],
+    n_slack: int,
+) -> int:
+    """The 3D rows of the prisms and the workspace (see the module docstring), added through
+    ``add`` with their slacks after the first ``n_slack``; returns the new count of slacks.
+    ``cp_ref`` (P, N, K, 3): the reference points (the curves' d+1 of degree ``d``, and the
+    warm start's window on the first step); ``grow`` (3,) m: how far a control point can move
+    per axis in this step."""
+    pieces, n, _, dim = cp_ref.shape
+    r, height = problem.robot.radius, problem.robot.vertical
+    margin = settings.obstacle_margin
+    tol = 0.2 * margin * min(r, height)
+    flat = cp_ref.reshape(pieces * n, -1, dim)
+    lo, hi = flat.min(axis=1) - grow, flat.max(axis=1) + grow
+    reach = (r * (1.0 + margin), height * (1.0 + margin))
+    parts = ((o, p) for o in problem.obstacles for p in o.convex_parts)
+    for family, (obstacle, part) in enumerate(parts, start=6):
+        z_min, z_max = obstacle.z_min, obstacle.z_max
+        near = np.flatnonzero(prism_near(lo, hi, part, z_min, z_max, reach))
+        if near.size == 0:
+            continue
+        points = flat[near]
+        horizontal = line_candidates(np.ascontiguousarray(points[..., :2]), part)
+        nrm, top = prism_planes(points, horizontal, part, z_min, z_max, r, height)
+        body = body_support(nrm, r, height)
+        demand = top + body * (1.0 + margin)
+        pp, ii = np.divmod(near, n)
+        # Fixed start or goal points closer than the margin: ask only what they have.
+        for piece, ks in ((0, range(3)), (pieces - 1, range(d - 2, d + 1))):
+            at = pp == piece
+            if at.any():
+                have = np.einsum("mkc,mc->mk", points[at][:, list(ks)], nrm[at]).min(axis=1)
+                demand[at] = np.minimum(demand[at], np.maximum(have, top[at] + body[at]))
+        slack = n_slack + np.arange(near.size)
+        n_slack += near.size
+        slack_keys.append(_key(family, near))
+        rr = np.arange(near.size)
+        for k in range(d + 1):
+            add(
+                np.concatenate([rr] * dim),
+                np.concatenate([_cp_index(pp, ii, k, c, n, d, dim) for c in range(dim)]),
+                np.concatenate([-nrm[:, c] for c in range(dim)]),
+                -demand,
+                slack,
+                tol,
+                r,
+                _key(family, k * pieces * n + near),
+            )
+    if problem.workspace is None or pieces < 2:
+        return n_slack
+    # The joints' control points 1 and 2 of every later piece (the others are the free points,
+    # bounded, or the starts and goals) inside the box, a margin in: one slack per piece and
+    # robot. A step is usable while they are a fifth of the margin inside (the box itself is
+    # the rule, the margin is for the solver's tolerance).
+    box_lo, box_hi = problem.workspace.lo, problem.workspace.hi
+    grid = np.meshgrid(np.arange(1, pieces), np.arange(n), np.arange(1, 3), indexing="ij")
+    wp, wi, wk = (g.ravel() for g in grid)
+    group = (wp - 1) * n + wi
+    slack = n_slack + group
+    slack_keys.append(_key(WORKSPACE_FAMILY, np.arange((pieces - 1) * n)))
+    n_slack += (pieces - 1) * n
+    rr = np.arange(wp.size)
+    for c in range(dim):
+        scale = r if c < 2 else height
+        inset = margin * scale
+        col = _cp_index(wp, wi, wk, c, n, d, dim)
+        ones = np.ones(wp.size)
+        for side, sign, bound in ((0, 1.0, box_hi[c] - inset), (1, -1.0, -box_lo[c] - inset)):
+            local = (1 << 30) + (2 * c + side) * wp.size + rr
+            add(rr, col, sign * ones, np.full(wp.size, bound), slack, 0.8 * inset, scale,
+                _key(WORKSPACE_FAMILY, local))  # fmt: skip
+    return n_slack
+
+
 @dataclass(frozen=True)
 class _Step:
-    z: FloatArray  # (P, N, d-2, 2)
+    z: FloatArray  # (P, N, d-2, D)
     limit_excess: float  # largest relative excess of a speed or acceleration row (<= 0: none)
     safety_excess: float  # likewise of a separation or obstacle row
     status: str
@@ -522,18 +658,23 @@ def _solve_step(
     time_limit: float,
     solver: WarmSolver,
 ) -> _Step:
-    """One convex QP around ``z_prev`` (P, N, d-2, 2) at horizon ``horizon`` (s): directions and
-    pairs taken from the control points ``cp_ref`` (P, N, d+1, 2), which are ``z_prev``'s or,
+    """One convex QP around ``z_prev`` (P, N, d-2, D) at horizon ``horizon`` (s): directions and
+    pairs taken from the control points ``cp_ref`` (P, N, d+1, D), which are ``z_prev``'s or,
     on the first step, the warm start's; solved by ``solver`` from the last QP's point. Raises
-    SolverError when OSQP has no usable point."""
-    pieces, n, free, _ = z_prev.shape
+    SolverError when OSQP has no usable point. In 3D the pairs, their planes, the trust region
+    and the proximal term are in the ellipsoid metric (z times R / H), and the prisms and the
+    workspace have their own rows (the module docstring)."""
+    pieces, n, free, dim = z_prev.shape
     d = free + 2
     r = problem.robot.radius
     h = horizon / pieces
     lim = problem.robot
     rho = settings.trust * r
     nz = z_prev.size
-    cp_prev = (e_map @ z_prev.reshape(-1) + e_const).reshape(pieces, n, d + 1, 2)
+    cp_prev = (e_map @ z_prev.reshape(-1) + e_const).reshape(pieces, n, d + 1, dim)
+    # The metric's scale per axis (3D): a trust region of rho per scaled coordinate lets z move
+    # rho H / R.
+    metric = np.array([1.0, 1.0, r / lim.vertical]) if dim == 3 else None
 
     rows: list[NDArray[Any]] = []
     cols: list[NDArray[Any]] = []
@@ -561,7 +702,7 @@ def _solve_step(
         tols.append(np.full(hh.size, tol / scale))
         top += hh.size
 
-    travel = _unit(problem.goals - problem.starts, np.array([[1.0, 0.0]]))
+    travel = _unit(problem.goals - problem.starts, np.eye(dim)[:1])
     vel_bound = settings.limit_margin * lim.max_speed * h / d
     acc_bound = settings.limit_margin * lim.max_accel * h * h / (d * (d - 1))
     # Limits: one slack per piece and robot (in metres of control-point differences), so that
@@ -574,24 +715,38 @@ def _solve_step(
         add(rr, cc, vv, hh, group, slack_limit * bound, bound, _key(order, np.arange(hh.size)))
 
     # Trust region on the control points fixed by the joints (the others are z, bounded):
-    # every control point moves at most rho per coordinate, so at most rho sqrt(2).
+    # every control point moves at most rho per coordinate, so at most rho sqrt(2); in 3D rho
+    # per scaled coordinate (true z: rho H / R).
     grid = np.meshgrid(
-        np.arange(1, pieces), np.arange(n), np.arange(3), np.arange(2), indexing="ij"
+        np.arange(1, pieces), np.arange(n), np.arange(3), np.arange(dim), indexing="ij"
     )
     tp, ti, tk, tc = (g.ravel() for g in grid)
-    if tp.size:
+    if tp.size and metric is None:
         tcol = _cp_index(tp, ti, tk, tc, n, d)
         here = cp_prev[tp, ti, tk, tc]
         tr = np.arange(tp.size)
         add(tr, tcol, np.ones(tp.size), here + rho, None, rho, rho, _key(3, tr))
         add(tr, tcol, -np.ones(tp.size), rho - here, None, rho, rho, _key(4, tr))
-    grow = rho * math.sqrt(2.0)
+    elif tp.size and metric is not None:
+        for axis in range(dim):
+            on = np.flatnonzero(tc == axis)
+            tcol = _cp_index(tp[on], ti[on], tk[on], axis, n, d, dim)
+            here = cp_prev[tp[on], ti[on], tk[on], axis]
+            step, tr = rho / metric[axis], np.arange(on.size)
+            add(tr, tcol, np.ones(on.size), here + step, None, step, step, _key(3, on))
+            add(tr, tcol, -np.ones(on.size), step - here, None, step, step, _key(4, on))
+    # How far a control-point box can grow in one step: 2D keeps rho sqrt(2) on every side; in
+    # 3D rho per scaled axis, exactly.
+    grow = rho * math.sqrt(2.0) if metric is None else rho
+    ref_metric = cp_ref if metric is None else cp_ref * metric
     sep = 2.0 * r * (1.0 + settings.sep_margin)
     sep_tol = 0.2 * settings.sep_margin * 2.0 * r
-    kp, ip, jp = candidate_pairs(cp_ref, grow, sep)
+    kp, ip, jp = candidate_pairs(ref_metric, grow, sep)
     if kp.size:
-        rel = cp_ref[kp, ip] - cp_ref[kp, jp]  # (M, d+1, 2)
+        rel = ref_metric[kp, ip] - ref_metric[kp, jp]  # (M, d+1, D), scaled in 3D
         normals = separating_normals(rel)
+        # The rows on true coordinates: n . S (c_i - c_j), S the metric's scale.
+        coeff = normals if metric is None else normals * metric
         m = kp.size
         demand = np.full(m, sep)
         # A pair whose fixed start or goal points are closer than the margin asks only that.
@@ -606,16 +761,14 @@ def _solve_step(
         for k in range(d + 1):
             rr = np.arange(m)
             add(
-                np.concatenate([rr, rr, rr, rr]),
+                np.concatenate([rr] * (2 * dim)),
                 np.concatenate(
-                    [
-                        _cp_index(kp, ip, k, 0, n, d),
-                        _cp_index(kp, ip, k, 1, n, d),
-                        _cp_index(kp, jp, k, 0, n, d),
-                        _cp_index(kp, jp, k, 1, n, d),
-                    ]
+                    [_cp_index(kp, ip, k, c, n, d, dim) for c in range(dim)]
+                    + [_cp_index(kp, jp, k, c, n, d, dim) for c in range(dim)]
                 ),
-                np.concatenate([-normals[:, 0], -normals[:, 1], normals[:, 0], normals[:, 1]]),
+                np.concatenate(
+                    [-coeff[:, c] for c in range(dim)] + [coeff[:, c] for c in range(dim)]
+                ),
                 -demand,
                 slack,
                 sep_tol,
@@ -625,8 +778,12 @@ def _solve_step(
         n_slack += m
 
     obstacle_tol = 0.2 * settings.obstacle_margin * r
+    if metric is not None:
+        n_slack = _spatial_rows(
+            problem, cp_ref, d, rho / metric, settings, add, slack_keys, n_slack
+        )
     parts = (p for o in problem.obstacles for p in o.convex_parts)
-    for family, part in enumerate(parts, start=6):
+    for family, part in enumerate(parts if metric is None else (), start=6):
         flat = cp_ref.reshape(pieces * n, -1, 2)
         lo = flat.min(axis=1) - grow
         hi = flat.max(axis=1) + grow
@@ -675,22 +832,37 @@ def _solve_step(
     G = sp.hstack([g_z, g_s], format="csc")
 
     # Objective: jerk (scaled by a_max^2 / h^2 to be dimensionless per piece), proximal, slack.
-    q_cp = jerk_form(pieces, n, d, h) * (
+    q_cp = jerk_form(pieces, n, d, h, dim) * (
         settings.jerk_weight * h * h / (lim.max_accel**2 * horizon)
     )
     q_z = (e_map.T @ q_cp @ e_map).tocsc()
     lin_z = e_map.T @ (q_cp @ e_const)
-    w_prox = settings.proximal / r**2
+    w_prox: float | FloatArray = settings.proximal / r**2
     zp = z_prev.reshape(-1)
-    P = sp.block_diag(
-        [2.0 * q_z + 2.0 * w_prox * sp.eye(nz), sp.csc_matrix((n_slack, n_slack))], format="csc"
-    )
+    if metric is None:
+        P = sp.block_diag(
+            [2.0 * q_z + 2.0 * w_prox * sp.eye(nz), sp.csc_matrix((n_slack, n_slack))],
+            format="csc",
+        )
+    else:  # |S (z - z_prev)|^2 / R^2: the metric's distance
+        w_axes = np.tile(w_prox * metric**2, nz // dim)
+        P = sp.block_diag(
+            [2.0 * q_z + 2.0 * sp.diags(w_axes), sp.csc_matrix((n_slack, n_slack))], format="csc"
+        )
+        w_prox = w_axes
     # Safety first: a safe step is a curve (retimed) whatever its limits, so its slacks cost
     # more than the limits' (pieces * n of them, the first).
     weights = np.full(n_slack, settings.slack_weight * settings.safety_weight)
     weights[: pieces * n] = settings.slack_weight
     q = np.concatenate([2.0 * lin_z - 2.0 * w_prox * zp, weights])
-    lo_z, hi_z = free_bounds(z_prev.copy(), problem.goals, rho)
+    lo_z, hi_z = free_bounds(z_prev.copy(), problem.goals, rho if metric is None else rho / metric)
+    if metric is not None and problem.workspace is not None:
+        # Every control point in the workspace's box: the free ones by their bounds (the last
+        # piece's are the goals, inside), the joints' by rows (_spatial_rows).
+        box_lo = np.tile(problem.workspace.lo, nz // dim)
+        box_hi = np.tile(problem.workspace.hi, nz // dim)
+        lo_z = np.maximum(lo_z, np.minimum(box_lo, zp))
+        hi_z = np.minimum(hi_z, np.maximum(box_hi, zp))
     lb = np.concatenate([lo_z, np.zeros(n_slack)])
     ub = np.concatenate([hi_z, np.full(n_slack, np.inf)])
     init = np.concatenate([np.clip(zp, lo_z, hi_z), np.zeros(n_slack)])
@@ -728,7 +900,7 @@ def _solve_step(
 
 
 def _positions_at(plan: Plan, t: FloatArray) -> FloatArray:
-    """The linear plan's positions (M, N, 2) at times ``t`` (M,), at rest outside it."""
+    """The linear plan's positions (M, N, D) at times ``t`` (M,), at rest outside it."""
     times = plan.times
     tc = np.clip(t, times[0], times[-1])
     k = np.clip(np.searchsorted(times, tc, side="right") - 1, 0, times.size - 2)
@@ -737,7 +909,7 @@ def _positions_at(plan: Plan, t: FloatArray) -> FloatArray:
 
 
 def warm_start(plan: Plan, pieces: int, degree: int) -> tuple[FloatArray, FloatArray]:
-    """Free variables z (P, N, d-2, 2) and reference control points (P, N, d+1, 2) from the
+    """Free variables z (P, N, d-2, D) and reference control points (P, N, d+1, D) from the
     linear ``plan``, time-scaled to P pieces: every control point at the plan's position at
     its Greville time, and the first and last three at the starts and goals. The reference's
     relative points span the hull of the pair's relative motion in each piece's window (the
@@ -745,15 +917,16 @@ def warm_start(plan: Plan, pieces: int, degree: int) -> tuple[FloatArray, FloatA
     t0, t1 = float(plan.times[0]), float(plan.times[-1])
     d = degree
     u = (np.arange(pieces)[:, None] + np.arange(d + 1)[None] / d) / pieces  # (P, d+1)
-    pos = _positions_at(plan, t0 + u.ravel() * (t1 - t0)).reshape(pieces, d + 1, -1, 2)
-    cp = np.swapaxes(pos, 1, 2).copy()  # (P, N, d+1, 2)
+    dim = plan.positions.shape[2]
+    pos = _positions_at(plan, t0 + u.ravel() * (t1 - t0)).reshape(pieces, d + 1, -1, dim)
+    cp = np.swapaxes(pos, 1, 2).copy()  # (P, N, d+1, D)
     cp[0, :, :3] = plan.positions[0][:, None]
     cp[-1, :, d - 2 :] = plan.positions[-1][:, None]
     return cp[:, :, 3:].copy(), cp
 
 
 def window_points(plan: Plan, pieces: int, extra: int) -> FloatArray:
-    """The linear plan's positions (P, N, extra+1, 2) at ``extra + 1`` uniform times over each
+    """The linear plan's positions (P, N, extra+1, D) at ``extra + 1`` uniform times over each
     piece's window and at every waypoint inside it (the hull of a window's relative motion)."""
     t0, t1 = float(plan.times[0]), float(plan.times[-1])
     edges = t0 + (t1 - t0) * np.arange(pieces + 1) / pieces
@@ -768,16 +941,21 @@ def window_points(plan: Plan, pieces: int, extra: int) -> FloatArray:
     return np.stack(out)
 
 
-def piece_count(horizon: float, n: int, settings: CurveSettings) -> int:
-    """Pieces for a horizon (s) and ``n`` robots: about ``piece_s`` each, or more while the QP
-    keeps at most ``piece_variables`` free variables (shorter pieces make the hull bounds
-    tighter), within [min_pieces, max_pieces], and never more than ``max_variables`` allow
-    (then possibly fewer than min_pieces: :func:`optimise_curve` declines)."""
-    per_piece = 2 * (settings.degree - 2) * max(n, 1)
+def piece_count(horizon: float, n: int, settings: CurveSettings, dim: int = 2) -> int:
+    """Pieces for a horizon (s) and ``n`` robots in ``dim`` axes: about ``piece_s`` each, or
+    more while the QP keeps at most ``piece_variables`` free variables (shorter pieces make the
+    hull bounds tighter), within [min_pieces, max_pieces], and never more than
+    ``max_variables`` allow (then possibly fewer than min_pieces: :func:`optimise_curve`
+    declines); in 3D never more limit rows than ``spatial_rows``."""
+    per_piece = dim * (settings.degree - 2) * max(n, 1)
     want = math.ceil(horizon / settings.piece_s - 1e-9)
     small = settings.piece_variables // per_piece
     pieces = min(settings.max_pieces, max(settings.min_pieces, want, small))
-    return int(min(pieces, settings.max_variables // per_piece))
+    pieces = min(pieces, settings.max_variables // per_piece)
+    if dim == 3:
+        rows = (2 * settings.degree - 1) * unit_polytope()[1].size * max(n, 1)
+        pieces = min(pieces, settings.spatial_rows // rows)
+    return int(pieces)
 
 
 def _deadline_check(deadline: float | None, need: float = 0.0) -> None:
@@ -787,8 +965,8 @@ def _deadline_check(deadline: float | None, need: float = 0.0) -> None:
 
 
 def _curve(z: FloatArray, e_map: sp.csr_matrix, e_const: FloatArray, horizon: float) -> Trajectory:
-    pieces, n, free, _ = z.shape
-    cp = (e_map @ z.reshape(-1) + e_const).reshape(pieces, n, free + 3, 2)
+    pieces, n, free, dim = z.shape
+    cp = (e_map @ z.reshape(-1) + e_const).reshape(pieces, n, free + 3, dim)
     return Trajectory.from_control_points(np.full(pieces, horizon / pieces), cp)
 
 
@@ -817,7 +995,7 @@ def optimise_curve(
     longest: float | None = None,
 ) -> CurveResult | None:
     """The shortest certified C2 curve the search finds from the certified linear ``plan``
-    (times (K+1,), positions (K+1, N, 2)), or None if none certified in time. ``longest`` (s)
+    (times (K+1,), positions (K+1, N, D)), or None if none certified in time. ``longest`` (s)
     caps the horizons tried (a curve already in hand, say). Never runs past ``deadline``
     (``time.monotonic()``): the best curve found by then is returned."""
     start = time.perf_counter()
@@ -831,7 +1009,7 @@ def optimise_curve(
     cap = math.inf if longest is None else longest
     if first >= cap:
         first = max(lower * settings.first_factor, 0.5 * (lower + cap))
-    pieces = piece_count(first, n, settings)
+    pieces = piece_count(first, n, settings, problem.dim)
     if pieces < settings.min_pieces:
         log.debug("curve: %d robots need a QP over %d variables", n, settings.max_variables)
         return None
@@ -873,7 +1051,7 @@ def optimise_curve(
             cp_ref = (
                 ref
                 if (it == 0 and ref is not None)
-                else ((e_map @ z.reshape(-1) + e_const).reshape(pieces, n, d + 1, 2))
+                else ((e_map @ z.reshape(-1) + e_const).reshape(pieces, n, d + 1, problem.dim))
             )
             began = time.monotonic()
             step = _solve_step(problem, z, cp_ref, horizon, settings, e_map, e_const, left, solver)

@@ -13,8 +13,7 @@
 certify. Then, given a deadline (the pipeline always gives one; without it ``auto`` is the
 deterministic choice of the two constructions), unless the problem has method 1's own path
 (``Problem.pattern``: its plan keeps the pattern's shape, which only ``stop`` and ``blend``
-follow) or is in 3D (the optimiser is planar for now: 3D plans keep the constructions), if that
-curve is more than ``OPTIMISE_GAIN`` times the linear plan's makespan, or more than
+follow), if that curve is more than ``OPTIMISE_GAIN`` times the linear plan's makespan, or more than
 ``OPTIMISE_BOUND_GAIN`` times the makespan lower bound, or has more than ``OPTIMISE_PIECES`` pieces,
 it runs the optimiser on ``OPTIMISE_SHARE`` of the time left and keeps its curve if it certifies and
 is shorter (or, against a construction of too many pieces, no longer). ``optimise`` alone runs it
@@ -80,8 +79,6 @@ def smooth_plan(
     ``time.monotonic()`` instant; past it :class:`planner.errors.TimeLimitError`) and keeps them
     only if they certify and are shorter than ``stop``."""
     if method == "optimise":
-        if problem.dim != 2:
-            raise InvalidInputError("method", "the curve optimiser is not yet in 3D")
         limit = time.monotonic() + OPTIMISE_BUDGET_S if deadline is None else deadline
         found = optimise_curve(problem, plan, limit)
         if found is None:
@@ -113,7 +110,6 @@ def _auto(
     if (
         deadline is None
         or problem.pattern is not None
-        or problem.dim != 2  # the curve optimiser is planar: 3D keeps the constructions
         or not (c2 or _worth_optimising(problem, plan, best[0]))
     ):
         return best
