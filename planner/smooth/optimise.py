@@ -55,7 +55,7 @@ prism gets ``n . c[p,i,k] >= max_v n . v + (R |n_xy| + H |n_z|)(1 + obstacle_mar
 support function of the prism grown by the robot's cylinder (outside it a centre clears the
 prism: :mod:`planner.smooth.optimise_spatial`); the workspace bounds every control point; the
 limit rows are the polytope of :func:`planner.limit_polytope.turned_rows` (48 rows a point),
-and ``spatial_rows`` caps the pieces by those rows.
+``spatial_rows`` caps the pieces by those rows and ``spatial_min_pieces`` is the fewest.
 
 Solving. One OSQP solver (:class:`WarmSolver`) serves the whole search: each QP starts from the
 last one's primal and dual point, row by row where the rows stand for the same constraint.
@@ -122,7 +122,8 @@ class CurveSettings:
     piece_variables: int = 1800  # ... or more, while the QP has at most this many free variables
     max_variables: int = 5000  # a QP with more cannot be set up in time: fewer pieces, or none
     max_pieces: int = 30  # ... and are never more than this (a Crazyflie holds 31)
-    spatial_rows: int = 45000  # in 3D, at most this many limit rows (48 per hodograph point)
+    spatial_rows: int = 20000  # in 3D, at most this many limit rows (48 per hodograph point)
+    spatial_min_pieces: int = 6  # ... and at least this many pieces (else it declines)
     sides: int = 8  # the limit polygons' sides
     limit_margin: float = 0.995  # limit polygons inscribed in this fraction of the discs
     sep_margin: float = 1e-2  # separation demanded: 2R (1 + sep_margin)
@@ -950,12 +951,18 @@ def piece_count(horizon: float, n: int, settings: CurveSettings, dim: int = 2) -
     per_piece = dim * (settings.degree - 2) * max(n, 1)
     want = math.ceil(horizon / settings.piece_s - 1e-9)
     small = settings.piece_variables // per_piece
-    pieces = min(settings.max_pieces, max(settings.min_pieces, want, small))
+    pieces = min(settings.max_pieces, max(fewest_pieces(settings, dim), want, small))
     pieces = min(pieces, settings.max_variables // per_piece)
     if dim == 3:
         rows = (2 * settings.degree - 1) * unit_polytope()[1].size * max(n, 1)
         pieces = min(pieces, settings.spatial_rows // rows)
     return int(pieces)
+
+
+def fewest_pieces(settings: CurveSettings, dim: int) -> int:
+    """The fewest pieces the optimiser works with (fewer: it declines): ``min_pieces``, in 3D
+    ``spatial_min_pieces`` (its QPs have six times the plane's limit rows a piece)."""
+    return settings.min_pieces if dim == 2 else settings.spatial_min_pieces
 
 
 def _deadline_check(deadline: float | None, need: float = 0.0) -> None:
@@ -1010,7 +1017,7 @@ def optimise_curve(
     if first >= cap:
         first = max(lower * settings.first_factor, 0.5 * (lower + cap))
     pieces = piece_count(first, n, settings, problem.dim)
-    if pieces < settings.min_pieces:
+    if pieces < fewest_pieces(settings, problem.dim):
         log.debug("curve: %d robots need a QP over %d variables", n, settings.max_variables)
         return None
     e_map, e_const = control_map(pieces, n, d, problem.starts, problem.goals)
