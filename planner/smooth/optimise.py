@@ -362,12 +362,13 @@ def _polygon(prev: FloatArray, sides: int, bound: float) -> tuple[FloatArray, fl
 
 def _limit_rows(
     cp_prev: FloatArray, order: int, bound: float, sides: int, travel: FloatArray
-) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]:
+) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], FloatArray]:
     """Rows (row, col, value, rhs, group) in control-point columns keeping the ``order``-th
     difference of every piece's control points inside the polygon of radius ``bound`` (the
     limit in units of that difference) along the previous iterate, in 3D inside the polytope
     of :func:`planner.limit_polytope.turned_rows` (``sides`` is the plane's); a row's group is
-    its piece and robot, ``p * N + i``."""
+    its piece and robot, ``p * N + i``. Last, the rows' normals (M, S, D), M the differences
+    in the order of :func:`hodograph_map`: row ``m S + s`` is ``normals[m, s] . u_m <= rhs``."""
     pieces, n, k1, dim = cp_prev.shape
     d = k1 - 1
     diff = _difference(d, order)  # (q, d+1)
@@ -402,6 +403,28 @@ def _limit_rows(
         np.concatenate(vals),
         np.full(m * sides, rhs) if isinstance(rhs, float) else rhs,
         np.repeat(pp * n + ii, sides),
+        normals,
+    )
+
+
+def hodograph_map(pieces: int, n: int, d: int, dim: int, order: int) -> sp.csr_matrix:
+    """The ``order``-th differences u of every piece's control points as a matrix on the control
+    points (flattened as (P, N, d+1, D)): u (P, N, d+1-order, D) flattened, ``u = M c``."""
+    diff = _difference(d, order)
+    q = diff.shape[0]
+    grid = np.meshgrid(np.arange(pieces), np.arange(n), np.arange(q), np.arange(dim), indexing="ij")
+    pp, ii, qq, cc = (g.ravel() for g in grid)
+    row = np.arange(pp.size)
+    rows, cols, vals = [], [], []
+    for k in range(d + 1):
+        w = diff[qq, k]
+        nz = w != 0
+        rows.append(row[nz])
+        cols.append(_cp_index(pp[nz], ii[nz], k, cc[nz], n, d, dim))
+        vals.append(w[nz])
+    return sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(pp.size, pieces * n * (d + 1) * dim),
     )
 
 
@@ -548,8 +571,96 @@ def _key(family: int, local: Any) -> NDArray[np.int64]:
     return (np.int64(family) << np.int64(KEY_SHIFT)) + np.asarray(local, dtype=np.int64)
 
 
-#: The family of the workspace's rows and slacks in 3D (after any obstacle part's).
+#: The family of the workspace's rows and slacks in 3D (after any obstacle part's), and of the
+#: rows that define the hodograph's points as variables.
 WORKSPACE_FAMILY = BOUND_FAMILY - 1
+HODOGRAPH_FAMILY = BOUND_FAMILY - 2
+
+
+def _lifted_qp(
+    lifted: list[tuple[FloatArray, float]],
+    pieces: int,
+    n: int,
+    d: int,
+    e_map: sp.csr_matrix,
+    e_const: FloatArray,
+    G: sp.csc_matrix,
+    g_s: sp.csc_matrix,
+    h_cp: FloatArray,
+    h_z: FloatArray,
+    n_limit: int,
+    P: sp.csc_matrix,
+    q: FloatArray,
+    lb: FloatArray,
+    ub: FloatArray,
+    init: FloatArray,
+    keys: list[NDArray[Any]],
+    s_keys: NDArray[np.int64],
+    nz: int,
+    zp: FloatArray,
+) -> tuple[Any, ...]:
+    """The 3D QP with the hodograph's points u as variables (z, u, slacks): each of the 48
+    limit rows of a point is then ``normal . u <= rhs`` (three entries) rather than a row on
+    the two or three control points it differs (and the free points behind the joints'), and
+    ``u = M (E z + e)`` holds as equality rows (:func:`hodograph_map`). The same QP, with a
+    third of the entries. Returns (P, q, A, lo, hi, row keys, column keys, start, columns)."""
+    dim = 3
+    maps, blocks = [], []
+    offset = 0
+    for order, (normals, bound) in enumerate(lifted, start=1):
+        m, f, _ = normals.shape
+        maps.append(hodograph_map(pieces, n, d, dim, order))
+        row = np.repeat(np.arange(m * f), dim)
+        col = offset + (np.arange(m)[:, None, None] * dim + np.arange(dim)[None, None, :])
+        col = np.broadcast_to(col, (m, f, dim)).reshape(-1)
+        blocks.append((row, col, (normals / bound).reshape(-1)))
+        offset += m * dim
+    nu = offset
+    starts = np.cumsum([0] + [int(b[0].max()) + 1 for b in blocks])
+    n_u = sp.csc_matrix(
+        (
+            np.concatenate([b[2] for b in blocks]),
+            (np.concatenate([b[0] + s0 for b, s0 in zip(blocks, starts, strict=False)]),
+             np.concatenate([b[1] for b in blocks])),
+        ),
+        shape=(n_limit, nu),
+    )  # fmt: skip
+    hodo = sp.vstack(maps, format="csr")
+    hodo_z = (hodo @ e_map).tocsc()
+    hodo_e = hodo @ e_const
+    n_slack = g_s.shape[1]
+    rest = G.shape[0] - n_limit
+    g_z = G[:, :nz]
+    a_rows = sp.vstack(
+        [
+            sp.hstack([sp.csc_matrix((n_limit, nz)), n_u, g_s[:n_limit]]),
+            sp.hstack([g_z[n_limit:], sp.csc_matrix((rest, nu)), g_s[n_limit:]]),
+            sp.hstack([hodo_z, -sp.eye(nu), sp.csc_matrix((nu, n_slack))]),
+        ],
+        format="csc",
+    )
+    nx = nz + nu + n_slack
+    A = sp.vstack([a_rows, sp.eye(nx, format="csc")], format="csc")
+    # The limit rows on u need no share of e: u carries it (the direct rows' h had it moved).
+    top = G.shape[0]
+    lo = np.concatenate([np.full(top, -np.inf), -hodo_e, lb[:nz], np.full(nu, -np.inf), lb[nz:]])
+    hi = np.concatenate(
+        [h_cp[:n_limit], h_z[n_limit:], -hodo_e, ub[:nz], np.full(nu, np.inf), ub[nz:]]
+    )
+    P = sp.block_diag([P[:nz, :nz], sp.csc_matrix((nu, nu)), P[nz:, nz:]], format="csc")
+    q = np.concatenate([q[:nz], np.zeros(nu), q[nz:]])
+    u0 = hodo_z @ init[:nz] + hodo_e
+    init = np.concatenate([init[:nz], u0, init[nz:]])
+    row_keys = np.concatenate(
+        [
+            *keys,
+            _key(HODOGRAPH_FAMILY, np.arange(nu)),
+            _key(BOUND_FAMILY, np.arange(nz + nu)),
+            s_keys + _key(BOUND_FAMILY + 1, 0),
+        ]
+    )
+    col_keys = np.concatenate([np.full(nz + nu, -1, dtype=np.int64), s_keys])
+    return P, q, A, lo, hi, row_keys, col_keys, init, nx
 
 
 class _AddRows(Protocol):
@@ -711,9 +822,12 @@ def _solve_step(
     slack_limit = 0.2 * (1.0 - settings.limit_margin)
     n_slack = pieces * n
     slack_keys.append(_key(0, np.arange(n_slack)))
+    lifted: list[tuple[FloatArray, float]] = []  # 3D: the limit rows' normals and bounds
     for order, bound in ((1, vel_bound), (2, acc_bound)):
-        rr, cc, vv, hh, group = _limit_rows(cp_prev, order, bound, settings.sides, travel)
+        rr, cc, vv, hh, group, nrm = _limit_rows(cp_prev, order, bound, settings.sides, travel)
         add(rr, cc, vv, hh, group, slack_limit * bound, bound, _key(order, np.arange(hh.size)))
+        lifted.append((nrm, bound))
+    n_limit = top
 
     # Trust region on the control points fixed by the joints (the others are z, bounded):
     # every control point moves at most rho per coordinate, so at most rho sqrt(2); in 3D rho
@@ -869,14 +983,20 @@ def _solve_step(
     init = np.concatenate([np.clip(zp, lo_z, hi_z), np.zeros(n_slack)])
     # OSQP's form l <= A x <= u: the rows G x <= h, then the bounds as identity rows.
     nx = nz + n_slack
-    A = sp.vstack([G, sp.eye(nx, format="csc")], format="csc")
-    lo = np.concatenate([np.full(top, -np.inf), lb])
-    hi = np.concatenate([h_z, ub])
     s_keys = np.concatenate(slack_keys)
-    row_keys = np.concatenate(
-        [*keys, _key(BOUND_FAMILY, np.arange(nz)), s_keys + _key(BOUND_FAMILY + 1, 0)]
-    )
-    col_keys = np.concatenate([np.full(nz, -1, dtype=np.int64), s_keys])
+    if metric is None:
+        A = sp.vstack([G, sp.eye(nx, format="csc")], format="csc")
+        lo = np.concatenate([np.full(top, -np.inf), lb])
+        hi = np.concatenate([h_z, ub])
+        row_keys = np.concatenate(
+            [*keys, _key(BOUND_FAMILY, np.arange(nz)), s_keys + _key(BOUND_FAMILY + 1, 0)]
+        )
+        col_keys = np.concatenate([np.full(nz, -1, dtype=np.int64), s_keys])
+    else:
+        P, q, A, lo, hi, row_keys, col_keys, init, nx = _lifted_qp(
+            lifted, pieces, n, d, e_map, e_const, G, g_s, h_cp, h_z, n_limit, P, q, lb, ub, init,
+            keys, s_keys, nz, zp,
+        )  # fmt: skip
     x, status, iters = solver.solve(P, q, A, lo, hi, row_keys, col_keys, init, time_limit)
     log.debug(
         "curve QP: %d variables, %d rows, %d OSQP iterations, %s", nx, A.shape[0], iters, status
