@@ -3,7 +3,8 @@ case through the whole request (plan, smooth, certify on the curve, track), with
 ellipsoid in 3D (R = 0.12 m, H = 0.3 m; in 2D discs of R), limits 1 m/s and 2 m/s^2, the default
 10 s limit.
 
-    python -m bench.spatial_bench [--cases NAME ...] [--method NAME] [--out FILE]
+    python -m bench.spatial_bench [--cases NAME ...] [--method NAME] [--smoothness c2]
+        [--dims 2 3] [--out FILE]
 
 Planned in 2D and in 3D (3D: the planar points at z = 1.5 m with a 1 m vertical band, a workspace
 whose box of centres is z in [1.0, 2.0]):
@@ -18,7 +19,9 @@ Only in 3D (a room of 6 x 6 x 4 m, floor at z = 0):
   1.6 m, centre 2 m up, facing x);
 - ``box30``: a random exchange of 30 in a 4 x 4 x 2 m box (the box's own room; starts and goals
   at least 0.35 m apart in the ellipsoid metric, seed 30).
-``--method`` names the planner (``planner.method``, default ``auto``). Prints, per case and
+``--method`` names the planner (``planner.method``, default ``auto``), ``--smoothness`` the
+smoothness (``planner.smoothness``, default the request's, "smooth"), ``--dims`` the dimensions
+run. Prints, per case and
 dimension, the status, the planner, the curve's makespan and the rest-to-rest bound, the certified
 smallest separation over 2R (in the ellipsoid metric in 3D), the z range flown and the wall time;
 writes JSON with ``--out``. The machine's load counts: compare runs on the same
@@ -129,11 +132,16 @@ CASES: dict[str, Callable[[], Case]] = {
 }
 
 
-def request(case: Case, spatial: bool, method: str = "auto") -> dict[str, Any]:
-    """The request of ``case``, planar (discs of R) or in space (the Crazyflie's ellipsoid)."""
+def request(
+    case: Case, spatial: bool, method: str = "auto", smoothness: str | None = None
+) -> dict[str, Any]:
+    """The request of ``case``, planar (discs of R) or in space (the Crazyflie's ellipsoid),
+    with ``planner.smoothness`` if given."""
     robot: dict[str, Any] = {"radius": R, "max_speed": 1.0, "max_accel": 2.0}
     starts, goals = case.starts, case.goals
     body: dict[str, Any] = {"planner": {"assignment": "keep", "method": method}}
+    if smoothness is not None:
+        body["planner"]["smoothness"] = smoothness
     obstacles = case.obstacles
     if spatial:
         robot["height"] = H
@@ -150,8 +158,10 @@ def request(case: Case, spatial: bool, method: str = "auto") -> dict[str, Any]:
     return body
 
 
-def run(name: str, spatial: bool, method: str = "auto") -> dict[str, Any]:
-    body = parse_request(request(CASES[name](), spatial, method))
+def run(
+    name: str, spatial: bool, method: str = "auto", smoothness: str | None = None
+) -> dict[str, Any]:
+    body = parse_request(request(CASES[name](), spatial, method, smoothness))
     began = time.monotonic()
     out = plan(body)
     wall = time.monotonic() - began
@@ -163,6 +173,7 @@ def run(name: str, spatial: bool, method: str = "auto") -> dict[str, Any]:
     return {
         "case": name,
         "dim": 3 if spatial else 2,
+        "smoothness": smoothness or "smooth",
         "status": str(out.status),
         "method": out.solver.method if out.solver else None,
         "attempts": [list(a) for a in out.solver.attempts] if out.solver else [],
@@ -181,14 +192,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.spatial_bench", description=__doc__)
     parser.add_argument("--cases", nargs="+", choices=list(CASES), default=list(CASES))
     parser.add_argument("--method", default="auto", help="the planner (planner.method)")
+    parser.add_argument("--smoothness", choices=("smooth", "c2"), default=None)
+    parser.add_argument("--dims", nargs="+", type=int, choices=(2, 3), default=[2, 3])
     parser.add_argument("--out", help="write the results as JSON here")
     args = parser.parse_args(argv)
     rows = []
     print(f"{'case':<12} dim {'status':<14} {'method':<8} {'makespan':>9} {'lb':>6} "
           f"{'sep/2R':>7} {'z range':>14} {'wall s':>7}")  # fmt: skip
     for name in args.cases:
-        for spatial in (False, True) if CASES[name]().planar else (True,):
-            row = run(name, spatial, args.method)
+        dims = sorted(args.dims) if CASES[name]().planar else [3]
+        for spatial in [dim == 3 for dim in dims]:
+            row = run(name, spatial, args.method, args.smoothness)
             rows.append(row)
             mk = "-" if row["makespan"] is None else f"{row['makespan']:.3f}"
             sep = "-" if row["separation_over_2R"] is None else f"{row['separation_over_2R']:.3f}"
