@@ -199,12 +199,15 @@ def test_3d_pieces_keep_the_limit_rows_within_budget() -> None:
     s = CurveSettings()
     rows = 9 * 48  # hodograph points a piece (degree 5: 5 + 4) times the polytope's rows
     assert piece_count(2.0, 1, s, 3) == s.max_pieces
-    for n in (2, 4, 7):
+    for n in (2, 4, 7):  # as many pieces as keep the rows in the aim
         pieces = piece_count(10.0, n, s, 3)
         assert s.spatial_min_pieces <= pieces <= s.max_pieces
         assert pieces * n * rows <= s.spatial_rows
-    assert piece_count(10.0, 10, s, 3) < s.spatial_min_pieces  # declined, like too many variables
-    assert piece_count(10.0, 10, s, 2) >= s.min_pieces  # the plane's budget is its own
+    for n in (10, 20):  # ... but never fewer than the fewest, within the cap
+        assert piece_count(10.0, n, s, 3) == s.spatial_min_pieces
+        assert s.spatial_min_pieces * n * rows <= s.spatial_max_rows
+    assert piece_count(10.0, 30, s, 3) < s.spatial_min_pieces  # declined: too many rows
+    assert piece_count(10.0, 30, s, 2) >= s.min_pieces  # the plane's budget is its own
 
 
 # --- through the pipeline ----------------------------------------------------------------------

@@ -55,7 +55,7 @@ prism gets ``n . c[p,i,k] >= max_v n . v + (R |n_xy| + H |n_z|)(1 + obstacle_mar
 support function of the prism grown by the robot's cylinder (outside it a centre clears the
 prism: :mod:`planner.smooth.optimise_spatial`); the workspace bounds every control point; the
 limit rows are the polytope of :func:`planner.limit_polytope.turned_rows` (48 rows a point),
-``spatial_rows`` caps the pieces by those rows and ``spatial_min_pieces`` is the fewest.
+``spatial_rows``, ``spatial_min_pieces`` and ``spatial_max_rows`` set the pieces by those rows.
 
 Solving. One OSQP solver (:class:`WarmSolver`) serves the whole search: each QP starts from the
 last one's primal and dual point, row by row where the rows stand for the same constraint.
@@ -122,8 +122,9 @@ class CurveSettings:
     piece_variables: int = 1800  # ... or more, while the QP has at most this many free variables
     max_variables: int = 5000  # a QP with more cannot be set up in time: fewer pieces, or none
     max_pieces: int = 30  # ... and are never more than this (a Crazyflie holds 31)
-    spatial_rows: int = 20000  # in 3D, at most this many limit rows (48 per hodograph point)
-    spatial_min_pieces: int = 6  # ... and at least this many pieces (else it declines)
+    spatial_rows: int = 20000  # in 3D, pieces for at most this many limit rows (48 a point) ...
+    spatial_min_pieces: int = 6  # ... but at least this many ...
+    spatial_max_rows: int = 70000  # ... while they keep at most this many (else it declines)
     sides: int = 8  # the limit polygons' sides
     limit_margin: float = 0.995  # limit polygons inscribed in this fraction of the discs
     sep_margin: float = 1e-2  # separation demanded: 2R (1 + sep_margin)
@@ -1067,7 +1068,8 @@ def piece_count(horizon: float, n: int, settings: CurveSettings, dim: int = 2) -
     more while the QP keeps at most ``piece_variables`` free variables (shorter pieces make the
     hull bounds tighter), within [min_pieces, max_pieces], and never more than
     ``max_variables`` allow (then possibly fewer than min_pieces: :func:`optimise_curve`
-    declines); in 3D never more limit rows than ``spatial_rows``."""
+    declines); in 3D as many as keep ``spatial_rows`` limit rows, but at least
+    ``spatial_min_pieces``, and never more than ``spatial_max_rows`` allow."""
     per_piece = dim * (settings.degree - 2) * max(n, 1)
     want = math.ceil(horizon / settings.piece_s - 1e-9)
     small = settings.piece_variables // per_piece
@@ -1075,7 +1077,8 @@ def piece_count(horizon: float, n: int, settings: CurveSettings, dim: int = 2) -
     pieces = min(pieces, settings.max_variables // per_piece)
     if dim == 3:
         rows = (2 * settings.degree - 1) * unit_polytope()[1].size * max(n, 1)
-        pieces = min(pieces, settings.spatial_rows // rows)
+        aim = max(settings.spatial_rows // rows, settings.spatial_min_pieces)
+        pieces = min(pieces, aim, settings.spatial_max_rows // rows)
     return int(pieces)
 
 
