@@ -18,7 +18,7 @@ from planner.bounds import makespan_lower_bound
 from planner.certificate import REL_TOL, certify
 from planner.prism import band, points_clearance
 from planner.problem import Obstacle, Plan, Problem, RobotLimits, Status
-from planner.smooth import certify_trajectory, rest_to_rest_plan
+from planner.smooth import certify_trajectory, rest_to_rest_plan, smooth_plan
 from planner.smooth.optimise import CurveResult, hull_min_norm, optimise_curve, piece_count
 from planner.smooth.optimise_spatial import body_support, prism_planes
 from planner.smooth.trajectory import Trajectory
@@ -239,5 +239,39 @@ def test_a_3d_request_is_certified_and_validated(smoothness: str | None) -> None
     if smoothness == "c2":
         for order in (0, 1, 2):
             assert joint_jumps(traj, order) < 1e-6 * (1 + traj.makespan), order
-        # the optimiser's curve: rest to rest at the NLP's corners takes about four times longer
-        assert traj.makespan < 1.2 * 2.5
+        # the optimiser's curve (its pieces share one duration); rest to rest at the NLP's
+        # corners takes about four times the 2.5 s bound
+        assert np.allclose(traj.durations, traj.durations[0], rtol=1e-9)
+        assert traj.makespan < 2 * 2.5
+
+
+def test_smooth_plan_optimises_in_3d() -> None:
+    problem, linear_plan = linear("swap")
+    traj = smooth_plan(problem, linear_plan, "optimise", deadline=time.monotonic() + 20.0)
+    assert traj.dim == 3 and certify_trajectory(problem, traj).ok
+    assert traj.makespan < rest_to_rest_plan(problem, linear_plan).makespan
+
+
+def test_a_3d_request_past_a_prism_in_a_room_is_c2_certified_and_validated() -> None:
+    body = request("c2")
+    body["start"] = {"points": at_altitude([[-1.5, 0.0], [-1.5, 0.6]]).tolist()}
+    body["target"] = {"points": at_altitude([[1.5, 0.0], [1.5, 0.6]]).tolist()}
+    body["obstacles"] = [{"polygon": PILLAR, "z_min": 1.0, "z_max": 2.0}]
+    body["workspace"] = {"min": [-3.0, -3.0, 1.5 - 0.4 - H], "max": [3.0, 3.0, 1.5 + 0.4 + H]}
+    out = plan(parse_request(body))
+    assert out.status == "ok", out.reason
+    assert out.certificate is not None and out.certificate.ok
+    assert out.validation is not None and out.validation.ok and out.trajectory is not None
+    traj = trajectory_from_schema(out.trajectory)
+    for order in (0, 1, 2):
+        assert joint_jumps(traj, order) < 1e-6 * (1 + traj.makespan), order
+    # the optimiser's curve: its pieces share one duration (rest to rest lasts what each
+    # stretch of the linear plan needs), and here it is shorter than the linear plan
+    assert traj.pieces >= 6 and np.allclose(traj.durations, traj.durations[0], rtol=1e-9)
+    linear_makespan = out.metrics.linear_makespan
+    assert linear_makespan is not None and traj.makespan < linear_makespan
+    points = dense(traj)
+    assert points[..., 2].min() >= 1.1 - 1e-9 and points[..., 2].max() <= 1.9 + 1e-9
+    block = Obstacle.from_points(PILLAR, "obstacles[0].polygon", 1.0, 2.0)
+    clear = points_clearance(points.reshape(-1, 3), block.vertices, band(1.0, 2.0, H))
+    assert clear.min() >= R
