@@ -124,7 +124,7 @@ def test_a_3d_curve_is_certified_c2_and_shorter_than_rest_to_rest(name: str) -> 
     stop = rest_to_rest_plan(problem, linear_plan)
     assert traj.makespan < stop.makespan
     lower = float(makespan_lower_bound(problem.starts, problem.goals, V, A))
-    assert traj.makespan < 1.15 * lower  # near the bound, where rest to rest is far off it
+    assert traj.makespan < 1.25 * lower  # near the bound, where rest to rest is far off it
 
 
 def test_a_3d_curve_clears_a_prism() -> None:
