@@ -107,7 +107,7 @@ def prism_planes(
     lines), straight up or down, and the horizontal ones tilted by :data:`TILTS_DEG` toward the
     top or the floor, as the one that leaves the set farthest beyond the support; a normal
     toward an infinite top or floor is never chosen. Sound for any choice: the rows are
-    the support function of module docstring."""
+    the support function of the module docstring."""
     m, c, _ = horizontal.shape
     flat = np.concatenate([horizontal, np.zeros((m, c, 1))], axis=2)
     cands = [flat]
