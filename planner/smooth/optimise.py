@@ -673,6 +673,7 @@ class _AddRows(Protocol):
 def _spatial_rows(
     problem: Problem,
     cp_ref: FloatArray,
+    cp_prev: FloatArray,
     d: int,
     grow: FloatArray,
     settings: CurveSettings,
@@ -683,14 +684,17 @@ def _spatial_rows(
     """The 3D rows of the prisms and the workspace (see the module docstring), added through
     ``add`` with their slacks after the first ``n_slack``; returns the new count of slacks.
     ``cp_ref`` (P, N, K, 3): the reference points (the curves' d+1 of degree ``d``, and the
-    warm start's window on the first step); ``grow`` (3,) m: how far a control point can move
-    per axis in this step."""
+    warm start's window on the first step), ``cp_prev`` (P, N, d+1, 3) the iterate's own (their
+    boxes with the reference's decide which robots may come near a prism); ``grow`` (3,) m: how
+    far a control point can move per axis in this step."""
     pieces, n, _, dim = cp_ref.shape
     r, height = problem.robot.radius, problem.robot.vertical
     margin = settings.obstacle_margin
     tol = 0.2 * margin * min(r, height)
     flat = cp_ref.reshape(pieces * n, -1, dim)
-    lo, hi = flat.min(axis=1) - grow, flat.max(axis=1) + grow
+    own = cp_prev.reshape(pieces * n, -1, dim)
+    lo = np.minimum(flat.min(axis=1), own.min(axis=1)) - grow
+    hi = np.maximum(flat.max(axis=1), own.max(axis=1)) + grow
     reach = (r * (1.0 + margin), height * (1.0 + margin))
     parts = ((o, p) for o in problem.obstacles for p in o.convex_parts)
     for family, (obstacle, part) in enumerate(parts, start=6):
@@ -857,7 +861,11 @@ def _solve_step(
     ref_metric = cp_ref if metric is None else cp_ref * metric
     sep = 2.0 * r * (1.0 + settings.sep_margin)
     sep_tol = 0.2 * settings.sep_margin * 2.0 * r
-    kp, ip, jp = candidate_pairs(ref_metric, grow, sep)
+    # In 3D the boxes also hold the iterate's own points (on the first step the reference is the
+    # warm start's, whose joints' points are not the iterate's), so a pair left out is one the
+    # trust region keeps 2R apart.
+    boxes = ref_metric if metric is None else np.concatenate([ref_metric, cp_prev * metric], 2)
+    kp, ip, jp = candidate_pairs(boxes, grow, sep)
     if kp.size:
         rel = ref_metric[kp, ip] - ref_metric[kp, jp]  # (M, d+1, D), scaled in 3D
         normals = separating_normals(rel)
@@ -896,7 +904,7 @@ def _solve_step(
     obstacle_tol = 0.2 * settings.obstacle_margin * r
     if metric is not None:
         n_slack = _spatial_rows(
-            problem, cp_ref, d, rho / metric, settings, add, slack_keys, n_slack
+            problem, cp_ref, cp_prev, d, rho / metric, settings, add, slack_keys, n_slack
         )
     parts = (p for o in problem.obstacles for p in o.convex_parts)
     for family, part in enumerate(parts if metric is None else (), start=6):
