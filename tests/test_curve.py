@@ -40,8 +40,9 @@ def linear(name: str) -> tuple[Problem, Plan]:
 def cornered(name: str) -> tuple[Problem, Plan]:
     """SCP's plan from the vortex guess alone: turns at its waypoints, where the constructions
     slow down (``scp`` also searches the straight lines, whose plan has hardly any corners)."""
+    from planner.trajectory.guesses import vortex_guess
     from planner.trajectory.options import PlanOptions
-    from planner.trajectory.scp import ScpSettings, run_scp, vortex_guess
+    from planner.trajectory.scp import ScpSettings, run_scp
 
     problem = {"head_on_swap": problems.head_on_swap, "crossing_pair": problems.crossing_pair}[
         name

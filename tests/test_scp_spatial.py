@@ -19,9 +19,10 @@ from planner.tracking_margin import check_tracking
 from planner.trajectory import plan_trajectory
 from planner.trajectory._scpqp import QpSettings, prism_planes, solve_subproblem
 from planner.trajectory.altitude import altitude_guess
+from planner.trajectory.guesses import straight_guess
 from planner.trajectory.options import PlanOptions
 from planner.trajectory.refine import refine_plan
-from planner.trajectory.scp import ranked_guesses, straight_guess
+from planner.trajectory.scp import ranked_guesses
 from planner.workspace import Workspace
 from tests import problems
 

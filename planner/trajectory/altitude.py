@@ -38,7 +38,7 @@ from planner.errors import TimeLimitError
 from planner.geometry import points_polygon_distance
 from planner.problem import Problem
 from planner.trajectory._scpqp import close_pairs
-from planner.trajectory.scp import straight_guess, vortex_guess
+from planner.trajectory.guesses import straight_guess, vortex_guess
 
 #: Height of the bumps, in vertical semi-axes H: opposite bumps pass 2.5 H apart.
 BUMP = 1.25

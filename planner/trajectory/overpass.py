@@ -23,10 +23,10 @@ import numpy as np
 from planner.problem import Plan, PlanResult, Problem, Status
 from planner.trajectory._common import failed, finished, out_of_time, precheck
 from planner.trajectory.altitude import altitude_guess
+from planner.trajectory.guesses import straight_guess
 from planner.trajectory.options import PlanOptions
 from planner.trajectory.registry import register
 from planner.trajectory.retime import retime
-from planner.trajectory.scp import straight_guess
 
 METHOD = "altitude"
 #: Waypoints of the plan, less one.
