@@ -276,8 +276,10 @@ def limit_rows(
     headroom: NDArray[Any] | None = None,
 ) -> list[tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]]:
     """COO rows (row, col, value, h) keeping the speed and acceleration of the robots of
-    ``x_prev`` (K+1, M, 2) inside polygons inscribed in ``lim`` times the limit discs, turned
-    along the previous iterate's directions (``travel`` (M,) angles where it does not move).
+    ``x_prev`` (K+1, M, D) inside polygons inscribed in ``lim`` times the limit discs (D = 2)
+    or polytopes inscribed in the limit balls (D = 3, :mod:`planner.limit_polytope`), turned
+    along the previous iterate's directions (where it does not move: ``travel``, (M,) angles in
+    the plane, (M, 3) directions in space, zero keeping the polytope unturned).
     ``headroom`` (K+1, M) m/s^2, if given, is kept free below the acceleration limit at every
     waypoint (the tracker's feedback, :meth:`planner.tracking_margin.TrackedError.headroom`),
     but never more than half of it."""
@@ -288,16 +290,18 @@ def limit_rows(
         a_bound: float | NDArray[Any] = a_max * dt * dt
     else:
         a_bound = np.maximum(a_max - headroom, 0.5 * a_max) * dt * dt
-    seg_dir = _directions(np.diff(x_prev, axis=0), travel)  # (K, M)
-    acc_vec = x_prev[2:] - 2.0 * x_prev[1:-1] + x_prev[:-2]
-    acc_dir = _directions(acc_vec, travel)  # (K-1, M)
+    spatial = x_prev.shape[-1] == 3
+    expected = _expected if spatial else _directions
+    rows = _polytope_rows if spatial else _polygon_rows
+    seg_dir = expected(np.diff(x_prev, axis=0), travel)  # (K, M) angles or (K, M, 3)
+    acc_dir = expected(x_prev[2:] - 2.0 * x_prev[1:-1] + x_prev[:-2], travel)  # (K-1, M[, 3])
     inner = _rows(a_bound, 1, -1)
     first, last = 0.5 * _rows(a_bound, 0, 1), 0.5 * _rows(a_bound, -1, None)
     return [
-        _polygon_rows(np.arange(k_steps), [(0, -1.0), (1, 1.0)], v_bound, seg_dir),
-        _polygon_rows(np.arange(1, k_steps), [(-1, 1.0), (0, -2.0), (1, 1.0)], inner, acc_dir),
-        _polygon_rows(np.array([0]), [(0, -1.0), (1, 1.0)], first, seg_dir[:1]),
-        _polygon_rows(np.array([k_steps]), [(-1, -1.0), (0, 1.0)], last, seg_dir[-1:]),
+        rows(np.arange(k_steps), [(0, -1.0), (1, 1.0)], v_bound, seg_dir),
+        rows(np.arange(1, k_steps), [(-1, 1.0), (0, -2.0), (1, 1.0)], inner, acc_dir),
+        rows(np.array([0]), [(0, -1.0), (1, 1.0)], first, seg_dir[:1]),
+        rows(np.array([k_steps]), [(-1, -1.0), (0, 1.0)], last, seg_dir[-1:]),
     ]
 
 
@@ -333,37 +337,6 @@ def _expected(vec: NDArray[Any], fallback: NDArray[Any]) -> NDArray[Any]:
     """3D :func:`_directions`: ``vec`` (..., N, 3), ``fallback`` (N, 3) where ``vec`` is ~0."""
     small = np.linalg.norm(vec, axis=-1) < 1e-9
     return np.where(small[..., None], np.broadcast_to(fallback, vec.shape), vec)
-
-
-def spatial_limit_rows(
-    problem: Problem,
-    x_prev: NDArray[Any],
-    travel: NDArray[Any],
-    dt: float,
-    lim: float,
-    headroom: NDArray[Any] | None = None,
-) -> list[tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]]:
-    """3D :func:`limit_rows`: the speed and acceleration of the robots of ``x_prev`` (K+1, M, 3)
-    inside polytopes inscribed in ``lim`` times the limit balls, turned along the previous
-    iterate's directions (``travel`` (M, 3) where it does not move; zero keeps the polytope
-    unturned), with the tracker's ``headroom`` kept free as in the plane."""
-    k_steps = x_prev.shape[0] - 1
-    v_bound = problem.robot.max_speed * dt * lim
-    a_max = problem.robot.max_accel * lim
-    if headroom is None:
-        a_bound: float | NDArray[Any] = a_max * dt * dt
-    else:
-        a_bound = np.maximum(a_max - headroom, 0.5 * a_max) * dt * dt
-    seg_dir = _expected(np.diff(x_prev, axis=0), travel)  # (K, M, 3)
-    acc_dir = _expected(x_prev[2:] - 2.0 * x_prev[1:-1] + x_prev[:-2], travel)  # (K-1, M, 3)
-    inner = _rows(a_bound, 1, -1)
-    first, last = 0.5 * _rows(a_bound, 0, 1), 0.5 * _rows(a_bound, -1, None)
-    return [
-        _polytope_rows(np.arange(k_steps), [(0, -1.0), (1, 1.0)], v_bound, seg_dir),
-        _polytope_rows(np.arange(1, k_steps), [(-1, 1.0), (0, -2.0), (1, 1.0)], inner, acc_dir),
-        _polytope_rows(np.array([0]), [(0, -1.0), (1, 1.0)], first, seg_dir[:1]),
-        _polytope_rows(np.array([k_steps]), [(-1, -1.0), (0, 1.0)], last, seg_dir[-1:]),
-    ]
 
 
 def prism_planes(
@@ -484,13 +457,9 @@ def solve_subproblem(
         row0 += hh.size
 
     headroom = tracking.headroom() if tracking is not None else None
-    if dim == 2:
-        travel = _directions(problem.goals - problem.starts, np.zeros(n))
-        limits = limit_rows(problem, x_prev, travel, dt, lim, headroom)
-    else:
-        travel = problem.goals - problem.starts
-        limits = spatial_limit_rows(problem, x_prev, travel, dt, lim, headroom)
-    for part in limits:
+    delta = problem.goals - problem.starts  # where a robot does not move: its line's way
+    travel = _directions(delta, np.zeros(n)) if dim == 2 else delta
+    for part in limit_rows(problem, x_prev, travel, dt, lim, headroom):
         add(*part)
 
     # Separation: one slack per (pair, segment), two rows (both segment ends). In 3D the rows

@@ -40,7 +40,6 @@ from planner.trajectory._scpqp import (
     pair_normals,
     separation_rhs,
     solve_proximal_qp,
-    spatial_limit_rows,
 )
 from planner.trajectory.symmetry import Symmetry, rotate
 
@@ -164,13 +163,9 @@ def solve_symmetric_subproblem(
     ny = (k_steps + 1) * m * dim
     reps = sym.reps
     rows_parts: list[tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]] = []
-    if dim == 2:
-        travel = _directions(problem.goals[reps] - problem.starts[reps], np.zeros(m))
-        rows_parts.extend(limit_rows(problem, y_prev, travel, dt, settings.limit_margin))
-    else:
-        travel_3d = problem.goals[reps] - problem.starts[reps]
-        lim = settings.limit_margin
-        rows_parts.extend(spatial_limit_rows(problem, y_prev, travel_3d, dt, lim))
+    delta = problem.goals[reps] - problem.starts[reps]
+    travel = _directions(delta, np.zeros(m)) if dim == 2 else delta
+    rows_parts.extend(limit_rows(problem, y_prev, travel, dt, settings.limit_margin))
 
     # In 3D on the metric's coordinates: a turn about the vertical commutes with scaling z.
     x_full = problem.robot.metric(expand(sym, y_prev))

@@ -588,6 +588,19 @@ def prism_distance(height: float) -> ChordClearance:
     return clearance
 
 
+def _tracked_at(centre: FloatArray, t: FloatArray, big_e: FloatArray, h: FloatArray) -> FloatArray:
+    """Tracked positions (M, W+1, D) at local times ``t`` (M or 1, W+1): the reference's line
+    ``centre[:, :, 0] + centre[:, :, 1] t`` (centre (M, D, 2)) plus the free response of the
+    error state ``h`` (M, 2, D: error and its rate) through the propagator ``big_e`` (M or 1,
+    W+1, 2, 2) at those times."""
+    return (
+        centre[:, None, :, 0]
+        + centre[:, None, :, 1] * t[..., None]
+        + big_e[..., 0, 0, None] * h[:, None, 0]
+        + big_e[..., 0, 1, None] * h[:, None, 1]
+    )
+
+
 def _bends(
     h: FloatArray, width: FloatArray, wsup: FloatArray, kp: float, kd: float
 ) -> tuple[FloatArray, FloatArray | None]:
@@ -666,12 +679,7 @@ def tracked_clearances(
             rel = np.concatenate([rel, rows_len[rows, None]], axis=1)  # (M, W+1)
             big_e = propagator(rel, kp, kd)  # (M, W+1, 2, 2)
             h = free[rows]
-            q = (
-                centre[rows, None, :, 0]
-                + centre[rows, None, :, 1] * rel[..., None]
-                + big_e[..., 0, 0, None] * h[:, None, 0]
-                + big_e[..., 0, 1, None] * h[:, None, 1]
-            )  # (M, W+1, D)
+            q = _tracked_at(centre[rows], rel, big_e, h)  # (M, W+1, D)
             bow, lift = _bows(h, np.diff(rel, axis=1), wsup, kp, kd)
             d = distance(
                 q[:, :-1].reshape(-1, dim), q[:, 1:].reshape(-1, dim), obstacle, lift
@@ -706,12 +714,7 @@ def tracked_clearances(
                 big_e = propagator(rel, kp, kd)  # (W+1, 2, 2)
                 c = centre[base + robots]
                 h = state[:, robots].transpose(1, 0, 2)  # (m, 2, D)
-                q = (
-                    c[:, None, :, 0]
-                    + c[:, None, :, 1] * (until + rel)[None, :, None]
-                    + big_e[None, :, 0, 0, None] * h[:, None, 0]
-                    + big_e[None, :, 0, 1, None] * h[:, None, 1]
-                )
+                q = _tracked_at(c, (until + rel)[None], big_e[None], h)
                 bow, lift = _bows(h, np.diff(rel), wsup, kp, kd)
                 d = distance(
                     q[:, :-1].reshape(-1, dim), q[:, 1:].reshape(-1, dim), obstacle, lift
@@ -762,12 +765,7 @@ def tracked_box_margins(
         rel = np.concatenate([rel, rows_len[rows, None]], axis=1)  # (M, W+1)
         big_e = propagator(rel, kp, kd)
         h = free[rows]
-        q = (
-            centre[rows, None, :, 0]
-            + centre[rows, None, :, 1] * rel[..., None]
-            + big_e[..., 0, 0, None] * h[:, None, 0]
-            + big_e[..., 0, 1, None] * h[:, None, 1]
-        )  # (M, W+1, D)
+        q = _tracked_at(centre[rows], rel, big_e, h)  # (M, W+1, D)
         margin = np.minimum(q - lo, hi - q)
         both = np.minimum(margin[:, :-1], margin[:, 1:])  # (M, W, D): each window's chord
         side, up = _bends(h, np.diff(rel, axis=1), wsup, kp, kd)
@@ -797,12 +795,7 @@ def tracked_box_margins(
             big_e = propagator(rel, kp, kd)  # (W+1, 2, 2)
             c = centre[base + robots]
             h = state[:, robots].transpose(1, 0, 2)  # (m, 2, D)
-            q = (
-                c[:, None, :, 0]
-                + c[:, None, :, 1] * (until + rel)[None, :, None]
-                + big_e[None, :, 0, 0, None] * h[:, None, 0]
-                + big_e[None, :, 0, 1, None] * h[:, None, 1]
-            )
+            q = _tracked_at(c, (until + rel)[None], big_e[None], h)
             margin = np.minimum(q - lo, hi - q)
             both = np.minimum(margin[:, :-1], margin[:, 1:])
             side, up = _bends(h, np.diff(rel), wsup, kp, kd)
