@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from api.contract.convert import parse_request
+from api.contract.convert import parse_request, trajectory_from_schema
 from api.pipeline.run import plan
 from planner.errors import InvalidInputError
 from planner.problem import Problem, RobotLimits
@@ -85,6 +85,8 @@ def test_crossing_columns_fly_over_each_other_shorter_than_in_the_plane() -> Non
     # At the crossing the two columns are on opposite sides of their altitude, 2H apart or more.
     assert z[:, :K].max() - z[:, K:].min() >= 2 * H or z[:, K:].max() - z[:, :K].min() >= 2 * H
     assert spatial.metrics.makespan <= 1.15 * spatial.metrics.makespan_lower_bound
+    assert spatial.trajectory is not None  # few pieces: a Crazyflie holds 31
+    assert trajectory_from_schema(spatial.trajectory).pieces <= 31
     flat = plan(parse_request(body(starts[:, :2], goals[:, :2])))
     assert str(flat.status) == "ok"
     assert spatial.metrics.makespan <= 0.85 * flat.metrics.makespan
@@ -136,6 +138,7 @@ def test_robots_in_a_pillars_way_fly_over_it_and_the_others_stay_level() -> None
     assert above.size and above[:, 2].min() >= 1.6 + H
     assert np.allclose(w[:, ~over, 2], ALTITUDE)
     assert out.metrics.makespan <= 1.15 * out.metrics.makespan_lower_bound
+    assert out.trajectory is not None and trajectory_from_schema(out.trajectory).pieces <= 31
 
 
 def test_a_pillar_without_a_top_or_under_the_ceiling_is_not_flown_over() -> None:

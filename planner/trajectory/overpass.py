@@ -29,8 +29,10 @@ from planner.trajectory.registry import register
 from planner.trajectory.retime import retime
 
 METHOD = "altitude"
-#: Waypoints of the plan, less one.
-STEPS = 48
+#: Waypoints of the plan, less one: few, so the flown curve (corners blended) keeps within the
+#: 31 pieces a Crazyflie holds (48 gave 79 pieces on two crossing columns of ten, and longer
+#: curves: 10.11 s there against 9.89 s with 16, 7.02 s against 6.87 s past a pillar).
+STEPS = 16
 #: The uniform step keeps this share of the limits (retime's own slack is smaller).
 LIMIT_MARGIN = 1.0 - 1e-4
 
