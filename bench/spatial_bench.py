@@ -23,7 +23,8 @@ Only in 3D (a room of 6 x 6 x 4 m, floor at z = 0):
 smoothness (``planner.smoothness``, default the request's, "smooth"), ``--dims`` the dimensions
 run. Prints, per case and
 dimension, the status, the planner, the curve's makespan and the rest-to-rest bound, the certified
-smallest separation over 2R (in the ellipsoid metric in 3D), the z range flown and the wall time;
+smallest separation over 2R (in the ellipsoid metric in 3D), the z range flown, the flown curve's
+pieces per robot (a Crazyflie holds 31) and the wall time;
 writes JSON with ``--out``. The machine's load counts: compare runs on the same
 machine.
 """
@@ -41,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from api.contract.convert import parse_request
+from api.contract.convert import parse_request, trajectory_from_schema
 from api.pipeline.run import plan
 from bench.run import machine
 
@@ -170,6 +171,7 @@ def run(
         heights = np.asarray(out.waypoints)[..., 2]
         z = [float(heights.min()), float(heights.max())]
     sep = None if out.certificate is None else out.certificate.min_separation
+    pieces = None if out.trajectory is None else trajectory_from_schema(out.trajectory).pieces
     return {
         "case": name,
         "dim": 3 if spatial else 2,
@@ -183,6 +185,7 @@ def run(
         "separation_over_2R": None if sep is None else sep / (2 * R),
         "validated": None if out.validation is None else out.validation.ok,
         "z_range": z,
+        "pieces": pieces,
         "wall_s": wall,
         "reason": out.reason,
     }
@@ -198,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     rows = []
     print(f"{'case':<12} dim {'status':<14} {'method':<8} {'makespan':>9} {'lb':>6} "
-          f"{'sep/2R':>7} {'z range':>14} {'wall s':>7}")  # fmt: skip
+          f"{'sep/2R':>7} {'z range':>14} {'pieces':>6} {'wall s':>7}")  # fmt: skip
     for name in args.cases:
         dims = sorted(args.dims) if CASES[name]().planar else [3]
         for spatial in [dim == 3 for dim in dims]:
@@ -207,9 +210,11 @@ def main(argv: list[str] | None = None) -> int:
             mk = "-" if row["makespan"] is None else f"{row['makespan']:.3f}"
             sep = "-" if row["separation_over_2R"] is None else f"{row['separation_over_2R']:.3f}"
             z = "-" if row["z_range"] is None else "{:.2f}..{:.2f}".format(*row["z_range"])
+            pieces = "-" if row["pieces"] is None else str(row["pieces"])
             print(
                 f"{name:<12} {row['dim']}D  {row['status']:<14} {row['method']!s:<8} {mk:>9} "
-                f"{row['makespan_lower_bound']:6.2f} {sep:>7} {z:>14} {row['wall_s']:7.2f}",
+                f"{row['makespan_lower_bound']:6.2f} {sep:>7} {z:>14} {pieces:>6} "
+                f"{row['wall_s']:7.2f}",
                 flush=True,
             )
     if args.out:
