@@ -20,6 +20,7 @@ import logging
 import os
 import signal
 import sys
+import time
 import warnings
 from importlib.metadata import PackageNotFoundError, version
 from types import ModuleType
@@ -27,6 +28,8 @@ from typing import NoReturn
 
 #: Exit code of a command stopped by SIGINT (128 + 2, as shells report it).
 EXIT_INTERRUPTED = 130
+#: How long an interrupted command waits for its planning processes to end (s).
+CHILD_EXIT_S = 3.0
 
 
 def command_modules() -> tuple[ModuleType, ...]:
@@ -134,11 +137,22 @@ def exit_now(code: int) -> NoReturn:
 
     The one part of finalisation kept is multiprocessing's own (its finalisers of priority 0 and
     up): it unlinks the planning pool's named semaphores, which the resource tracker, left alone,
-    reports on stderr as "leaked" after our one line."""
+    reports on stderr as "leaked" after our one line. Planning processes still alive (a Ctrl-C
+    while the pool was starting them) are terminated first: one still starting opens those
+    semaphores by name and would print a traceback if they were gone. If one outlives
+    :data:`CHILD_EXIT_S`, the semaphores are left to the tracker."""
     if "multiprocessing.util" in sys.modules:
+        import multiprocessing
         from multiprocessing import util
 
-        util._run_finalizers(0)  # type: ignore[attr-defined]  # noqa: SLF001 - as exit does
+        children = multiprocessing.active_children()
+        for child in children:
+            child.terminate()
+        until = time.monotonic() + CHILD_EXIT_S
+        for child in children:
+            child.join(timeout=max(0.0, until - time.monotonic()))
+        if not any(child.is_alive() for child in children):
+            util._run_finalizers(0)  # type: ignore[attr-defined]  # noqa: SLF001 - as exit does
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)
